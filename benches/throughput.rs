@@ -1,0 +1,52 @@
+//! `cargo bench throughput`: every benchmark id starts with `throughput/`, so
+//! the filter word and `--bench throughput` select the same set.
+
+use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
+use mdlg::core::{paper, read_csv_file, Atom, BasisFn};
+use std::hint::black_box;
+
+fn pvt5() -> mdlg::core::Trajectory {
+    read_csv_file(mdlg::asset("paper/PVT5.csv")).expect("assets/paper/PVT5.csv")
+}
+
+/// The paper's generator, joint-samples per second.
+fn decompose(c: &mut Criterion) {
+    let traj = pvt5();
+    let mut g = c.benchmark_group("throughput/decompose");
+    g.throughput(Throughput::Elements((traj.len() * traj.joints()) as u64));
+    g.bench_function("paper/pvt5", |b| {
+        b.iter(|| paper::encode(black_box(&traj), &paper::PaperParams::default()).unwrap())
+    });
+    g.finish();
+}
+
+/// The joint-side evaluation `Σ αⱼ uⱼ(τ)`, evaluations per second.
+fn paper_eval(c: &mut Criterion) {
+    let grown: Vec<f64> = (0..519).map(|i| (i as f64 * 0.01).sin()).collect();
+    let mut atoms: Vec<Atom<'_>> = BasisFn::PAPER_INITIAL
+        .iter()
+        .map(|&f| Atom::Analytic(f))
+        .collect();
+    atoms.push(Atom::Sampled(&grown));
+    let alpha = [0.1, -0.2, 0.3, 0.05, -0.01, 0.02, 0.003, -0.004, 0.5];
+    let mut g = c.benchmark_group("throughput/eval");
+    const N: usize = 1000;
+    g.throughput(Throughput::Elements(N as u64));
+    g.bench_with_input(
+        BenchmarkId::new("paper_merged_atom", atoms.len()),
+        &atoms,
+        |b, atoms| {
+            b.iter(|| {
+                let mut acc = 0.0;
+                for k in 0..N {
+                    acc += mdlg::core::eval_merged(atoms, &alpha, black_box(k as f64 / N as f64));
+                }
+                acc
+            })
+        },
+    );
+    g.finish();
+}
+
+criterion_group!(benches, decompose, paper_eval);
+criterion_main!(benches);
