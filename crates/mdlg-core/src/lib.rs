@@ -8,10 +8,15 @@ extern crate alloc;
 extern crate std;
 
 pub mod alphabet;
+pub mod bits;
 pub mod math;
+pub mod poly;
+pub mod stream;
 
 #[cfg(feature = "std")]
 pub mod csv_io;
+#[cfg(feature = "alloc")]
+pub mod encoder;
 #[cfg(feature = "alloc")]
 pub mod paper;
 #[cfg(feature = "alloc")]

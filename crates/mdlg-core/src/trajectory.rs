@@ -104,6 +104,11 @@ impl Trajectory {
         &self.q[j]
     }
 
+    /// All joints' positions: `columns()[j][k]` is joint `j` at sample `k`.
+    pub fn columns(&self) -> &[Vec<f64>] {
+        &self.q
+    }
+
     /// Number of joints.
     pub fn joints(&self) -> usize {
         self.q.len()

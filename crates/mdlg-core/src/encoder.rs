@@ -1,0 +1,737 @@
+//! The default MDLg encoder: a guaranteed maximum error, continuity at
+//! every join, and segment boundaries, degrees and precisions chosen to
+//! minimise bits.
+//!
+//! **Guarantee.** For every joint `j` and every input sample `k`,
+//! `|q̂ⱼ(tₖ) − qⱼ(tₖ)| ≤ tol`, where `q̂` is what [`StreamDecoder`] rebuilds
+//! from the quantised rows, i.e. what a joint plays. The encoder does not
+//! trust its own fit: every candidate block is quantised, turned into the
+//! joint's [`Segment`] by the same code the joint runs, and evaluated at every
+//! sample it covers. A block that misses `tol` is rejected. A one-tick row
+//! always passes (its end-point coefficient pins the next sample to within
+//! half a step ≤ tol/2), so encoding never fails on valid input.
+//!
+//! **Search.** Rows share knots across joints (planners switch every joint of
+//! a move at the same instants, and a shared duration is sent once). From the
+//! current knot, rows of growing length are tried (×1.15 per try); for each,
+//! every joint takes the cheapest passing block over degree (number of bubble
+//! terms) and step; the row with the fewest bits per tick wins. Bits, not
+//! coefficients, are the cost.
+//!
+//! **Delay.** A row never spans more than `max_ticks` ticks, and the search at
+//! a knot looks at no sample beyond it: [`OnlineEncoder`] emits each row at
+//! most `max_ticks` ticks of input after the row's start, and produces the
+//! same rows as [`encode`].
+
+use crate::bits::seg_len;
+use crate::poly::{basis, Continuity, Segment, State, MAX_BUBBLES, MAX_COEFS};
+use crate::stream::{
+    block_segment, Block, Row, StartRecord, StreamConfig, MAX_GOLOMB, MAX_JOINTS, MAX_STEP_EXP,
+};
+use crate::trajectory::Trajectory;
+use alloc::vec::Vec;
+
+/// Encoder parameters.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EncoderParams {
+    /// Maximum error at every input sample [rad]. Default 1e-4.
+    pub tol: f64,
+    /// Continuity at joins. Default C1.
+    pub continuity: Continuity,
+    /// Most bubble terms per segment, 0 ..= 6. Default 6.
+    pub max_bubbles: usize,
+    /// Longest row [ticks]; also the online encoder's look-ahead. Default 4096.
+    pub max_ticks: u32,
+}
+
+impl Default for EncoderParams {
+    fn default() -> Self {
+        Self {
+            tol: 1e-4,
+            continuity: Continuity::C1,
+            max_bubbles: MAX_BUBBLES,
+            max_ticks: 4096,
+        }
+    }
+}
+
+/// Why a trajectory could not be encoded.
+#[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
+#[non_exhaustive]
+pub enum EncodeError {
+    /// `tol` not finite and positive, or outside 2⁻⁶⁰ ..= 2⁶⁰ rad.
+    #[error("tolerance {0} rad out of range")]
+    BadTolerance(f64),
+    /// More joints than a stream carries.
+    #[error("{0} joints: a stream carries at most 8")]
+    TooManyJoints(usize),
+    /// The mean sample interval rounds to 0 µs or exceeds 1 s.
+    #[error("mean sample interval {0} s out of range (1 µs ..= 1 s)")]
+    BadSampleInterval(f64),
+    /// A position beyond 2⁴⁰ quantisation units.
+    #[error("joint {joint}: position out of the coded range")]
+    PositionRange {
+        /// Joint index.
+        joint: usize,
+    },
+    /// A parameter out of range.
+    #[error("parameter `{0}` out of range")]
+    BadParameter(&'static str),
+}
+
+/// An encoded trajectory: the start record and the rows.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Encoded {
+    /// Configuration and start positions.
+    pub start: StartRecord,
+    /// The rows, in order.
+    pub rows: Vec<Row>,
+    /// Time of the first sample [s]; the stream's t = 0.
+    pub t0: f64,
+}
+
+impl Encoded {
+    /// Total bits of the start record and rows (before framing).
+    pub fn bits(&self) -> u64 {
+        u64::from(self.start.bit_len())
+            + self
+                .rows
+                .iter()
+                .map(|r| u64::from(r.bit_len(&self.start.config)))
+                .sum::<u64>()
+    }
+
+    /// Rebuilds every joint at `times` [s] through [`StreamDecoder`], as a joint would.
+    pub fn reconstruct(&self, times: &[f64]) -> Vec<Vec<f64>> {
+        let n = usize::from(self.start.config.joints);
+        let mut dec = crate::stream::StreamDecoder::new(self.t0);
+        dec.start(&self.start);
+        let mut out = alloc::vec![Vec::with_capacity(times.len()); n];
+        let mut segs =
+            [Segment::hold(0.0, 1.0, State::default(), self.start.config.cont); MAX_JOINTS];
+        let mut rows = self.rows.iter();
+        let mut have = false;
+        let mut k = 0;
+        while k < times.len() {
+            let t = times[k];
+            if !have || t > segs[0].t0 + segs[0].dur {
+                match rows.next() {
+                    Some(r) => {
+                        // Rows decoded by the encoder itself cannot fail.
+                        let _ = dec.row(r, &mut segs);
+                        have = true;
+                        continue;
+                    }
+                    None if !have => {
+                        let st = dec.states();
+                        for (j, o) in out.iter_mut().enumerate() {
+                            o.push(st[j].p);
+                        }
+                        k += 1;
+                        continue;
+                    }
+                    None => {}
+                }
+            }
+            for (j, o) in out.iter_mut().enumerate() {
+                o.push(segs[j].eval(t).p);
+            }
+            k += 1;
+        }
+        out
+    }
+}
+
+/// Solves `G x = h` for symmetric positive definite `G` (n ≤ MAX_COEFS) by
+/// Cholesky factorisation in place. Returns false if `G` is not positive definite.
+fn cholesky_solve(
+    g: &mut [[f64; MAX_COEFS]; MAX_COEFS],
+    h: &mut [f64; MAX_COEFS],
+    n: usize,
+) -> bool {
+    for j in 0..n {
+        let mut d = g[j][j];
+        for k in 0..j {
+            d -= g[j][k] * g[j][k];
+        }
+        if d <= g[j][j].abs() * 1e-14 || d <= 0.0 {
+            return false;
+        }
+        let d = crate::math::sqrt(d);
+        g[j][j] = d;
+        for i in j + 1..n {
+            let mut s = g[i][j];
+            for k in 0..j {
+                s -= g[i][k] * g[j][k];
+            }
+            g[i][j] = s / d;
+        }
+    }
+    for i in 0..n {
+        let mut s = h[i];
+        for k in 0..i {
+            s -= g[i][k] * h[k];
+        }
+        h[i] = s / g[i][i];
+    }
+    for i in (0..n).rev() {
+        let mut s = h[i];
+        for k in i + 1..n {
+            s -= g[k][i] * h[k];
+        }
+        h[i] = s / g[i][i];
+    }
+    true
+}
+
+/// Weight of the end-derivative pseudo-observations, relative to one sample.
+const END_PULL: f64 = 0.05;
+
+/// Scratch buffers reused across fits.
+#[derive(Default)]
+struct Scratch {
+    tau: Vec<f64>,
+    y: Vec<f64>,
+    basis: Vec<[f64; MAX_COEFS]>,
+}
+
+struct Fitter<'a> {
+    cfg: StreamConfig,
+    tol: f64,
+    max_bubbles: usize,
+    t: &'a [f64],
+    /// One past the last sample of the current look-ahead window.
+    window_hi: usize,
+    scratch: Scratch,
+}
+
+/// The cheapest passing block for one joint over one interval.
+#[derive(Clone, Copy)]
+struct Choice {
+    block: Block,
+    bits: u32,
+    end: State,
+}
+
+impl Fitter<'_> {
+    /// Best block for samples `q[lo..hi]` on the segment `(t0, dur)` from `start`.
+    fn best_block(
+        &mut self,
+        q: &[f64],
+        lo: usize,
+        hi: usize,
+        t0: f64,
+        dur: f64,
+        start: State,
+    ) -> Option<Choice> {
+        let r = self.cfg.cont.order();
+        let sc = &mut self.scratch;
+        sc.tau.clear();
+        sc.y.clear();
+        sc.basis.clear();
+        let hold = Segment::hold(t0, dur, start, self.cfg.cont);
+        let mut hold_ok = true;
+        for k in lo..hi {
+            let tau = (self.t[k] - t0) / dur;
+            let base = hold.pos_tau(tau);
+            sc.tau.push(tau);
+            sc.y.push(q[k] - base);
+            if crate::math::abs(q[k] - base) > self.tol {
+                hold_ok = false;
+            }
+        }
+        if hold_ok {
+            return Some(Choice {
+                block: Block::default(),
+                bits: 1,
+                end: hold.end_state(),
+            });
+        }
+        let nmax = r + 1 + self.max_bubbles;
+        for &tau in &sc.tau {
+            let mut row = [0.0; MAX_COEFS];
+            for (i, v) in row.iter_mut().enumerate().take(nmax) {
+                *v = basis(r, i, tau).0;
+            }
+            sc.basis.push(row);
+        }
+        let m = sc.tau.len();
+        // Data derivatives at the last sample, as targets in τ units, minus
+        // what the extrapolated start state already gives there.
+        let mut end_derivs = [0.0f64; 2];
+        if r >= 1 && hi >= lo + 3 {
+            // Centred at the row's last sample when the next sample lies in
+            // the look-ahead window (which the online encoder sees too),
+            // else at the second-to-last.
+            let k = if hi < self.window_hi { hi - 1 } else { hi - 2 };
+            let (t0_, t1_, t2_) = (self.t[k - 1], self.t[k], self.t[k + 1]);
+            let (h0, h1) = (t1_ - t0_, t2_ - t1_);
+            let v = ((q[k + 1] - q[k]) / h1 * h0 + (q[k] - q[k - 1]) / h0 * h1) / (h0 + h1);
+            let a = 2.0 * ((q[k + 1] - q[k]) / h1 - (q[k] - q[k - 1]) / h0) / (h0 + h1);
+            let (_, dq, ddq) = hold.eval_tau(1.0);
+            end_derivs = [v * dur - dq, a * dur * dur - ddq];
+        }
+        let mut best: Option<Choice> = None;
+        let mut misses_after_pass = 0;
+        for n in (r + 1)..=nmax {
+            if m + 1 < n && best.is_some() {
+                // Under-determined and a block already passed: more terms
+                // only add bits.
+                break;
+            }
+            let mut g = [[0.0; MAX_COEFS]; MAX_COEFS];
+            let mut h = [0.0; MAX_COEFS];
+            for (b, &y) in sc.basis.iter().zip(&sc.y) {
+                for i in 0..n {
+                    h[i] += b[i] * y;
+                    for k in 0..=i {
+                        g[i][k] += b[i] * b[k];
+                    }
+                }
+            }
+            // Soft pull of the end derivatives 1..=r towards the data's own
+            // (finite differences at the last sample). Without it a row can
+            // end in a wild velocity or acceleration that the next row,
+            // which must inherit it, cannot recover from.
+            for (d, target) in end_derivs.iter().enumerate().take(r) {
+                let order = d + 1;
+                let w = END_PULL;
+                let mut row = [0.0; MAX_COEFS];
+                for (i, v) in row.iter_mut().enumerate().take(n) {
+                    let (_, b1, b2) = basis(r, i, 1.0);
+                    *v = w * if order == 1 { b1 } else { b2 };
+                }
+                let y = w * target;
+                for i in 0..n {
+                    h[i] += row[i] * y;
+                    for k in 0..=i {
+                        g[i][k] += row[i] * row[k];
+                    }
+                }
+            }
+            let (g0, h0) = (g, h);
+            if m < n || !cholesky_solve(&mut g, &mut h, n) {
+                // Fewer samples than coefficients (a short row under C2), or
+                // samples that cannot separate the terms: a small ridge picks
+                // the smallest-norm fit. The error check below still decides.
+                (g, h) = (g0, h0);
+                let scale = (0..n).map(|i| g[i][i]).fold(0.0, f64::max).max(1e-300);
+                for (i, gi) in g.iter_mut().enumerate().take(n) {
+                    gi[i] += 1e-9 * scale;
+                }
+                if !cholesky_solve(&mut g, &mut h, n) {
+                    continue;
+                }
+            }
+            // Fit error before quantisation: if it misses, no step can pass.
+            let fit_ok = sc.basis.iter().zip(&sc.y).all(|(b, &y)| {
+                let f: f64 = (0..n).map(|i| h[i] * b[i]).sum();
+                crate::math::abs(f - y) <= self.tol
+            });
+            if !fit_ok {
+                continue;
+            }
+            let mut passed = false;
+            for s in 0..=MAX_STEP_EXP {
+                let step = self.cfg.step(s);
+                let mut blk = Block {
+                    n: n as u8,
+                    s,
+                    k: 0,
+                    kb: 0,
+                    z: [0; MAX_COEFS],
+                };
+                let mut in_range = true;
+                for i in 0..n {
+                    let z = crate::math::round(h[i] / step);
+                    // Out of the coded range (or NaN): the stream could not carry it.
+                    in_range &= crate::math::abs(z) <= crate::stream::MAX_COEF_MAGNITUDE as f64;
+                    blk.z[i] = z as i64;
+                }
+                if !in_range {
+                    break;
+                }
+                let seg = block_segment(&self.cfg, &blk, t0, dur, start);
+                let ok = sc
+                    .tau
+                    .iter()
+                    .zip(&q[lo..hi])
+                    .all(|(&tau, &qk)| crate::math::abs(seg.pos_tau(tau) - qk) <= self.tol);
+                if !ok {
+                    continue;
+                }
+                let group = |range: core::ops::Range<usize>, kmax: u8| {
+                    (0..=kmax)
+                        .map(|k| {
+                            let b: u32 = blk.z[range.clone()]
+                                .iter()
+                                .map(|&z| seg_len(z, u32::from(k)))
+                                .sum();
+                            (k, b)
+                        })
+                        .min_by_key(|&(_, b)| b)
+                        .map_or(0, |(k, _)| k)
+                };
+                blk.k = group(0..(r + 1).min(n), 15);
+                blk.kb = if n > r + 1 {
+                    group(r + 1..n, MAX_GOLOMB)
+                } else {
+                    0
+                };
+                let total = blk.bit_len(self.cfg.cont);
+                if best.is_none_or(|b| total < b.bits) {
+                    best = Some(Choice {
+                        block: blk,
+                        bits: total,
+                        end: seg.end_state(),
+                    });
+                }
+                passed = true;
+                break;
+            }
+            if passed {
+                misses_after_pass = 0;
+            } else if best.is_some() {
+                misses_after_pass += 1;
+            }
+            // Past the first passing degree, more terms rarely save bits.
+            if best.is_some() && (passed || misses_after_pass > 1) && n > r + 2 {
+                break;
+            }
+        }
+        best
+    }
+}
+
+fn validate(traj: &Trajectory, p: &EncoderParams) -> Result<StreamConfig, EncodeError> {
+    if !(p.tol.is_finite() && p.tol > 0.0 && (1e-18..=1e18).contains(&p.tol)) {
+        return Err(EncodeError::BadTolerance(p.tol));
+    }
+    if traj.joints() > MAX_JOINTS {
+        return Err(EncodeError::TooManyJoints(traj.joints()));
+    }
+    if p.max_bubbles > MAX_BUBBLES {
+        return Err(EncodeError::BadParameter("max_bubbles"));
+    }
+    if p.max_ticks == 0 || p.max_ticks > crate::stream::MAX_ROW_TICKS {
+        return Err(EncodeError::BadParameter("max_ticks"));
+    }
+    let dt = traj.mean_dt();
+    let tick_us = crate::math::round(dt * 1e6);
+    if !(1.0..=1e6).contains(&tick_us) {
+        return Err(EncodeError::BadSampleInterval(dt));
+    }
+    // Q = 2^exp with tol/2 < Q ≤ tol.
+    let mut exp: i32 = 0;
+    while crate::stream::pow2(exp) > p.tol {
+        exp -= 1;
+    }
+    while crate::stream::pow2(exp + 1) <= p.tol {
+        exp += 1;
+    }
+    Ok(StreamConfig {
+        joints: traj.joints() as u8,
+        cont: p.continuity,
+        exp: exp.clamp(-64, 63) as i8,
+        tick_us: tick_us as u32,
+    })
+}
+
+/// Encodes `traj` with the guarantee and search described in the module docs.
+pub fn encode(traj: &Trajectory, p: &EncoderParams) -> Result<Encoded, EncodeError> {
+    let mut enc = Session::new(traj, p)?;
+    while enc.step(traj.times(), traj.columns()) {}
+    Ok(enc.finish())
+}
+
+/// The encoder's state between rows (shared by [`encode`] and [`OnlineEncoder`]).
+struct Session {
+    cfg: StreamConfig,
+    p: EncoderParams,
+    start: StartRecord,
+    rows: Vec<Row>,
+    state: [State; MAX_JOINTS],
+    tick: u64,
+    end_tick: u64,
+    t0: f64,
+}
+
+/// Ticks at which the motion likely switches (a jump in acceleration: a
+/// planner's phase change): local maxima of the summed third difference that
+/// stand far above its median, and each neighbouring tick. Row lengths ending
+/// there join the search's candidates.
+fn kink_ticks(t: &[f64], q: &[&[f64]], t0: f64, tick: f64) -> Vec<u64> {
+    let n = t.len();
+    if n < 6 {
+        return Vec::new();
+    }
+    let score: Vec<f64> = (1..n - 2)
+        .map(|k| {
+            q.iter()
+                .map(|c| crate::math::abs(c[k + 2] - 3.0 * c[k + 1] + 3.0 * c[k] - c[k - 1]))
+                .sum()
+        })
+        .collect();
+    let mut sorted = score.clone();
+    sorted.sort_by(f64::total_cmp);
+    let median = sorted[sorted.len() / 2];
+    let mut out = Vec::new();
+    for i in 0..score.len() {
+        let lo = i.saturating_sub(2);
+        let hi = (i + 3).min(score.len());
+        let is_max = score[lo..hi].iter().all(|&s| s <= score[i]);
+        if is_max && score[i] > 8.0 * median && score[i] > 0.0 {
+            // score[i] spans samples i .. i+3; the switch lies near its middle.
+            let tc = 0.5 * (t[i + 1] + t[i + 2]);
+            let k = crate::math::round((tc - t0) / tick) as u64;
+            for c in [k.saturating_sub(1), k, k + 1] {
+                if c > 0 {
+                    out.push(c);
+                }
+            }
+        }
+    }
+    out.sort_unstable();
+    out.dedup();
+    out
+}
+
+impl Session {
+    fn new(traj: &Trajectory, p: &EncoderParams) -> Result<Self, EncodeError> {
+        let cfg = validate(traj, p)?;
+        let q = cfg.unit();
+        let mut p0 = [0i64; MAX_JOINTS];
+        let mut state = [State::default(); MAX_JOINTS];
+        for j in 0..traj.joints() {
+            let z = crate::math::round(traj.joint(j)[0] / q);
+            if crate::math::abs(z) > crate::stream::MAX_COEF_MAGNITUDE as f64 {
+                return Err(EncodeError::PositionRange { joint: j });
+            }
+            p0[j] = z as i64;
+            state[j].p = z * q;
+        }
+        let t0 = traj.times()[0];
+        let end_tick = Self::end_tick(traj, &cfg);
+        Ok(Self {
+            cfg,
+            p: *p,
+            start: StartRecord { config: cfg, p0 },
+            rows: Vec::new(),
+            state,
+            tick: 0,
+            end_tick,
+            t0,
+        })
+    }
+
+    /// The last knot: the first tick not before the last sample.
+    fn end_tick(traj: &Trajectory, cfg: &StreamConfig) -> u64 {
+        let (t0, tl) = (traj.times()[0], traj.times()[traj.len() - 1]);
+        let e = crate::math::round((tl - t0) / cfg.tick()).max(1.0) as u64;
+        if t0 + e as f64 * cfg.tick() < tl {
+            e + 1
+        } else {
+            e
+        }
+    }
+
+    fn knot(&self, tick: u64) -> f64 {
+        self.t0 + tick as f64 * self.cfg.tick()
+    }
+
+    /// Emits the next row from the samples `(t, q)` (`q[j][k]`). The caller
+    /// guarantees that samples reach at least `max_ticks` beyond the current
+    /// knot, or the end of the trajectory. Returns false when the stream is
+    /// complete.
+    fn step(&mut self, t: &[f64], q: &[Vec<f64>]) -> bool {
+        if self.tick >= self.end_tick {
+            return false;
+        }
+        let mut fitter = Fitter {
+            cfg: self.cfg,
+            tol: self.p.tol,
+            max_bubbles: self.p.max_bubbles,
+            t,
+            window_hi: 0,
+            scratch: Scratch::default(),
+        };
+        let n = q.len();
+        let ka = self.knot(self.tick);
+        let lo = t.partition_point(|&x| x < ka - 1e-9);
+        let max_len = (self.end_tick - self.tick).min(u64::from(self.p.max_ticks));
+        let mut best: Option<(f64, u64, Row, [State; MAX_JOINTS])> = None;
+        // Candidate lengths: geometric (×1.15), plus every length that ends
+        // on a likely switch point.
+        let mut cands: Vec<u64> = Vec::new();
+        let mut len = 1u64;
+        loop {
+            cands.push(len);
+            if len >= max_len {
+                break;
+            }
+            len = (len + 1).max((len as f64 * 1.15) as u64).min(max_len);
+        }
+        // Switch points within this row's look-ahead window only, so that
+        // the online encoder (which sees no further) finds the same ones.
+        let win_hi = t.partition_point(|&x| x <= self.knot(self.tick + max_len) + 1e-9);
+        let cols: Vec<&[f64]> = q.iter().map(|c| &c[lo..win_hi]).collect();
+        let kinks = kink_ticks(&t[lo..win_hi], &cols, self.t0, self.cfg.tick());
+        fitter.window_hi = win_hi;
+        for &k in kinks.iter().filter(|&&k| k > self.tick) {
+            if k - self.tick > max_len {
+                break;
+            }
+            cands.push(k - self.tick);
+        }
+        cands.sort_unstable();
+        cands.dedup();
+        let mut fails = 0;
+        for &len in &cands {
+            let kb = self.knot(self.tick + len);
+            let hi = t.partition_point(|&x| x <= kb + 1e-9);
+            let mut row = Row {
+                ticks: len as u32,
+                ..Row::default()
+            };
+            let mut ends = [State::default(); MAX_JOINTS];
+            let mut ok = true;
+            for j in 0..n {
+                match fitter.best_block(&q[j], lo, hi, ka, kb - ka, self.state[j]) {
+                    Some(c) => {
+                        row.blocks[j] = c.block;
+                        ends[j] = c.end;
+                    }
+                    None => {
+                        ok = false;
+                        break;
+                    }
+                }
+            }
+            if ok {
+                fails = 0;
+                let rate = f64::from(row.bit_len(&self.cfg)) / len as f64;
+                if best.as_ref().is_none_or(|b| rate <= b.0) {
+                    best = Some((rate, len, row, ends));
+                }
+            } else {
+                fails += 1;
+                if fails >= 3 {
+                    break;
+                }
+            }
+        }
+        let (_, len, row, ends) = match best {
+            Some(b) => b,
+            None => {
+                // Not expected on valid input (a one-tick row passes); emit
+                // an extrapolating row and carry the state the joint will
+                // compute, so encoder and joint never disagree.
+                let row = Row::default();
+                let mut ends = self.state;
+                let dur = self.cfg.tick();
+                for (j, e) in ends.iter_mut().enumerate().take(n) {
+                    *e = Segment::hold(ka, dur, self.state[j], self.cfg.cont).end_state();
+                }
+                (0.0, 1, row, ends)
+            }
+        };
+        self.rows.push(row);
+        self.state = ends;
+        self.tick += len;
+        true
+    }
+
+    fn finish(self) -> Encoded {
+        Encoded {
+            start: self.start,
+            rows: self.rows,
+            t0: self.t0,
+        }
+    }
+}
+
+/// Encodes samples as they arrive. Each [`OnlineEncoder::push`] may emit
+/// rows; a row is emitted once `max_ticks` ticks of input beyond its start
+/// are available (the bounded delay), and [`OnlineEncoder::finish`] flushes.
+/// The rows equal those of [`encode`] on the whole trajectory.
+pub struct OnlineEncoder {
+    times: Vec<f64>,
+    q: Vec<Vec<f64>>,
+    p: EncoderParams,
+    session: Option<Session>,
+    emitted: usize,
+}
+
+impl OnlineEncoder {
+    /// An encoder for `joints` joints.
+    pub fn new(joints: usize, p: EncoderParams) -> Self {
+        Self {
+            times: Vec::new(),
+            q: alloc::vec![Vec::new(); joints],
+            p,
+            session: None,
+            emitted: 0,
+        }
+    }
+
+    /// Rows emitted so far and not yet taken.
+    fn drain(&mut self, out: &mut Vec<Row>) {
+        if let Some(s) = &self.session {
+            out.extend_from_slice(&s.rows[self.emitted..]);
+            self.emitted = s.rows.len();
+        }
+    }
+
+    /// Adds one sample (time [s], one position per joint [rad]) and appends any
+    /// rows that are now final to `out`. The stream's tick is the first two
+    /// intervals' mean (rounded to 1 µs), so on uniformly sampled input the
+    /// rows equal those of [`encode`].
+    pub fn push(&mut self, t: f64, q: &[f64], out: &mut Vec<Row>) -> Result<(), EncodeError> {
+        if q.len() != self.q.len() || !t.is_finite() || q.iter().any(|v| !v.is_finite()) {
+            return Err(EncodeError::BadParameter("sample"));
+        }
+        if self.times.last().is_some_and(|&l| t <= l) {
+            return Err(EncodeError::BadParameter("sample time"));
+        }
+        self.times.push(t);
+        for (col, &v) in self.q.iter_mut().zip(q) {
+            col.push(v);
+        }
+        if self.times.len() < 3 {
+            return Ok(());
+        }
+        if self.session.is_none() {
+            let head = Trajectory::new(self.times.clone(), self.q.clone())
+                .map_err(|_| EncodeError::BadParameter("sample"))?;
+            let mut s = Session::new(&head, &self.p)?;
+            s.end_tick = u64::MAX; // unknown until finish
+            self.session = Some(s);
+        }
+        let s = self.session.as_mut().expect("session exists");
+        // A row is final once max_ticks of input lie beyond its start.
+        while t + 1e-9 >= s.knot(s.tick + u64::from(self.p.max_ticks)) {
+            if !s.step(&self.times, &self.q) {
+                break;
+            }
+        }
+        self.drain(out);
+        Ok(())
+    }
+
+    /// The start record, once the session exists.
+    pub fn start(&self) -> Option<StartRecord> {
+        self.session.as_ref().map(|s| s.start)
+    }
+
+    /// Flushes the remaining rows and returns the whole encoding.
+    pub fn finish(mut self, out: &mut Vec<Row>) -> Result<Encoded, EncodeError> {
+        let traj = Trajectory::new(self.times.clone(), self.q.clone())
+            .map_err(|_| EncodeError::BadParameter("sample"))?;
+        let whole = Session::new(&traj, &self.p)?;
+        let s = self.session.get_or_insert(whole);
+        s.end_tick = Session::end_tick(&traj, &s.cfg);
+        while s.step(&self.times, &self.q) {}
+        self.drain(out);
+        Ok(self.session.take().expect("session exists").finish())
+    }
+}

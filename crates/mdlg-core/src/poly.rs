@@ -1,0 +1,240 @@
+//! The segment polynomial every MDLg joint evaluates: an inherited start
+//! state plus Hermite end-point terms plus "bubble" terms, on normalised time
+//! τ ∈ [0, 1].
+//!
+//! For continuity order `r` (0: C0, 1: C1, 2: C2) a segment of duration `T`
+//! starting in state `(p₀, v₀, a₀)` is
+//!
+//! ```text
+//! Q(τ) = p₀ + V₀ τ + A₀ τ²/2 + Σᵢ cᵢ bᵢ(τ),   V₀ = v₀T, A₀ = a₀T²
+//! ```
+//!
+//! The first three terms extrapolate the previous segment's end state (the
+//! first segment starts at rest). Derivatives up to `r` are thereby
+//! continuous; derivatives above `r` are only *predicted*, which makes the
+//! coefficients small when the motion continues smoothly.
+//!
+//! where the basis `bᵢ` is, in this order:
+//! - `r + 1` end-point terms `Hₑ` (e = 0 … r): the Hermite functions of degree
+//!   `2r + 1` whose derivatives 0…r vanish at τ = 0 and at τ = 1 except the
+//!   e-th derivative at τ = 1, which is 1; scaled so that max|Hₑ| = 1 on [0, 1]
+//!   (H₀ already has max 1). So `c₀` is the end position's deviation from the
+//!   extrapolation, `c₁` (scaled) the end velocity's, and so on;
+//! - bubbles `Bₘ(τ) = 4^{r+1} (τ(1−τ))^{r+1} Pₘ(2τ − 1)` (Pₘ Legendre,
+//!   m = 0, 1, …), which leave both end states untouched, max|Bₘ| ≤ 1.
+//!
+//! Derivatives 0…r of consecutive segments therefore agree at the joint by
+//! construction: the next segment inherits the end state this code computes.
+//! Position continuity is exact in floating point (every term but the
+//! inherited ones and H₀ is exactly 0 at τ = 1, and H₀(1) = 1 exactly).
+
+/// Most coefficients in one segment: `r + 1 ≤ 3` end-point terms plus
+/// [`MAX_BUBBLES`] bubbles.
+pub const MAX_COEFS: usize = 3 + MAX_BUBBLES;
+/// Most bubble terms in one segment.
+pub const MAX_BUBBLES: usize = 12;
+
+/// Continuity order at segment joins.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default)]
+pub enum Continuity {
+    /// Position continuous.
+    C0 = 0,
+    /// Position and velocity continuous (the default).
+    #[default]
+    C1 = 1,
+    /// Position, velocity and acceleration continuous.
+    C2 = 2,
+}
+
+impl Continuity {
+    /// `r`: the highest continuous derivative.
+    pub fn order(self) -> usize {
+        self as usize
+    }
+
+    /// From `r` (0, 1, 2).
+    pub fn from_order(r: u8) -> Option<Self> {
+        match r {
+            0 => Some(Self::C0),
+            1 => Some(Self::C1),
+            2 => Some(Self::C2),
+            _ => None,
+        }
+    }
+}
+
+/// Position [rad], velocity [rad/s] and acceleration [rad/s²] at an instant.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct State {
+    /// Position [rad].
+    pub p: f64,
+    /// Velocity [rad/s].
+    pub v: f64,
+    /// Acceleration [rad/s²].
+    pub a: f64,
+}
+
+/// Value and first two τ-derivatives.
+type D3 = (f64, f64, f64);
+
+/// End-point term `e` for continuity `r`, scaled (value, d/dτ, d²/dτ²).
+#[inline]
+fn endpoint(r: usize, e: usize, t: f64) -> D3 {
+    let (t2, t3) = (t * t, t * t * t);
+    match (r, e) {
+        (0, _) => (t, 1.0, 0.0),
+        (1, 0) => (3.0 * t2 - 2.0 * t3, 6.0 * t - 6.0 * t2, 6.0 - 12.0 * t),
+        (1, _) => {
+            let s = 27.0 / 4.0;
+            (s * (t3 - t2), s * (3.0 * t2 - 2.0 * t), s * (6.0 * t - 2.0))
+        }
+        (_, 0) => {
+            let (t4, t5) = (t2 * t2, t2 * t3);
+            (
+                10.0 * t3 - 15.0 * t4 + 6.0 * t5,
+                30.0 * t2 - 60.0 * t3 + 30.0 * t4,
+                60.0 * t - 180.0 * t2 + 120.0 * t3,
+            )
+        }
+        (_, 1) => {
+            let (t4, t5) = (t2 * t2, t2 * t3);
+            let s = 81.0 / 16.0;
+            (
+                s * (-4.0 * t3 + 7.0 * t4 - 3.0 * t5),
+                s * (-12.0 * t2 + 28.0 * t3 - 15.0 * t4),
+                s * (-24.0 * t + 84.0 * t2 - 60.0 * t3),
+            )
+        }
+        (_, _) => {
+            let (t4, t5) = (t2 * t2, t2 * t3);
+            let s = 0.5 / 0.01728;
+            (
+                s * (t3 - 2.0 * t4 + t5),
+                s * (3.0 * t2 - 8.0 * t3 + 5.0 * t4),
+                s * (6.0 * t - 24.0 * t2 + 20.0 * t3),
+            )
+        }
+    }
+}
+
+/// Evaluates basis function `i` (end-point terms first, then bubbles) for
+/// continuity `r` at τ: (value, d/dτ, d²/dτ²).
+#[inline]
+pub fn basis(r: usize, i: usize, tau: f64) -> (f64, f64, f64) {
+    if i <= r {
+        return endpoint(r, i, tau);
+    }
+    let m = i - r - 1;
+    // Legendre Pₘ(x), x = 2τ − 1, with d/dx and d²/dx².
+    let x = 2.0 * tau - 1.0;
+    let (mut p0, mut d0, mut s0) = (1.0, 0.0, 0.0);
+    let (mut p1, mut d1, mut s1) = (x, 1.0, 0.0);
+    if m == 0 {
+        p1 = p0;
+        d1 = d0;
+        s1 = s0;
+    } else {
+        for n in 1..m {
+            let nf = n as f64;
+            let p2 = ((2.0 * nf + 1.0) * x * p1 - nf * p0) / (nf + 1.0);
+            let d2 = d0 + (2.0 * nf + 1.0) * p1;
+            let s2 = s0 + (2.0 * nf + 1.0) * d1;
+            (p0, d0, s0, p1, d1, s1) = (p1, d1, s1, p2, d2, s2);
+        }
+    }
+    // To τ: d/dτ = 2 d/dx.
+    let (lp, ld, ls) = (p1, 2.0 * d1, 4.0 * s1);
+    // Weight w = 4^{r+1} u^{r+1}, u = τ − τ².
+    let u = tau - tau * tau;
+    let (du, ddu) = (1.0 - 2.0 * tau, -2.0);
+    let k = (r + 1) as u32;
+    let scale = crate::math::powi(4.0, k);
+    let w = scale * crate::math::powi(u, k);
+    let dw = scale * f64::from(k) * crate::math::powi(u, k - 1) * du;
+    let ddw = scale
+        * f64::from(k)
+        * (if k >= 2 {
+            f64::from(k - 1) * crate::math::powi(u, k - 2) * du * du
+        } else {
+            0.0
+        } + crate::math::powi(u, k - 1) * ddu);
+    (w * lp, dw * lp + w * ld, ddw * lp + 2.0 * dw * ld + w * ls)
+}
+
+/// One joint's segment as the joint plays it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Segment {
+    /// Start time [s].
+    pub t0: f64,
+    /// Duration `T` [s], > 0.
+    pub dur: f64,
+    /// Start state (inherited from the previous segment's end).
+    pub start: State,
+    /// Continuity order.
+    pub cont: Continuity,
+    /// Number of coefficients in use (0 ..= MAX_COEFS).
+    pub n: usize,
+    /// Coefficients in radians (the basis is dimensionless).
+    pub c: [f64; MAX_COEFS],
+}
+
+impl Segment {
+    /// A segment that extrapolates `start` (position, velocity, acceleration) for `dur`.
+    pub fn hold(t0: f64, dur: f64, start: State, cont: Continuity) -> Self {
+        Self {
+            t0,
+            dur,
+            start,
+            cont,
+            n: 0,
+            c: [0.0; MAX_COEFS],
+        }
+    }
+
+    /// (Q, dQ/dτ, d²Q/dτ²) at normalised time τ (not clamped).
+    #[inline]
+    pub fn eval_tau(&self, tau: f64) -> (f64, f64, f64) {
+        let r = self.cont.order();
+        let t = self.dur;
+        let v0 = self.start.v * t;
+        let a0 = self.start.a * t * t;
+        let mut q = self.start.p + v0 * tau + 0.5 * a0 * tau * tau;
+        let mut dq = v0 + a0 * tau;
+        let mut ddq = a0;
+        for i in 0..self.n.min(MAX_COEFS) {
+            let (b, db, ddb) = basis(r, i, tau);
+            q += self.c[i] * b;
+            dq += self.c[i] * db;
+            ddq += self.c[i] * ddb;
+        }
+        (q, dq, ddq)
+    }
+
+    /// Position only, at normalised time τ.
+    #[inline]
+    pub fn pos_tau(&self, tau: f64) -> f64 {
+        self.eval_tau(tau).0
+    }
+
+    /// State at time `t` [s], clamped to the segment.
+    #[inline]
+    pub fn eval(&self, t: f64) -> State {
+        let tau = ((t - self.t0) / self.dur).clamp(0.0, 1.0);
+        let (q, dq, ddq) = self.eval_tau(tau);
+        State {
+            p: q,
+            v: dq / self.dur,
+            a: ddq / (self.dur * self.dur),
+        }
+    }
+
+    /// The end state, which the next segment inherits.
+    pub fn end_state(&self) -> State {
+        let (q, dq, ddq) = self.eval_tau(1.0);
+        State {
+            p: q,
+            v: dq / self.dur,
+            a: ddq / (self.dur * self.dur),
+        }
+    }
+}

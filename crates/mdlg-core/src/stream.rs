@@ -1,0 +1,428 @@
+//! The MDLg segment stream: what travels from the master to the joints, as a
+//! bit-exact record format (specified in `docs/wire-format.md`, §Segment stream).
+//!
+//! A stream is one [`StartRecord`] (configuration and initial positions),
+//! then [`Row`]s. A row is one time interval shared by all joints (its
+//! duration is sent once) with one [`Block`] of quantised coefficients per
+//! joint. All integers are exp-Golomb coded (see [`crate::bits`]).
+//!
+//! Decoding is strict and allocation-free: every field is range-checked and
+//! an error names the field; nothing panics on any input.
+//! [`StreamDecoder`] turns rows into [`Segment`]s, carrying each joint's end
+//! state into its next segment: that carry is what makes the reference
+//! continuous at the joint.
+
+use crate::bits::{seg_len, BitError, BitReader, BitWriter};
+use crate::poly::{Continuity, Segment, State, MAX_BUBBLES, MAX_COEFS};
+
+/// Most joints in one stream.
+pub const MAX_JOINTS: usize = 8;
+/// Largest step exponent `s` (step = Q·2^−s).
+pub const MAX_STEP_EXP: u8 = 7;
+/// Largest exp-Golomb order of a block's coefficients.
+pub const MAX_GOLOMB: u8 = 7;
+/// Largest row duration [ticks].
+pub const MAX_ROW_TICKS: u32 = 1 << 20;
+/// Bound on any coded coefficient magnitude (keeps decoded values finite and exact in f64).
+pub const MAX_COEF_MAGNITUDE: i64 = 1 << 40;
+
+/// Stream-level decoding errors.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
+#[non_exhaustive]
+pub enum StreamError {
+    /// Truncated or over-long code.
+    #[error("bit stream: {0}")]
+    Bits(#[from] BitError),
+    /// Continuity code 3 is reserved.
+    #[error("unknown continuity code {0}")]
+    BadContinuity(u8),
+    /// Row duration 0 or above [`MAX_ROW_TICKS`].
+    #[error("row duration {0} ticks out of range")]
+    BadDuration(u64),
+    /// Tick period 0 or above 1 s.
+    #[error("tick period {0} µs out of range")]
+    BadTick(u64),
+    /// A coefficient beyond [`MAX_COEF_MAGNITUDE`].
+    #[error("coefficient magnitude out of range")]
+    CoefficientRange,
+    /// The row's joint count does not match the decoder's.
+    #[error("stream has {found} joints, decoder holds {expected}")]
+    JointCount {
+        /// Joints the decoder was configured for.
+        expected: usize,
+        /// Joints in the stream.
+        found: usize,
+    },
+    /// A row arrived before the start record.
+    #[error("row before start record")]
+    NotStarted,
+}
+
+/// Stream configuration, sent once in the start record.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct StreamConfig {
+    /// Joints, 1 ..= [`MAX_JOINTS`].
+    pub joints: u8,
+    /// Continuity at joins.
+    pub cont: Continuity,
+    /// Quantisation unit `Q = 2^exp` [rad], −64 ..= 63.
+    pub exp: i8,
+    /// Knot tick [µs], 1 ..= 1,000,000: row durations are whole ticks.
+    pub tick_us: u32,
+}
+
+impl StreamConfig {
+    /// `Q` [rad].
+    pub fn unit(&self) -> f64 {
+        pow2(i32::from(self.exp))
+    }
+    /// The tick [s].
+    pub fn tick(&self) -> f64 {
+        f64::from(self.tick_us) * 1e-6
+    }
+    /// Step for exponent `s` [rad]: `Q·2^−s`.
+    pub fn step(&self, s: u8) -> f64 {
+        pow2(i32::from(self.exp) - i32::from(s))
+    }
+}
+
+/// `2^e` exactly.
+pub fn pow2(e: i32) -> f64 {
+    let mut v = 1.0;
+    if e >= 0 {
+        for _ in 0..e {
+            v *= 2.0;
+        }
+    } else {
+        for _ in 0..(-e) {
+            v *= 0.5;
+        }
+    }
+    v
+}
+
+/// Configuration plus each joint's start position (in units of Q). The
+/// joints start at rest: velocity and acceleration 0.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct StartRecord {
+    /// The configuration.
+    pub config: StreamConfig,
+    /// Start positions in units of `Q`; entries past `joints` are 0.
+    pub p0: [i64; MAX_JOINTS],
+}
+
+/// One joint's coefficients in a row.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct Block {
+    /// Coefficients: 0 (the inherited extrapolation alone), or
+    /// `r + 1 + bubbles` with bubbles ≤ [`MAX_BUBBLES`].
+    pub n: u8,
+    /// Step exponent: step = `Q·2^−s`, 0 ..= [`MAX_STEP_EXP`].
+    pub s: u8,
+    /// Exp-Golomb order of the end-point coefficients, 0 ..= 15.
+    pub k: u8,
+    /// Exp-Golomb order of the bubble coefficients, 0 ..= [`MAX_GOLOMB`].
+    pub kb: u8,
+    /// Coefficients in steps.
+    pub z: [i64; MAX_COEFS],
+}
+
+/// One row: a duration and one block per joint.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Row {
+    /// Duration [ticks], ≥ 1.
+    pub ticks: u32,
+    /// One block per joint; entries past `joints` are unused.
+    pub blocks: [Block; MAX_JOINTS],
+}
+
+impl Default for Row {
+    fn default() -> Self {
+        Self {
+            ticks: 1,
+            blocks: [Block::default(); MAX_JOINTS],
+        }
+    }
+}
+
+const TICKS_K: u32 = 3;
+const TICK_US_K: u32 = 8;
+
+impl Block {
+    /// Order of the exp-Golomb code of coefficient `i` for continuity `r`.
+    #[inline]
+    pub fn order(&self, r: usize, i: usize) -> u32 {
+        u32::from(if i <= r { self.k } else { self.kb })
+    }
+
+    fn shape_code(&self, cont: Continuity) -> u8 {
+        if self.n == 0 {
+            0
+        } else {
+            self.n - cont.order() as u8
+        }
+    }
+
+    /// Bits of everything but the coefficients.
+    pub fn header_len(&self, cont: Continuity) -> u32 {
+        let code = self.shape_code(cont);
+        let mut bits = u32::from(code) + u32::from(code < 1 + MAX_BUBBLES as u8);
+        if self.n > 0 {
+            bits += u32::from(self.s) + u32::from(self.s < MAX_STEP_EXP) + 4;
+            if usize::from(self.n) > cont.order() + 1 {
+                bits += 3;
+            }
+        }
+        bits
+    }
+
+    /// Bits this block takes for continuity `cont`.
+    pub fn bit_len(&self, cont: Continuity) -> u32 {
+        let r = cont.order();
+        self.header_len(cont)
+            + self.z[..usize::from(self.n)]
+                .iter()
+                .enumerate()
+                .map(|(i, &z)| seg_len(z, self.order(r, i)))
+                .sum::<u32>()
+    }
+
+    fn write(&self, cont: Continuity, w: &mut BitWriter<'_>) -> Result<(), BitError> {
+        let r = cont.order();
+        let code = self.shape_code(cont);
+        for _ in 0..code {
+            w.bit(true)?;
+        }
+        if code < 1 + MAX_BUBBLES as u8 {
+            w.bit(false)?;
+        }
+        if self.n > 0 {
+            for _ in 0..self.s {
+                w.bit(true)?;
+            }
+            if self.s < MAX_STEP_EXP {
+                w.bit(false)?;
+            }
+            w.bits(u64::from(self.k), 4)?;
+            if usize::from(self.n) > r + 1 {
+                w.bits(u64::from(self.kb), 3)?;
+            }
+            for (i, &z) in self.z[..usize::from(self.n)].iter().enumerate() {
+                w.seg(z, self.order(r, i))?;
+            }
+        }
+        Ok(())
+    }
+
+    fn read(cont: Continuity, rd: &mut BitReader<'_>) -> Result<Self, StreamError> {
+        let r = cont.order();
+        let mut code = 0u8;
+        while code < 1 + MAX_BUBBLES as u8 && rd.bit()? {
+            code += 1;
+        }
+        let mut b = Block::default();
+        if code > 0 {
+            b.n = code + r as u8;
+            while b.s < MAX_STEP_EXP && rd.bit()? {
+                b.s += 1;
+            }
+            b.k = rd.bits(4)? as u8;
+            if usize::from(b.n) > r + 1 {
+                b.kb = rd.bits(3)? as u8;
+            }
+            for i in 0..usize::from(b.n) {
+                let z = rd.seg(b.order(r, i))?;
+                if z.unsigned_abs() > MAX_COEF_MAGNITUDE as u64 {
+                    return Err(StreamError::CoefficientRange);
+                }
+                b.z[i] = z;
+            }
+        }
+        Ok(b)
+    }
+}
+
+impl Row {
+    /// Bits this row takes.
+    pub fn bit_len(&self, cfg: &StreamConfig) -> u32 {
+        crate::bits::eg_len(u64::from(self.ticks - 1), TICKS_K)
+            + self.blocks[..usize::from(cfg.joints)]
+                .iter()
+                .map(|b| b.bit_len(cfg.cont))
+                .sum::<u32>()
+    }
+
+    /// Appends the row to `w`.
+    pub fn write(&self, cfg: &StreamConfig, w: &mut BitWriter<'_>) -> Result<(), BitError> {
+        w.eg(u64::from(self.ticks - 1), TICKS_K)?;
+        for b in &self.blocks[..usize::from(cfg.joints)] {
+            b.write(cfg.cont, w)?;
+        }
+        Ok(())
+    }
+
+    /// Reads one row.
+    pub fn read(cfg: &StreamConfig, r: &mut BitReader<'_>) -> Result<Self, StreamError> {
+        let t = r.eg(TICKS_K)? + 1;
+        if t > u64::from(MAX_ROW_TICKS) {
+            return Err(StreamError::BadDuration(t));
+        }
+        let mut row = Row {
+            ticks: t as u32,
+            ..Row::default()
+        };
+        for b in &mut row.blocks[..usize::from(cfg.joints)] {
+            *b = Block::read(cfg.cont, r)?;
+        }
+        Ok(row)
+    }
+}
+
+impl StartRecord {
+    fn p0_k(z: i64) -> u32 {
+        // The order that makes this value's code shortest.
+        (0..32u32).min_by_key(|&k| seg_len(z, k)).unwrap_or(0)
+    }
+
+    /// Bits this record takes.
+    pub fn bit_len(&self) -> u32 {
+        let c = &self.config;
+        2 + 3
+            + 7
+            + crate::bits::eg_len(u64::from(c.tick_us - 1), TICK_US_K)
+            + self.p0[..usize::from(c.joints)]
+                .iter()
+                .map(|&z| 5 + seg_len(z, Self::p0_k(z)))
+                .sum::<u32>()
+    }
+
+    /// Appends the record to `w`.
+    pub fn write(&self, w: &mut BitWriter<'_>) -> Result<(), BitError> {
+        let c = &self.config;
+        w.bits(c.cont.order() as u64, 2)?;
+        w.bits(u64::from(c.joints - 1), 3)?;
+        w.bits((i64::from(c.exp) + 64) as u64, 7)?;
+        w.eg(u64::from(c.tick_us - 1), TICK_US_K)?;
+        for &z in &self.p0[..usize::from(c.joints)] {
+            let k = Self::p0_k(z);
+            w.bits(u64::from(k), 5)?;
+            w.seg(z, k)?;
+        }
+        Ok(())
+    }
+
+    /// Reads a start record.
+    pub fn read(r: &mut BitReader<'_>) -> Result<Self, StreamError> {
+        let cont = r.bits(2)? as u8;
+        let cont = Continuity::from_order(cont).ok_or(StreamError::BadContinuity(cont))?;
+        let joints = r.bits(3)? as u8 + 1;
+        let exp = (r.bits(7)? as i64 - 64) as i8;
+        let tick = r.eg(TICK_US_K)? + 1;
+        if tick > 1_000_000 {
+            return Err(StreamError::BadTick(tick));
+        }
+        let config = StreamConfig {
+            joints,
+            cont,
+            exp,
+            tick_us: tick as u32,
+        };
+        let mut p0 = [0i64; MAX_JOINTS];
+        for z in &mut p0[..usize::from(joints)] {
+            let k = r.bits(5)? as u32;
+            *z = r.seg(k)?;
+            if z.unsigned_abs() > MAX_COEF_MAGNITUDE as u64 {
+                return Err(StreamError::CoefficientRange);
+            }
+        }
+        Ok(Self { config, p0 })
+    }
+}
+
+/// Builds the segment a block describes, from the joint's current state.
+pub fn block_segment(cfg: &StreamConfig, b: &Block, t0: f64, dur: f64, start: State) -> Segment {
+    let mut seg = Segment::hold(t0, dur, start, cfg.cont);
+    let step = cfg.step(b.s);
+    seg.n = usize::from(b.n).min(MAX_COEFS);
+    for i in 0..seg.n {
+        seg.c[i] = b.z[i] as f64 * step;
+    }
+    seg
+}
+
+/// Turns a start record and rows into each joint's segments, carrying end
+/// states from segment to segment. Allocation-free; `J` is the capacity.
+#[derive(Debug, Clone)]
+pub struct StreamDecoder {
+    cfg: Option<StreamConfig>,
+    state: [State; MAX_JOINTS],
+    ticks: u64,
+    t0: f64,
+}
+
+impl StreamDecoder {
+    /// A decoder whose stream starts at time `t0` [s].
+    pub fn new(t0: f64) -> Self {
+        Self {
+            cfg: None,
+            state: [State::default(); MAX_JOINTS],
+            ticks: 0,
+            t0,
+        }
+    }
+
+    /// The configuration, once started.
+    pub fn config(&self) -> Option<&StreamConfig> {
+        self.cfg.as_ref()
+    }
+
+    /// Applies the start record.
+    pub fn start(&mut self, s: &StartRecord) {
+        self.cfg = Some(s.config);
+        let q = s.config.unit();
+        for (st, &z) in self.state.iter_mut().zip(&s.p0) {
+            *st = State {
+                p: z as f64 * q,
+                v: 0.0,
+                a: 0.0,
+            };
+        }
+        self.ticks = 0;
+    }
+
+    /// Time at which the next row starts [s].
+    pub fn next_start(&self) -> f64 {
+        match self.cfg {
+            Some(c) => self.t0 + self.ticks as f64 * c.tick(),
+            None => self.t0,
+        }
+    }
+
+    /// Each joint's current state (the end of the last row).
+    pub fn states(&self) -> &[State] {
+        let n = self.cfg.map_or(0, |c| usize::from(c.joints));
+        &self.state[..n]
+    }
+
+    /// Applies a row: writes each joint's segment into `out[..joints]` and
+    /// advances every joint to its segment's end state.
+    pub fn row(&mut self, row: &Row, out: &mut [Segment]) -> Result<(), StreamError> {
+        let cfg = self.cfg.ok_or(StreamError::NotStarted)?;
+        let n = usize::from(cfg.joints);
+        if out.len() < n {
+            return Err(StreamError::JointCount {
+                expected: out.len(),
+                found: n,
+            });
+        }
+        let t0 = self.next_start();
+        let t1 = self.t0 + (self.ticks + u64::from(row.ticks)) as f64 * cfg.tick();
+        for j in 0..n {
+            let seg = block_segment(&cfg, &row.blocks[j], t0, t1 - t0, self.state[j]);
+            self.state[j] = seg.end_state();
+            out[j] = seg;
+        }
+        self.ticks += u64::from(row.ticks);
+        Ok(())
+    }
+}

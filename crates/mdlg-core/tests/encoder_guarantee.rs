@@ -1,0 +1,204 @@
+//! The default encoder's guarantee, checked on what a joint rebuilds from the
+//! bits: write the stream, read it back, decode, compare with the input.
+
+use mdlg_core::bits::{BitReader, BitWriter};
+use mdlg_core::encoder::{encode, EncoderParams, OnlineEncoder};
+use mdlg_core::poly::{Continuity, Segment, State};
+use mdlg_core::stream::{Row, StartRecord, StreamDecoder, MAX_JOINTS};
+use mdlg_core::Trajectory;
+use proptest::prelude::*;
+
+/// Serialises the encoding to bits, parses it back, and plays it at `times`.
+fn rebuild_from_bits(enc: &mdlg_core::encoder::Encoded, times: &[f64]) -> Vec<Vec<f64>> {
+    let mut buf = vec![0u8; (enc.bits() as usize).div_ceil(8) + 8];
+    let mut w = BitWriter::new(&mut buf);
+    enc.start.write(&mut w).unwrap();
+    for r in &enc.rows {
+        r.write(&enc.start.config, &mut w).unwrap();
+    }
+    assert_eq!(
+        w.position() as u64,
+        enc.bits(),
+        "bit_len must match what is written"
+    );
+    let mut rd = BitReader::new(&buf);
+    let start = StartRecord::read(&mut rd).unwrap();
+    assert_eq!(start, enc.start);
+    let rows: Vec<Row> = (0..enc.rows.len())
+        .map(|_| Row::read(&start.config, &mut rd).unwrap())
+        .collect();
+    assert_eq!(rows, enc.rows);
+    let n = usize::from(start.config.joints);
+    let mut dec = StreamDecoder::new(enc.t0);
+    dec.start(&start);
+    let mut segs = [Segment::hold(0.0, 1.0, State::default(), start.config.cont); MAX_JOINTS];
+    let mut it = rows.iter();
+    dec.row(it.next().unwrap(), &mut segs).unwrap();
+    let mut out = vec![Vec::new(); n];
+    for &t in times {
+        while t > segs[0].t0 + segs[0].dur + 1e-9 {
+            match it.next() {
+                Some(r) => dec.row(r, &mut segs).unwrap(),
+                None => break,
+            }
+        }
+        for j in 0..n {
+            out[j].push(segs[j].eval(t).p);
+        }
+    }
+    out
+}
+
+fn max_err(traj: &Trajectory, r: &[Vec<f64>]) -> f64 {
+    (0..traj.joints())
+        .flat_map(|j| traj.joint(j).iter().zip(&r[j]).map(|(a, b)| (a - b).abs()))
+        .fold(0.0, f64::max)
+}
+
+/// A planner-like move: smooth rest-to-rest segments with a random switch.
+fn planner_like(seed: &[f64], joints: usize, n: usize, dt: f64) -> Trajectory {
+    let t: Vec<f64> = (0..n).map(|k| k as f64 * dt).collect();
+    let dur = t[n - 1];
+    let q = (0..joints)
+        .map(|j| {
+            let amp = seed[j % seed.len()];
+            let sw = 0.3 + 0.4 * seed[(j + 1) % seed.len()].abs();
+            t.iter()
+                .map(|&tt| {
+                    let x = tt / dur;
+                    let s = x * x * x * (10.0 - 15.0 * x + 6.0 * x * x);
+                    amp * s + 0.05 * amp * ((x - sw).max(0.0)).powi(2) + 0.01 * (7.0 * tt).sin()
+                })
+                .collect()
+        })
+        .collect();
+    Trajectory::new(t, q).unwrap()
+}
+
+#[test]
+fn paper_data_meets_tol_through_the_bits() {
+    let traj = mdlg_core::read_csv_file(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../assets/paper/PVT5.csv"
+    ))
+    .unwrap();
+    for cont in [Continuity::C0, Continuity::C1, Continuity::C2] {
+        let tol = 0.004f64.to_radians();
+        let enc = encode(
+            &traj,
+            &EncoderParams {
+                tol,
+                continuity: cont,
+                ..Default::default()
+            },
+        )
+        .unwrap();
+        let r = rebuild_from_bits(&enc, traj.times());
+        let e = max_err(&traj, &r);
+        assert!(e <= tol, "{cont:?}: max error {e:e} > tol {tol:e}");
+    }
+}
+
+#[test]
+fn joins_are_continuous_to_the_requested_order() {
+    let traj = planner_like(&[0.8, -0.4, 1.2], 3, 2000, 0.001);
+    for cont in [Continuity::C1, Continuity::C2] {
+        let enc = encode(
+            &traj,
+            &EncoderParams {
+                tol: 1e-5,
+                continuity: cont,
+                ..Default::default()
+            },
+        )
+        .unwrap();
+        let mut dec = StreamDecoder::new(enc.t0);
+        dec.start(&enc.start);
+        let mut prev = [Segment::hold(0.0, 1.0, State::default(), cont); MAX_JOINTS];
+        let mut cur = prev;
+        for (i, r) in enc.rows.iter().enumerate() {
+            dec.row(r, &mut cur).unwrap();
+            if i > 0 {
+                for j in 0..3 {
+                    let (a, b) = (
+                        prev[j].eval(prev[j].t0 + prev[j].dur),
+                        cur[j].eval(cur[j].t0),
+                    );
+                    assert_eq!(a.p, b.p, "position jumps at row {i}");
+                    assert!(
+                        (a.v - b.v).abs() <= 1e-9 * (1.0 + a.v.abs()),
+                        "velocity jumps at row {i}"
+                    );
+                    if cont == Continuity::C2 {
+                        assert!(
+                            (a.a - b.a).abs() <= 1e-7 * (1.0 + a.a.abs()),
+                            "acceleration jumps at row {i}"
+                        );
+                    }
+                }
+            }
+            prev = cur;
+        }
+    }
+}
+
+#[test]
+fn online_encoder_emits_the_offline_rows_with_bounded_delay() {
+    let traj = planner_like(&[0.5, 0.9], 2, 3000, 0.001);
+    let p = EncoderParams {
+        tol: 1e-5,
+        max_ticks: 400,
+        ..Default::default()
+    };
+    let offline = encode(&traj, &p).unwrap();
+    let mut on = OnlineEncoder::new(2, p);
+    let mut rows = Vec::new();
+    let mut emitted_at = Vec::new();
+    for k in 0..traj.len() {
+        let before = rows.len();
+        on.push(
+            traj.times()[k],
+            &[traj.joint(0)[k], traj.joint(1)[k]],
+            &mut rows,
+        )
+        .unwrap();
+        for _ in before..rows.len() {
+            emitted_at.push(k);
+        }
+    }
+    let all = on.finish(&mut rows).unwrap();
+    assert_eq!(all.rows, offline.rows);
+    assert_eq!(rows, offline.rows);
+    // Delay: a row is out within max_ticks samples of its start.
+    let mut start = 0usize;
+    for (r, &k) in offline.rows.iter().zip(&emitted_at) {
+        assert!(
+            k <= start + 400 + 1,
+            "row starting at {start} emitted at sample {k}"
+        );
+        start += r.ticks as usize;
+    }
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(24))]
+    #[test]
+    fn random_trajectories_meet_tol_after_quantisation(
+        seed in prop::collection::vec(-2.0f64..2.0, 3),
+        tol_exp in 3.0f64..6.0,
+        noise in 0.0f64..1.0,
+        cont in 0u8..3,
+    ) {
+        let tol = 10f64.powf(-tol_exp);
+        let base = planner_like(&seed, 3, 1500, 0.001);
+        // Add sensor-like noise of up to 2·tol: the guarantee must still hold.
+        let q: Vec<Vec<f64>> = (0..3).map(|j| base.joint(j).iter().enumerate()
+            .map(|(k, v)| v + noise * 2.0 * tol * (((k * 7919 + j * 104729) % 1000) as f64 / 500.0 - 1.0)).collect()).collect();
+        let traj = Trajectory::new(base.times().to_vec(), q).unwrap();
+        let p = EncoderParams { tol, continuity: Continuity::from_order(cont).unwrap(), ..Default::default() };
+        let enc = encode(&traj, &p).unwrap();
+        let r = rebuild_from_bits(&enc, traj.times());
+        let e = max_err(&traj, &r);
+        prop_assert!(e <= tol, "max error {e:e} > tol {tol:e}");
+    }
+}
