@@ -607,6 +607,8 @@ impl Session {
                     }
                 }
             }
+            // A row must fit one frame.
+            ok &= ok && row.bit_len(&self.cfg) <= crate::stream::MAX_ROW_BITS;
             if ok {
                 fails = 0;
                 let rate = f64::from(row.bit_len(&self.cfg)) / len as f64;

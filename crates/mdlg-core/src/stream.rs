@@ -23,6 +23,9 @@ pub const MAX_STEP_EXP: u8 = 7;
 pub const MAX_GOLOMB: u8 = 7;
 /// Largest row duration [ticks].
 pub const MAX_ROW_TICKS: u32 = 1 << 20;
+/// Most bits in one row, so that any row fits one CAN-FD segment frame
+/// (60 bytes after its 4-byte header). The encoder never emits a longer row.
+pub const MAX_ROW_BITS: u32 = 480;
 /// Bound on any coded coefficient magnitude (keeps decoded values finite and exact in f64).
 pub const MAX_COEF_MAGNITUDE: i64 = 1 << 40;
 

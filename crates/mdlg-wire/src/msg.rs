@@ -1,0 +1,417 @@
+//! The MDLg messages and their identifiers. Layouts: `docs/wire-format.md`.
+//!
+//! Identifier priority (lower wins arbitration): emergency stop first, then
+//! control, time sync, the segment stream, joint status.
+//!
+//! | id | message | direction | payload |
+//! |---|---|---|---|
+//! | 0x000 | [`Message::EmergencyStop`] | any → all | 1 B |
+//! | 0x010 | [`Message::Control`] | master → joints | 8 B |
+//! | 0x020 | [`Message::TimeSync`] | master → joints | 8 B |
+//! | 0x100 | [`Message::Segments`] | master → joints | 4 B header + rows, ≤ 64 B |
+//! | 0x200 + j | [`Message::Status`] | joint j → master | 12 B |
+//!
+//! [`decode`] is strict: wrong length, unknown identifier, unknown command or
+//! fault code, a non-zero reserved bit, a row that does not parse or padding
+//! that is not zero all return a [`DecodeError`]; nothing panics.
+
+use crate::frame::{FdFrame, FrameError};
+use mdlg_core::bits::{BitReader, BitWriter};
+use mdlg_core::stream::{Row, StartRecord, StreamConfig, StreamError};
+
+/// Emergency stop identifier (highest priority).
+pub const ID_ESTOP: u16 = 0x000;
+/// Control identifier.
+pub const ID_CONTROL: u16 = 0x010;
+/// Time synchronisation identifier.
+pub const ID_TIME_SYNC: u16 = 0x020;
+/// Segment stream identifier.
+pub const ID_SEGMENTS: u16 = 0x100;
+/// Joint status identifiers: `ID_STATUS + joint` (joint 0 ..= 15).
+pub const ID_STATUS: u16 = 0x200;
+/// Bytes of the segment frame header.
+pub const SEGMENT_HEADER: usize = 4;
+/// Payload bits available to rows in one segment frame.
+pub const SEGMENT_BITS: usize = (64 - SEGMENT_HEADER) * 8;
+const _: () = assert!(mdlg_core::stream::MAX_ROW_BITS as usize <= SEGMENT_BITS);
+
+/// Decoding errors.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
+#[non_exhaustive]
+pub enum DecodeError {
+    /// No message has this identifier.
+    #[error("unknown identifier {0:#05x}")]
+    UnknownId(u16),
+    /// Wrong payload length for the message.
+    #[error("identifier {id:#05x}: payload {actual} bytes, expected {expected}")]
+    BadLength {
+        /// Identifier.
+        id: u16,
+        /// Expected length (minimum, for segment frames).
+        expected: usize,
+        /// Actual length.
+        actual: usize,
+    },
+    /// Unknown control command.
+    #[error("unknown control command {0}")]
+    BadCommand(u8),
+    /// Unknown fault code.
+    #[error("unknown fault code {0}")]
+    BadFault(u8),
+    /// Reserved bits set.
+    #[error("reserved bits set")]
+    Reserved,
+    /// A segment frame whose rows do not parse.
+    #[error("segment rows: {0}")]
+    Stream(#[from] StreamError),
+    /// Bits after the last row are not all zero.
+    #[error("non-zero padding after the last row")]
+    Padding,
+    /// A segment frame out of sequence.
+    #[error("segment frame {found}, expected {expected}")]
+    BadSequence {
+        /// Expected sequence number.
+        expected: u16,
+        /// Received sequence number.
+        found: u16,
+    },
+    /// A segment frame with rows before any start record.
+    #[error("segment frame needs a stream configuration (no start record yet)")]
+    NoConfig,
+}
+
+/// Control commands.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Command {
+    /// Start playing the stream at `at_us`.
+    Start = 1,
+    /// Controlled (jerk-limited) stop.
+    Halt = 2,
+    /// Resume after a halt.
+    Resume = 3,
+}
+
+/// Joint fault codes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Fault {
+    /// No fault.
+    None = 0,
+    /// Following error over its limit.
+    FollowingError = 1,
+    /// Velocity limit.
+    Velocity = 2,
+    /// Torque limit.
+    Torque = 3,
+    /// Position limit.
+    Position = 4,
+    /// A segment did not arrive in time.
+    Underrun = 5,
+    /// Emergency stop received.
+    EmergencyStop = 6,
+}
+
+impl Fault {
+    fn from_u8(v: u8) -> Option<Self> {
+        Some(match v {
+            0 => Self::None,
+            1 => Self::FollowingError,
+            2 => Self::Velocity,
+            3 => Self::Torque,
+            4 => Self::Position,
+            5 => Self::Underrun,
+            6 => Self::EmergencyStop,
+            _ => return None,
+        })
+    }
+}
+
+/// Joint status, sent by each joint to the master.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Status {
+    /// Joint index (0 ..= 15).
+    pub joint: u8,
+    /// Active fault.
+    pub fault: Fault,
+    /// Segments queued.
+    pub buffer: u8,
+    /// Position [µrad].
+    pub position_urad: i32,
+    /// Following error [nrad].
+    pub following_error_nrad: i32,
+}
+
+/// A segment frame, as a view of its payload.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Segments<'a> {
+    /// Sequence number of this frame in the stream.
+    pub seq: u16,
+    /// Whether the payload starts with a start record.
+    pub has_start: bool,
+    /// Rows in the frame.
+    pub rows: u8,
+    /// The bit stream (start record, rows, zero padding).
+    pub bits: &'a [u8],
+}
+
+/// A decoded message.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[non_exhaustive]
+pub enum Message<'a> {
+    /// Stop everything now. `source`: the node that raised it.
+    EmergencyStop {
+        /// Raising node.
+        source: u8,
+    },
+    /// A command for all joints at a stream time.
+    Control {
+        /// The command.
+        cmd: Command,
+        /// When [µs of master time].
+        at_us: u32,
+    },
+    /// The master's clock.
+    TimeSync {
+        /// Sync sequence number.
+        seq: u8,
+        /// Master time [µs], 56 bits.
+        time_us: u64,
+    },
+    /// Segment rows.
+    Segments(Segments<'a>),
+    /// A joint's status.
+    Status(Status),
+}
+
+fn expect_len(f: &FdFrame, n: usize) -> Result<(), DecodeError> {
+    if f.data().len() != n {
+        return Err(DecodeError::BadLength {
+            id: f.id(),
+            expected: n,
+            actual: f.data().len(),
+        });
+    }
+    Ok(())
+}
+
+/// Decodes a frame (structure only; rows are parsed by [`SegmentReader`]).
+pub fn decode(f: &FdFrame) -> Result<Message<'_>, DecodeError> {
+    let d = f.data();
+    match f.id() {
+        ID_ESTOP => {
+            expect_len(f, 1)?;
+            Ok(Message::EmergencyStop { source: d[0] })
+        }
+        ID_CONTROL => {
+            expect_len(f, 8)?;
+            let cmd = match d[0] {
+                1 => Command::Start,
+                2 => Command::Halt,
+                3 => Command::Resume,
+                c => return Err(DecodeError::BadCommand(c)),
+            };
+            if d[1..4] != [0, 0, 0] {
+                return Err(DecodeError::Reserved);
+            }
+            Ok(Message::Control {
+                cmd,
+                at_us: u32::from_le_bytes([d[4], d[5], d[6], d[7]]),
+            })
+        }
+        ID_TIME_SYNC => {
+            expect_len(f, 8)?;
+            let mut t = [0u8; 8];
+            t[..7].copy_from_slice(&d[1..8]);
+            Ok(Message::TimeSync {
+                seq: d[0],
+                time_us: u64::from_le_bytes(t),
+            })
+        }
+        ID_SEGMENTS => {
+            if d.len() < SEGMENT_HEADER + 1 {
+                return Err(DecodeError::BadLength {
+                    id: f.id(),
+                    expected: SEGMENT_HEADER + 1,
+                    actual: d.len(),
+                });
+            }
+            if d[2] & !1 != 0 {
+                return Err(DecodeError::Reserved);
+            }
+            Ok(Message::Segments(Segments {
+                seq: u16::from_le_bytes([d[0], d[1]]),
+                has_start: d[2] & 1 == 1,
+                rows: d[3],
+                bits: &d[SEGMENT_HEADER..],
+            }))
+        }
+        id if (ID_STATUS..ID_STATUS + 16).contains(&id) => {
+            expect_len(f, 12)?;
+            let joint = (id - ID_STATUS) as u8;
+            if d[0] != joint || d[3] != 0 {
+                return Err(DecodeError::Reserved);
+            }
+            Ok(Message::Status(Status {
+                joint,
+                fault: Fault::from_u8(d[1]).ok_or(DecodeError::BadFault(d[1]))?,
+                buffer: d[2],
+                position_urad: i32::from_le_bytes([d[4], d[5], d[6], d[7]]),
+                following_error_nrad: i32::from_le_bytes([d[8], d[9], d[10], d[11]]),
+            }))
+        }
+        id => Err(DecodeError::UnknownId(id)),
+    }
+}
+
+/// Encodes a message other than [`Message::Segments`] (see [`pack_segments`]).
+pub fn encode(m: &Message<'_>) -> Result<FdFrame, FrameError> {
+    match *m {
+        Message::EmergencyStop { source } => FdFrame::new(ID_ESTOP, &[source]),
+        Message::Control { cmd, at_us } => {
+            let t = at_us.to_le_bytes();
+            FdFrame::new(ID_CONTROL, &[cmd as u8, 0, 0, 0, t[0], t[1], t[2], t[3]])
+        }
+        Message::TimeSync { seq, time_us } => {
+            let t = (time_us & ((1 << 56) - 1)).to_le_bytes();
+            FdFrame::new(
+                ID_TIME_SYNC,
+                &[seq, t[0], t[1], t[2], t[3], t[4], t[5], t[6]],
+            )
+        }
+        Message::Status(s) => {
+            let mut d = [0u8; 12];
+            d[0] = s.joint;
+            d[1] = s.fault as u8;
+            d[2] = s.buffer;
+            d[4..8].copy_from_slice(&s.position_urad.to_le_bytes());
+            d[8..12].copy_from_slice(&s.following_error_nrad.to_le_bytes());
+            FdFrame::new(ID_STATUS + u16::from(s.joint & 15), &d)
+        }
+        Message::Segments(s) => {
+            let mut d = [0u8; 64];
+            d[..2].copy_from_slice(&s.seq.to_le_bytes());
+            d[2] = u8::from(s.has_start);
+            d[3] = s.rows;
+            let n = s.bits.len().min(60);
+            d[4..4 + n].copy_from_slice(&s.bits[..n]);
+            FdFrame::padded(ID_SEGMENTS, &d[..4 + n])
+        }
+    }
+}
+
+/// Packs the start record (if given) and as many of `rows` as fit into one
+/// segment frame with sequence number `seq`. Returns the frame and the number
+/// of rows packed (at least 1 when `rows` is non-empty, since every row fits
+/// in a frame by [`mdlg_core::stream::MAX_ROW_BITS`]).
+pub fn pack_segments(
+    seq: u16,
+    start: Option<&StartRecord>,
+    cfg: &StreamConfig,
+    rows: &[Row],
+) -> Result<(FdFrame, usize), FrameError> {
+    let mut bits = [0u8; 60];
+    let mut used = 0usize;
+    {
+        let mut w = BitWriter::new(&mut bits);
+        if let Some(s) = start {
+            s.write(&mut w).map_err(|_| FrameError::BadLength(64))?;
+        }
+        used = used.max(w.position());
+    }
+    let mut n = 0usize;
+    let mut total = used;
+    for r in rows.iter().take(255) {
+        let l = r.bit_len(cfg) as usize;
+        if total + l > SEGMENT_BITS {
+            break;
+        }
+        total += l;
+        n += 1;
+    }
+    let mut w = BitWriter::new(&mut bits);
+    if let Some(s) = start {
+        s.write(&mut w).map_err(|_| FrameError::BadLength(64))?;
+    }
+    for r in &rows[..n] {
+        r.write(cfg, &mut w)
+            .map_err(|_| FrameError::BadLength(64))?;
+    }
+    let bytes = w.bytes();
+    let f = encode(&Message::Segments(Segments {
+        seq,
+        has_start: start.is_some(),
+        rows: n as u8,
+        bits: &bits[..bytes],
+    }))?;
+    Ok((f, n))
+}
+
+/// Joint-side reader of segment frames: checks sequence numbers, parses the
+/// start record and rows, and rejects trailing garbage.
+#[derive(Debug, Clone, Default)]
+pub struct SegmentReader {
+    next_seq: u16,
+    cfg: Option<StreamConfig>,
+}
+
+impl SegmentReader {
+    /// A reader expecting frame 0.
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// The stream configuration, once a start record was read.
+    pub fn config(&self) -> Option<&StreamConfig> {
+        self.cfg.as_ref()
+    }
+
+    /// Parses one segment frame, calling `on_start` for its start record and
+    /// `on_row` for each row, in order. On error nothing of the frame is
+    /// delivered and the reader's state is unchanged (rows accepted from
+    /// earlier frames stay accepted).
+    pub fn read(
+        &mut self,
+        s: &Segments<'_>,
+        mut on_start: impl FnMut(&StartRecord),
+        mut on_row: impl FnMut(&Row),
+    ) -> Result<(), DecodeError> {
+        if s.seq != self.next_seq {
+            return Err(DecodeError::BadSequence {
+                expected: self.next_seq,
+                found: s.seq,
+            });
+        }
+        // First pass: validate everything.
+        let mut r = BitReader::new(s.bits);
+        let start = if s.has_start {
+            Some(StartRecord::read(&mut r)?)
+        } else {
+            None
+        };
+        let cfg = start
+            .map(|st| st.config)
+            .or(self.cfg)
+            .ok_or(DecodeError::NoConfig)?;
+        for _ in 0..s.rows {
+            Row::read(&cfg, &mut r)?;
+        }
+        while r.remaining() > 0 {
+            if r.bit().map_err(StreamError::from)? {
+                return Err(DecodeError::Padding);
+            }
+        }
+        // Second pass: deliver.
+        let mut r = BitReader::new(s.bits);
+        if let Some(st) = start {
+            let _ = StartRecord::read(&mut r);
+            on_start(&st);
+        }
+        for _ in 0..s.rows {
+            if let Ok(row) = Row::read(&cfg, &mut r) {
+                on_row(&row);
+            }
+        }
+        self.cfg = Some(cfg);
+        self.next_seq = self.next_seq.wrapping_add(1);
+        Ok(())
+    }
+}

@@ -1,0 +1,162 @@
+//! Frame timing against the table in the CAN-FD reference, message round
+//! trips, golden bytes, and strict decoding of mutated frames.
+
+use mdlg_wire::candump::{parse_line, write_line};
+use mdlg_wire::msg::{decode, encode, Command, Fault, Message, Status};
+use mdlg_wire::timing::{best_bits, exact_bits, worst_bits};
+use mdlg_wire::FdFrame;
+use proptest::prelude::*;
+
+#[test]
+fn frame_lengths_match_the_reference_table() {
+    // payload, best, worst, µs at 1/5 Mbit/s, µs at 1/8 Mbit/s
+    for (len, best, worst, t15, t18) in [
+        (8usize, 126u32, 147u32, 56.6, 48.1),
+        (24, 259, 312, 89.6, 68.8),
+        (32, 323, 392, 105.6, 78.8),
+        (64, 579, 712, 169.6, 118.8),
+    ] {
+        assert_eq!(best_bits(len).total(), best, "{len} B best");
+        let w = worst_bits(len);
+        assert_eq!(w.total(), worst, "{len} B worst");
+        assert!(
+            (w.seconds(1e6, 5e6) * 1e6 - t15).abs() < 0.05,
+            "{len} B at 1/5"
+        );
+        assert!(
+            (w.seconds(1e6, 8e6) * 1e6 - t18).abs() < 0.06,
+            "{len} B at 1/8"
+        );
+    }
+}
+
+#[test]
+fn exact_stuffing_lies_between_best_and_worst_and_counts_runs() {
+    // All-zero payload: long runs of equal bits, many stuff bits.
+    let z = FdFrame::new(0x000, &[0u8; 8]).unwrap();
+    let e = exact_bits(&z);
+    assert!(e.total() > best_bits(8).total() && e.total() <= worst_bits(8).total());
+    // 0x55 alternates: no stuff bit in the data field.
+    let a = FdFrame::new(0x555, &[0x55; 8]).unwrap();
+    assert_eq!(exact_bits(&a).data, best_bits(8).data);
+    // SOF 0 + id 0x000 = twelve zeros, then RRS, IDE 0: stuff bits in the
+    // arbitration phase count at the nominal rate.
+    assert!(e.nominal > best_bits(8).nominal);
+}
+
+#[test]
+fn messages_round_trip_and_have_stable_bytes() {
+    let msgs = [
+        Message::EmergencyStop { source: 3 },
+        Message::Control {
+            cmd: Command::Start,
+            at_us: 123_456,
+        },
+        Message::TimeSync {
+            seq: 7,
+            time_us: 0x0012_3456_789A,
+        },
+        Message::Status(Status {
+            joint: 2,
+            fault: Fault::FollowingError,
+            buffer: 5,
+            position_urad: -523_598,
+            following_error_nrad: 1500,
+        }),
+    ];
+    let golden: [&[u8]; 4] = [
+        &[0x03],
+        &[0x01, 0, 0, 0, 0x40, 0xE2, 0x01, 0x00],
+        &[0x07, 0x9A, 0x78, 0x56, 0x34, 0x12, 0x00, 0x00],
+        &[
+            0x02, 0x01, 0x05, 0x00, 0xB2, 0x02, 0xF8, 0xFF, 0xDC, 0x05, 0x00, 0x00,
+        ],
+    ];
+    for (m, g) in msgs.iter().zip(golden) {
+        let f = encode(m).unwrap();
+        assert_eq!(f.data(), g, "{m:?}");
+        assert_eq!(decode(&f).unwrap(), *m);
+    }
+    assert_eq!(encode(&msgs[3]).unwrap().id(), 0x202);
+}
+
+#[test]
+fn strict_decoding_names_the_problem() {
+    use mdlg_wire::msg::DecodeError::*;
+    assert_eq!(
+        decode(&FdFrame::new(0x7FF, &[]).unwrap()),
+        Err(UnknownId(0x7FF))
+    );
+    assert!(matches!(
+        decode(&FdFrame::new(0x010, &[1, 0, 0]).unwrap()),
+        Err(BadLength {
+            expected: 8,
+            actual: 3,
+            ..
+        })
+    ));
+    assert_eq!(
+        decode(&FdFrame::new(0x010, &[9, 0, 0, 0, 0, 0, 0, 0]).unwrap()),
+        Err(BadCommand(9))
+    );
+    assert_eq!(
+        decode(&FdFrame::new(0x010, &[1, 1, 0, 0, 0, 0, 0, 0]).unwrap()),
+        Err(Reserved)
+    );
+    let mut st = [0u8; 12];
+    st[0] = 1;
+    st[1] = 99;
+    assert_eq!(
+        decode(&FdFrame::new(0x201, &st).unwrap()),
+        Err(BadFault(99))
+    );
+    assert!(
+        FdFrame::new(0x100, &[0; 9]).is_err(),
+        "9 bytes is not a CAN-FD length"
+    );
+    assert!(FdFrame::new(0x800, &[]).is_err(), "not an 11-bit id");
+}
+
+#[test]
+fn candump_lines_round_trip() {
+    let f = FdFrame::new(0x100, &[0xDE, 0xAD, 0xBE, 0xEF, 0, 1, 2, 3, 4, 5, 6, 7]).unwrap();
+    let mut s = String::new();
+    write_line(&mut s, 1_700_000_000_123_456, "can0", &f).unwrap();
+    assert_eq!(s, "(1700000000.123456) can0 100##1DEADBEEF0001020304050607");
+    let (t, iface, g) = parse_line(&s).unwrap();
+    assert_eq!((t, iface, g), (1_700_000_000_123_456, "can0", f));
+    for bad in [
+        "",
+        "(1.0) can0 100##1",
+        "(1.000000) can0 100#DEAD",
+        "(1.000000) can0 1000##1",
+        "(1.000000) can0 100##1ABC",
+        "(1.000000) can0 100##1",
+    ] {
+        let r = parse_line(bad);
+        if bad == "(1.000000) can0 100##1" {
+            assert!(r.is_ok(), "an empty FD frame is valid");
+        } else {
+            assert!(r.is_err(), "{bad:?} should fail");
+        }
+    }
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(20_000))]
+    /// Any payload on any identifier decodes to a message or a typed error.
+    #[test]
+    fn decode_never_panics(id in 0u16..0x800, len_i in 0usize..16, bytes in prop::collection::vec(any::<u8>(), 64)) {
+        let len = usize::from(mdlg_wire::frame::DLC_LEN[len_i]);
+        let f = FdFrame::new(id, &bytes[..len]).unwrap();
+        let _ = decode(&f);
+        let e = exact_bits(&f);
+        prop_assert!(e.total() >= best_bits(len).total() && e.total() <= worst_bits(len).total());
+    }
+
+    /// Any line of text parses or fails with a typed error.
+    #[test]
+    fn candump_parse_never_panics(s in "\\PC{0,80}") {
+        let _ = parse_line(&s);
+    }
+}
