@@ -48,5 +48,24 @@ fn paper_eval(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, decompose, paper_eval);
+/// The default (tolerance-guaranteed) encoder, joint-samples per second.
+fn encode(c: &mut Criterion) {
+    let traj = pvt5();
+    let mut g = c.benchmark_group("throughput/encode");
+    g.throughput(Throughput::Elements((traj.len() * traj.joints()) as u64));
+    for tol in [1e-4, 6.98e-5, 1e-5] {
+        g.bench_with_input(BenchmarkId::new("mdlg-c1/pvt5", tol), &tol, |b, &tol| {
+            b.iter(|| {
+                let p = mdlg::core::encoder::EncoderParams {
+                    tol,
+                    ..Default::default()
+                };
+                mdlg::core::encoder::encode(black_box(&traj), &p).unwrap()
+            })
+        });
+    }
+    g.finish();
+}
+
+criterion_group!(benches, decompose, paper_eval, encode);
 criterion_main!(benches);

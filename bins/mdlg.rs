@@ -1,0 +1,293 @@
+//! `mdlg`: encode, decode and inspect MDLg trajectories as CAN-FD frames.
+//!
+//! - `mdlg encode <traj.csv> --tol <rad> [--continuity c0|c1|c2] -o <frames.log> [--json]`
+//! - `mdlg decode <frames.log> -o <recon.csv> [--at <traj.csv>]`
+//! - `mdlg inspect <frames.log> [--json]`
+
+use anyhow::{bail, Context, Result};
+use clap::{Parser, Subcommand, ValueEnum};
+use mdlg::core::encoder::{encode, EncoderParams};
+use mdlg::core::poly::{Continuity, Segment, State};
+use mdlg::core::stream::{Row, StartRecord, StreamDecoder, MAX_JOINTS};
+use mdlg::core::{read_csv_file, write_csv, Trajectory};
+use mdlg_wire::candump::{parse_line, write_line};
+use mdlg_wire::msg::{decode, pack_segments, Message, SegmentReader};
+use mdlg_wire::timing::{exact_bits, worst_bits};
+use mdlg_wire::FdFrame;
+use std::path::PathBuf;
+
+#[derive(Parser)]
+#[command(
+    name = "mdlg",
+    version,
+    about = "MDLg trajectory transport over CAN FD"
+)]
+struct Cli {
+    #[command(subcommand)]
+    cmd: Cmd,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+enum Cont {
+    C0,
+    C1,
+    C2,
+}
+
+#[derive(Subcommand)]
+enum Cmd {
+    /// Encode a trajectory CSV (`t,q1,...,qN`, s and rad) into a candump log of CAN-FD frames.
+    Encode {
+        /// Input trajectory.
+        traj: PathBuf,
+        /// Maximum error at every sample [rad].
+        #[arg(long)]
+        tol: f64,
+        /// Continuity at segment joins.
+        #[arg(long, value_enum, default_value = "c1")]
+        continuity: Cont,
+        /// Output candump log.
+        #[arg(short, long)]
+        output: PathBuf,
+        /// Print a JSON summary on stdout.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Rebuild a trajectory from a candump log, through the joint-side decoder.
+    Decode {
+        /// Input candump log.
+        frames: PathBuf,
+        /// Output trajectory CSV.
+        #[arg(short, long)]
+        output: PathBuf,
+        /// Sample at the times of this trajectory (default: every knot tick).
+        #[arg(long)]
+        at: Option<PathBuf>,
+    },
+    /// Frames, payload bytes and wire bits per message kind.
+    Inspect {
+        /// Input candump log.
+        frames: PathBuf,
+        /// JSON output.
+        #[arg(long)]
+        json: bool,
+    },
+}
+
+fn frames_of(start: &StartRecord, rows: &[Row]) -> Result<Vec<FdFrame>> {
+    let mut out = Vec::new();
+    let mut i = 0;
+    let mut seq = 0u16;
+    let mut first = true;
+    while first || i < rows.len() {
+        let (f, n) = pack_segments(seq, first.then_some(start), &start.config, &rows[i..])?;
+        out.push(f);
+        i += n;
+        seq = seq.wrapping_add(1);
+        first = false;
+    }
+    Ok(out)
+}
+
+fn read_log(path: &PathBuf) -> Result<Vec<(u64, FdFrame)>> {
+    let text =
+        std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+    let mut out = Vec::new();
+    for (i, line) in text.lines().enumerate() {
+        if line.trim().is_empty() {
+            continue;
+        }
+        let (t, _, f) =
+            parse_line(line).map_err(|e| anyhow::anyhow!("{}:{}: {e}", path.display(), i + 1))?;
+        out.push((t, f));
+    }
+    Ok(out)
+}
+
+/// Decodes the segment frames of a log into the start record and rows.
+fn stream_of(frames: &[(u64, FdFrame)]) -> Result<(StartRecord, Vec<Row>)> {
+    let mut rd = SegmentReader::new();
+    let mut start = None;
+    let mut rows = Vec::new();
+    for (i, (_, f)) in frames.iter().enumerate() {
+        if let Message::Segments(s) = decode(f).with_context(|| format!("frame {}", i + 1))? {
+            rd.read(&s, |st| start = Some(*st), |r| rows.push(*r))
+                .with_context(|| format!("frame {}", i + 1))?;
+        }
+    }
+    match start {
+        Some(s) => Ok((s, rows)),
+        None => bail!("no start record in the log"),
+    }
+}
+
+/// Plays the rows through the joint-side decoder at `times` (relative to the stream start).
+fn play(start: &StartRecord, rows: &[Row], t0: f64, times: &[f64]) -> Vec<Vec<f64>> {
+    let n = usize::from(start.config.joints);
+    let mut dec = StreamDecoder::new(t0);
+    dec.start(start);
+    let mut segs =
+        [Segment::hold(t0, start.config.tick(), State::default(), start.config.cont); MAX_JOINTS];
+    let mut it = rows.iter();
+    if let Some(r) = it.next() {
+        let _ = dec.row(r, &mut segs);
+    }
+    let mut out = vec![Vec::with_capacity(times.len()); n];
+    for &t in times {
+        while t > segs[0].t0 + segs[0].dur + 1e-9 {
+            match it.next() {
+                Some(r) => {
+                    let _ = dec.row(r, &mut segs);
+                }
+                None => break,
+            }
+        }
+        for j in 0..n {
+            out[j].push(segs[j].eval(t).p);
+        }
+    }
+    out
+}
+
+fn main() -> Result<()> {
+    match Cli::parse().cmd {
+        Cmd::Encode {
+            traj,
+            tol,
+            continuity,
+            output,
+            json,
+        } => {
+            let tr = read_csv_file(&traj).with_context(|| format!("reading {}", traj.display()))?;
+            let continuity = match continuity {
+                Cont::C0 => Continuity::C0,
+                Cont::C1 => Continuity::C1,
+                Cont::C2 => Continuity::C2,
+            };
+            let clock = std::time::Instant::now();
+            let enc = encode(
+                &tr,
+                &EncoderParams {
+                    tol,
+                    continuity,
+                    ..Default::default()
+                },
+            )?;
+            let secs = clock.elapsed().as_secs_f64();
+            let frames = frames_of(&enc.start, &enc.rows)?;
+            let mut log = String::new();
+            for (i, f) in frames.iter().enumerate() {
+                write_line(&mut log, i as u64 * 1000, "can0", f)?;
+                log.push('\n');
+            }
+            std::fs::write(&output, log)
+                .with_context(|| format!("writing {}", output.display()))?;
+            // Measured on the frames, as a joint decodes them.
+            let (start, rows) = stream_of(&frames.iter().map(|f| (0, *f)).collect::<Vec<_>>())?;
+            let r = play(&start, &rows, tr.times()[0], tr.times());
+            let (mut max, mut sq, mut cnt) = (0.0f64, 0.0f64, 0usize);
+            for j in 0..tr.joints() {
+                for (a, b) in tr.joint(j).iter().zip(&r[j]) {
+                    max = max.max((a - b).abs());
+                    sq += (a - b) * (a - b);
+                    cnt += 1;
+                }
+            }
+            let payload: usize = frames.iter().map(|f| f.data().len()).sum();
+            let exact: u32 = frames.iter().map(|f| exact_bits(f).total()).sum();
+            let worst: u32 = frames
+                .iter()
+                .map(|f| worst_bits(f.data().len()).total())
+                .sum();
+            let summary = serde_json::json!({
+                "joints": tr.joints(),
+                "samples": tr.len(),
+                "duration_s": tr.duration(),
+                "segments": enc.rows.len(),
+                "realtime": {"frames": frames.len(), "payload_bytes": payload, "wire_bits_exact": exact, "wire_bits_worst": worst},
+                "setup": {"frames": 0, "payload_bytes": 0, "wire_bits_exact": 0},
+                "stream_bits": enc.bits(),
+                "max_abs_err_rad": max,
+                "rms_err_rad": (sq / cnt as f64).sqrt(),
+                "encode_seconds": secs,
+            });
+            if json {
+                println!("{summary}");
+            } else {
+                eprintln!(
+                    "{} rows, {} frames, {} payload bytes, {} wire bits (worst {}), max error {:.3e} rad",
+                    enc.rows.len(),
+                    frames.len(),
+                    payload,
+                    exact,
+                    worst,
+                    max
+                );
+            }
+        }
+        Cmd::Decode { frames, output, at } => {
+            let log = read_log(&frames)?;
+            let (start, rows) = stream_of(&log)?;
+            let times: Vec<f64> = match &at {
+                Some(p) => {
+                    let tr =
+                        read_csv_file(p).with_context(|| format!("reading {}", p.display()))?;
+                    tr.times().iter().map(|t| t - tr.times()[0]).collect()
+                }
+                None => {
+                    let ticks: u64 = rows.iter().map(|r| u64::from(r.ticks)).sum();
+                    (0..=ticks)
+                        .map(|k| k as f64 * start.config.tick())
+                        .collect()
+                }
+            };
+            let q = play(&start, &rows, 0.0, &times);
+            let out = Trajectory::new(times, q)?;
+            let mut f = std::io::BufWriter::new(std::fs::File::create(&output)?);
+            write_csv(&out, &mut f)?;
+        }
+        Cmd::Inspect { frames, json } => {
+            let log = read_log(&frames)?;
+            let mut kinds: std::collections::BTreeMap<&str, (usize, usize, u64, u64)> =
+                Default::default();
+            for (_, f) in &log {
+                let kind = match decode(f) {
+                    Ok(Message::Segments(_)) => "segments",
+                    Ok(Message::Control { .. }) => "control",
+                    Ok(Message::EmergencyStop { .. }) => "emergency_stop",
+                    Ok(Message::TimeSync { .. }) => "time_sync",
+                    Ok(Message::Status(_)) => "status",
+                    Ok(_) => "other",
+                    Err(_) => "invalid",
+                };
+                let e = kinds.entry(kind).or_default();
+                e.0 += 1;
+                e.1 += f.data().len();
+                e.2 += u64::from(exact_bits(f).total());
+                e.3 += u64::from(worst_bits(f.data().len()).total());
+            }
+            let total = kinds.values().fold((0, 0, 0, 0), |a, v| {
+                (a.0 + v.0, a.1 + v.1, a.2 + v.2, a.3 + v.3)
+            });
+            if json {
+                let per: serde_json::Map<String, serde_json::Value> = kinds
+                    .iter()
+                    .map(|(k, v)| (k.to_string(), serde_json::json!({"frames": v.0, "payload_bytes": v.1, "wire_bits_exact": v.2, "wire_bits_worst": v.3})))
+                    .collect();
+                println!(
+                    "{}",
+                    serde_json::json!({"kinds": per, "total": {"frames": total.0, "payload_bytes": total.1, "wire_bits_exact": total.2, "wire_bits_worst": total.3}})
+                );
+            } else {
+                println!(
+                    "{:<16} {:>7} {:>9} {:>11} {:>11}",
+                    "kind", "frames", "payload", "bits exact", "bits worst"
+                );
+                for (k, v) in kinds.iter().chain(std::iter::once((&"total", &total))) {
+                    println!("{:<16} {:>7} {:>9} {:>11} {:>11}", k, v.0, v.1, v.2, v.3);
+                }
+            }
+        }
+    }
+    Ok(())
+}
