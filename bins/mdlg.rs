@@ -6,9 +6,9 @@
 
 use anyhow::{bail, Context, Result};
 use clap::{Parser, Subcommand, ValueEnum};
-use mdlg::core::encoder::{encode, EncoderParams};
-use mdlg::core::poly::{Continuity, Segment, State};
-use mdlg::core::stream::{Row, StartRecord, StreamDecoder, MAX_JOINTS};
+use mdlg::core::encoder::{encode, play, EncoderParams};
+use mdlg::core::poly::Continuity;
+use mdlg::core::stream::{Row, StartRecord};
 use mdlg::core::{read_csv_file, write_csv, Trajectory};
 use mdlg_wire::candump::{parse_line, write_line};
 use mdlg_wire::msg::{decode, pack_segments, Message, SegmentReader};
@@ -119,34 +119,6 @@ fn stream_of(frames: &[(u64, FdFrame)]) -> Result<(StartRecord, Vec<Row>)> {
         Some(s) => Ok((s, rows)),
         None => bail!("no start record in the log"),
     }
-}
-
-/// Plays the rows through the joint-side decoder at `times` (relative to the stream start).
-fn play(start: &StartRecord, rows: &[Row], t0: f64, times: &[f64]) -> Vec<Vec<f64>> {
-    let n = usize::from(start.config.joints);
-    let mut dec = StreamDecoder::new(t0);
-    dec.start(start);
-    let mut segs =
-        [Segment::hold(t0, start.config.tick(), State::default(), start.config.cont); MAX_JOINTS];
-    let mut it = rows.iter();
-    if let Some(r) = it.next() {
-        let _ = dec.row(r, &mut segs);
-    }
-    let mut out = vec![Vec::with_capacity(times.len()); n];
-    for &t in times {
-        while t > segs[0].t0 + segs[0].dur + 1e-9 {
-            match it.next() {
-                Some(r) => {
-                    let _ = dec.row(r, &mut segs);
-                }
-                None => break,
-            }
-        }
-        for j in 0..n {
-            out[j].push(segs[j].eval(t).p);
-        }
-    }
-    out
 }
 
 fn main() -> Result<()> {

@@ -103,43 +103,42 @@ impl Encoded {
 
     /// Rebuilds every joint at `times` [s] through [`StreamDecoder`], as a joint would.
     pub fn reconstruct(&self, times: &[f64]) -> Vec<Vec<f64>> {
-        let n = usize::from(self.start.config.joints);
-        let mut dec = crate::stream::StreamDecoder::new(self.t0);
-        dec.start(&self.start);
-        let mut out = alloc::vec![Vec::with_capacity(times.len()); n];
-        let mut segs =
-            [Segment::hold(0.0, 1.0, State::default(), self.start.config.cont); MAX_JOINTS];
-        let mut rows = self.rows.iter();
-        let mut have = false;
-        let mut k = 0;
-        while k < times.len() {
-            let t = times[k];
-            if !have || t > segs[0].t0 + segs[0].dur {
-                match rows.next() {
-                    Some(r) => {
-                        // Rows decoded by the encoder itself cannot fail.
-                        let _ = dec.row(r, &mut segs);
-                        have = true;
-                        continue;
-                    }
-                    None if !have => {
-                        let st = dec.states();
-                        for (j, o) in out.iter_mut().enumerate() {
-                            o.push(st[j].p);
-                        }
-                        k += 1;
-                        continue;
-                    }
-                    None => {}
-                }
-            }
-            for (j, o) in out.iter_mut().enumerate() {
-                o.push(segs[j].eval(t).p);
-            }
-            k += 1;
-        }
-        out
+        play(&self.start, &self.rows, self.t0, times)
     }
+}
+
+/// Plays a start record and rows through [`StreamDecoder`] (the joint-side
+/// code) and samples every joint at `times` [s], which must be sorted. The
+/// stream starts at `t0`; after the last row each joint holds its end state.
+pub fn play(start: &StartRecord, rows: &[Row], t0: f64, times: &[f64]) -> Vec<Vec<f64>> {
+    let n = usize::from(start.config.joints);
+    let mut dec = crate::stream::StreamDecoder::new(t0);
+    dec.start(start);
+    let hold = Segment::hold(t0, start.config.tick(), dec.states()[0], start.config.cont);
+    let mut segs = [hold; MAX_JOINTS];
+    for (j, s) in segs.iter_mut().enumerate().take(n) {
+        s.start = dec.states()[j];
+    }
+    let mut it = rows.iter();
+    if let Some(r) = it.next() {
+        // Rows that do not match the start record's joint count are skipped.
+        let _ = dec.row(r, &mut segs);
+    }
+    let mut out = alloc::vec![Vec::with_capacity(times.len()); n];
+    for &t in times {
+        while t > segs[0].t0 + segs[0].dur + 1e-9 {
+            match it.next() {
+                Some(r) => {
+                    let _ = dec.row(r, &mut segs);
+                }
+                None => break,
+            }
+        }
+        for j in 0..n {
+            out[j].push(segs[j].eval(t).p);
+        }
+    }
+    out
 }
 
 /// Solves `G x = h` for symmetric positive definite `G` (n ≤ MAX_COEFS) by
