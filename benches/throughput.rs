@@ -67,5 +67,43 @@ fn encode(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, decompose, paper_eval, encode);
+/// The bus emulator: a master and six joints, each joint answering every
+/// 64-byte segment frame with a 12-byte status; emulated frames per second.
+fn bus(c: &mut Criterion) {
+    use bus_sim::{Bus, BusConfig, NodeConfig};
+    use mdlg_wire::FdFrame;
+    const ROUNDS: u64 = 2_000;
+    let mut g = c.benchmark_group("throughput/bus");
+    g.throughput(Throughput::Elements(ROUNDS * 7));
+    let seg = FdFrame::new(0x100, &[0x5A; 64]).unwrap();
+    let status: Vec<FdFrame> = (0..6)
+        .map(|j| FdFrame::new(0x200 + j, &[j as u8; 12]).unwrap())
+        .collect();
+    g.bench_function("fd_1_5/7_nodes", |b| {
+        b.iter(|| {
+            let mut bus = Bus::new(BusConfig::default());
+            let master = bus.add_node(NodeConfig::new("master"));
+            let joints: Vec<_> = (0..6)
+                .map(|j| bus.add_node(NodeConfig::new(format!("j{j}"))))
+                .collect();
+            for k in 0..ROUNDS {
+                let t = k * 1_000_000;
+                bus.send(master, seg, t, None).unwrap();
+                for (j, &n) in joints.iter().enumerate() {
+                    bus.send(n, status[j], t + 10_000, None).unwrap();
+                }
+                bus.poll(t + 999_999);
+                for &n in joints.iter().chain([&master]) {
+                    while let Some(d) = bus.recv(n, t + 999_999) {
+                        black_box(d);
+                    }
+                }
+            }
+            black_box(bus.metrics().frames)
+        })
+    });
+    g.finish();
+}
+
+criterion_group!(benches, decompose, paper_eval, encode, bus);
 criterion_main!(benches);

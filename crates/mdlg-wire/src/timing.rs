@@ -74,6 +74,7 @@ pub fn best_bits(len: usize) -> FrameBits {
 
 /// The bits SOF … end of data as transmitted (before stuffing), MSB first:
 /// SOF 0, ID, RRS 0, IDE 0, FDF 1, res 0, BRS 1, ESI 0, DLC, data.
+#[cfg(test)]
 fn for_each_header_bit(f: &FdFrame, mut put: impl FnMut(bool)) {
     put(false);
     for i in (0..11).rev() {
@@ -93,35 +94,285 @@ fn for_each_header_bit(f: &FdFrame, mut put: impl FnMut(bool)) {
     }
 }
 
+/// Stuffing state after a bit: the last bit's value and how many equal bits
+/// end the stream (1 ..= 4; a run of five is cut by a stuff bit).
+#[derive(Clone, Copy)]
+struct Run {
+    bit: bool,
+    len: u8,
+}
+
+impl Run {
+    /// Feeds one bit; returns whether a stuff bit follows it.
+    #[inline]
+    fn push(&mut self, b: bool) -> bool {
+        if b == self.bit {
+            self.len += 1;
+        } else {
+            self.bit = b;
+            self.len = 1;
+        }
+        if self.len == 5 {
+            // The stuff bit has the opposite polarity and begins a new run.
+            self.bit = !b;
+            self.len = 1;
+            true
+        } else {
+            false
+        }
+    }
+
+    const fn index(self) -> usize {
+        (self.bit as usize) << 2 | (self.len as usize - 1)
+    }
+}
+
+/// `STUFF_TABLE[state][byte]`: stuff bits inserted while sending `byte` MSB
+/// first from `state` (bit << 2 | run − 1), in the high nibble, and the state
+/// afterwards in the low nibble. Built at compile time from the bit rule.
+const STUFF_TABLE: [[u8; 256]; 8] = {
+    let mut t = [[0u8; 256]; 8];
+    let mut s = 0;
+    while s < 8 {
+        let mut byte = 0;
+        while byte < 256 {
+            let mut bit = s >> 2 == 1;
+            let mut len = (s & 3) + 1;
+            let mut stuffed = 0;
+            let mut i = 8;
+            while i > 0 {
+                i -= 1;
+                let b = (byte >> i) & 1 == 1;
+                if b == bit {
+                    len += 1;
+                } else {
+                    bit = b;
+                    len = 1;
+                }
+                if len == 5 {
+                    bit = !b;
+                    len = 1;
+                    stuffed += 1;
+                }
+            }
+            t[s][byte] = (stuffed << 4 | ((bit as usize) << 2 | (len - 1))) as u8;
+            byte += 1;
+        }
+        s += 1;
+    }
+    t
+};
+
 /// Exact length: dynamic stuffing counted over this frame's bit stream
 /// (a stuff bit after five equal bits; the stuff bit starts the next run).
+/// The 22 header bits go bit by bit (the rate switch falls inside them), the
+/// payload a byte at a time through a table; `tests` check the two against
+/// each other.
 pub fn exact_bits(f: &FdFrame) -> FrameBits {
-    let mut run_bit = None;
-    let mut run = 0u32;
-    let mut pos = 0u32; // bits before stuffing
+    let mut run = Run {
+        bit: true, // the idle bus is recessive; SOF (dominant) starts a run
+        len: 0,
+    };
     let (mut stuff_nominal, mut stuff_data) = (0u32, 0u32);
-    for_each_header_bit(f, |b| {
+    let mut pos = 0u32;
+    for_each_header_bit_no_data(f, |b| {
         pos += 1;
-        if Some(b) == run_bit {
-            run += 1;
-        } else {
-            run_bit = Some(b);
-            run = 1;
-        }
-        if run == 5 {
-            // Stuff bit of opposite polarity, which begins a new run.
+        if run.push(b) {
             if pos <= 17 {
                 stuff_nominal += 1;
             } else {
                 stuff_data += 1;
             }
-            run_bit = Some(!b);
-            run = 1;
         }
     });
+    let mut state = run.index();
+    for &byte in f.data() {
+        let e = STUFF_TABLE[state][usize::from(byte)];
+        stuff_data += u32::from(e >> 4);
+        state = usize::from(e & 0x0F);
+    }
     let len = f.data().len();
     FrameBits {
         nominal: 17 + stuff_nominal + TAIL_NOMINAL,
         data: 5 + 8 * len as u32 + stuff_data + crc_field(len),
+    }
+}
+
+fn for_each_header_bit_no_data(f: &FdFrame, mut put: impl FnMut(bool)) {
+    put(false);
+    for i in (0..11).rev() {
+        put((f.id() >> i) & 1 == 1);
+    }
+    for b in [false, false, true, false, true, false] {
+        put(b);
+    }
+    let dlc = f.dlc();
+    for i in (0..4).rev() {
+        put((dlc >> i) & 1 == 1);
+    }
+}
+
+/// Classical CAN (ISO 11898-1 CAN 2.0A) frame length in bits, for a payload
+/// of at most 8 bytes, with the bit stream stuffed exactly: SOF, 11-bit ID,
+/// RTR, IDE, r0, DLC, data and the real CRC-15 are stuffed; CRC delimiter,
+/// ACK slot and delimiter, EOF and intermission (13 bits) are not. All bits
+/// travel at the one bit rate (reported as `nominal`). `None` above 8 bytes.
+pub fn classic_exact_bits(id: u16, data: &[u8]) -> Option<u32> {
+    if data.len() > 8 || id > 0x7FF {
+        return None;
+    }
+    let mut crc = Crc15::default();
+    let mut run = Run { bit: true, len: 0 };
+    let mut n = 0u32;
+    let mut stuff = 0u32;
+    let mut put = |b: bool, crc: &mut Crc15| {
+        crc.push(b);
+        n += 1;
+        stuff += u32::from(run.push(b));
+    };
+    put(false, &mut crc);
+    for i in (0..11).rev() {
+        put((id >> i) & 1 == 1, &mut crc);
+    }
+    for b in [false, false, false] {
+        put(b, &mut crc);
+    }
+    let dlc = data.len() as u8;
+    for i in (0..4).rev() {
+        put((dlc >> i) & 1 == 1, &mut crc);
+    }
+    for &byte in data {
+        for i in (0..8).rev() {
+            put((byte >> i) & 1 == 1, &mut crc);
+        }
+    }
+    let c = crc.0;
+    let mut dummy = Crc15::default();
+    for i in (0..15).rev() {
+        put((c >> i) & 1 == 1, &mut dummy);
+    }
+    Some(n + stuff + 13)
+}
+
+/// Classical CAN frame length with worst-case stuffing (135 bits for 8 bytes).
+pub fn classic_worst_bits(len: usize) -> u32 {
+    let n = 19 + 8 * len.min(8) as u32 + 15;
+    n + (n - 1) / 4 + 13
+}
+
+/// CRC-15/CAN (polynomial 0x4599, initial value 0) over unstuffed bits.
+#[derive(Default)]
+struct Crc15(u16);
+
+impl Crc15 {
+    fn push(&mut self, b: bool) {
+        let top = (self.0 >> 14) & 1 == 1;
+        self.0 = (self.0 << 1) & 0x7FFF;
+        if top != b {
+            self.0 ^= 0x4599;
+        }
+    }
+}
+
+/// CRC-15/CAN of a classical frame's SOF … data bits (exposed for tests and
+/// for tools that check logs against controllers).
+pub fn classic_crc15(id: u16, data: &[u8]) -> u16 {
+    let mut crc = Crc15::default();
+    crc.push(false);
+    for i in (0..11).rev() {
+        crc.push((id >> i) & 1 == 1);
+    }
+    for _ in 0..3 {
+        crc.push(false);
+    }
+    let dlc = data.len().min(8) as u8;
+    for i in (0..4).rev() {
+        crc.push((dlc >> i) & 1 == 1);
+    }
+    for &byte in data.iter().take(8) {
+        for i in (0..8).rev() {
+            crc.push((byte >> i) & 1 == 1);
+        }
+    }
+    crc.0
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The bit-by-bit rule over the whole stream, the reference for the table.
+    fn exact_bits_bitwise(f: &FdFrame) -> FrameBits {
+        let mut run_bit = None;
+        let mut run = 0u32;
+        let mut pos = 0u32;
+        let (mut stuff_nominal, mut stuff_data) = (0u32, 0u32);
+        for_each_header_bit(f, |b| {
+            pos += 1;
+            if Some(b) == run_bit {
+                run += 1;
+            } else {
+                run_bit = Some(b);
+                run = 1;
+            }
+            if run == 5 {
+                if pos <= 17 {
+                    stuff_nominal += 1;
+                } else {
+                    stuff_data += 1;
+                }
+                run_bit = Some(!b);
+                run = 1;
+            }
+        });
+        let len = f.data().len();
+        FrameBits {
+            nominal: 17 + stuff_nominal + TAIL_NOMINAL,
+            data: 5 + 8 * len as u32 + stuff_data + crc_field(len),
+        }
+    }
+
+    #[test]
+    fn table_stuffing_equals_the_bit_rule() {
+        // A deterministic sweep: every id pattern class and many payloads.
+        let mut x = 0x9E37_79B9_7F4A_7C15u64;
+        for k in 0..20_000u32 {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            let len = usize::from(crate::frame::DLC_LEN[(x % 16) as usize]);
+            let mut d = [0u8; 64];
+            for (i, b) in d.iter_mut().enumerate().take(len) {
+                // Mix random bytes with runs of 0x00/0xFF to exercise stuffing.
+                *b = match (x >> (i % 60)) & 3 {
+                    0 => 0,
+                    1 => 0xFF,
+                    _ => (x >> ((i * 7) % 56)) as u8,
+                };
+            }
+            let id = (k as u16 ^ (x >> 40) as u16) & 0x7FF;
+            let f = FdFrame::new(id, &d[..len]).unwrap();
+            assert_eq!(exact_bits(&f), exact_bits_bitwise(&f), "{f:?}");
+        }
+    }
+
+    #[test]
+    fn classic_lengths() {
+        // Worst case 8 B: 135 bits (the CAN-FD reference's classical figure).
+        assert_eq!(classic_worst_bits(8), 135);
+        for len in 0..=8 {
+            let f = classic_exact_bits(0x123, &[0u8; 8][..len]).unwrap();
+            assert!(f <= classic_worst_bits(len) && f >= 19 + 8 * len as u32 + 15 + 13);
+        }
+        assert_eq!(classic_exact_bits(0x123, &[0; 9]), None);
+        // The CRC catalogue's check value of CRC-15/CAN: "123456789" → 0x059E.
+        let mut c = Crc15::default();
+        for &byte in b"123456789" {
+            for i in (0..8).rev() {
+                c.push((byte >> i) & 1 == 1);
+            }
+        }
+        assert_eq!(c.0, 0x059E);
+        assert_ne!(classic_crc15(0x123, &[1]), classic_crc15(0x123, &[0]));
     }
 }

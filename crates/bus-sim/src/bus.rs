@@ -1,0 +1,655 @@
+//! The bus: transmit queues, arbitration, transmission, error confinement,
+//! delivery. Time is an input: [`Bus::send`] and [`Bus::poll`] take the
+//! current instant, and nothing reads a clock.
+
+use std::cmp::{Ordering, Reverse};
+use std::collections::{BinaryHeap, VecDeque};
+
+use mdlg_wire::FdFrame;
+use rand::{RngExt, SeedableRng};
+use rand_pcg::Pcg64Mcg;
+
+use crate::config::{BusConfig, NodeConfig, Phy};
+use crate::metrics::Metrics;
+
+/// A node's handle (its index in the order of [`Bus::add_node`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub struct NodeId(pub usize);
+
+/// ISO 11898-1 fault confinement state.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ErrorState {
+    /// Counters ≤ 127: sends active error flags.
+    Active,
+    /// A counter > 127: passive error flags, 8-bit suspend after sending.
+    Passive,
+    /// Transmit counter > 255: off the bus until recovery.
+    BusOff,
+}
+
+/// Why [`Bus::send`] refused a frame. The frame is handed back.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
+#[non_exhaustive]
+pub enum SendError {
+    /// The node's transmit queue is full.
+    #[error("transmit queue full")]
+    QueueFull(FdFrame),
+    /// The payload does not fit the physical layer (over 8 bytes on
+    /// classical CAN).
+    #[error("payload too long for the physical layer")]
+    TooLong(FdFrame),
+    /// `now` is before an instant the bus has already simulated.
+    #[error("time went backwards: {now_ns} ns < {bus_ns} ns")]
+    TimeWentBack {
+        /// Given instant [ns].
+        now_ns: u64,
+        /// Bus time [ns].
+        bus_ns: u64,
+    },
+    /// No such node.
+    #[error("no node {0}")]
+    NoNode(usize),
+}
+
+/// A frame delivered to a node.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Delivery {
+    /// Instant the receiving software has it [ns].
+    pub at_ns: u64,
+    /// Sender.
+    pub from: NodeId,
+    /// The frame.
+    pub frame: FdFrame,
+    /// When the sender called [`Bus::send`] [ns].
+    pub sent_ns: u64,
+}
+
+/// One frame attempt on the bus, kept when [`BusConfig::record`] is set.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Record {
+    /// Start of frame [ns].
+    pub start_ns: u64,
+    /// End of the frame or of the error frame [ns].
+    pub end_ns: u64,
+    /// Sender.
+    pub from: NodeId,
+    /// The frame.
+    pub frame: FdFrame,
+    /// Whether it was received (false: destroyed by an error frame).
+    pub ok: bool,
+}
+
+#[derive(Debug, Clone, Copy)]
+struct Pending {
+    frame: FdFrame,
+    sent_ns: u64,
+    ready_ns: u64,
+    deadline_ns: Option<u64>,
+    seq: u64,
+}
+
+impl PartialEq for Pending {
+    fn eq(&self, o: &Self) -> bool {
+        self.cmp(o) == Ordering::Equal
+    }
+}
+impl Eq for Pending {}
+impl PartialOrd for Pending {
+    fn partial_cmp(&self, o: &Self) -> Option<Ordering> {
+        Some(self.cmp(o))
+    }
+}
+impl Ord for Pending {
+    /// Mailbox priority: lowest identifier, then first sent.
+    fn cmp(&self, o: &Self) -> Ordering {
+        (self.frame.id(), self.seq).cmp(&(o.frame.id(), o.seq))
+    }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
+struct RxKey(u64, u64);
+
+#[derive(Debug)]
+pub(crate) struct Node {
+    pub(crate) cfg: NodeConfig,
+    /// Frames sent but not yet through the controller delay (FIFO in time).
+    staging: VecDeque<Pending>,
+    /// Frames ready for arbitration, by priority.
+    ready: BinaryHeap<Reverse<Pending>>,
+    rx: BinaryHeap<Reverse<(RxKey, DeliverySlot)>>,
+    pub(crate) tec: u16,
+    pub(crate) rec: u16,
+    pub(crate) state: ErrorState,
+    /// Bus-off: rejoins at this instant (None: needs [`Bus::recover`]).
+    off_until: Option<u64>,
+    /// Error-passive suspend: may not start before this instant.
+    suspend_until: u64,
+    next_bus_off: usize,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+struct DeliverySlot(Delivery);
+impl PartialOrd for DeliverySlot {
+    fn partial_cmp(&self, o: &Self) -> Option<Ordering> {
+        Some(self.cmp(o))
+    }
+}
+impl Ord for DeliverySlot {
+    fn cmp(&self, _: &Self) -> Ordering {
+        Ordering::Equal
+    }
+}
+
+impl Node {
+    fn queued(&self) -> usize {
+        self.staging.len() + self.ready.len()
+    }
+
+    fn offline_at(&self, t: u64) -> Option<u64> {
+        self.cfg
+            .faults
+            .offline
+            .iter()
+            .find(|&&(a, b)| a <= t && t < b)
+            .map(|&(_, b)| b)
+    }
+
+    fn babble_at(&self, t: u64) -> Option<(u64, u16, usize)> {
+        let b = self.cfg.faults.babble?;
+        (t < b.until_ns).then_some((b.from_ns.max(t), b.id, b.len))
+    }
+
+    /// Earliest instant ≥ `t` at which this node could start a frame, and
+    /// whether it has anything to send then.
+    fn earliest_start(&self, t: u64) -> Option<u64> {
+        let mut e = match (self.ready.is_empty(), self.staging.front()) {
+            (false, _) => t,
+            (true, Some(p)) => p.ready_ns.max(t),
+            (true, None) => u64::MAX,
+        };
+        if let Some((from, _, _)) = self.babble_at(t) {
+            e = e.min(from);
+        }
+        if e == u64::MAX {
+            return None;
+        }
+        e = e.max(self.suspend_until);
+        if self.state == ErrorState::BusOff {
+            e = e.max(self.off_until?);
+        }
+        // Offline windows are sorted by the caller's order; walk them.
+        while let Some(until) = self.offline_at(e) {
+            e = until;
+        }
+        Some(e)
+    }
+}
+
+/// The emulated bus. See the crate docs for the model.
+#[derive(Debug)]
+pub struct Bus {
+    cfg: BusConfig,
+    pub(crate) nodes: Vec<Node>,
+    rng: Pcg64Mcg,
+    now_ns: u64,
+    free_ns: u64,
+    seq: u64,
+    pub(crate) metrics: Metrics,
+    records: Vec<Record>,
+    /// Scratch list of a frame's receivers, reused across frames.
+    scratch: Vec<usize>,
+}
+
+/// Error frame after the bit that failed: 6-bit flag, up to 6 bits of
+/// superposed flags from the other nodes, 8-bit delimiter, 3-bit
+/// intermission, all at the nominal rate.
+const ERROR_FRAME_BITS: u64 = 6 + 6 + 8 + 3;
+/// Bus-off recovery: 128 occurrences of 11 recessive bits.
+const RECOVERY_BITS: u64 = 128 * 11;
+/// Error-passive transmitter's suspend-transmission field.
+const SUSPEND_BITS: u64 = 8;
+/// ACK slot, ACK delimiter, EOF, intermission: after the CRC delimiter.
+const TAIL_BITS: u64 = 2 + 7 + 3;
+
+impl Bus {
+    /// An empty bus.
+    pub fn new(cfg: BusConfig) -> Self {
+        Self {
+            rng: Pcg64Mcg::seed_from_u64(cfg.seed),
+            metrics: Metrics::new(cfg.load_bucket_ns),
+            cfg,
+            nodes: Vec::new(),
+            now_ns: 0,
+            free_ns: 0,
+            seq: 0,
+            records: Vec::new(),
+            scratch: Vec::new(),
+        }
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &BusConfig {
+        &self.cfg
+    }
+
+    /// Adds a node and returns its handle.
+    pub fn add_node(&mut self, mut cfg: NodeConfig) -> NodeId {
+        cfg.faults.offline.sort_unstable();
+        cfg.faults.bus_off_at.sort_unstable();
+        self.nodes.push(Node {
+            cfg,
+            staging: VecDeque::new(),
+            ready: BinaryHeap::new(),
+            rx: BinaryHeap::new(),
+            tec: 0,
+            rec: 0,
+            state: ErrorState::Active,
+            off_until: None,
+            suspend_until: 0,
+            next_bus_off: 0,
+        });
+        self.metrics.add_node();
+        NodeId(self.nodes.len() - 1)
+    }
+
+    /// Number of nodes.
+    pub fn node_count(&self) -> usize {
+        self.nodes.len()
+    }
+
+    /// A node's configuration.
+    pub fn node_config(&self, n: NodeId) -> Option<&NodeConfig> {
+        self.nodes.get(n.0).map(|x| &x.cfg)
+    }
+
+    /// The instant simulated so far [ns].
+    pub fn now_ns(&self) -> u64 {
+        self.now_ns
+    }
+
+    /// A node's fault-confinement state and its transmit / receive error
+    /// counters.
+    pub fn error_state(&self, n: NodeId) -> Option<(ErrorState, u16, u16)> {
+        self.nodes.get(n.0).map(|x| (x.state, x.tec, x.rec))
+    }
+
+    /// Frames waiting in a node's transmit queue.
+    pub fn queued(&self, n: NodeId) -> usize {
+        self.nodes.get(n.0).map_or(0, Node::queued)
+    }
+
+    /// Metrics so far.
+    pub fn metrics(&self) -> &Metrics {
+        &self.metrics
+    }
+
+    /// Every frame attempt, if [`BusConfig::record`] is set.
+    pub fn records(&self) -> &[Record] {
+        &self.records
+    }
+
+    /// Queues `frame` at node `from` at instant `now_ns`. `deadline_ns`:
+    /// the instant by which it must be on the bus (counted in metrics).
+    pub fn send(
+        &mut self,
+        from: NodeId,
+        frame: FdFrame,
+        now_ns: u64,
+        deadline_ns: Option<u64>,
+    ) -> Result<(), SendError> {
+        if now_ns < self.now_ns {
+            return Err(SendError::TimeWentBack {
+                now_ns,
+                bus_ns: self.now_ns,
+            });
+        }
+        let Some(node) = self.nodes.get_mut(from.0) else {
+            return Err(SendError::NoNode(from.0));
+        };
+        if frame.data().len() > self.cfg.phy.max_payload() {
+            return Err(SendError::TooLong(frame));
+        }
+        if node.queued() >= node.cfg.tx_depth {
+            self.metrics.refused(from.0, frame.id());
+            return Err(SendError::QueueFull(frame));
+        }
+        self.seq += 1;
+        node.staging.push_back(Pending {
+            frame,
+            sent_ns: now_ns,
+            ready_ns: now_ns + node.cfg.tx_delay_ns,
+            deadline_ns,
+            seq: self.seq,
+        });
+        self.metrics.queued(frame.id());
+        Ok(())
+    }
+
+    /// Takes the next frame delivered to `node` at or before `now_ns`.
+    pub fn recv(&mut self, node: NodeId, now_ns: u64) -> Option<Delivery> {
+        let n = self.nodes.get_mut(node.0)?;
+        match n.rx.peek() {
+            Some(Reverse((RxKey(at, _), _))) if *at <= now_ns => {
+                n.rx.pop().map(|Reverse((_, DeliverySlot(d)))| d)
+            }
+            _ => None,
+        }
+    }
+
+    /// Brings a bus-off node back (a controller reset by its software).
+    pub fn recover(&mut self, node: NodeId) {
+        if let Some(n) = self.nodes.get_mut(node.0) {
+            if n.state == ErrorState::BusOff {
+                n.state = ErrorState::Active;
+                n.tec = 0;
+                n.rec = 0;
+                n.off_until = None;
+            }
+        }
+    }
+
+    /// The next instant at which something happens on the bus or a frame
+    /// becomes deliverable, if any: an event loop sleeps until then.
+    pub fn next_event_ns(&self) -> Option<u64> {
+        let start = self.next_start().map(|(t, _)| t);
+        let rx = self
+            .nodes
+            .iter()
+            .filter_map(|n| n.rx.peek().map(|Reverse((RxKey(at, _), _))| *at))
+            .min();
+        let sched = self.next_scheduled().map(|(t, _)| t);
+        [start, rx, sched].into_iter().flatten().min()
+    }
+
+    fn next_start(&self) -> Option<(u64, ())> {
+        let t = self.free_ns.max(self.now_ns);
+        self.nodes
+            .iter()
+            .filter_map(|n| n.earliest_start(t))
+            .min()
+            .map(|t| (t, ()))
+    }
+
+    fn next_scheduled(&self) -> Option<(u64, usize)> {
+        self.nodes
+            .iter()
+            .enumerate()
+            .filter_map(|(i, n)| n.cfg.faults.bus_off_at.get(n.next_bus_off).map(|&t| (t, i)))
+            .min()
+    }
+
+    /// Runs every bus event up to and including `now_ns`. A frame that
+    /// starts by `now_ns` is transmitted whole (its deliveries carry their
+    /// own instants; [`Bus::recv`] hands them out when due). Frames sent at
+    /// `now_ns` after this call cannot join an arbitration that started at
+    /// `now_ns`.
+    pub fn poll(&mut self, now_ns: u64) {
+        loop {
+            let start = self.next_start().map(|(t, _)| t);
+            let sched = self.next_scheduled();
+            match (start, sched) {
+                (_, Some((ts, i))) if ts <= now_ns && start.is_none_or(|s| ts <= s) => {
+                    self.nodes[i].next_bus_off += 1;
+                    self.enter_bus_off(i, ts);
+                }
+                (Some(t), _) if t <= now_ns => self.transmit_at(t),
+                _ => break,
+            }
+        }
+        self.now_ns = self.now_ns.max(now_ns);
+    }
+
+    fn enter_bus_off(&mut self, i: usize, t: u64) {
+        let recovery = self.cfg.phy.nominal_ns(RECOVERY_BITS);
+        let n = &mut self.nodes[i];
+        n.state = ErrorState::BusOff;
+        n.tec = 256;
+        n.off_until = self.cfg.auto_recover.then_some(t + recovery);
+        self.metrics.bus_off(i);
+    }
+
+    /// Error state from the counters; bus-off is sticky until recovery.
+    fn update_state(&mut self, i: usize, t: u64) {
+        let n = &mut self.nodes[i];
+        if n.state == ErrorState::BusOff {
+            return;
+        }
+        if n.tec > 255 {
+            self.enter_bus_off(i, t);
+        } else if n.tec > 127 || n.rec > 127 {
+            n.state = ErrorState::Passive;
+        } else {
+            n.state = ErrorState::Active;
+        }
+    }
+
+    fn transmit_at(&mut self, t: u64) {
+        // Bus-off recovery completes at the first arbitration after it.
+        for n in &mut self.nodes {
+            if n.state == ErrorState::BusOff && n.off_until.is_some_and(|u| u <= t) {
+                n.state = ErrorState::Active;
+                n.tec = 0;
+                n.rec = 0;
+                n.off_until = None;
+            }
+            while n.staging.front().is_some_and(|p| p.ready_ns <= t) {
+                let p = n.staging.pop_front().expect("front checked");
+                n.ready.push(Reverse(p));
+            }
+        }
+        // Arbitration: every node able to start at t offers its
+        // highest-priority frame; the lowest identifier wins bit by bit.
+        // Two nodes sending one identifier is a configuration error on a
+        // real bus; here the lower node index wins.
+        let mut winner: Option<(u16, usize, bool)> = None; // (id, node, babble)
+        for (i, n) in self.nodes.iter().enumerate() {
+            if n.earliest_start(t) != Some(t) {
+                continue;
+            }
+            let queued = n.ready.peek().map(|Reverse(p)| p.frame.id());
+            let babble = n
+                .babble_at(t)
+                .filter(|&(from, _, _)| from <= t)
+                .map(|(_, id, _)| id);
+            let (id, is_babble) = match (queued, babble) {
+                (Some(q), Some(b)) if b < q => (b, true),
+                (Some(q), _) => (q, false),
+                (None, Some(b)) => (b, true),
+                (None, None) => continue,
+            };
+            if winner.is_none_or(|(wid, _, _)| id < wid) {
+                winner = Some((id, i, is_babble));
+            }
+        }
+        let Some((_, s, is_babble)) = winner else {
+            // Nothing could start after all (a window opened and closed).
+            self.free_ns = t + 1;
+            return;
+        };
+        let pending = if is_babble {
+            let (_, id, len) = self.nodes[s].babble_at(t).expect("babble checked");
+            let len =
+                mdlg_wire::frame::round_up_len(len.min(self.cfg.phy.max_payload())).unwrap_or(8);
+            Pending {
+                frame: FdFrame::new(id, &[0xA5; 64][..len]).expect("valid babble frame"),
+                sent_ns: t,
+                ready_ns: t,
+                deadline_ns: None,
+                seq: 0,
+            }
+        } else {
+            let Reverse(p) = *self.nodes[s].ready.peek().expect("winner has a frame");
+            p
+        };
+        let frame = pending.frame;
+        let phy = self.cfg.phy;
+        let dur = phy.frame_ns(&frame).expect("payload checked at send");
+        // Receivers: connected nodes other than the sender.
+        let mut receivers = core::mem::take(&mut self.scratch);
+        receivers.clear();
+        receivers.extend((0..self.nodes.len()).filter(|&i| {
+            i != s
+                && self.nodes[i].state != ErrorState::BusOff
+                && self.nodes[i].offline_at(t).is_none()
+        }));
+        // Bit errors: each participant's transceiver sees each bit wrong
+        // with its own rate; the first detector is drawn in proportion.
+        let bits = f64::from(phy.frame_bits(&frame).expect("payload checked at send"));
+        let mut p_ok = 1.0;
+        let mut weights = 0.0;
+        for &i in receivers.iter().chain(core::iter::once(&s)) {
+            let ber = self.nodes[i].cfg.faults.bit_error_rate;
+            if ber > 0.0 {
+                p_ok *= (1.0 - ber).powf(bits);
+                weights += ber;
+            }
+        }
+        let error = if weights > 0.0 && self.rng.random::<f64>() >= p_ok {
+            let mut pick = self.rng.random::<f64>() * weights;
+            let mut det = s;
+            for &i in receivers.iter().chain(core::iter::once(&s)) {
+                let ber = self.nodes[i].cfg.faults.bit_error_rate;
+                if ber > 0.0 {
+                    det = i;
+                    if pick < ber {
+                        break;
+                    }
+                    pick -= ber;
+                }
+            }
+            // Where in the frame the error is seen, uniformly.
+            let at = (self.rng.random::<f64>() * dur as f64) as u64;
+            Some((det, at))
+        } else {
+            None
+        };
+        let ack_error = receivers.is_empty();
+        let destroyed = match error {
+            Some((det, _)) => det == s || self.nodes[det].state == ErrorState::Active,
+            None => false,
+        };
+        if ack_error || destroyed {
+            // An error frame: the sender keeps the frame and retries.
+            let upto = if ack_error {
+                dur - phy.nominal_ns(TAIL_BITS) + phy.nominal_ns(1)
+            } else {
+                error.map_or(dur, |(_, at)| at)
+            };
+            let end = t + upto + phy.nominal_ns(ERROR_FRAME_BITS);
+            self.metrics.busy(t, end);
+            self.metrics.error_frame(s, frame.id());
+            let passive_ack = ack_error && self.nodes[s].state == ErrorState::Passive;
+            if !passive_ack {
+                // ISO 11898-1: an error-passive sender seeing only an ACK
+                // error does not count it (the lone-node rule).
+                self.nodes[s].tec += 8;
+            }
+            if let Some((det, _)) = error {
+                for &r in &receivers {
+                    let inc = if r == det { 1 + 8 } else { 1 };
+                    self.nodes[r].rec = self.nodes[r].rec.saturating_add(inc).min(255);
+                }
+            }
+            for &r in &receivers {
+                self.update_state(r, end);
+            }
+            self.update_state(s, end);
+            if self.nodes[s].state == ErrorState::Passive {
+                self.nodes[s].suspend_until = end + phy.nominal_ns(SUSPEND_BITS);
+            }
+            if self.cfg.record {
+                self.records.push(Record {
+                    start_ns: t,
+                    end_ns: end,
+                    from: NodeId(s),
+                    frame,
+                    ok: false,
+                });
+            }
+            self.free_ns = end;
+            self.scratch = receivers;
+            return;
+        }
+        // Success (possibly with one error-passive receiver that missed it).
+        let end = t + dur;
+        let eof = end - phy.nominal_ns(3);
+        if !is_babble {
+            self.nodes[s].ready.pop();
+        }
+        let n = &mut self.nodes[s];
+        n.tec = n.tec.saturating_sub(1);
+        if n.state == ErrorState::Passive {
+            n.suspend_until = end + phy.nominal_ns(SUSPEND_BITS);
+        }
+        self.update_state(s, end);
+        let missed = error.map(|(d, _)| d);
+        for &r in &receivers {
+            let node = &mut self.nodes[r];
+            if Some(r) == missed {
+                node.rec = node.rec.saturating_add(1);
+                self.metrics.rx_lost(r);
+                continue;
+            }
+            node.rec = match node.rec {
+                0 => 0,
+                1..=127 => node.rec - 1,
+                _ => 119,
+            };
+            if !node.cfg.accepts(frame.id()) {
+                continue;
+            }
+            let loss = node.cfg.faults.rx_loss;
+            if loss > 0.0 && self.rng.random::<f64>() < loss {
+                self.metrics.rx_lost(r);
+                continue;
+            }
+            let mut at = eof + node.cfg.rx_delay_ns;
+            if let Some(sp) = node.cfg.faults.spike {
+                if self.rng.random::<f64>() < sp.probability {
+                    at += sp.extra_ns;
+                }
+            }
+            if node.rx.len() >= node.cfg.rx_depth {
+                self.metrics.rx_overrun(r);
+                continue;
+            }
+            self.seq += 1;
+            node.rx.push(Reverse((
+                RxKey(at, self.seq),
+                DeliverySlot(Delivery {
+                    at_ns: at,
+                    from: NodeId(s),
+                    frame,
+                    sent_ns: pending.sent_ns,
+                }),
+            )));
+        }
+        for &r in &receivers {
+            self.update_state(r, end);
+        }
+        self.metrics.busy(t, end);
+        self.metrics.delivered(
+            s,
+            frame.id(),
+            eof - pending.sent_ns,
+            pending.deadline_ns.is_some_and(|d| eof > d),
+            is_babble,
+        );
+        if self.cfg.record {
+            self.records.push(Record {
+                start_ns: t,
+                end_ns: end,
+                from: NodeId(s),
+                frame,
+                ok: true,
+            });
+        }
+        self.free_ns = end;
+        self.scratch = receivers;
+    }
+
+    /// The physical layer.
+    pub fn phy(&self) -> Phy {
+        self.cfg.phy
+    }
+}
