@@ -11,7 +11,7 @@ use mdlg::core::poly::Continuity;
 use mdlg::core::stream::{Row, StartRecord};
 use mdlg::core::{read_csv_file, write_csv, Trajectory};
 use mdlg_wire::candump::{parse_line, write_line};
-use mdlg_wire::msg::{decode, pack_segments, Message, SegmentReader};
+use mdlg_wire::msg::{decode, pack_stream, Message, SegmentReader};
 use mdlg_wire::timing::{exact_bits, worst_bits};
 use mdlg_wire::FdFrame;
 use std::path::PathBuf;
@@ -76,16 +76,7 @@ enum Cmd {
 
 fn frames_of(start: &StartRecord, rows: &[Row]) -> Result<Vec<FdFrame>> {
     let mut out = Vec::new();
-    let mut i = 0;
-    let mut seq = 0u16;
-    let mut first = true;
-    while first || i < rows.len() {
-        let (f, n) = pack_segments(seq, first.then_some(start), &start.config, &rows[i..])?;
-        out.push(f);
-        i += n;
-        seq = seq.wrapping_add(1);
-        first = false;
-    }
+    pack_stream(start, rows, |f| out.push(f))?;
     Ok(out)
 }
 

@@ -89,6 +89,9 @@ pub enum Command {
     Halt = 2,
     /// Resume after a halt.
     Resume = 3,
+    /// The stream is complete: no row follows the ones sent. Running out of
+    /// rows before this is an underrun. `at_us`: master time of sending.
+    End = 4,
 }
 
 /// Joint fault codes.
@@ -207,6 +210,7 @@ pub fn decode(f: &FdFrame) -> Result<Message<'_>, DecodeError> {
                 1 => Command::Start,
                 2 => Command::Halt,
                 3 => Command::Resume,
+                4 => Command::End,
                 c => return Err(DecodeError::BadCommand(c)),
             };
             if d[1..4] != [0, 0, 0] {
@@ -343,6 +347,34 @@ pub fn pack_segments(
         bits: &bits[..bytes],
     }))?;
     Ok((f, n))
+}
+
+/// Packs a whole stream (the start record, then every row) into segment
+/// frames numbered from 0, handing each to `emit`; returns the frame count.
+/// Frame 0 carries the start record and as many rows as fit after it.
+pub fn pack_stream(
+    start: &StartRecord,
+    rows: &[Row],
+    mut emit: impl FnMut(FdFrame),
+) -> Result<u16, FrameError> {
+    let mut i = 0;
+    let mut seq = 0u16;
+    loop {
+        let first = seq == 0;
+        let (f, n) = pack_segments(seq, first.then_some(start), &start.config, &rows[i..])?;
+        emit(f);
+        i += n;
+        seq = seq.wrapping_add(1);
+        if i >= rows.len() {
+            return Ok(seq);
+        }
+        if n == 0 && !first {
+            // A row longer than a frame: the encoder never makes one.
+            return Err(FrameError::BadLength(
+                rows[i].bit_len(&start.config) as usize / 8,
+            ));
+        }
+    }
 }
 
 /// Joint-side reader of segment frames: checks sequence numbers, parses the

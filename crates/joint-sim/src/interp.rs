@@ -1,0 +1,541 @@
+//! The segment interpreter: frames in; set-points, faults and status
+//! frames out. Sans-IO and allocation-free: the caller passes every frame
+//! with its local time of arrival and calls [`Interpreter::tick`] at the
+//! servo rate with the local time and the drive's feedback.
+//!
+//! Life of a stream: a segment frame with a start record configures the
+//! stream (the joint holds the start position); rows fill a queue of
+//! capacity `N` (a const generic, so the interpreter can live in a
+//! `static`); `Start` fixes the master instant of stream time 0; playback
+//! evaluates the current segment at the synchronised master time, with
+//! analytic velocity and acceleration for feed-forward, and moves to the
+//! next segment exactly at its boundary (the segments share end states, so
+//! the hand-off never jumps); `End` says no more rows follow, after which
+//! the joint holds the final state.
+//!
+//! Predicates ξ, checked every tick: following error, velocity, torque,
+//! position limits, and an underrun (the next segment has not arrived when
+//! the current one ends, before `End`). When one fires, or on an emergency
+//! stop or `Halt`, the joint leaves the stream and runs a jerk-limited stop
+//! ([`crate::stop`]) from its current reference state; the fault goes to
+//! the master in the next status frame. `Resume` clears a stopped joint,
+//! which then waits for a new stream (a new start record in frame 0).
+
+use heapless::Deque;
+use mdlg_core::math::abs;
+use mdlg_core::poly::{Segment, State};
+use mdlg_core::stream::{StreamDecoder, MAX_JOINTS};
+use mdlg_wire::msg::{decode, encode, Command, DecodeError, Fault, Message, SegmentReader, Status};
+use mdlg_wire::FdFrame;
+
+use crate::clock::SyncClock;
+use crate::stop::{Stop, StopLimits};
+
+/// Limits the predicates check. Defaults are generous placeholders; set them
+/// per axis.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Limits {
+    /// Largest |reference − measured position| [rad]. Default 0.05.
+    pub following_error: f64,
+    /// Largest |measured velocity| [rad/s]. Default 5.
+    pub velocity: f64,
+    /// Largest |measured torque| [N·m]. Default: unlimited.
+    pub torque: f64,
+    /// Position range [rad]. Default: unlimited.
+    pub position: (f64, f64),
+}
+
+impl Default for Limits {
+    fn default() -> Self {
+        Self {
+            following_error: 0.05,
+            velocity: 5.0,
+            torque: f64::INFINITY,
+            position: (f64::NEG_INFINITY, f64::INFINITY),
+        }
+    }
+}
+
+/// Interpreter settings.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Config {
+    /// This joint's index in the stream (0-based). Default 0.
+    pub joint: u8,
+    /// Predicate limits.
+    pub limits: Limits,
+    /// Controlled stop (fault, halt, underrun). Default A = 5 rad/s²,
+    /// J = 100 rad/s³.
+    pub stop: StopLimits,
+    /// Emergency stop. Default A = 20 rad/s², J = 1000 rad/s³.
+    pub estop: StopLimits,
+    /// Status frame period [µs of local time]; 0 disables. Default 10 ms.
+    pub status_period_us: u32,
+}
+
+impl Default for Config {
+    fn default() -> Self {
+        Self {
+            joint: 0,
+            limits: Limits::default(),
+            stop: StopLimits {
+                accel: 5.0,
+                jerk: 100.0,
+            },
+            estop: StopLimits {
+                accel: 20.0,
+                jerk: 1000.0,
+            },
+            status_period_us: 10_000,
+        }
+    }
+}
+
+/// Drive feedback for one tick.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Feedback {
+    /// Measured joint position [rad].
+    pub position: f64,
+    /// Measured joint velocity [rad/s].
+    pub velocity: f64,
+    /// Measured joint torque [N·m].
+    pub torque: f64,
+}
+
+/// What the interpreter is doing.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Mode {
+    /// No stream: holds the last reference.
+    Idle,
+    /// A stream is configured; holding its start state until `Start`.
+    Ready,
+    /// Playing the stream.
+    Playing,
+    /// The stream ended (`End` received and played out): holding.
+    Finished,
+    /// A controlled stop in progress.
+    Stopping,
+    /// Stopped after a fault or halt, holding; `Resume` clears.
+    Stopped,
+}
+
+/// Why a frame was refused. Nothing accepted before is lost.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
+#[non_exhaustive]
+pub enum RxError {
+    /// The frame does not decode (or its rows do not parse).
+    #[error("frame: {0}")]
+    Decode(#[from] DecodeError),
+    /// The segment queue cannot take the frame's rows; send it again later.
+    #[error("segment queue full ({free} free, {rows} rows)")]
+    QueueFull {
+        /// Free places.
+        free: usize,
+        /// Rows in the frame.
+        rows: usize,
+    },
+    /// The stream has fewer joints than this joint's index.
+    #[error("stream has {joints} joints, this is joint {joint}")]
+    NoSuchJoint {
+        /// Joints in the stream.
+        joints: u8,
+        /// This joint.
+        joint: u8,
+    },
+    /// A new stream (start record) while one is playing.
+    #[error("start record while playing")]
+    Busy,
+}
+
+/// One tick's output.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Tick {
+    /// Reference: position [rad], velocity [rad/s], acceleration [rad/s²].
+    pub reference: State,
+    /// Mode after the tick.
+    pub mode: Mode,
+    /// Active fault.
+    pub fault: Fault,
+    /// A status frame to send, when one is due.
+    pub status: Option<FdFrame>,
+}
+
+/// The interpreter; `N` is the segment queue capacity.
+#[derive(Debug, Clone)]
+pub struct Interpreter<const N: usize> {
+    cfg: Config,
+    reader: SegmentReader,
+    dec: StreamDecoder,
+    queue: Deque<Segment, N>,
+    current: Option<Segment>,
+    mode: Mode,
+    fault: Fault,
+    stop: Option<Stop>,
+    clock: SyncClock,
+    start_at_us: Option<u32>,
+    ended: bool,
+    reference: State,
+    have_reference: bool,
+    last_status_us: Option<u64>,
+    last_tick_us: Option<u64>,
+    following_error: f64,
+    last_position: f64,
+}
+
+impl<const N: usize> Interpreter<N> {
+    /// A new interpreter.
+    pub fn new(cfg: Config) -> Self {
+        Self {
+            cfg,
+            reader: SegmentReader::new(),
+            dec: StreamDecoder::new(0.0),
+            queue: Deque::new(),
+            current: None,
+            mode: Mode::Idle,
+            fault: Fault::None,
+            stop: None,
+            clock: SyncClock::new(),
+            start_at_us: None,
+            ended: false,
+            reference: State::default(),
+            have_reference: false,
+            last_status_us: None,
+            last_tick_us: None,
+            following_error: 0.0,
+            last_position: 0.0,
+        }
+    }
+
+    /// The mode.
+    pub fn mode(&self) -> Mode {
+        self.mode
+    }
+
+    /// The active fault.
+    pub fn fault(&self) -> Fault {
+        self.fault
+    }
+
+    /// Segments queued (not counting the one playing).
+    pub fn queued(&self) -> usize {
+        self.queue.len()
+    }
+
+    /// The clock.
+    pub fn clock(&self) -> &SyncClock {
+        &self.clock
+    }
+
+    /// The last reference.
+    pub fn reference(&self) -> State {
+        self.reference
+    }
+
+    fn begin_stop(&mut self, fault: Fault, lim: StopLimits) {
+        if matches!(self.mode, Mode::Stopping | Mode::Stopped) {
+            // Keep the first fault; an emergency stop tightens the limits.
+            if fault == Fault::EmergencyStop {
+                self.fault = fault;
+                if let Some(s) = self.stop {
+                    self.stop = Some(Stop::new(s.state(), lim));
+                    self.mode = Mode::Stopping;
+                }
+            }
+            return;
+        }
+        self.fault = fault;
+        self.stop = Some(Stop::new(self.reference, lim));
+        self.mode = Mode::Stopping;
+        self.queue.clear();
+        self.current = None;
+    }
+
+    /// Handles one received frame at local time `now_us`.
+    pub fn on_frame(&mut self, f: &FdFrame, now_us: u64) -> Result<(), RxError> {
+        match decode(f)? {
+            Message::EmergencyStop { .. } => {
+                let lim = self.cfg.estop;
+                self.begin_stop(Fault::EmergencyStop, lim);
+            }
+            Message::Control { cmd, at_us } => match cmd {
+                Command::Start => {
+                    self.start_at_us = Some(at_us);
+                    if self.mode == Mode::Ready {
+                        self.mode = Mode::Playing;
+                    }
+                }
+                Command::Halt => {
+                    let lim = self.cfg.stop;
+                    self.begin_stop(Fault::None, lim);
+                }
+                Command::Resume => {
+                    if self.mode == Mode::Stopped {
+                        self.mode = Mode::Idle;
+                        self.fault = Fault::None;
+                        self.reset_stream();
+                    }
+                }
+                Command::End => self.ended = true,
+            },
+            Message::TimeSync { time_us, .. } => self.clock.sync(time_us, now_us),
+            Message::Segments(s) => {
+                if s.seq == 0 && s.has_start {
+                    if self.mode == Mode::Playing {
+                        return Err(RxError::Busy);
+                    }
+                    if matches!(self.mode, Mode::Finished | Mode::Idle | Mode::Ready) {
+                        self.reset_stream();
+                    }
+                }
+                if matches!(self.mode, Mode::Stopping | Mode::Stopped) {
+                    // A stopped joint ignores the rest of the old stream.
+                    return Ok(());
+                }
+                let free = N - self.queue.len();
+                if usize::from(s.rows) > free {
+                    return Err(RxError::QueueFull {
+                        free,
+                        rows: usize::from(s.rows),
+                    });
+                }
+                let joint = usize::from(self.cfg.joint);
+                if let Some(st) = self.reader.config().copied().or_else(|| {
+                    // Peek at the start record's joint count before reading.
+                    let mut r = mdlg_core::bits::BitReader::new(s.bits);
+                    if s.has_start {
+                        mdlg_core::stream::StartRecord::read(&mut r)
+                            .ok()
+                            .map(|x| x.config)
+                    } else {
+                        None
+                    }
+                }) {
+                    if usize::from(st.joints) <= joint {
+                        return Err(RxError::NoSuchJoint {
+                            joints: st.joints,
+                            joint: self.cfg.joint,
+                        });
+                    }
+                }
+                let Self {
+                    reader,
+                    dec,
+                    queue,
+                    mode,
+                    reference,
+                    have_reference,
+                    ..
+                } = self;
+                let mut row_err = None;
+                // Both callbacks advance the one decoder, one after the other.
+                let dec = core::cell::RefCell::new(dec);
+                reader.read(
+                    &s,
+                    |st| {
+                        let mut dec = dec.borrow_mut();
+                        dec.start(st);
+                        *reference = dec.states()[joint];
+                        *have_reference = true;
+                        if *mode == Mode::Idle || *mode == Mode::Finished {
+                            *mode = Mode::Ready;
+                        }
+                    },
+                    |row| {
+                        let mut segs =
+                            [Segment::hold(0.0, 1.0, State::default(), row_cont()); MAX_JOINTS];
+                        match dec.borrow_mut().row(row, &mut segs) {
+                            // Capacity was checked above.
+                            Ok(()) => {
+                                let _ = queue.push_back(segs[joint]);
+                            }
+                            Err(e) => row_err = Some(e),
+                        }
+                    },
+                )?;
+                if let Some(e) = row_err {
+                    return Err(RxError::Decode(DecodeError::Stream(e)));
+                }
+                if self.mode == Mode::Ready && self.start_at_us.is_some() {
+                    self.mode = Mode::Playing;
+                }
+            }
+            Message::Status(_) => {}
+            _ => {}
+        }
+        Ok(())
+    }
+
+    fn reset_stream(&mut self) {
+        self.reader = SegmentReader::new();
+        self.dec = StreamDecoder::new(0.0);
+        self.queue.clear();
+        self.current = None;
+        self.start_at_us = None;
+        self.ended = false;
+        self.stop = None;
+    }
+
+    /// Stream time [s] at local time `now_us`, once started.
+    pub fn stream_time(&self, now_us: u64) -> Option<f64> {
+        let at = self.start_at_us?;
+        Some((self.clock.master_us(now_us) - f64::from(at)) * 1e-6)
+    }
+
+    /// One servo tick at local time `now_us` with the drive's feedback
+    /// (`None` before the drive reports).
+    pub fn tick(&mut self, now_us: u64, fb: Option<Feedback>) -> Tick {
+        let dt = self
+            .last_tick_us
+            .map_or(0.0, |l| now_us.saturating_sub(l) as f64 * 1e-6);
+        self.last_tick_us = Some(now_us);
+        if !self.have_reference {
+            if let Some(fb) = fb {
+                self.reference = State {
+                    p: fb.position,
+                    v: 0.0,
+                    a: 0.0,
+                };
+                self.have_reference = true;
+            }
+        }
+        match self.mode {
+            Mode::Playing => self.play(now_us),
+            Mode::Stopping => {
+                if let Some(s) = self.stop.as_mut() {
+                    self.reference = s.step(dt);
+                    if s.done() {
+                        self.mode = Mode::Stopped;
+                    }
+                } else {
+                    self.mode = Mode::Stopped;
+                }
+            }
+            Mode::Idle | Mode::Ready | Mode::Finished | Mode::Stopped => {
+                self.reference.v = 0.0;
+                self.reference.a = 0.0;
+            }
+        }
+        if let Some(fb) = fb {
+            self.last_position = fb.position;
+            self.following_error = self.reference.p - fb.position;
+            if matches!(self.mode, Mode::Playing | Mode::Ready | Mode::Finished) {
+                let l = self.cfg.limits;
+                let fault = if !within(abs(self.following_error), l.following_error) {
+                    Some(Fault::FollowingError)
+                } else if !within(abs(fb.velocity), l.velocity) {
+                    Some(Fault::Velocity)
+                } else if !within(abs(fb.torque), l.torque) {
+                    Some(Fault::Torque)
+                } else if !(within(l.position.0, fb.position) && within(fb.position, l.position.1)) {
+                    Some(Fault::Position)
+                } else {
+                    None
+                };
+                if let Some(f) = fault {
+                    let lim = self.cfg.stop;
+                    self.begin_stop(f, lim);
+                }
+            }
+        }
+        // Never hand out a non-finite reference.
+        if !(self.reference.p.is_finite()
+            && self.reference.v.is_finite()
+            && self.reference.a.is_finite())
+        {
+            self.reference = State {
+                p: if self.last_position.is_finite() {
+                    self.last_position
+                } else {
+                    0.0
+                },
+                v: 0.0,
+                a: 0.0,
+            };
+            self.mode = Mode::Stopped;
+            self.stop = None;
+        }
+        let status = self.status_due(now_us);
+        Tick {
+            reference: self.reference,
+            mode: self.mode,
+            fault: self.fault,
+            status,
+        }
+    }
+
+    fn play(&mut self, now_us: u64) {
+        let Some(t) = self.stream_time(now_us) else {
+            return;
+        };
+        if t < 0.0 {
+            return; // before the start: hold the start state
+        }
+        loop {
+            if self.current.is_none() {
+                self.current = self.queue.pop_front();
+            }
+            let Some(seg) = self.current else {
+                // Nothing to play.
+                if self.ended {
+                    self.mode = Mode::Finished;
+                    self.reference.v = 0.0;
+                    self.reference.a = 0.0;
+                } else {
+                    let lim = self.cfg.stop;
+                    self.begin_stop(Fault::Underrun, lim);
+                }
+                return;
+            };
+            if t < seg.t0 + seg.dur {
+                self.reference = seg.eval(t);
+                return;
+            }
+            // Past this segment: its end state is the next one's start.
+            self.reference = seg.end_state();
+            self.current = None;
+            if self.queue.is_empty() && self.ended {
+                self.mode = Mode::Finished;
+                self.reference.v = 0.0;
+                self.reference.a = 0.0;
+                return;
+            }
+        }
+    }
+
+    fn status_due(&mut self, now_us: u64) -> Option<FdFrame> {
+        let p = u64::from(self.cfg.status_period_us);
+        if p == 0 {
+            return None;
+        }
+        if let Some(l) = self.last_status_us {
+            if now_us < l + p {
+                return None;
+            }
+        }
+        self.last_status_us = Some(now_us);
+        let clamp = |x: f64| -> i32 {
+            if x.is_finite() {
+                x.clamp(i32::MIN as f64, i32::MAX as f64) as i32
+            } else {
+                i32::MAX
+            }
+        };
+        encode(&Message::Status(Status {
+            joint: self.cfg.joint & 15,
+            fault: self.fault,
+            buffer: self.queue.len().min(255) as u8,
+            position_urad: clamp(self.reference.p * 1e6),
+            following_error_nrad: clamp(self.following_error * 1e9),
+        }))
+        .ok()
+    }
+}
+
+/// `x ≤ limit`, false when either is NaN (a NaN measurement trips the
+/// predicate).
+fn within(x: f64, limit: f64) -> bool {
+    x <= limit
+}
+
+fn row_cont() -> mdlg_core::poly::Continuity {
+    mdlg_core::poly::Continuity::C1
+}

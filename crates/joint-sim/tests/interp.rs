@@ -1,0 +1,354 @@
+//! The interpreter against the host decoder, the encoder's bound, and
+//! faults: underrun, following error, emergency stop, full queue, bad
+//! frames, clock drift; the drive model against a rigid inertia.
+
+use joint_sim::clock::SyncClock;
+use joint_sim::motor::{Axis, DriveParams, RigidLoad};
+use joint_sim::{Config, Feedback, Interpreter, Limits, Mode, RxError};
+use mdlg_core::encoder::{encode, play, EncoderParams};
+use mdlg_core::read_csv_file;
+use mdlg_wire::candump::parse_line;
+use mdlg_wire::msg::{decode, encode as encode_msg, Command, Fault, Message};
+use mdlg_wire::FdFrame;
+use proptest::prelude::*;
+
+const LOG: &str = include_str!("../../../assets/frames/pvt5.log");
+const TOL: f64 = 6.98e-5;
+
+fn frames() -> Vec<(u64, FdFrame)> {
+    LOG.lines()
+        .map(|l| {
+            let (t, _, f) = parse_line(l).unwrap();
+            (t, f)
+        })
+        .collect()
+}
+
+fn start_at() -> u64 {
+    frames()
+        .iter()
+        .find_map(|(_, f)| match decode(f) {
+            Ok(Message::Control {
+                cmd: Command::Start,
+                at_us,
+            }) => Some(u64::from(at_us)),
+            _ => None,
+        })
+        .unwrap()
+}
+
+/// Runs joint `j` over the log (optionally filtered) at 1 kHz with
+/// feedback = reference (a perfect drive) and returns each tick's output.
+fn run(j: u8, keep: impl Fn(usize, &FdFrame) -> bool, ticks: usize) -> Vec<joint_sim::Tick> {
+    let mut ip: Interpreter<16> = Interpreter::new(Config {
+        joint: j,
+        ..Config::default()
+    });
+    let fr = frames();
+    let mut k = 0;
+    let mut out = Vec::new();
+    for n in 0..ticks as u64 {
+        let now = n * 1000;
+        while k < fr.len() && fr[k].0 <= now {
+            if keep(k, &fr[k].1) {
+                ip.on_frame(&fr[k].1, fr[k].0).unwrap();
+            }
+            k += 1;
+        }
+        let fb = out.last().map(|t: &joint_sim::Tick| Feedback {
+            position: t.reference.p,
+            velocity: t.reference.v,
+            torque: 0.0,
+        });
+        out.push(ip.tick(now, fb));
+    }
+    out
+}
+
+#[test]
+fn plays_exactly_what_the_host_decoder_rebuilds_and_meets_the_bound() {
+    let tr = read_csv_file(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../assets/paper/PVT5.csv"
+    ))
+    .unwrap();
+    let enc = encode(
+        &tr,
+        &EncoderParams {
+            tol: TOL,
+            ..EncoderParams::default()
+        },
+    )
+    .unwrap();
+    let at = start_at();
+    let n = 14_000;
+    let times: Vec<f64> = (0..n as u64)
+        .map(|k| ((k * 1000) as f64 - at as f64) * 1e-6)
+        .filter(|&t| t >= 0.0)
+        .collect();
+    let host = play(&enc.start, &enc.rows, 0.0, &times);
+    for j in 0..tr.joints() {
+        let out = run(j as u8, |_, _| true, n);
+        let played: Vec<f64> = out[out.len() - times.len()..]
+            .iter()
+            .map(|t| t.reference.p)
+            .collect();
+        for (i, (&a, &b)) in played.iter().zip(&host[j]).enumerate() {
+            let end =
+                enc.rows.iter().map(|r| f64::from(r.ticks)).sum::<f64>() * enc.start.config.tick();
+            if times[i] <= end {
+                assert_eq!(a.to_bits(), b.to_bits(), "joint {j} at t = {}", times[i]);
+            }
+        }
+        // The bound on the joint's own rebuilt reference, at every sample
+        // of the input trajectory (the samples fall on servo ticks).
+        let col = tr.joint(j);
+        for (i, &t) in tr.times().iter().enumerate() {
+            let k = ((t * 1e6 + at as f64) / 1000.0).round() as usize;
+            let e = (out[k].reference.p - col[i]).abs();
+            assert!(e <= TOL, "joint {j} sample {i}: {e}");
+        }
+        assert_eq!(out.last().unwrap().mode, Mode::Finished);
+        assert_eq!(out.last().unwrap().fault, Fault::None);
+        // Continuity at every hand-off: no step larger than the motion.
+        for w in out.windows(2) {
+            let dp = (w[1].reference.p - w[0].reference.p).abs();
+            assert!(dp <= 2.0 * 1e-3, "joint {j}: step {dp}");
+        }
+    }
+}
+
+#[test]
+fn missing_segments_end_in_an_underrun_stop_without_a_jump() {
+    // Drop the last segment frame: joint 1 (moving) runs out mid-move.
+    let fr = frames();
+    let last_seg = fr
+        .iter()
+        .rposition(|(_, f)| f.id() == mdlg_wire::msg::ID_SEGMENTS)
+        .unwrap();
+    let out = run(
+        1,
+        |k, f| {
+            k != last_seg && f.id() != mdlg_wire::msg::ID_CONTROL
+                || matches!(
+                    decode(f),
+                    Ok(Message::Control {
+                        cmd: Command::Start,
+                        ..
+                    })
+                )
+        },
+        14_000,
+    );
+    let i = out
+        .iter()
+        .position(|t| t.fault == Fault::Underrun)
+        .expect("underrun detected");
+    assert!(out[i..].iter().any(|t| t.mode == Mode::Stopped));
+    let stop_lim = Config::default().stop;
+    for w in out.windows(2) {
+        assert!((w[1].reference.p - w[0].reference.p).abs() < 2e-3);
+        assert!((w[1].reference.v - w[0].reference.v).abs() < 0.2);
+    }
+    for t in &out[i..] {
+        assert!(t.reference.a.abs() <= stop_lim.accel + 0.5);
+    }
+    let end = out.last().unwrap();
+    assert_eq!((end.reference.v, end.reference.a), (0.0, 0.0));
+}
+
+#[test]
+fn following_error_and_emergency_stop_are_controlled_stops_reported_in_status() {
+    let mut ip: Interpreter<16> = Interpreter::new(Config {
+        joint: 2,
+        limits: Limits {
+            following_error: 1e-3,
+            ..Limits::default()
+        },
+        status_period_us: 5_000,
+        ..Config::default()
+    });
+    let fr = frames();
+    let mut k = 0;
+    let mut fault_status = None;
+    let mut prev = None::<f64>;
+    for n in 0..8000u64 {
+        let now = n * 1000;
+        while k < fr.len() && fr[k].0 <= now {
+            ip.on_frame(&fr[k].1, fr[k].0).unwrap();
+            k += 1;
+        }
+        // The drive lags by 2 mrad from t = 5 s.
+        let r = ip.reference();
+        let off = if now > 5_000_000 { 2e-3 } else { 0.0 };
+        let t = ip.tick(
+            now,
+            Some(Feedback {
+                position: r.p - off,
+                velocity: r.v,
+                torque: 0.0,
+            }),
+        );
+        if let Some(p) = prev {
+            assert!((t.reference.p - p).abs() < 2e-3);
+        }
+        prev = Some(t.reference.p);
+        if let Some(f) = t.status {
+            if let Ok(Message::Status(s)) = decode(&f) {
+                if s.fault != Fault::None {
+                    fault_status.get_or_insert(s);
+                }
+            }
+        }
+    }
+    assert_eq!(ip.fault(), Fault::FollowingError);
+    assert_eq!(ip.mode(), Mode::Stopped);
+    let s = fault_status.expect("status reported the fault");
+    assert_eq!(s.joint, 2);
+    // Resume clears it; an emergency stop during a new stream's playback
+    // stops with the e-stop limits.
+    ip.on_frame(
+        &encode_msg(&Message::Control {
+            cmd: Command::Resume,
+            at_us: 0,
+        })
+        .unwrap(),
+        8_000_000,
+    )
+    .unwrap();
+    assert_eq!((ip.mode(), ip.fault()), (Mode::Idle, Fault::None));
+    ip.on_frame(
+        &encode_msg(&Message::EmergencyStop { source: 0 }).unwrap(),
+        8_000_001,
+    )
+    .unwrap();
+    assert_eq!(ip.fault(), Fault::EmergencyStop);
+}
+
+#[test]
+fn full_queue_and_bad_frames_lose_nothing_accepted() {
+    let mut ip: Interpreter<2> = Interpreter::new(Config::default());
+    let fr: Vec<FdFrame> = frames()
+        .into_iter()
+        .filter(|(_, f)| f.id() == mdlg_wire::msg::ID_SEGMENTS)
+        .map(|(_, f)| f)
+        .collect();
+    ip.on_frame(&fr[0], 0).unwrap();
+    ip.on_frame(&fr[1], 1).unwrap();
+    ip.on_frame(&fr[2], 2).unwrap();
+    assert_eq!(ip.queued(), 2);
+    assert!(matches!(
+        ip.on_frame(&fr[3], 3),
+        Err(RxError::QueueFull { free: 0, rows: 1 })
+    ));
+    assert_eq!(ip.queued(), 2);
+    // A corrupted copy of the next frame: refused, queue unchanged.
+    let mut d = fr[3].data().to_vec();
+    let l = d.len();
+    d[l - 1] ^= 0x01;
+    let bad = FdFrame::new(fr[3].id(), &d).unwrap();
+    let mut ip2: Interpreter<8> = Interpreter::new(Config::default());
+    for f in &fr[..3] {
+        ip2.on_frame(f, 0).unwrap();
+    }
+    assert!(matches!(ip2.on_frame(&bad, 0), Err(RxError::Decode(_))));
+    assert_eq!(ip2.queued(), 2);
+    ip2.on_frame(&fr[3], 0).unwrap();
+    assert_eq!(ip2.queued(), 3);
+    // A frame out of sequence: refused.
+    assert!(ip2.on_frame(&fr[1], 0).is_err());
+    assert_eq!(ip2.queued(), 3);
+}
+
+#[test]
+fn joints_with_drifting_clocks_play_the_same_instant() {
+    // Two joints, clocks at +200 ppm and −200 ppm, syncs every 10 ms with
+    // 70 µs transport delay: their stream times at one physical instant.
+    let mut a = SyncClock::new();
+    let mut b = SyncClock::new();
+    let la = |m: f64| (m * (1.0 + 200e-6)) as u64;
+    let lb = |m: f64| (m * (1.0 - 200e-6) + 1234.0) as u64;
+    let mut worst = 0.0f64;
+    for k in 0..1000u64 {
+        let m = (k * 10_000) as f64;
+        a.sync(k * 10_000, la(m + 70.0));
+        b.sync(k * 10_000, lb(m + 72.0));
+        if k > 50 {
+            for d in [1000.0, 5000.0, 9000.0] {
+                let t = m + 70.0 + d;
+                worst = worst.max((a.master_us(la(t)) - b.master_us(lb(t))).abs());
+            }
+        }
+    }
+    eprintln!("clocks at ±200 ppm: joints disagree by at most {worst:.2} µs");
+    assert!(worst < 5.0, "joints disagree by {worst} µs");
+}
+
+#[test]
+fn drive_tracks_the_reference_on_a_rigid_inertia() {
+    // Axis 2 of the IRB 4600 on its estimated inertia follows the PVT5
+    // joint-2 reference played by the interpreter.
+    let j = 1usize;
+    let load = joint_sim::motor::IRB4600_LOAD_INERTIA[j];
+    let params = DriveParams::irb4600(j, load);
+    let mut axis = Axis::new(params, load);
+    let out = run(j as u8, |_, _| true, 14_000);
+    let mut plant = RigidLoad {
+        inertia: load,
+        q: out[0].reference.p,
+        v: 0.0,
+    };
+    let mut worst = 0.0f64;
+    let sub = 8; // 125 µs control period inside each 1 ms tick
+    let dt = 1e-3 / f64::from(sub);
+    for t in &out {
+        for s in 0..sub {
+            let tau = f64::from(s) * dt;
+            let r = mdlg_core::poly::State {
+                p: t.reference.p + t.reference.v * tau + 0.5 * t.reference.a * tau * tau,
+                v: t.reference.v + t.reference.a * tau,
+                a: t.reference.a,
+            };
+            let o = axis.control(r, plant.q, 0.0, dt);
+            plant.step(&axis, o.torque, dt, 4);
+        }
+        worst = worst.max((plant.q - t.reference.p).abs());
+    }
+    // With velocity and acceleration feed-forward the following error stays
+    // well under a milliradian.
+    eprintln!("axis 2 on a rigid {load} kg·m² inertia: max following error {worst:.3e} rad");
+    assert!(worst < 1e-3, "following error {worst} rad");
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(2000))]
+    #[test]
+    fn random_frames_never_panic_or_produce_nan(
+        seq in proptest::collection::vec((0u16..0x300, proptest::collection::vec(any::<u8>(), 0..64)), 1..40)
+    ) {
+        let mut ip: Interpreter<4> = Interpreter::new(Config::default());
+        let mut now = 0u64;
+        for (id, data) in seq {
+            if let Ok(f) = FdFrame::padded(id, &data) {
+                let _ = ip.on_frame(&f, now);
+            }
+            let t = ip.tick(now, Some(Feedback::default()));
+            prop_assert!(t.reference.p.is_finite() && t.reference.v.is_finite() && t.reference.a.is_finite());
+            now += 1000;
+        }
+    }
+}
+
+/// The host playback prints the line `firmware/joint-fw/expected.txt` holds;
+/// CI runs the firmware under QEMU and compares its output with the same
+/// file, so host and Cortex-M3 agree bit for bit (both use IEEE-754 binary64
+/// with round-to-nearest and the same operation order; the M3's double
+/// arithmetic is software, correctly rounded).
+#[test]
+fn host_playback_matches_the_firmware_line() {
+    let p = joint_sim::checksum::play_log::<6>(LOG, 1000, 60_000);
+    let line = format!("checksum 0x{:08x} samples {}", p.checksum, p.samples);
+    let expected = include_str!("../../../firmware/joint-fw/expected.txt");
+    assert_eq!(line, expected.trim());
+    assert_eq!(p.rejected, 0);
+}
