@@ -425,7 +425,8 @@ impl<const N: usize> Interpreter<N> {
                     Some(Fault::Velocity)
                 } else if !within(abs(fb.torque), l.torque) {
                     Some(Fault::Torque)
-                } else if !(within(l.position.0, fb.position) && within(fb.position, l.position.1)) {
+                } else if !(within(l.position.0, fb.position) && within(fb.position, l.position.1))
+                {
                     Some(Fault::Position)
                 } else {
                     None
