@@ -105,5 +105,21 @@ fn bus(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, decompose, paper_eval, encode, bus);
+/// One 1 ms physics step of the IRB 4600 multibody under gravity with
+/// joint torques; steps per second (÷ 1000 = real-time factor at 1 kHz).
+fn arm_step(c: &mut Criterion) {
+    use arm_sim::{Arm, ArmConfig, Chain};
+    let chain = Chain::irb4600_40_255();
+    let q0 = arm_sim::circle::START_POSE_DEG.map(f64::to_radians);
+    let mut arm = Arm::new(&chain, &q0, ArmConfig::default());
+    let tau = chain.gravity_torques(&q0, 0.0);
+    let mut g = c.benchmark_group("throughput/arm");
+    g.throughput(Throughput::Elements(1));
+    g.bench_function("step_1ms", |b| {
+        b.iter(|| black_box(arm.step(black_box(&tau))))
+    });
+    g.finish();
+}
+
+criterion_group!(benches, decompose, paper_eval, encode, bus, arm_step);
 criterion_main!(benches);

@@ -1,0 +1,205 @@
+//! The arm as a Rapier multibody (reduced coordinates) under gravity,
+//! moved only by joint torques.
+//!
+//! Each link is a dynamic body with the URDF's mass, centre of mass and
+//! inertia (no colliders: the arm touches nothing, and self-contacts of a
+//! multibody are off); each joint a revolute multibody joint at the URDF
+//! origin. A joint torque τ is applied as +τ·axis on the child link and
+//! −τ·axis on the parent, which the multibody maps to exactly τ on that
+//! joint's coordinate and nothing on the others. Rapier's default joint
+//! damping is removed (friction belongs to the drive model); the drives'
+//! reflected rotor inertia can be set as Rapier's per-joint armature.
+
+use nalgebra::{Isometry3, Quaternion, Translation3, UnitQuaternion};
+use rapier3d::prelude::*;
+
+use crate::model::Chain;
+
+/// Simulation settings.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ArmConfig {
+    /// Step [s]. Default 1 ms.
+    pub dt: f64,
+    /// Gravity along −z [m/s²]. Default 9.81.
+    pub gravity: f64,
+    /// Extra inertia on each joint coordinate [kg·m²] (reflected rotors).
+    /// Default 0.
+    pub armature: [f64; 6],
+}
+
+impl Default for ArmConfig {
+    fn default() -> Self {
+        Self {
+            dt: 1e-3,
+            gravity: crate::kinematics::G,
+            armature: [0.0; 6],
+        }
+    }
+}
+
+/// Joint positions [rad] and velocities [rad/s].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ArmState {
+    /// Positions [rad].
+    pub q: [f64; 6],
+    /// Velocities [rad/s].
+    pub v: [f64; 6],
+}
+
+/// The simulated arm.
+pub struct Arm {
+    world: PhysicsWorld,
+    links: [RigidBodyHandle; 7],
+    joints: [MultibodyJointHandle; 6],
+    axes: [Vector; 6],
+    time: f64,
+}
+
+impl core::fmt::Debug for Arm {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        f.debug_struct("Arm").field("time", &self.time).finish()
+    }
+}
+
+fn vec3(v: &nalgebra::Vector3<f64>) -> Vector {
+    Vector::new(v.x, v.y, v.z)
+}
+
+fn to_pose(p: &Isometry3<f64>) -> Pose {
+    let q = p.rotation.quaternion();
+    Pose::from_parts(
+        vec3(&p.translation.vector),
+        Rotation::from_xyzw(q.i, q.j, q.k, q.w),
+    )
+}
+
+fn from_pose(p: &Pose) -> Isometry3<f64> {
+    let t = p.translation;
+    let r = p.rotation;
+    Isometry3::from_parts(
+        Translation3::new(t.x, t.y, t.z),
+        UnitQuaternion::from_quaternion(Quaternion::new(r.w, r.x, r.y, r.z)),
+    )
+}
+
+impl Arm {
+    /// Builds the arm of `chain` at rest at joint angles `q0`.
+    pub fn new(chain: &Chain, q0: &[f64; 6], cfg: ArmConfig) -> Self {
+        let mut world = PhysicsWorld::new();
+        world.gravity = Vector::new(0.0, 0.0, -cfg.gravity);
+        world.integration_parameters.dt = cfg.dt;
+        let zero = chain.link_poses(&[0.0; 6]);
+        let mut links = Vec::with_capacity(7);
+        for (k, l) in chain.links.iter().enumerate() {
+            let d = l.inertia;
+            let mprops = MassProperties::new(
+                vec3(&l.com),
+                l.mass,
+                Vector::new(d[(0, 0)], d[(1, 1)], d[(2, 2)]),
+            );
+            let b = if k == 0 {
+                RigidBodyBuilder::fixed()
+            } else {
+                RigidBodyBuilder::dynamic()
+            }
+            .pose(to_pose(&zero[k]))
+            .additional_mass_properties(mprops)
+            .can_sleep(false)
+            .build();
+            links.push(world.bodies.insert(b));
+        }
+        let mut joints = Vec::with_capacity(6);
+        for (j, jt) in chain.joints.iter().enumerate() {
+            // The joint frames' x axes carry the joint axis; the URDF origins
+            // here have no rotation (checked by the Rapier-vs-kinematics
+            // test), so the axis reads the same in parent and child.
+            let axis = vec3(&jt.axis.into_inner());
+            let data = GenericJointBuilder::new(JointAxesMask::LOCKED_REVOLUTE_AXES)
+                .local_frame1(to_pose(&jt.origin))
+                .local_frame2(Pose::IDENTITY)
+                .local_axis1(axis)
+                .local_axis2(axis)
+                .contacts_enabled(false)
+                .build();
+            let h = world
+                .multibody_joints
+                .insert(links[j], links[j + 1], data, true)
+                .expect("a serial chain makes one multibody");
+            joints.push(h);
+        }
+        let links: [RigidBodyHandle; 7] = links.try_into().expect("seven links");
+        let joints: [MultibodyJointHandle; 6] = joints.try_into().expect("six joints");
+        let axes = core::array::from_fn(|j| vec3(&chain.joints[j].axis.into_inner()));
+        let mut arm = Self {
+            world,
+            links,
+            joints,
+            axes,
+            time: 0.0,
+        };
+        {
+            let (mb, _) = arm
+                .world
+                .multibody_joints
+                .get_mut(arm.joints[0])
+                .expect("joint 1");
+            // Settle the root (fixed: no coordinates) before indexing the
+            // joint coordinates.
+            mb.forward_kinematics(&arm.world.bodies, true);
+            assert_eq!(mb.ndofs(), 6, "six joint coordinates");
+            mb.damping_mut().fill(0.0);
+            for j in 0..6 {
+                mb.armature_mut()[j] = cfg.armature[j];
+            }
+            mb.apply_displacements(q0);
+            mb.forward_kinematics(&arm.world.bodies, false);
+            mb.update_rigid_bodies(&mut arm.world.bodies, true);
+        }
+        arm
+    }
+
+    /// Simulated time [s].
+    pub fn time(&self) -> f64 {
+        self.time
+    }
+
+    /// Joint positions and velocities.
+    pub fn state(&self) -> ArmState {
+        let mut s = ArmState {
+            q: [0.0; 6],
+            v: [0.0; 6],
+        };
+        for j in 0..6 {
+            if let Some((mb, id)) = self.world.multibody_joints.get(self.joints[j]) {
+                if let Some(link) = mb.link(id) {
+                    s.q[j] = link.joint().coords()[3];
+                    s.v[j] = mb.joint_velocity(link)[0];
+                }
+            }
+        }
+        s
+    }
+
+    /// World poses of `base_link` … `link_6` as Rapier holds them.
+    pub fn link_poses(&self) -> [Isometry3<f64>; 7] {
+        core::array::from_fn(|k| from_pose(self.world.bodies[self.links[k]].position()))
+    }
+
+    /// Applies joint torques `tau` [N·m] for one step and returns the new
+    /// state.
+    pub fn step(&mut self, tau: &[f64; 6]) -> ArmState {
+        for k in 0..7 {
+            self.world.bodies[self.links[k]].reset_torques(false);
+        }
+        for j in 0..6 {
+            let t = if tau[j].is_finite() { tau[j] } else { 0.0 };
+            let rot = self.world.bodies[self.links[j + 1]].position().rotation;
+            let w = rot * self.axes[j] * t;
+            self.world.bodies[self.links[j + 1]].add_torque(w, false);
+            self.world.bodies[self.links[j]].add_torque(-w, false);
+        }
+        self.world.step();
+        self.time += self.world.integration_parameters.dt;
+        self.state()
+    }
+}
