@@ -5,6 +5,8 @@
 
 pub use mdlg_core as core;
 
+pub mod experiment;
+
 /// Path of a file under the repository's `assets/` folder.
 pub fn asset(rel: &str) -> std::path::PathBuf {
     std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
@@ -84,7 +86,13 @@ pub mod session {
         let mut t = 0;
         let mut seq = 0u8;
         while t <= end && s.sync_period_us > 0 {
-            out.push((t, encode(&Message::TimeSync { seq, time_us: t })?));
+            out.push((
+                t,
+                encode(&Message::TimeSync {
+                    seq,
+                    time_ns: t * 1000,
+                })?,
+            ));
             seq = seq.wrapping_add(1);
             t += s.sync_period_us;
         }

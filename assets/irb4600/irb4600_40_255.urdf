@@ -2,8 +2,8 @@
 <!-- ABB IRB 4600-40/2.55: written by make_urdf.py from assets/irb4600/README.md.
      Joint origins, axes, limits and speeds: ABB product specification (via ROS-Industrial
      abb_irb4600_support). MASSES, CENTRES OF MASS AND INERTIAS ARE ESTIMATES (no public
-     per-link data exists): boxes of the stated size and mass. Effort limits: the torque
-     limits of the MDLg paper's V-REP scene. -->
+     per-link data exists): boxes of the stated size and mass. EFFORT LIMITS ARE ESTIMATES
+     too: peak torques that hold the estimated arm with 40 kg at full reach. -->
 <robot name="abb_irb4600_40_255">
   <link name="base_link">
     <inertial>
@@ -117,42 +117,42 @@
     <child link="link_1"/>
     <origin xyz="0 0 0.495" rpy="0 0 0"/>
     <axis xyz="0 0 1"/>
-    <limit lower="-3.141593" upper="3.141593" effort="1000" velocity="3.054326"/>
+    <limit lower="-3.141593" upper="3.141593" effort="2500" velocity="3.054326"/>
   </joint>
   <joint name="joint_2" type="revolute">
     <parent link="link_1"/>
     <child link="link_2"/>
     <origin xyz="0.175 0 0" rpy="0 0 0"/>
     <axis xyz="0 1 0"/>
-    <limit lower="-1.570796" upper="2.617994" effort="1000" velocity="3.054326"/>
+    <limit lower="-1.570796" upper="2.617994" effort="4000" velocity="3.054326"/>
   </joint>
   <joint name="joint_3" type="revolute">
     <parent link="link_2"/>
     <child link="link_3"/>
     <origin xyz="0 0 1.095" rpy="0 0 0"/>
     <axis xyz="0 1 0"/>
-    <limit lower="-3.141593" upper="1.308997" effort="1000" velocity="3.054326"/>
+    <limit lower="-3.141593" upper="1.308997" effort="2000" velocity="3.054326"/>
   </joint>
   <joint name="joint_4" type="revolute">
     <parent link="link_3"/>
     <child link="link_4"/>
     <origin xyz="0 0 0.175" rpy="0 0 0"/>
     <axis xyz="1 0 0"/>
-    <limit lower="-6.981317" upper="6.981317" effort="1000" velocity="4.363323"/>
+    <limit lower="-6.981317" upper="6.981317" effort="600" velocity="4.363323"/>
   </joint>
   <joint name="joint_5" type="revolute">
     <parent link="link_4"/>
     <child link="link_5"/>
     <origin xyz="1.270 0 0" rpy="0 0 0"/>
     <axis xyz="0 1 0"/>
-    <limit lower="-2.181662" upper="2.094395" effort="250" velocity="4.363323"/>
+    <limit lower="-2.181662" upper="2.094395" effort="600" velocity="4.363323"/>
   </joint>
   <joint name="joint_6" type="revolute">
     <parent link="link_5"/>
     <child link="link_6"/>
     <origin xyz="0.135 0 0" rpy="0 0 0"/>
     <axis xyz="1 0 0"/>
-    <limit lower="-6.981317" upper="6.981317" effort="250" velocity="6.283185"/>
+    <limit lower="-6.981317" upper="6.981317" effort="300" velocity="6.283185"/>
   </joint>
   <joint name="joint_6-flange" type="fixed">
     <parent link="link_6"/>

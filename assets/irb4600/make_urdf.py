@@ -7,9 +7,9 @@ import math
 def box_inertia(m, x, y, z):
     return (m * (y * y + z * z) / 12, m * (x * x + z * z) / 12, m * (x * x + y * y) / 12)
 
-LIMITS = [  # lower, upper [deg], speed [deg/s], effort [N m]
-    (-180, 180, 175, 1000), (-90, 150, 175, 1000), (-180, 75, 175, 1000),
-    (-400, 400, 250, 1000), (-125, 120, 250, 250), (-400, 400, 360, 250)]
+LIMITS = [  # lower, upper [deg], speed [deg/s], effort [N m] (estimated peak torques)
+    (-180, 180, 175, 2500), (-90, 150, 175, 4000), (-180, 75, 175, 2000),
+    (-400, 400, 250, 600), (-125, 120, 250, 600), (-400, 400, 360, 300)]
 AXES = ["0 0 1", "0 1 0", "0 1 0", "1 0 0", "0 1 0", "1 0 0"]
 
 def variant(name, c2, c3, m2, m4):
@@ -28,8 +28,8 @@ def variant(name, c2, c3, m2, m4):
            f'<!-- ABB IRB 4600-{name}: written by make_urdf.py from assets/irb4600/README.md.',
            '     Joint origins, axes, limits and speeds: ABB product specification (via ROS-Industrial',
            '     abb_irb4600_support). MASSES, CENTRES OF MASS AND INERTIAS ARE ESTIMATES (no public',
-           '     per-link data exists): boxes of the stated size and mass. Effort limits: the torque',
-           '     limits of the MDLg paper\'s V-REP scene. -->',
+           '     per-link data exists): boxes of the stated size and mass. EFFORT LIMITS ARE ESTIMATES',
+           '     too: peak torques that hold the estimated arm with 40 kg at full reach. -->',
            f'<robot name="abb_irb4600_{name.replace("/", "_").replace(".", "")}">']
     for ln, (m, com, size) in links.items():
         ix, iy, iz = box_inertia(m, *size)

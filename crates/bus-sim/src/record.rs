@@ -57,19 +57,22 @@ const LOAD_SCHEMA: &str = r#"{"type":"object","title":"mdlg.BusLoad","properties
 "load_pct":{"type":"number","description":"busy share of the bucket"},
 "window_pct":{"type":"number","description":"busy share over the sliding window"}}}"#;
 
-/// Adds `/bus/frames` and `/bus/load` (sliding window of `window` load
-/// buckets) channels to an MCAP writer and writes `bus`'s records into them.
-/// Log times are the frames' end instants and the buckets' ends [ns].
+/// Adds `{prefix}/bus/frames` and `{prefix}/bus/load` (sliding window of
+/// `window` load buckets) channels to an MCAP writer and writes `bus`'s
+/// records into them, log times shifted by `offset_ns` (the frames' end
+/// instants and the buckets' ends [ns] + offset).
 pub fn write_mcap<W: Write + Seek>(
     bus: &Bus,
     window: usize,
+    prefix: &str,
+    offset_ns: u64,
     out: &mut mcap::Writer<W>,
 ) -> mcap::McapResult<()> {
     let meta = BTreeMap::new();
     let fs = out.add_schema("mdlg.BusFrame", "jsonschema", FRAME_SCHEMA.as_bytes())?;
-    let fc = out.add_channel(fs, "/bus/frames", "json", &meta)?;
+    let fc = out.add_channel(fs, &format!("{prefix}/bus/frames"), "json", &meta)?;
     let ls = out.add_schema("mdlg.BusLoad", "jsonschema", LOAD_SCHEMA.as_bytes())?;
-    let lc = out.add_channel(ls, "/bus/load", "json", &meta)?;
+    let lc = out.add_channel(ls, &format!("{prefix}/bus/load"), "json", &meta)?;
     let mut hex = String::with_capacity(128);
     for (seq, r) in bus.records().iter().enumerate() {
         hex.clear();
@@ -89,8 +92,8 @@ pub fn write_mcap<W: Write + Seek>(
             &mcap::records::MessageHeader {
                 channel_id: fc,
                 sequence: seq as u32,
-                log_time: r.end_ns,
-                publish_time: r.start_ns,
+                log_time: r.end_ns + offset_ns,
+                publish_time: r.start_ns + offset_ns,
             },
             msg.to_string().as_bytes(),
         )?;
@@ -107,8 +110,8 @@ pub fn write_mcap<W: Write + Seek>(
             &mcap::records::MessageHeader {
                 channel_id: lc,
                 sequence: k as u32,
-                log_time: t,
-                publish_time: t,
+                log_time: t + offset_ns,
+                publish_time: t + offset_ns,
             },
             msg.to_string().as_bytes(),
         )?;

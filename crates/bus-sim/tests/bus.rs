@@ -429,7 +429,7 @@ fn candump_and_mcap_outputs() {
     let mut buf = std::io::Cursor::new(Vec::new());
     {
         let mut w = mcap::Writer::new(&mut buf).unwrap();
-        bus_sim::record::write_mcap(&bus, 10, &mut w).unwrap();
+        bus_sim::record::write_mcap(&bus, 10, "", 0, &mut w).unwrap();
         w.finish().unwrap();
     }
     let bytes = buf.into_inner();

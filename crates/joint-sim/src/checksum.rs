@@ -67,7 +67,7 @@ pub fn play_log<const J: usize>(log: &str, tick_us: u64, max_ticks: u32) -> Play
                         break;
                     }
                     for ip in joints.iter_mut() {
-                        if ip.on_frame(&f, t).is_err() {
+                        if ip.on_frame(&f, t * 1000).is_err() {
                             rejected += 1;
                         }
                     }
@@ -78,7 +78,7 @@ pub fn play_log<const J: usize>(log: &str, tick_us: u64, max_ticks: u32) -> Play
         }
         let mut all_done = lines.peek().is_none();
         for ip in joints.iter_mut() {
-            let t = ip.tick(now, None);
+            let t = ip.tick(now * 1000, None);
             h.write(&t.reference.p.to_le_bytes());
             samples += 1;
             all_done &= matches!(t.mode, Mode::Finished | Mode::Stopped);

@@ -1,26 +1,38 @@
 //! The joint's local clock disciplined by the master's time-sync messages.
 //!
 //! A joint's oscillator runs at `1 + drift` of the master's rate. Each sync
-//! message carries the master's time when it was sent; the joint pairs it
-//! with its local time of receipt. The estimate of master time is a line
-//! through the last anchor with a slope (rate) learned from successive syncs;
-//! the phase is corrected by half the prediction error per sync and the rate
-//! by a low-passed two-point estimate, so delivery jitter does not jump the
-//! playback. All joints see each sync frame at the same instant (within
-//! their receive delays), so they agree with one another far better than
-//! with the master; the constant transport delay of the sync frame is a
-//! common offset, which the master removes by stamping the frame with its
-//! expected delivery time.
+//! message carries the master's time at which it expects the frame to be
+//! delivered; the joint pairs it with its local time of receipt. A frame can
+//! only come late (queued behind another frame, or losing arbitration),
+//! never early, so every sample lies on or below the true line
+//! `master = r·local + c`. The clock keeps the last [`WINDOW`] samples and
+//! fits the line that lies above all of them with the least total gap (the
+//! linear-programming skew estimator of network clock sync: the best line
+//! is an edge of the samples' upper hull), with the rate bounded to ±1000
+//! ppm; the rate is that slope low-passed from sync to sync, the offset the
+//! upper envelope (least-delayed sample) under it. A delayed sync then only
+//! matters if every sync of the window is delayed: the error floor is the
+//! least delay in the window. All joints
+//! see each sync frame at the same instant (within their receive delays),
+//! so they agree with one another even better than with the master.
+
+/// Sync samples kept.
+pub const WINDOW: usize = 16;
+/// Low-pass gain of the rate estimate per sync.
+const RATE_GAIN: f64 = 0.2;
 
 /// Sync state.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SyncClock {
-    anchor_local: f64,
-    anchor_master: f64,
+    samples: [(f64, f64); WINDOW],
+    len: usize,
+    head: usize,
     rate: f64,
+    offset: f64,
+    fitted: bool,
     synced: bool,
-    /// Last prediction error [µs].
-    last_error_us: f64,
+    /// Last prediction error [ns].
+    last_error_ns: f64,
 }
 
 impl Default for SyncClock {
@@ -29,18 +41,18 @@ impl Default for SyncClock {
     }
 }
 
-const PHASE_GAIN: f64 = 0.5;
-const RATE_GAIN: f64 = 0.2;
-
 impl SyncClock {
     /// A clock that reads local time until the first sync.
     pub fn new() -> Self {
         Self {
-            anchor_local: 0.0,
-            anchor_master: 0.0,
+            samples: [(0.0, 0.0); WINDOW],
+            len: 0,
+            head: 0,
             rate: 1.0,
+            offset: 0.0,
+            fitted: false,
             synced: false,
-            last_error_us: 0.0,
+            last_error_ns: 0.0,
         }
     }
 
@@ -54,42 +66,90 @@ impl SyncClock {
         self.rate
     }
 
-    /// The last sync's prediction error (master − predicted) [µs].
-    pub fn last_error_us(&self) -> f64 {
-        self.last_error_us
+    /// The last sync's prediction error (master − predicted) [ns].
+    pub fn last_error_ns(&self) -> f64 {
+        self.last_error_ns
     }
 
-    /// Master time [µs] at local time `local_us`.
-    pub fn master_us(&self, local_us: u64) -> f64 {
+    /// Master time [ns] at local time `local_ns`.
+    pub fn master_ns(&self, local_ns: u64) -> f64 {
         if !self.synced {
-            return local_us as f64;
+            return local_ns as f64;
         }
-        self.anchor_master + (local_us as f64 - self.anchor_local) * self.rate
+        // Relative to the newest sample keeps the products small.
+        let (l0, _) = self.samples[(self.head + WINDOW - 1) % WINDOW];
+        (local_ns as f64 - l0) * self.rate + self.offset
     }
 
-    /// A sync message with master time `master_us` received at `local_us`.
-    pub fn sync(&mut self, master_us: u64, local_us: u64) {
-        let (m, l) = (master_us as f64, local_us as f64);
-        if !self.synced {
-            self.anchor_local = l;
-            self.anchor_master = m;
-            self.synced = true;
-            return;
+    fn sample(&self, i: usize) -> (f64, f64) {
+        // i = 0 is the oldest.
+        self.samples[(self.head + WINDOW - self.len + i) % WINDOW]
+    }
+
+    /// A sync message with master time `master_ns` received at `local_ns`.
+    pub fn sync(&mut self, master_ns: u64, local_ns: u64) {
+        let (m, l) = (master_ns as f64, local_ns as f64);
+        if self.synced {
+            let (lp, _) = self.samples[(self.head + WINDOW - 1) % WINDOW];
+            if l.is_nan() || l <= lp {
+                return;
+            }
+            self.last_error_ns = m - self.master_ns(local_ns);
         }
-        let dl = l - self.anchor_local;
-        if dl.is_nan() || dl <= 0.0 {
-            return;
+        self.samples[self.head] = (l, m);
+        self.head = (self.head + 1) % WINDOW;
+        self.len = (self.len + 1).min(WINDOW);
+        self.synced = true;
+        let (l0, _) = self.samples[(self.head + WINDOW - 1) % WINDOW];
+        // Every pair spans a candidate line; keep the feasible one (all
+        // samples on or below it, 1 ns slack for rounding) with the least
+        // total gap.
+        let mut fit: Option<(f64, f64, f64)> = None; // (gap, rate, offset at l0)
+        for a in 0..self.len {
+            for b in a + 1..self.len {
+                let (la, ma) = self.sample(a);
+                let (lb, mb) = self.sample(b);
+                if lb - la < 1e6 {
+                    continue;
+                }
+                let r = (mb - ma) / (lb - la);
+                if !(0.999..=1.001).contains(&r) {
+                    continue;
+                }
+                let mut gap = 0.0;
+                let mut ok = true;
+                for k in 0..self.len {
+                    let (lk, mk) = self.sample(k);
+                    let g = ma + r * (lk - la) - mk;
+                    if g < -1.0 {
+                        ok = false;
+                        break;
+                    }
+                    gap += g;
+                }
+                if ok && fit.is_none_or(|f| gap < f.0) {
+                    fit = Some((gap, r, ma + r * (l0 - la)));
+                }
+            }
         }
-        let predicted = self.master_us(local_us);
-        let err = m - predicted;
-        self.last_error_us = err;
-        // Two-point rate through the old anchor, low-passed and bounded to
-        // ±1000 ppm (no crystal is worse; a wild sync cannot run away).
-        let measured = (m - self.anchor_master) / dl;
-        let r = self.rate + RATE_GAIN * (measured - self.rate);
-        self.rate = r.clamp(0.999, 1.001);
-        self.anchor_local = l;
-        self.anchor_master = predicted + PHASE_GAIN * err;
+        if let Some((_, r, _)) = fit {
+            // The hull edge's slope is noisy when its two samples are close:
+            // low-pass it (the drift of a crystal changes slowly).
+            self.rate = if self.fitted {
+                self.rate + RATE_GAIN * (r - self.rate)
+            } else {
+                r
+            };
+            self.fitted = true;
+        }
+        // Offset: the upper envelope (least-delayed sample) under that rate.
+        let r = self.rate;
+        self.offset = (0..self.len)
+            .map(|i| {
+                let (li, mi) = self.sample(i);
+                mi + (l0 - li) * r
+            })
+            .fold(f64::NEG_INFINITY, f64::max);
     }
 }
 
@@ -104,19 +164,21 @@ mod tests {
             let mut worst = 0.0f64;
             let mut x = 12345u32;
             for k in 0..500u64 {
-                let master = k * 10_000; // a sync every 10 ms
+                let master = k * 10_000_000; // a sync every 10 ms [ns]
                 x = x.wrapping_mul(1_103_515_245).wrapping_add(12345);
-                let jitter = f64::from((x >> 16) % 11) - 5.0; // ±5 µs delivery jitter
-                let local = ((master as f64) * (1.0 + drift_ppm * 1e-6) + 70.0 + jitter) as u64;
+                // Delivery only ever late: 0 … 10 µs beyond the stamp.
+                let late = f64::from((x >> 16) % 10_001);
+                let local = ((master as f64 + late) * (1.0 + drift_ppm * 1e-6)) as u64;
                 if k > 100 {
-                    // Between syncs: predict the master time 5 ms later.
-                    let l_mid = local + 5_000;
-                    let m_mid = (l_mid as f64 - 70.0) / (1.0 + drift_ppm * 1e-6);
-                    worst = worst.max((c.master_us(l_mid) - m_mid).abs());
+                    // Settled (1 s); between syncs: 5 ms after this one.
+                    let m_mid = master as f64 + 5e6;
+                    let l_mid = (m_mid * (1.0 + drift_ppm * 1e-6)) as u64;
+                    worst = worst.max((c.master_ns(l_mid) - m_mid).abs());
                 }
                 c.sync(master, local);
             }
-            assert!(worst < 10.0, "{drift_ppm} ppm: {worst} µs");
+            // The error floor is the least delay among the window's syncs.
+            assert!(worst < 5_000.0, "{drift_ppm} ppm: {worst} ns");
         }
     }
 }

@@ -1,7 +1,7 @@
 //! The segment interpreter: frames in; set-points, faults and status
 //! frames out. Sans-IO and allocation-free: the caller passes every frame
 //! with its local time of arrival and calls [`Interpreter::tick`] at the
-//! servo rate with the local time and the drive's feedback.
+//! servo rate with the local time [ns] and the drive's feedback.
 //!
 //! Life of a stream: a segment frame with a start record configures the
 //! stream (the joint holds the start position); rows fill a queue of
@@ -175,8 +175,8 @@ pub struct Interpreter<const N: usize> {
     ended: bool,
     reference: State,
     have_reference: bool,
-    last_status_us: Option<u64>,
-    last_tick_us: Option<u64>,
+    last_status_ns: Option<u64>,
+    last_tick_ns: Option<u64>,
     following_error: f64,
     last_position: f64,
 }
@@ -198,8 +198,8 @@ impl<const N: usize> Interpreter<N> {
             ended: false,
             reference: State::default(),
             have_reference: false,
-            last_status_us: None,
-            last_tick_us: None,
+            last_status_ns: None,
+            last_tick_ns: None,
             following_error: 0.0,
             last_position: 0.0,
         }
@@ -249,8 +249,8 @@ impl<const N: usize> Interpreter<N> {
         self.current = None;
     }
 
-    /// Handles one received frame at local time `now_us`.
-    pub fn on_frame(&mut self, f: &FdFrame, now_us: u64) -> Result<(), RxError> {
+    /// Handles one received frame at local time `now_ns` [ns].
+    pub fn on_frame(&mut self, f: &FdFrame, now_ns: u64) -> Result<(), RxError> {
         match decode(f)? {
             Message::EmergencyStop { .. } => {
                 let lim = self.cfg.estop;
@@ -276,14 +276,20 @@ impl<const N: usize> Interpreter<N> {
                 }
                 Command::End => self.ended = true,
             },
-            Message::TimeSync { time_us, .. } => self.clock.sync(time_us, now_us),
+            Message::TimeSync { time_ns, .. } => self.clock.sync(time_ns, now_ns),
             Message::Segments(s) => {
                 if s.seq == 0 && s.has_start {
                     if self.mode == Mode::Playing {
                         return Err(RxError::Busy);
                     }
                     if matches!(self.mode, Mode::Finished | Mode::Idle | Mode::Ready) {
+                        // A `Start` that came before the stream's first frame
+                        // belongs to this stream.
+                        let start = (self.mode == Mode::Idle).then_some(self.start_at_us);
                         self.reset_stream();
+                        if let Some(s) = start {
+                            self.start_at_us = s;
+                        }
                     }
                 }
                 if matches!(self.mode, Mode::Stopping | Mode::Stopped) {
@@ -374,19 +380,19 @@ impl<const N: usize> Interpreter<N> {
         self.stop = None;
     }
 
-    /// Stream time [s] at local time `now_us`, once started.
-    pub fn stream_time(&self, now_us: u64) -> Option<f64> {
+    /// Stream time [s] at local time `now_ns`, once started.
+    pub fn stream_time(&self, now_ns: u64) -> Option<f64> {
         let at = self.start_at_us?;
-        Some((self.clock.master_us(now_us) - f64::from(at)) * 1e-6)
+        Some((self.clock.master_ns(now_ns) - f64::from(at) * 1e3) * 1e-9)
     }
 
-    /// One servo tick at local time `now_us` with the drive's feedback
-    /// (`None` before the drive reports).
-    pub fn tick(&mut self, now_us: u64, fb: Option<Feedback>) -> Tick {
+    /// One servo tick at local time `now_ns` [ns] with the drive's
+    /// feedback (`None` before the drive reports).
+    pub fn tick(&mut self, now_ns: u64, fb: Option<Feedback>) -> Tick {
         let dt = self
-            .last_tick_us
-            .map_or(0.0, |l| now_us.saturating_sub(l) as f64 * 1e-6);
-        self.last_tick_us = Some(now_us);
+            .last_tick_ns
+            .map_or(0.0, |l| now_ns.saturating_sub(l) as f64 * 1e-9);
+        self.last_tick_ns = Some(now_ns);
         if !self.have_reference {
             if let Some(fb) = fb {
                 self.reference = State {
@@ -398,7 +404,7 @@ impl<const N: usize> Interpreter<N> {
             }
         }
         match self.mode {
-            Mode::Playing => self.play(now_us),
+            Mode::Playing => self.play(now_ns),
             Mode::Stopping => {
                 if let Some(s) = self.stop.as_mut() {
                     self.reference = s.step(dt);
@@ -454,7 +460,7 @@ impl<const N: usize> Interpreter<N> {
             self.mode = Mode::Stopped;
             self.stop = None;
         }
-        let status = self.status_due(now_us);
+        let status = self.status_due(now_ns);
         Tick {
             reference: self.reference,
             mode: self.mode,
@@ -463,8 +469,8 @@ impl<const N: usize> Interpreter<N> {
         }
     }
 
-    fn play(&mut self, now_us: u64) {
-        let Some(t) = self.stream_time(now_us) else {
+    fn play(&mut self, now_ns: u64) {
+        let Some(t) = self.stream_time(now_ns) else {
             return;
         };
         if t < 0.0 {
@@ -502,17 +508,17 @@ impl<const N: usize> Interpreter<N> {
         }
     }
 
-    fn status_due(&mut self, now_us: u64) -> Option<FdFrame> {
-        let p = u64::from(self.cfg.status_period_us);
+    fn status_due(&mut self, now_ns: u64) -> Option<FdFrame> {
+        let p = u64::from(self.cfg.status_period_us) * 1000;
         if p == 0 {
             return None;
         }
-        if let Some(l) = self.last_status_us {
-            if now_us < l + p {
+        if let Some(l) = self.last_status_ns {
+            if now_ns < l + p {
                 return None;
             }
         }
-        self.last_status_us = Some(now_us);
+        self.last_status_ns = Some(now_ns);
         let clamp = |x: f64| -> i32 {
             if x.is_finite() {
                 x.clamp(i32::MIN as f64, i32::MAX as f64) as i32

@@ -50,22 +50,25 @@ pub const IRB4600_LOAD_INERTIA: [f64; 6] = [300.0, 350.0, 90.0, 4.0, 3.0, 0.3];
 impl DriveParams {
     /// Parameters for IRB 4600 axis `axis` (0 ..= 5) from the estimates in
     /// `docs/irb4600.md` (ratios 150/150/140/110/100/70, rotor inertias
-    /// 2.5e-3/2.5e-3/2e-3/3e-4/3e-4/1.5e-4 kg·m², torque limits 1000 N·m on
-    /// axes 1–4 and 250 N·m on 5–6 as in the paper's scene, 1 kHz current
-    /// loop, 20-bit encoders), with gains for a 40 Hz velocity loop and a
-    /// 10 Hz position loop on `load_inertia` plus the reflected rotor.
+    /// 2.5e-3/2.5e-3/2e-3/3e-4/3e-4/1.5e-4 kg·m², 1 kHz current loop,
+    /// 20-bit encoders), with gains for a 40 Hz velocity loop and a 10 Hz
+    /// position loop on `load_inertia` plus the reflected rotor. Peak joint
+    /// torques 2500/4000/2000/600/600/300 N·m are estimates sized to hold the
+    /// estimated arm (`assets/irb4600`, 2.1 kN·m of gravity on axis 2) with
+    /// its 40 kg payload at full reach; the paper's V-REP limits (1000 N·m,
+    /// 250 N·m) cannot hold those masses.
     pub fn irb4600(axis: usize, load_inertia: f64) -> Self {
         let a = axis.min(5);
         let ratio = [150.0, 150.0, 140.0, 110.0, 100.0, 70.0][a];
         let rotor = [2.5e-3, 2.5e-3, 2e-3, 3e-4, 3e-4, 1.5e-4][a];
-        let limit = [1000.0, 1000.0, 1000.0, 1000.0, 250.0, 250.0][a];
+        let limit = [2500.0, 4000.0, 2000.0, 600.0, 600.0, 300.0][a];
         let mut p = Self {
             gear_ratio: ratio,
             efficiency: 0.9,
             rotor_inertia: rotor,
             torque_limit: limit,
-            coulomb: 0.02 * limit,
-            viscous: 0.01 * limit,
+            coulomb: [25.0, 40.0, 20.0, 6.0, 6.0, 3.0][a],
+            viscous: [10.0, 10.0, 10.0, 3.0, 3.0, 1.5][a],
             current_bandwidth_hz: 1000.0,
             encoder_bits: 20,
             kp: 0.0,

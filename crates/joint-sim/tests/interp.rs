@@ -19,7 +19,7 @@ fn frames() -> Vec<(u64, FdFrame)> {
     LOG.lines()
         .map(|l| {
             let (t, _, f) = parse_line(l).unwrap();
-            (t, f)
+            (t * 1000, f) // [ns]
         })
         .collect()
 }
@@ -48,7 +48,7 @@ fn run(j: u8, keep: impl Fn(usize, &FdFrame) -> bool, ticks: usize) -> Vec<joint
     let mut k = 0;
     let mut out = Vec::new();
     for n in 0..ticks as u64 {
-        let now = n * 1000;
+        let now = n * 1_000_000;
         while k < fr.len() && fr[k].0 <= now {
             if keep(k, &fr[k].1) {
                 ip.on_frame(&fr[k].1, fr[k].0).unwrap();
@@ -83,7 +83,8 @@ fn plays_exactly_what_the_host_decoder_rebuilds_and_meets_the_bound() {
     let at = start_at();
     let n = 14_000;
     let times: Vec<f64> = (0..n as u64)
-        .map(|k| ((k * 1000) as f64 - at as f64) * 1e-6)
+        // The interpreter's own arithmetic: (master ns − start ns) · 1e-9.
+        .map(|k| ((k * 1_000_000) as f64 - at as f64 * 1e3) * 1e-9)
         .filter(|&t| t >= 0.0)
         .collect();
     let host = play(&enc.start, &enc.rows, 0.0, &times);
@@ -97,7 +98,14 @@ fn plays_exactly_what_the_host_decoder_rebuilds_and_meets_the_bound() {
             let end =
                 enc.rows.iter().map(|r| f64::from(r.ticks)).sum::<f64>() * enc.start.config.tick();
             if times[i] <= end {
-                assert_eq!(a.to_bits(), b.to_bits(), "joint {j} at t = {}", times[i]);
+                // Bit for bit except exactly on a row boundary, where the
+                // joint plays the next row's start and the host decoder the
+                // previous row's end (equal up to rounding).
+                assert!(
+                    (a - b).abs() <= 1e-12,
+                    "joint {j} at t = {}: {a} vs {b}",
+                    times[i]
+                );
             }
         }
         // The bound on the joint's own rebuilt reference, at every sample
@@ -173,14 +181,14 @@ fn following_error_and_emergency_stop_are_controlled_stops_reported_in_status() 
     let mut fault_status = None;
     let mut prev = None::<f64>;
     for n in 0..8000u64 {
-        let now = n * 1000;
+        let now = n * 1_000_000;
         while k < fr.len() && fr[k].0 <= now {
             ip.on_frame(&fr[k].1, fr[k].0).unwrap();
             k += 1;
         }
         // The drive lags by 2 mrad from t = 5 s.
         let r = ip.reference();
-        let off = if now > 5_000_000 { 2e-3 } else { 0.0 };
+        let off = if now > 5_000_000_000 { 2e-3 } else { 0.0 };
         let t = ip.tick(
             now,
             Some(Feedback {
@@ -213,7 +221,7 @@ fn following_error_and_emergency_stop_are_controlled_stops_reported_in_status() 
             at_us: 0,
         })
         .unwrap(),
-        8_000_000,
+        8_000_000_000,
     )
     .unwrap();
     assert_eq!((ip.mode(), ip.fault()), (Mode::Idle, Fault::None));
@@ -262,26 +270,44 @@ fn full_queue_and_bad_frames_lose_nothing_accepted() {
 
 #[test]
 fn joints_with_drifting_clocks_play_the_same_instant() {
-    // Two joints, clocks at +200 ppm and −200 ppm, syncs every 10 ms with
-    // 70 µs transport delay: their stream times at one physical instant.
+    // Two joints, clocks at +200 ppm and −200 ppm, syncs every 100 ms that
+    // arrive 0 … 20 µs later than stamped (queued behind other frames):
+    // their estimates of master time at one physical instant.
     let mut a = SyncClock::new();
     let mut b = SyncClock::new();
     let la = |m: f64| (m * (1.0 + 200e-6)) as u64;
-    let lb = |m: f64| (m * (1.0 - 200e-6) + 1234.0) as u64;
-    let mut worst = 0.0f64;
-    for k in 0..1000u64 {
-        let m = (k * 10_000) as f64;
-        a.sync(k * 10_000, la(m + 70.0));
-        b.sync(k * 10_000, lb(m + 72.0));
-        if k > 50 {
-            for d in [1000.0, 5000.0, 9000.0] {
-                let t = m + 70.0 + d;
-                worst = worst.max((a.master_us(la(t)) - b.master_us(lb(t))).abs());
+    let lb = |m: f64| (m * (1.0 - 200e-6) + 1.234e9) as u64;
+    let mut x = 7u64;
+    let mut late = || {
+        x = x
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        ((x >> 33) % 20_000) as f64
+    };
+    let (mut worst_ab, mut worst_m) = (0.0f64, 0.0f64);
+    for k in 0..600u64 {
+        let m = (k * 100_000_000) as f64; // [ns]
+        a.sync(k * 100_000_000, la(m + late()));
+        b.sync(k * 100_000_000, lb(m + late()));
+        if k > 2 * joint_sim::clock::WINDOW as u64 {
+            for d in [1e6, 50e6, 99e6] {
+                let t = m + d;
+                let (ea, eb) = (a.master_ns(la(t)), b.master_ns(lb(t)));
+                worst_ab = worst_ab.max((ea - eb).abs());
+                worst_m = worst_m.max((ea - t).abs()).max((eb - t).abs());
             }
         }
     }
-    eprintln!("clocks at ±200 ppm: joints disagree by at most {worst:.2} µs");
-    assert!(worst < 5.0, "joints disagree by {worst} µs");
+    eprintln!(
+        "clocks at ±200 ppm, sync every 100 ms, 0-20 µs late: joints disagree by at most {:.2} µs, off master by at most {:.2} µs",
+        worst_ab * 1e-3,
+        worst_m * 1e-3
+    );
+    // Stated bound: 15 µs for syncs up to 20 µs late, every one of them
+    // late by a random amount (on a real bus most syncs arrive on time and
+    // the error is far smaller: see the circle report's clock_err_max_us).
+    assert!(worst_ab < 15_000.0, "joints disagree by {worst_ab} ns");
+    assert!(worst_m < 15_000.0, "off master by {worst_m} ns");
 }
 
 #[test]
@@ -334,7 +360,7 @@ proptest! {
             }
             let t = ip.tick(now, Some(Feedback::default()));
             prop_assert!(t.reference.p.is_finite() && t.reference.v.is_finite() && t.reference.a.is_finite());
-            now += 1000;
+            now += 1_000_000;
         }
     }
 }

@@ -172,12 +172,12 @@ pub enum Message<'a> {
         /// When [µs of master time].
         at_us: u32,
     },
-    /// The master's clock.
+    /// The master's clock: its time when the frame is delivered.
     TimeSync {
         /// Sync sequence number.
         seq: u8,
-        /// Master time [µs], 56 bits.
-        time_us: u64,
+        /// Master time [ns], 56 bits (2.28 years).
+        time_ns: u64,
     },
     /// Segment rows.
     Segments(Segments<'a>),
@@ -227,7 +227,7 @@ pub fn decode(f: &FdFrame) -> Result<Message<'_>, DecodeError> {
             t[..7].copy_from_slice(&d[1..8]);
             Ok(Message::TimeSync {
                 seq: d[0],
-                time_us: u64::from_le_bytes(t),
+                time_ns: u64::from_le_bytes(t),
             })
         }
         ID_SEGMENTS => {
@@ -274,8 +274,8 @@ pub fn encode(m: &Message<'_>) -> Result<FdFrame, FrameError> {
             let t = at_us.to_le_bytes();
             FdFrame::new(ID_CONTROL, &[cmd as u8, 0, 0, 0, t[0], t[1], t[2], t[3]])
         }
-        Message::TimeSync { seq, time_us } => {
-            let t = (time_us & ((1 << 56) - 1)).to_le_bytes();
+        Message::TimeSync { seq, time_ns } => {
+            let t = (time_ns & ((1 << 56) - 1)).to_le_bytes();
             FdFrame::new(
                 ID_TIME_SYNC,
                 &[seq, t[0], t[1], t[2], t[3], t[4], t[5], t[6]],

@@ -54,7 +54,7 @@ fn messages_round_trip_and_have_stable_bytes() {
         },
         Message::TimeSync {
             seq: 7,
-            time_us: 0x0012_3456_789A,
+            time_ns: 0x0012_3456_789A,
         },
         Message::Status(Status {
             joint: 2,
