@@ -121,5 +121,51 @@ fn arm_step(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, decompose, paper_eval, encode, bus, arm_step);
+/// One servo tick of the joint interpreter playing PVT5 (per joint).
+fn interp_tick(c: &mut Criterion) {
+    use joint_sim::{Config, Interpreter};
+    let log = std::fs::read_to_string(mdlg::asset("frames/pvt5.log")).unwrap();
+    let frames: Vec<(u64, mdlg_wire::FdFrame)> = log
+        .lines()
+        .map(|l| {
+            let (t, _, f) = mdlg_wire::candump::parse_line(l).unwrap();
+            (t * 1000, f)
+        })
+        .collect();
+    let mut loaded: Interpreter<16> = Interpreter::new(Config {
+        joint: 1,
+        ..Config::default()
+    });
+    for (t, f) in &frames {
+        if f.id() != mdlg_wire::msg::ID_TIME_SYNC {
+            loaded.on_frame(f, *t).unwrap();
+        }
+    }
+    // One pass over the motion: stream time 0 ..= 12.9 s at 1 kHz.
+    const TICKS: u64 = 12_900;
+    let mut g = c.benchmark_group("throughput/interp");
+    g.throughput(Throughput::Elements(TICKS));
+    g.bench_function("tick/joint", |b| {
+        b.iter_batched_ref(
+            || loaded.clone(),
+            |ip| {
+                for k in 0..TICKS {
+                    black_box(ip.tick(black_box(14_000_000 + k * 1_000_000), None));
+                }
+            },
+            criterion::BatchSize::SmallInput,
+        )
+    });
+    g.finish();
+}
+
+criterion_group!(
+    benches,
+    decompose,
+    paper_eval,
+    encode,
+    bus,
+    arm_step,
+    interp_tick
+);
 criterion_main!(benches);

@@ -158,8 +158,13 @@ fn missing_segments_end_in_an_underrun_stop_without_a_jump() {
         assert!((w[1].reference.p - w[0].reference.p).abs() < 2e-3);
         assert!((w[1].reference.v - w[0].reference.v).abs() < 0.2);
     }
-    for t in &out[i..] {
-        assert!(t.reference.a.abs() <= stop_lim.accel + 0.5);
+    // The stop: |a| ≤ A, |jerk| ≤ J (one tick's change of acceleration).
+    for t in &out[i + 1..] {
+        assert!(t.reference.a.abs() <= stop_lim.accel + 1e-9, "{t:?}");
+    }
+    for w in out[i..].windows(2) {
+        let jerk = (w[1].reference.a - w[0].reference.a).abs() / 1e-3;
+        assert!(jerk <= stop_lim.jerk * (1.0 + 1e-9), "jerk {jerk}");
     }
     let end = out.last().unwrap();
     assert_eq!((end.reference.v, end.reference.a), (0.0, 0.0));

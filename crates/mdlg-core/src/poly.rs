@@ -144,7 +144,14 @@ pub fn basis(r: usize, i: usize, tau: f64) -> (f64, f64, f64) {
     }
     // To τ: d/dτ = 2 d/dx.
     let (lp, ld, ls) = (p1, 2.0 * d1, 4.0 * s1);
-    // Weight w = 4^{r+1} u^{r+1}, u = τ − τ².
+    let (w, dw, ddw) = bubble_weight(r, tau);
+    (w * lp, dw * lp + w * ld, ddw * lp + 2.0 * dw * ld + w * ls)
+}
+
+/// The bubbles' weight `w = 4^{r+1} u^{r+1}`, `u = τ − τ²`, with its first
+/// two τ-derivatives.
+#[inline]
+fn bubble_weight(r: usize, tau: f64) -> (f64, f64, f64) {
     let u = tau - tau * tau;
     let (du, ddu) = (1.0 - 2.0 * tau, -2.0);
     let k = (r + 1) as u32;
@@ -158,7 +165,7 @@ pub fn basis(r: usize, i: usize, tau: f64) -> (f64, f64, f64) {
         } else {
             0.0
         } + crate::math::powi(u, k - 1) * ddu);
-    (w * lp, dw * lp + w * ld, ddw * lp + 2.0 * dw * ld + w * ls)
+    (w, dw, ddw)
 }
 
 /// One joint's segment as the joint plays it.
@@ -201,11 +208,40 @@ impl Segment {
         let mut q = self.start.p + v0 * tau + 0.5 * a0 * tau * tau;
         let mut dq = v0 + a0 * tau;
         let mut ddq = a0;
-        for i in 0..self.n.min(MAX_COEFS) {
-            let (b, db, ddb) = basis(r, i, tau);
+        let n = self.n.min(MAX_COEFS);
+        for i in 0..n.min(r + 1) {
+            let (b, db, ddb) = endpoint(r, i, tau);
             q += self.c[i] * b;
             dq += self.c[i] * db;
             ddq += self.c[i] * ddb;
+        }
+        if n > r + 1 {
+            // The bubbles in one pass: the weight once, the Legendre
+            // recurrence advanced one degree per bubble. The arithmetic is
+            // exactly that of `basis` (same operations, same order), so the
+            // result is bit-identical to summing `basis(r, i, τ)`.
+            let (w, dw, ddw) = bubble_weight(r, tau);
+            let x = 2.0 * tau - 1.0;
+            let (mut p0, mut d0, mut s0) = (1.0, 0.0, 0.0);
+            let (mut p1, mut d1, mut s1) = (x, 1.0, 0.0);
+            for (m, &c) in self.c[r + 1..n].iter().enumerate() {
+                let (pm, dm, sm) = match m {
+                    0 => (p0, d0, s0),
+                    1 => (p1, d1, s1),
+                    _ => {
+                        let nf = (m - 1) as f64;
+                        let p2 = ((2.0 * nf + 1.0) * x * p1 - nf * p0) / (nf + 1.0);
+                        let d2 = d0 + (2.0 * nf + 1.0) * p1;
+                        let s2 = s0 + (2.0 * nf + 1.0) * d1;
+                        (p0, d0, s0, p1, d1, s1) = (p1, d1, s1, p2, d2, s2);
+                        (p1, d1, s1)
+                    }
+                };
+                let (lp, ld, ls) = (pm, 2.0 * dm, 4.0 * sm);
+                q += c * (w * lp);
+                dq += c * (dw * lp + w * ld);
+                ddq += c * (ddw * lp + 2.0 * dw * ld + w * ls);
+            }
         }
         (q, dq, ddq)
     }
@@ -235,6 +271,58 @@ impl Segment {
             p: q,
             v: dq / self.dur,
             a: ddq / (self.dur * self.dur),
+        }
+    }
+}
+
+#[cfg(test)]
+mod one_pass_tests {
+    use super::*;
+
+    #[test]
+    fn one_pass_evaluation_is_bit_identical_to_basis_sums() {
+        let mut x = 0x1234_5678_9ABC_DEF0u64;
+        let mut rnd = || {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            (x >> 11) as f64 / (1u64 << 53) as f64
+        };
+        for cont in [Continuity::C0, Continuity::C1, Continuity::C2] {
+            for _ in 0..2000 {
+                let mut seg = Segment::hold(
+                    0.3,
+                    0.05 + rnd(),
+                    State {
+                        p: rnd(),
+                        v: rnd() - 0.5,
+                        a: rnd() - 0.5,
+                    },
+                    cont,
+                );
+                seg.n = (rnd() * MAX_COEFS as f64) as usize;
+                for c in seg.c.iter_mut() {
+                    *c = rnd() - 0.5;
+                }
+                let tau = rnd() * 1.2 - 0.1;
+                let r = cont.order();
+                let t = seg.dur;
+                let (v0, a0) = (seg.start.v * t, seg.start.a * t * t);
+                let mut q = seg.start.p + v0 * tau + 0.5 * a0 * tau * tau;
+                let mut dq = v0 + a0 * tau;
+                let mut ddq = a0;
+                for i in 0..seg.n {
+                    let (b, db, ddb) = basis(r, i, tau);
+                    q += seg.c[i] * b;
+                    dq += seg.c[i] * db;
+                    ddq += seg.c[i] * ddb;
+                }
+                let (a, b, c) = seg.eval_tau(tau);
+                assert_eq!(
+                    (a.to_bits(), b.to_bits(), c.to_bits()),
+                    (q.to_bits(), dq.to_bits(), ddq.to_bits())
+                );
+            }
         }
     }
 }

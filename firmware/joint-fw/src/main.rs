@@ -21,6 +21,10 @@ const LOG: &str = include_str!("../../../assets/frames/pvt5.log");
 fn main() -> ! {
     let p = joint_sim::checksum::play_log::<6>(LOG, 1000, 60_000);
     hprintln!("checksum 0x{:08x} samples {}", p.checksum, p.samples);
+    hprintln!(
+        "ram Interpreter<16> {} bytes",
+        core::mem::size_of::<joint_sim::Interpreter<16>>()
+    );
     if p.rejected == 0 {
         debug::exit(debug::EXIT_SUCCESS);
     } else {

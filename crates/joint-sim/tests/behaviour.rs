@@ -1,0 +1,313 @@
+//! The interpreter's contract on random segment chains and on each
+//! predicate, and the drive's step and ramp responses.
+
+use joint_sim::motor::{Axis, DriveParams, RigidLoad, IRB4600_LOAD_INERTIA};
+use joint_sim::{Config, Feedback, Interpreter, Limits, Mode};
+use mdlg_core::poly::{Continuity, State, MAX_BUBBLES};
+use mdlg_core::stream::{Block, Row, StartRecord, StreamConfig, MAX_JOINTS};
+use mdlg_wire::msg::{encode, pack_stream, Command, Fault, Message};
+use mdlg_wire::FdFrame;
+use proptest::prelude::*;
+
+const START_NS: u64 = 50_000_000;
+
+fn control(cmd: Command, at_us: u32) -> FdFrame {
+    encode(&Message::Control { cmd, at_us }).unwrap()
+}
+
+/// Feeds the stream to a fresh interpreter of `joint` and returns it, started
+/// at `START_NS`.
+fn loaded(start: &StartRecord, rows: &[Row], joint: u8, limits: Limits) -> Interpreter<64> {
+    let mut ip = Interpreter::new(Config {
+        joint,
+        limits,
+        ..Config::default()
+    });
+    let mut frames = Vec::new();
+    pack_stream(start, rows, |f| frames.push(f)).unwrap();
+    for f in &frames {
+        ip.on_frame(f, 0).unwrap();
+    }
+    ip.on_frame(&control(Command::Start, (START_NS / 1000) as u32), 0)
+        .unwrap();
+    ip.on_frame(&control(Command::End, 0), 0).unwrap();
+    ip
+}
+
+fn arb_stream() -> impl Strategy<Value = (StartRecord, Vec<Row>)> {
+    (
+        1u8..=6,
+        prop::bool::ANY,
+        proptest::collection::vec(
+            (
+                20u32..400,
+                proptest::collection::vec((0usize..4, -300i64..300), 6),
+            ),
+            1..12,
+        ),
+    )
+        .prop_map(|(joints, c2, rows)| {
+            let cont = if c2 { Continuity::C2 } else { Continuity::C1 };
+            let cfg = StreamConfig {
+                joints,
+                cont,
+                exp: -16,
+                tick_us: 1000,
+            };
+            let mut p0 = [0i64; MAX_JOINTS];
+            for (j, p) in p0.iter_mut().enumerate().take(usize::from(joints)) {
+                *p = (j as i64 - 2) * 20_000;
+            }
+            let rows = rows
+                .into_iter()
+                .map(|(ticks, blocks)| {
+                    let mut row = Row {
+                        ticks,
+                        ..Row::default()
+                    };
+                    for (j, (bubbles, z)) in
+                        blocks.into_iter().enumerate().take(usize::from(joints))
+                    {
+                        let n = cont.order() + 1 + bubbles.min(MAX_BUBBLES);
+                        let mut b = Block {
+                            n: n as u8,
+                            s: 0,
+                            k: 4,
+                            kb: 3,
+                            ..Block::default()
+                        };
+                        for i in 0..n {
+                            b.z[i] = z / (i as i64 + 1);
+                        }
+                        row.blocks[j] = b;
+                    }
+                    row
+                })
+                .collect();
+            (StartRecord { config: cfg, p0 }, rows)
+        })
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(300))]
+    /// Position and velocity are continuous across every hand-off (and
+    /// acceleration for C2): evaluated 1 ns either side of each boundary.
+    #[test]
+    fn hand_offs_are_continuous_on_random_chains((start, rows) in arb_stream()) {
+        let joints = start.config.joints;
+        let mut boundaries = Vec::new();
+        let mut t = 0u64;
+        for r in &rows {
+            t += u64::from(r.ticks) * 1_000_000;
+            boundaries.push(t);
+        }
+        for j in 0..joints {
+            let mut ip = loaded(&start, &rows, j, Limits::default());
+            for &b in &boundaries[..boundaries.len() - 1] {
+                let before = ip.tick(START_NS + b - 1, None).reference;
+                let after = ip.tick(START_NS + b + 1, None).reference;
+                prop_assert_eq!(ip.mode(), Mode::Playing);
+                let dt = 2e-9;
+                prop_assert!((after.p - before.p).abs() <= (before.v.abs() + 1.0) * dt + 1e-12,
+                    "joint {} position jumps at {}: {:?} -> {:?}", j, b, before, after);
+                prop_assert!((after.v - before.v).abs() <= (before.a.abs() + after.a.abs() + 1.0) * dt + 1e-9,
+                    "joint {} velocity jumps at {}: {:?} -> {:?}", j, b, before, after);
+                if start.config.cont == Continuity::C2 {
+                    // 2 ns of jerk (up to ~1e5 rad/s³ in these random rows)
+                    // and rounding over T²: 1e-3 rad/s²; a C1 join jumps by
+                    // rad/s² (see the velocity check's slack).
+                    prop_assert!((after.a - before.a).abs() <= 1e-3 * (1.0 + before.a.abs()),
+                        "joint {} acceleration jumps at {}: {:?} -> {:?}", j, b, before, after);
+                }
+            }
+        }
+    }
+}
+
+/// A ramp stream: joint 0 moves at 0.2 rad/s for 4 s (one row), then holds.
+fn ramp_stream() -> (StartRecord, Vec<Row>) {
+    let cfg = StreamConfig {
+        joints: 1,
+        cont: Continuity::C1,
+        exp: -20,
+        tick_us: 1000,
+    };
+    // Hermite C1 end-point terms: position change and end velocity (scaled).
+    let q = cfg.unit();
+    let mut rows = Vec::new();
+    let mut b = Block {
+        n: 2,
+        s: 0,
+        k: 10,
+        kb: 0,
+        ..Block::default()
+    };
+    b.z[0] = (0.8 / q).round() as i64; // Δp over the row
+    rows.push(Row {
+        ticks: 4000,
+        blocks: [
+            b,
+            Block::default(),
+            Block::default(),
+            Block::default(),
+            Block::default(),
+            Block::default(),
+            Block::default(),
+            Block::default(),
+        ],
+    });
+    (
+        StartRecord {
+            config: cfg,
+            p0: [0; MAX_JOINTS],
+        },
+        rows,
+    )
+}
+
+/// A feedback model: stream time, reference → what the drive reports.
+type FeedbackFn = Box<dyn Fn(f64, State) -> Feedback>;
+
+/// Runs the ramp with feedback = reference + `fb(t)` and returns the fault.
+fn run_with(limits: Limits, fb: impl Fn(f64, State) -> Feedback) -> (Fault, Mode) {
+    let (start, rows) = ramp_stream();
+    let mut ip = loaded(&start, &rows, 0, limits);
+    for k in 0..6000u64 {
+        let now = k * 1_000_000;
+        let r = ip.reference();
+        let t = (now as f64 - START_NS as f64) * 1e-9;
+        ip.tick(now, Some(fb(t, r)));
+    }
+    (ip.fault(), ip.mode())
+}
+
+#[test]
+fn each_predicate_fires_on_its_feedback_and_not_otherwise() {
+    let limits = Limits {
+        following_error: 1e-3,
+        velocity: 1.0,
+        torque: 100.0,
+        position: (-0.5, 2.0),
+    };
+    let good = |_: f64, r: State| Feedback {
+        position: r.p - 5e-4,
+        velocity: r.v * 1.5,
+        torque: 90.0,
+    };
+    assert_eq!(run_with(limits, good), (Fault::None, Mode::Finished));
+    let cases: [(Fault, FeedbackFn); 3] = [
+        (
+            Fault::FollowingError,
+            Box::new(|t, r| Feedback {
+                position: r.p - if t > 2.0 { 2e-3 } else { 0.0 },
+                velocity: r.v,
+                torque: 0.0,
+            }),
+        ),
+        (
+            Fault::Velocity,
+            Box::new(|t, r| Feedback {
+                position: r.p,
+                velocity: if t > 2.0 { 1.5 } else { r.v },
+                torque: 0.0,
+            }),
+        ),
+        (
+            Fault::Torque,
+            Box::new(|t, r| Feedback {
+                position: r.p,
+                velocity: r.v,
+                torque: if t > 2.0 { -150.0 } else { 0.0 },
+            }),
+        ),
+    ];
+    for (want, fb) in cases {
+        assert_eq!(run_with(limits, fb).0, want);
+    }
+    // Position: the ramp reaches 0.8 rad; a range ending at 0.5 stops it.
+    let tight = Limits {
+        position: (-0.5, 0.5),
+        ..limits
+    };
+    assert_eq!(run_with(tight, good).0, Fault::Position);
+    // NaN feedback trips a predicate instead of passing silently.
+    let nan = |t: f64, r: State| Feedback {
+        position: if t > 1.0 { f64::NAN } else { r.p },
+        velocity: r.v,
+        torque: 0.0,
+    };
+    assert_eq!(run_with(limits, nan).0, Fault::FollowingError);
+}
+
+/// Step and ramp responses of the IRB 4600 axis-2 drive on its estimated
+/// inertia (cascaded P 10 Hz / PI 40 Hz, 1 kHz current loop, 8 kHz
+/// control). Stated: rise time (10–90 %) 15–60 ms, overshoot < 25 %,
+/// steady-state error < 1 % after 1 s; a 0.5 rad/s ramp with velocity
+/// feed-forward, friction included: following error < 1e-4 rad after 0.3 s.
+#[test]
+fn drive_step_and_ramp_responses() {
+    let j = 1;
+    let load = IRB4600_LOAD_INERTIA[j];
+    let dt = 1.25e-4;
+    let run = |reference: &dyn Fn(f64) -> State, secs: f64| -> Vec<(f64, f64, f64)> {
+        let mut axis = Axis::new(DriveParams::irb4600(j, load), load);
+        let mut plant = RigidLoad {
+            inertia: load,
+            q: 0.0,
+            v: 0.0,
+        };
+        let mut out = Vec::new();
+        for k in 0..(secs / dt) as usize {
+            let t = k as f64 * dt;
+            let r = reference(t);
+            let o = axis.control(r, plant.q, 0.0, dt);
+            plant.step(&axis, o.torque, dt, 2);
+            out.push((t, r.p, plant.q));
+        }
+        out
+    };
+    let h = 1e-3;
+    let step = run(
+        &|_| State {
+            p: h,
+            v: 0.0,
+            a: 0.0,
+        },
+        1.5,
+    );
+    let t10 = step.iter().find(|s| s.2 >= 0.1 * h).unwrap().0;
+    let t90 = step.iter().find(|s| s.2 >= 0.9 * h).unwrap().0;
+    let peak = step.iter().map(|s| s.2).fold(0.0, f64::max);
+    let last = step.last().unwrap().2;
+    let rise = t90 - t10;
+    let overshoot = (peak - h) / h;
+    let sse = (last - h).abs() / h;
+    eprintln!(
+        "step 1 mrad: rise {:.1} ms, overshoot {:.1} %, steady-state error {:.3} %",
+        rise * 1e3,
+        overshoot * 100.0,
+        sse * 100.0
+    );
+    assert!((0.015..0.060).contains(&rise), "rise {rise}");
+    assert!(overshoot < 0.25, "overshoot {overshoot}");
+    assert!(sse < 0.01, "steady state {sse}");
+    let v = 0.5;
+    let ramp = run(
+        &|t| State {
+            p: v * t,
+            v,
+            a: 0.0,
+        },
+        1.0,
+    );
+    let worst = ramp
+        .iter()
+        .skip((0.3 / dt) as usize)
+        .map(|s| (s.1 - s.2).abs())
+        .fold(0.0, f64::max);
+    eprintln!(
+        "ramp 0.5 rad/s: following error {:.2e} rad after 0.3 s",
+        worst
+    );
+    assert!(worst < 1e-4, "ramp following error {worst}");
+}
