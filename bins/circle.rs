@@ -54,6 +54,10 @@ struct Cli {
     /// Skip the MCAP file, the plots and the frame log.
     #[arg(long)]
     no_files: bool,
+    /// Faults to inject, comma-separated: loss=0.01, biterr=1e-4,
+    /// spike=5ms@2%, drift=200ppm, busoff=j3@4s, ferr=j2@6s, master-silent@6s.
+    #[arg(long, default_value = "")]
+    faults: String,
 }
 
 fn phy(s: &str) -> Result<Phy> {
@@ -96,6 +100,10 @@ fn main() -> Result<()> {
             (experiment::circle_trajectory(&chain, &c)?, Ideal::Circle(c))
         }
     };
+    let faults: experiment::FaultSpec = cli
+        .faults
+        .parse()
+        .map_err(|e| anyhow::anyhow!("--faults: {e}"))?;
     let setup = Setup {
         variant: cli.variant.clone(),
         chain,
@@ -105,6 +113,7 @@ fn main() -> Result<()> {
         tol: cli.tol,
         seed: cli.seed,
         record: !cli.no_files,
+        faults,
     };
     let bar = ProgressBar::new(methods.len() as u64);
     bar.set_style(ProgressStyle::with_template(
@@ -120,7 +129,7 @@ fn main() -> Result<()> {
         bar.inc(1);
     }
     bar.finish_and_clear();
-    let report = output::Report::new(&setup, &runs, "");
+    let report = output::Report::new(&setup, &runs, &cli.faults);
     std::fs::create_dir_all(&cli.out).with_context(|| format!("creating {}", cli.out.display()))?;
     std::fs::write(
         cli.out.join("report.json"),

@@ -25,6 +25,7 @@ fn shortened_circle_report_invariants_and_outputs() {
         tol,
         seed: 1,
         record: true,
+        faults: Default::default(),
     };
     let runs: Vec<_> = Method::ALL
         .iter()

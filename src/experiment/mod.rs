@@ -25,6 +25,7 @@
 //!   frame (0x181), knots chosen greedily (common to all joints) so that
 //!   Hermite interpolation meets `tol`.
 
+pub mod faults;
 mod knots;
 pub mod output;
 
@@ -43,6 +44,7 @@ use mdlg_wire::timing::exact_bits;
 use mdlg_wire::FdFrame;
 use serde::Serialize;
 
+pub use faults::{FaultSpec, FaultSpecError};
 pub use knots::{Knot, KnotPlayer};
 
 /// Earliest a segment frame is sent before it is needed [s].
@@ -124,6 +126,8 @@ pub struct Setup {
     pub seed: u64,
     /// Keep every bus frame (for candump / MCAP).
     pub record: bool,
+    /// Injected faults.
+    pub faults: FaultSpec,
 }
 
 /// One method's row of the report.
@@ -158,8 +162,10 @@ pub struct MethodReport {
     pub stops: u64,
     /// Trajectory frames never played (lost, refused or late).
     pub segments_lost: u64,
-    /// Largest jump of any joint reference between ticks beyond the ideal
-    /// motion: max |Δq_ref − Δq_ideal| [rad].
+    /// Largest jump of any joint reference between ticks: the distance of
+    /// each reference position from the previous tick's position, velocity
+    /// and acceleration carried forward one tick (what a smooth reference
+    /// does to within jerk·dt³/6) [rad].
     pub max_ref_step_rad: f64,
     /// Ticks at which a baseline joint found the knot it needed missing
     /// (worst joint).
@@ -168,6 +174,12 @@ pub struct MethodReport {
     /// the true one during the motion [µs] (MDLg joints; 0 for the others,
     /// which are given the true time).
     pub clock_err_max_us: f64,
+    /// Segment frames the master sent again (acknowledgement timeouts).
+    pub retransmissions: u64,
+    /// Stream time at which the first joint began a stop [s] (none: null).
+    pub stop_time_s: Option<f64>,
+    /// Time between the first and the last joint beginning their stops [ms].
+    pub stop_spread_ms: f64,
 }
 
 /// Time series of one run, for plots and MCAP.
@@ -216,6 +228,9 @@ enum Side {
         pvt: bool,
         next_t: f64,
         period: f64,
+        /// Stream start on the bus clock [ns]: a set-point's cycle is read
+        /// from its arrival, as a CSP drive reads it from the SYNC cycle.
+        start_ns: u64,
     },
     Paper {
         enc: Arc<PaperEncoding>,
@@ -292,11 +307,17 @@ impl Side {
                 pvt,
                 next_t,
                 period,
+                start_ns,
             } => {
                 let d = f.data();
                 match (f.id(), *pvt) {
                     (ID_SETPOINT, false) if d.len() == 24 => {
                         let z = i32::from_le_bytes(d[4 * joint..4 * joint + 4].try_into().unwrap());
+                        if now_ns >= *start_ns {
+                            // Sent three cycles ahead of its knot.
+                            let cycles = ((now_ns - *start_ns) as f64 * 1e-9 / *period).floor();
+                            *next_t = (cycles + 3.0) * *period;
+                        }
                         player.push(Knot {
                             t: *next_t,
                             p: f64::from(z) * SP_UNIT,
@@ -370,8 +391,7 @@ impl Side {
         match self {
             Side::Mdlg(ip) => {
                 let t = ip.tick(now_ns, Some(fb));
-                let stopped =
-                    t.fault != Fault::None && matches!(t.mode, Mode::Stopping | Mode::Stopped);
+                let stopped = matches!(t.mode, Mode::Stopping | Mode::Stopped);
                 (t.reference, stopped, 0, t.status)
             }
             Side::Knots { player, .. } => {
@@ -701,6 +721,7 @@ fn plan(setup: &Setup, method: Method) -> anyhow::Result<(Plan, Vec<Side>)> {
                     pvt: false,
                     next_t: 0.0,
                     period,
+                    start_ns: start,
                 });
             }
             (6 * i, start)
@@ -745,11 +766,18 @@ fn plan(setup: &Setup, method: Method) -> anyhow::Result<(Plan, Vec<Side>)> {
                     pvt: true,
                     next_t: 0.0,
                     period: 0.0,
+                    start_ns: start,
                 });
             }
             (3 * 6 * ks.len() as u64, start)
         }
     };
+    let last_segment_ns = frames
+        .iter()
+        .filter(|p| p.frame.id() == msg::ID_SEGMENTS)
+        .map(|p| p.at_ns)
+        .max()
+        .unwrap_or(0);
     if method == Method::Mdlg {
         // Time sync every 100 ms until the end, stamped with the expected
         // delivery instant (controller delay + frame + processing).
@@ -775,6 +803,25 @@ fn plan(setup: &Setup, method: Method) -> anyhow::Result<(Plan, Vec<Side>)> {
                 deadline_ns: None,
                 setup: false,
             });
+            // Start and End again, 0.5 ms after each sync: a joint that
+            // lost them learns them late rather than never (both are
+            // idempotent).
+            if t > 0 {
+                frames.push(Planned {
+                    at_ns: t + DT_NS / 2,
+                    frame: control(Command::Start, (start_ns / 1000) as u32),
+                    deadline_ns: None,
+                    setup: false,
+                });
+                if t > last_segment_ns {
+                    frames.push(Planned {
+                        at_ns: t + DT_NS / 2,
+                        frame: control(Command::End, (t / 1000) as u32),
+                        deadline_ns: None,
+                        setup: false,
+                    });
+                }
+            }
             seq = seq.wrapping_add(1);
             t += 100 * DT_NS;
         }
@@ -815,14 +862,30 @@ pub fn run(setup: &Setup, method: Method) -> anyhow::Result<MethodRun> {
         record: setup.record,
         ..BusConfig::default()
     });
+    let fs = &setup.faults;
+    let node_faults = |j: Option<usize>| bus_sim::NodeFaults {
+        rx_loss: fs.loss,
+        bit_error_rate: fs.biterr,
+        spike: fs.spike.map(|(d, p)| bus_sim::Spike {
+            probability: p,
+            extra_ns: (d * 1e9) as u64,
+        }),
+        bus_off_at: match (j, fs.busoff) {
+            (Some(j), Some((b, t))) if b == j => vec![plan.start_ns + (t * 1e9) as u64],
+            _ => vec![],
+        },
+        ..bus_sim::NodeFaults::default()
+    };
     let mut mc = NodeConfig::new("master");
     mc.tx_depth = 1024;
     mc.rx_depth = 1024;
+    mc.faults = node_faults(None);
     let master = bus.add_node(mc);
     let joints: Vec<NodeId> = (0..6)
         .map(|j| {
             let mut c = NodeConfig::new(format!("joint {}", j + 1));
             c.rx_depth = 256;
+            c.faults = node_faults(Some(j));
             bus.add_node(c)
         })
         .collect();
@@ -850,7 +913,7 @@ pub fn run(setup: &Setup, method: Method) -> anyhow::Result<MethodRun> {
     let (mut tcp_max, mut tcp_sq, mut tcp_n) = (0.0f64, 0.0f64, 0u64);
     let mut max_step = 0.0f64;
     let mut clock_err = 0.0f64;
-    let mut prev_ref: Option<([f64; 6], [f64; 6])> = None;
+    let mut prev_ref: Option<[State; 6]> = None;
     let mut stopped = [false; 6];
     let mut underruns = [0u64; 6]; // baseline ticks that found a knot missing
                                    // Trajectory-bearing frames each joint accepted.
@@ -864,8 +927,33 @@ pub fn run(setup: &Setup, method: Method) -> anyhow::Result<MethodRun> {
     });
     let status_every = (STATUS_PERIOD_S / DT).round() as u64;
     let mut traj_stats = (0u64, 0u64, 0u64, 0u64); // frames, payload, bits, setup bytes
+                                                   // Master side of the segment protocol: every segment frame by sequence
+                                                   // number, when it last went out, and each joint's acknowledgement.
+    let seg_frames: Vec<FdFrame> = plan
+        .frames
+        .iter()
+        .filter(|p| p.frame.id() == msg::ID_SEGMENTS)
+        .map(|p| p.frame)
+        .collect();
+    let mut seg_sent_at: Vec<Option<u64>> = vec![None; seg_frames.len()];
+    let mut acked = [0u16; 6];
+    let mut retransmissions = 0u64;
+    let mut halt_sent: Option<u64> = None;
+    let mut stop_start: [Option<f64>; 6] = [None; 6];
+    let silent_ns = fs.master_silent.map(|t| start_ns + (t * 1e9) as u64);
+    // Local clocks: joint j runs at 1 + drift_j.
+    let local = |j: usize, t: u64| -> u64 {
+        let d = fs.drift_of(j) * 1e-6;
+        (t as f64 * (1.0 + d)).round() as u64
+    };
+    let ferr = fs.ferr.map(|(j, t)| (j, start_ns + (t * 1e9) as u64));
     for k in 0..=steps {
         let now = k * DT_NS;
+        let master_up = silent_ns.is_none_or(|s| now < s);
+        if !master_up {
+            pending.clear();
+            next = plan.frames.len();
+        }
         // Master: due frames, in order; a full queue retries next tick.
         while next < plan.frames.len() && plan.frames[next].at_ns <= now {
             pending.push_back(plan.frames[next]);
@@ -876,6 +964,13 @@ pub fn run(setup: &Setup, method: Method) -> anyhow::Result<MethodRun> {
             match bus.send(master, p.frame, at, p.deadline_ns) {
                 Ok(()) => {
                     pending.pop_front();
+                    if p.frame.id() == msg::ID_SEGMENTS {
+                        let seq =
+                            usize::from(u16::from_le_bytes([p.frame.data()[0], p.frame.data()[1]]));
+                        if let Some(s) = seg_sent_at.get_mut(seq) {
+                            *s = Some(at);
+                        }
+                    }
                     if p.setup {
                         traj_stats.3 += p.frame.data().len() as u64;
                     } else {
@@ -890,12 +985,74 @@ pub fn run(setup: &Setup, method: Method) -> anyhow::Result<MethodRun> {
         bus.poll(now);
         for (j, &node) in joints.iter().enumerate() {
             while let Some(d) = bus.recv(node, now) {
-                if sides[j].on_frame(&d.frame, d.at_ns, j) && carries(d.frame.id()) {
+                // Only MDLg joints run on their own (drifting) clocks; the
+                // baselines' drives are slaved to the bus cycle, as CSP
+                // drives are to the SYNC frame.
+                let t_rx = if matches!(sides[j], Side::Mdlg(_)) {
+                    local(j, d.at_ns)
+                } else {
+                    d.at_ns
+                };
+                let ok = sides[j].on_frame(&d.frame, t_rx, j);
+                if ok && carries(d.frame.id()) && !matches!(sides[j], Side::Mdlg(_)) {
                     accepted[j] += 1;
                 }
             }
+            if let Side::Mdlg(ip) = &sides[j] {
+                accepted[j] = u64::from(ip.next_seq());
+            }
         }
-        while bus.recv(master, now).is_some() {}
+        // Master: status frames carry each joint's acknowledgement and fault.
+        while let Some(d) = bus.recv(master, now) {
+            if let Ok(Message::Status(s)) = msg::decode(&d.frame) {
+                let j = usize::from(s.joint).min(5);
+                // The full sequence number nearest to what was sent.
+                let sent = seg_sent_at.iter().filter(|s| s.is_some()).count() as u16;
+                let mut full = (sent & !0xFF) | u16::from(s.next_seq);
+                if full > sent {
+                    full = full.wrapping_sub(0x100);
+                }
+                acked[j] = acked[j].max(full.min(sent));
+                if s.fault != Fault::None && halt_sent.is_none() && master_up {
+                    halt_sent = Some(now);
+                }
+            }
+        }
+        if master_up && method == Method::Mdlg {
+            // Halt everyone as soon as one joint reports a fault (three
+            // times, 1 ms apart, against loss).
+            if let Some(h) = halt_sent {
+                if now - h <= 2 * DT_NS {
+                    let f = control(Command::Halt, (now / 1000) as u32);
+                    let _ = bus.send(master, f, now.max(bus.now_ns()), None);
+                }
+            }
+            // After a halt the stream is abandoned: nothing more to send.
+            if halt_sent.is_some() {
+                pending.retain(|p| p.frame.id() != msg::ID_SEGMENTS);
+            }
+            // Go-back-N: a joint whose acknowledgement lags a frame sent
+            // more than 20 ms ago gets that frame and the next three again.
+            let min_ack = usize::from(*acked.iter().min().unwrap_or(&0));
+            if let (None, Some(Some(at))) = (halt_sent, seg_sent_at.get(min_ack)) {
+                if now > at + 20 * DT_NS {
+                    let upto = (min_ack + 4).min(seg_frames.len());
+                    for seq in min_ack..upto {
+                        if seg_sent_at[seq].is_some()
+                            && bus
+                                .send(master, seg_frames[seq], now.max(bus.now_ns()), None)
+                                .is_ok()
+                        {
+                            seg_sent_at[seq] = Some(now);
+                            retransmissions += 1;
+                            traj_stats.0 += 1;
+                            traj_stats.1 += seg_frames[seq].data().len() as u64;
+                            traj_stats.2 += u64::from(exact_bits(&seg_frames[seq]).total());
+                        }
+                    }
+                }
+            }
+        }
         let st = arm.state();
         let ts = (now as f64 - start_ns as f64) * 1e-9;
         let g = setup.chain.gravity_torques(&st.q, 0.0);
@@ -903,14 +1060,28 @@ pub fn run(setup: &Setup, method: Method) -> anyhow::Result<MethodRun> {
         let mut qref = [0.0; 6];
         for j in 0..6 {
             let pos = axes[j].encoder(st.q[j]);
+            // A failed position sensor on one joint: its predicate sees a
+            // reading 0.1 rad off (the drive itself is unaffected).
+            let sensed = match ferr {
+                Some((fj, at)) if fj == j && now >= at => pos + 0.1,
+                _ => pos,
+            };
             let fb = Feedback {
-                position: pos,
+                position: sensed,
                 velocity: st.v[j],
                 torque: 0.0,
             };
-            let (r, stop, u, status) = sides[j].tick(now, ts, fb, &holds[j]);
+            let t_local = if matches!(sides[j], Side::Mdlg(_)) {
+                local(j, now)
+            } else {
+                now
+            };
+            let (r, stop, u, status) = sides[j].tick(t_local, ts, fb, &holds[j]);
+            if stop && stop_start[j].is_none() {
+                stop_start[j] = Some(ts);
+            }
             if let (Side::Mdlg(ip), true) = (&sides[j], (0.0..=duration).contains(&ts)) {
-                if let Some(tj) = ip.stream_time(now) {
+                if let Some(tj) = ip.stream_time(local(j, now)) {
                     clock_err = clock_err.max((tj - ts).abs() * 1e6);
                 }
             }
@@ -928,6 +1099,7 @@ pub fn run(setup: &Setup, method: Method) -> anyhow::Result<MethodRun> {
                     joint: j as u8,
                     fault: Fault::None,
                     buffer: 0,
+                    next_seq: 0,
                     position_urad: (pos * 1e6) as i32,
                     following_error_nrad: ((r.p - pos) * 1e9).clamp(-2e9, 2e9) as i32,
                 };
@@ -944,12 +1116,14 @@ pub fn run(setup: &Setup, method: Method) -> anyhow::Result<MethodRun> {
                 err_sq += e * e;
                 err_n += 1;
             }
-            if let Some((pr, pi)) = prev_ref {
+            if let Some(pr) = prev_ref {
                 for j in 0..traj.joints().min(6) {
-                    max_step = max_step.max(((qref[j] - pr[j]) - (ideal[j] - pi[j])).abs());
+                    let p: State = pr[j];
+                    let carried = p.p + p.v * DT + 0.5 * p.a * DT * DT;
+                    max_step = max_step.max((holds[j].p - carried).abs());
                 }
             }
-            prev_ref = Some((qref, ideal));
+            prev_ref = Some(holds);
             let poses = arm.link_poses();
             let tool = (poses[6] * setup.chain.flange).translation.vector;
             let pe = path_error(setup, ts, &tool);
@@ -991,6 +1165,18 @@ pub fn run(setup: &Setup, method: Method) -> anyhow::Result<MethodRun> {
         segments_lost: lost,
         underrun_ticks: underruns.iter().max().copied().unwrap_or(0),
         clock_err_max_us: clock_err,
+        retransmissions,
+        stop_time_s: stop_start.iter().flatten().copied().reduce(f64::min),
+        stop_spread_ms: {
+            let v: Vec<f64> = stop_start.iter().flatten().copied().collect();
+            if v.is_empty() {
+                0.0
+            } else {
+                (v.iter().copied().fold(f64::MIN, f64::max)
+                    - v.iter().copied().fold(f64::MAX, f64::min))
+                    * 1e3
+            }
+        },
         max_ref_step_rad: max_step,
     };
     Ok(MethodRun {

@@ -220,6 +220,12 @@ impl<const N: usize> Interpreter<N> {
         self.queue.len()
     }
 
+    /// The next segment frame sequence number this joint accepts (every
+    /// frame before it has been accepted).
+    pub fn next_seq(&self) -> u16 {
+        self.reader.next_seq()
+    }
+
     /// The clock.
     pub fn clock(&self) -> &SyncClock {
         &self.clock
@@ -294,6 +300,11 @@ impl<const N: usize> Interpreter<N> {
                 }
                 if matches!(self.mode, Mode::Stopping | Mode::Stopped) {
                     // A stopped joint ignores the rest of the old stream.
+                    return Ok(());
+                }
+                let behind = self.reader.next_seq().wrapping_sub(s.seq);
+                if behind != 0 && behind < 0x8000 {
+                    // A repetition of a frame already accepted.
                     return Ok(());
                 }
                 let free = N - self.queue.len();
@@ -530,6 +541,7 @@ impl<const N: usize> Interpreter<N> {
             joint: self.cfg.joint & 15,
             fault: self.fault,
             buffer: self.queue.len().min(255) as u8,
+            next_seq: self.reader.next_seq() as u8,
             position_urad: clamp(self.reference.p * 1e6),
             following_error_nrad: clamp(self.following_error * 1e9),
         }))

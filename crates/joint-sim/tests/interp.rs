@@ -268,8 +268,14 @@ fn full_queue_and_bad_frames_lose_nothing_accepted() {
     assert_eq!(ip2.queued(), 2);
     ip2.on_frame(&fr[3], 0).unwrap();
     assert_eq!(ip2.queued(), 3);
-    // A frame out of sequence: refused.
-    assert!(ip2.on_frame(&fr[1], 0).is_err());
+    // A repetition of an accepted frame: ignored. A frame ahead of a gap:
+    // refused (the master resends from the joint's acknowledged seq).
+    ip2.on_frame(&fr[1], 0).unwrap();
+    assert_eq!(ip2.queued(), 3);
+    let mut ahead = fr[4].data().to_vec();
+    ahead[0] = 9; // seq 9 while 4 is expected
+    let ahead = FdFrame::new(fr[4].id(), &ahead).unwrap();
+    assert!(matches!(ip2.on_frame(&ahead, 0), Err(RxError::Decode(_))));
     assert_eq!(ip2.queued(), 3);
 }
 

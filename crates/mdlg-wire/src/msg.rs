@@ -75,6 +75,9 @@ pub enum DecodeError {
         /// Received sequence number.
         found: u16,
     },
+    /// A segment frame already accepted (a repetition); harmless.
+    #[error("segment frame {0} already accepted")]
+    Duplicate(u16),
     /// A segment frame with rows before any start record.
     #[error("segment frame needs a stream configuration (no start record yet)")]
     NoConfig,
@@ -137,6 +140,9 @@ pub struct Status {
     pub fault: Fault,
     /// Segments queued.
     pub buffer: u8,
+    /// Low byte of the next segment frame sequence number the joint expects
+    /// (its acknowledgement: every frame before it has been accepted).
+    pub next_seq: u8,
     /// Position [µrad].
     pub position_urad: i32,
     /// Following error [nrad].
@@ -251,13 +257,14 @@ pub fn decode(f: &FdFrame) -> Result<Message<'_>, DecodeError> {
         id if (ID_STATUS..ID_STATUS + 16).contains(&id) => {
             expect_len(f, 12)?;
             let joint = (id - ID_STATUS) as u8;
-            if d[0] != joint || d[3] != 0 {
+            if d[0] != joint {
                 return Err(DecodeError::Reserved);
             }
             Ok(Message::Status(Status {
                 joint,
                 fault: Fault::from_u8(d[1]).ok_or(DecodeError::BadFault(d[1]))?,
                 buffer: d[2],
+                next_seq: d[3],
                 position_urad: i32::from_le_bytes([d[4], d[5], d[6], d[7]]),
                 following_error_nrad: i32::from_le_bytes([d[8], d[9], d[10], d[11]]),
             }))
@@ -286,6 +293,7 @@ pub fn encode(m: &Message<'_>) -> Result<FdFrame, FrameError> {
             d[0] = s.joint;
             d[1] = s.fault as u8;
             d[2] = s.buffer;
+            d[3] = s.next_seq;
             d[4..8].copy_from_slice(&s.position_urad.to_le_bytes());
             d[8..12].copy_from_slice(&s.following_error_nrad.to_le_bytes());
             FdFrame::new(ID_STATUS + u16::from(s.joint & 15), &d)
@@ -396,6 +404,12 @@ impl SegmentReader {
         self.cfg.as_ref()
     }
 
+    /// The sequence number of the next frame this reader accepts: every
+    /// frame before it has been accepted (the joint's acknowledgement).
+    pub fn next_seq(&self) -> u16 {
+        self.next_seq
+    }
+
     /// Parses one segment frame, calling `on_start` for its start record and
     /// `on_row` for each row, in order. On error nothing of the frame is
     /// delivered and the reader's state is unchanged (rows accepted from
@@ -406,6 +420,12 @@ impl SegmentReader {
         mut on_start: impl FnMut(&StartRecord),
         mut on_row: impl FnMut(&Row),
     ) -> Result<(), DecodeError> {
+        // A frame from the last 2^15 already accepted is a repetition: it is
+        // ignored (retransmission and redundancy make them normal).
+        let behind = self.next_seq.wrapping_sub(s.seq);
+        if behind != 0 && behind < 0x8000 {
+            return Err(DecodeError::Duplicate(s.seq));
+        }
         if s.seq != self.next_seq {
             return Err(DecodeError::BadSequence {
                 expected: self.next_seq,

@@ -60,6 +60,7 @@ fn messages_round_trip_and_have_stable_bytes() {
             joint: 2,
             fault: Fault::FollowingError,
             buffer: 5,
+            next_seq: 0,
             position_urad: -523_598,
             following_error_nrad: 1500,
         }),
