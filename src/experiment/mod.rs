@@ -48,7 +48,7 @@ pub use faults::{FaultSpec, FaultSpecError};
 pub use knots::{Knot, KnotPlayer};
 
 /// Earliest a segment frame is sent before it is needed [s].
-pub const LEAD_S: f64 = 0.2;
+pub const LEAD_S: f64 = 0.3;
 /// Servo tick and physics step [s].
 pub const DT: f64 = 1e-3;
 const DT_NS: u64 = 1_000_000;
@@ -563,6 +563,21 @@ fn plan(setup: &Setup, method: Method) -> anyhow::Result<(Plan, Vec<Side>)> {
                 deadline_ns: None,
                 setup: false,
             });
+            // Two more copies of each, 20 and 40 ms later, against loss.
+            for d in [20 * DT_NS, 40 * DT_NS] {
+                frames.push(Planned {
+                    at_ns: after_first + d,
+                    frame: control(Command::Start, (start / 1000) as u32),
+                    deadline_ns: None,
+                    setup: false,
+                });
+                frames.push(Planned {
+                    at_ns: last + d,
+                    frame: control(Command::End, ((last + d) / 1000) as u32),
+                    deadline_ns: None,
+                    setup: false,
+                });
+            }
             let numbers: u64 = rows
                 .iter()
                 .map(|r| r.blocks.iter().map(|b| u64::from(b.n)).sum::<u64>())
@@ -803,10 +818,10 @@ fn plan(setup: &Setup, method: Method) -> anyhow::Result<(Plan, Vec<Side>)> {
                 deadline_ns: None,
                 setup: false,
             });
-            // Start and End again, 0.5 ms after each sync: a joint that
-            // lost them learns them late rather than never (both are
-            // idempotent).
-            if t > 0 {
+            // Start and End again every second, 0.5 ms after a sync (never
+            // at a sync instant): a joint that lost them learns them late
+            // rather than never (both are idempotent).
+            if t > 0 && t % (1000 * DT_NS) == 0 {
                 frames.push(Planned {
                     at_ns: t + DT_NS / 2,
                     frame: control(Command::Start, (start_ns / 1000) as u32),
@@ -939,6 +954,7 @@ pub fn run(setup: &Setup, method: Method) -> anyhow::Result<MethodRun> {
     let mut acked = [0u16; 6];
     let mut retransmissions = 0u64;
     let mut halt_sent: Option<u64> = None;
+    let mut halt_at_us = 0u32;
     let mut stop_start: [Option<f64>; 6] = [None; 6];
     let silent_ns = fs.master_silent.map(|t| start_ns + (t * 1e9) as u64);
     // Local clocks: joint j runs at 1 + drift_j.
@@ -1014,7 +1030,10 @@ pub fn run(setup: &Setup, method: Method) -> anyhow::Result<MethodRun> {
                 }
                 acked[j] = acked[j].max(full.min(sent));
                 if s.fault != Fault::None && halt_sent.is_none() && master_up {
+                    // The joint reported at once: its fault is one frame
+                    // (≈ 0.1 ms) before this delivery.
                     halt_sent = Some(now);
+                    halt_at_us = (d.at_ns.saturating_sub(100_000) / 1000) as u32;
                 }
             }
         }
@@ -1023,7 +1042,7 @@ pub fn run(setup: &Setup, method: Method) -> anyhow::Result<MethodRun> {
             // times, 1 ms apart, against loss).
             if let Some(h) = halt_sent {
                 if now - h <= 2 * DT_NS {
-                    let f = control(Command::Halt, (now / 1000) as u32);
+                    let f = control(Command::Halt, halt_at_us.max(1));
                     let _ = bus.send(master, f, now.max(bus.now_ns()), None);
                 }
             }

@@ -14,11 +14,17 @@
 //! the joint holds the final state.
 //!
 //! Predicates ξ, checked every tick: following error, velocity, torque,
-//! position limits, and an underrun (the next segment has not arrived when
-//! the current one ends, before `End`). When one fires, or on an emergency
-//! stop or `Halt`, the joint leaves the stream and runs a jerk-limited stop
-//! ([`crate::stop`]) from its current reference state; the fault goes to
-//! the master in the next status frame. `Resume` clears a stopped joint,
+//! position limits, and an underrun (the queued segments end sooner than a
+//! stop would need, before `End`). When one fires, or on `Halt`, the joint
+//! stops **along its path**: stream time itself is braked from rate 1 to 0
+//! by a jerk-limited profile ([`Config::path_stop`], in stream seconds per
+//! second), and the segments are evaluated at that braked time, so every
+//! joint that brakes the same way stays on the planned path (the master's
+//! `Halt` carries the instant the first joint began; joints that hear it
+//! later join the same profile). Without segments ahead (nothing queued), or
+//! on an emergency stop, the joint runs a jerk-limited stop ([`crate::stop`])
+//! from its current reference state instead. Either way the reference never
+//! jumps, and the fault goes to the master in a status frame at once. `Resume` clears a stopped joint,
 //! which then waits for a new stream (a new start record in frame 0).
 
 use heapless::Deque;
@@ -68,6 +74,9 @@ pub struct Config {
     pub stop: StopLimits,
     /// Emergency stop. Default A = 20 rad/s², J = 1000 rad/s³.
     pub estop: StopLimits,
+    /// Path stop: braking of stream time [1/s², 1/s³]. Default A = 5,
+    /// J = 100: 0.25 s and 0.13 s of stream time from full speed.
+    pub path_stop: StopLimits,
     /// Status frame period [µs of local time]; 0 disables. Default 10 ms.
     pub status_period_us: u32,
 }
@@ -84,6 +93,10 @@ impl Default for Config {
             estop: StopLimits {
                 accel: 20.0,
                 jerk: 1000.0,
+            },
+            path_stop: StopLimits {
+                accel: 5.0,
+                jerk: 100.0,
             },
             status_period_us: 10_000,
         }
@@ -170,6 +183,11 @@ pub struct Interpreter<const N: usize> {
     mode: Mode,
     fault: Fault,
     stop: Option<Stop>,
+    /// Path stop: the braking profile of stream time and its start
+    /// [master ns].
+    time_stop: Option<(Stop, f64)>,
+    /// Stream time a path stop travels from full speed [s].
+    stop_distance: f64,
     clock: SyncClock,
     start_at_us: Option<u32>,
     ended: bool,
@@ -193,6 +211,18 @@ impl<const N: usize> Interpreter<N> {
             mode: Mode::Idle,
             fault: Fault::None,
             stop: None,
+            time_stop: None,
+            stop_distance: {
+                let s = Stop::new(
+                    State {
+                        p: 0.0,
+                        v: 1.0,
+                        a: 0.0,
+                    },
+                    cfg.path_stop,
+                );
+                s.state_at(s.duration()).p
+            },
             clock: SyncClock::new(),
             start_at_us: None,
             ended: false,
@@ -236,6 +266,31 @@ impl<const N: usize> Interpreter<N> {
         self.reference
     }
 
+    /// Begins a stop along the path, braking stream time from master time
+    /// `from_master_ns` (in the past: the profile is joined where it is by
+    /// now). Falls back to a joint-space stop when not playing.
+    fn begin_path_stop(&mut self, fault: Fault, from_master_ns: f64) {
+        if self.mode != Mode::Playing || self.start_at_us.is_none() {
+            let lim = self.cfg.stop;
+            self.begin_stop(fault, lim);
+            return;
+        }
+        let at = f64::from(self.start_at_us.unwrap_or(0)) * 1e3;
+        let s0 = (from_master_ns - at) * 1e-9;
+        let plan = Stop::new(
+            State {
+                p: s0,
+                v: 1.0,
+                a: 0.0,
+            },
+            self.cfg.path_stop,
+        );
+        self.fault = fault;
+        self.time_stop = Some((plan, from_master_ns));
+        self.mode = Mode::Stopping;
+        self.last_status_ns = None; // report at once
+    }
+
     fn begin_stop(&mut self, fault: Fault, lim: StopLimits) {
         if matches!(self.mode, Mode::Stopping | Mode::Stopped) {
             // Keep the first fault; an emergency stop tightens the limits.
@@ -250,9 +305,11 @@ impl<const N: usize> Interpreter<N> {
         }
         self.fault = fault;
         self.stop = Some(Stop::new(self.reference, lim));
+        self.time_stop = None;
         self.mode = Mode::Stopping;
         self.queue.clear();
         self.current = None;
+        self.last_status_ns = None; // report at once
     }
 
     /// Handles one received frame at local time `now_ns` [ns].
@@ -270,8 +327,28 @@ impl<const N: usize> Interpreter<N> {
                     }
                 }
                 Command::Halt => {
-                    let lim = self.cfg.stop;
-                    self.begin_stop(Fault::None, lim);
+                    if self.mode == Mode::Playing {
+                        // The master's instant, or now if it names none.
+                        let from = if at_us == 0 {
+                            self.clock.master_ns(now_ns)
+                        } else {
+                            f64::from(at_us) * 1e3
+                        };
+                        self.begin_path_stop(Fault::None, from);
+                    } else if self.mode == Mode::Stopping && at_us != 0 {
+                        // Already braking (our own fault): join the master's
+                        // profile, which differs from ours by a fraction of
+                        // a tick at its start.
+                        if let Some((plan, start)) = self.time_stop {
+                            let from = f64::from(at_us) * 1e3;
+                            if (from - start).abs() < 50e6 {
+                                self.time_stop = Some((plan.retimed(from, start), from));
+                            }
+                        }
+                    } else {
+                        let lim = self.cfg.stop;
+                        self.begin_stop(Fault::None, lim);
+                    }
                 }
                 Command::Resume => {
                     if self.mode == Mode::Stopped {
@@ -416,6 +493,7 @@ impl<const N: usize> Interpreter<N> {
         }
         match self.mode {
             Mode::Playing => self.play(now_ns),
+            Mode::Stopping if self.time_stop.is_some() => self.brake(now_ns),
             Mode::Stopping => {
                 if let Some(s) = self.stop.as_mut() {
                     self.reference = s.step(dt);
@@ -449,8 +527,8 @@ impl<const N: usize> Interpreter<N> {
                     None
                 };
                 if let Some(f) = fault {
-                    let lim = self.cfg.stop;
-                    self.begin_stop(f, lim);
+                    let from = self.clock.master_ns(now_ns);
+                    self.begin_path_stop(f, from);
                 }
             }
         }
@@ -480,6 +558,62 @@ impl<const N: usize> Interpreter<N> {
         }
     }
 
+    /// One tick of a path stop: the braked stream time, the segments
+    /// evaluated there with the chain rule (v = q'·ṡ, a = q''·ṡ² + q'·s̈).
+    fn brake(&mut self, now_ns: u64) {
+        let Some((plan, start)) = self.time_stop else {
+            return;
+        };
+        let tau = (self.clock.master_ns(now_ns) - start) * 1e-9;
+        let done = tau >= plan.duration();
+        let st = plan.state_at(tau.clamp(0.0, plan.duration()));
+        let (s, sd, sdd) = if done {
+            (st.p, 0.0, 0.0)
+        } else {
+            (st.p, st.v, st.a)
+        };
+        loop {
+            if self.current.is_none() {
+                self.current = self.queue.pop_front();
+            }
+            let Some(seg) = self.current else {
+                if self.ended {
+                    // The stream ended inside the stop: hold its end.
+                    self.reference.v = 0.0;
+                    self.reference.a = 0.0;
+                    self.time_stop = None;
+                    self.mode = Mode::Stopped;
+                } else {
+                    // Nothing to brake along: stop in joint space.
+                    let lim = self.cfg.stop;
+                    let fault = self.fault;
+                    self.mode = Mode::Playing; // let begin_stop take over
+                    self.begin_stop(fault, lim);
+                }
+                return;
+            };
+            if s < seg.t0 + seg.dur
+                || (self.queue.is_empty() && self.ended && s <= seg.t0 + seg.dur)
+            {
+                let q = seg.eval(s);
+                self.reference = State {
+                    p: q.p,
+                    v: q.v * sd,
+                    a: q.a * sd * sd + q.v * sdd,
+                };
+                break;
+            }
+            self.current = None;
+        }
+        if done {
+            self.reference.v = 0.0;
+            self.reference.a = 0.0;
+            self.time_stop = None;
+            self.stop = None;
+            self.mode = Mode::Stopped;
+        }
+    }
+
     fn play(&mut self, now_ns: u64) {
         let Some(t) = self.stream_time(now_ns) else {
             return;
@@ -505,6 +639,15 @@ impl<const N: usize> Interpreter<N> {
             };
             if t < seg.t0 + seg.dur {
                 self.reference = seg.eval(t);
+                if !self.ended {
+                    // Brake in time: the queued segments must cover the
+                    // stream time a path stop travels.
+                    let end = self.queue.back().map_or(seg.t0 + seg.dur, |l| l.t0 + l.dur);
+                    if end - t < self.stop_distance + 0.002 {
+                        let from = self.clock.master_ns(now_ns);
+                        self.begin_path_stop(Fault::Underrun, from);
+                    }
+                }
                 return;
             }
             // Past this segment: its end state is the next one's start.

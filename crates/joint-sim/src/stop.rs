@@ -115,6 +115,26 @@ impl Stop {
         self.state
     }
 
+    /// The state `elapsed` [s] after the start of the first plan (no
+    /// re-planning: exact when the start acceleration is within the limit).
+    pub fn state_at(&self, elapsed: f64) -> State {
+        self.plan.eval(elapsed)
+    }
+
+    /// The same profile started at `new_start` instead of `old_start`
+    /// (both [ns]): the plan's start state is moved along the unbraked
+    /// motion (rate 1) by the difference.
+    pub fn retimed(&self, new_start: f64, old_start: f64) -> Self {
+        let mut from = self.plan.from;
+        from.p += (new_start - old_start) * 1e-9 * from.v;
+        Stop::new(from, self.lim)
+    }
+
+    /// Duration of the first plan [s].
+    pub fn duration(&self) -> f64 {
+        self.plan.duration()
+    }
+
     /// Time left in the current plan [s].
     pub fn remaining(&self) -> f64 {
         (self.plan.duration() - self.elapsed).max(0.0)
