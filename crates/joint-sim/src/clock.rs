@@ -101,35 +101,45 @@ impl SyncClock {
         self.len = (self.len + 1).min(WINDOW);
         self.synced = true;
         let (l0, _) = self.samples[(self.head + WINDOW - 1) % WINDOW];
-        // Every pair spans a candidate line; keep the feasible one (all
-        // samples on or below it, 1 ns slack for rounding) with the least
-        // total gap.
+        // The feasible lines with the least total gap are edges of the
+        // samples' upper hull (Andrew's monotone chain; the samples are in
+        // time order): O(n) for the hull, O(n) per edge for the gap.
+        let mut hull = [0usize; WINDOW];
+        let mut h = 0usize;
+        for k in 0..self.len {
+            let (lk, mk) = self.sample(k);
+            while h >= 2 {
+                let (l1, m1) = self.sample(hull[h - 2]);
+                let (l2, m2) = self.sample(hull[h - 1]);
+                // Drop the middle point unless it turns clockwise (stays above).
+                if (l2 - l1) * (mk - m1) - (m2 - m1) * (lk - l1) >= 0.0 {
+                    h -= 1;
+                } else {
+                    break;
+                }
+            }
+            hull[h] = k;
+            h += 1;
+        }
         let mut fit: Option<(f64, f64, f64)> = None; // (gap, rate, offset at l0)
-        for a in 0..self.len {
-            for b in a + 1..self.len {
-                let (la, ma) = self.sample(a);
-                let (lb, mb) = self.sample(b);
-                if lb - la < 1e6 {
-                    continue;
-                }
-                let r = (mb - ma) / (lb - la);
-                if !(0.999..=1.001).contains(&r) {
-                    continue;
-                }
-                let mut gap = 0.0;
-                let mut ok = true;
-                for k in 0..self.len {
+        for e in 1..h {
+            let (la, ma) = self.sample(hull[e - 1]);
+            let (lb, mb) = self.sample(hull[e]);
+            if lb - la < 1e6 {
+                continue;
+            }
+            let r = (mb - ma) / (lb - la);
+            if !(0.999..=1.001).contains(&r) {
+                continue;
+            }
+            let gap: f64 = (0..self.len)
+                .map(|k| {
                     let (lk, mk) = self.sample(k);
-                    let g = ma + r * (lk - la) - mk;
-                    if g < -1.0 {
-                        ok = false;
-                        break;
-                    }
-                    gap += g;
-                }
-                if ok && fit.is_none_or(|f| gap < f.0) {
-                    fit = Some((gap, r, ma + r * (l0 - la)));
-                }
+                    ma + r * (lk - la) - mk
+                })
+                .sum();
+            if fit.is_none_or(|f| gap < f.0) {
+                fit = Some((gap, r, ma + r * (l0 - la)));
             }
         }
         if let Some((_, r, _)) = fit {

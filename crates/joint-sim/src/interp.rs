@@ -361,20 +361,38 @@ impl<const N: usize> Interpreter<N> {
             },
             Message::TimeSync { time_ns, .. } => self.clock.sync(time_ns, now_ns),
             Message::Segments(s) => {
-                if s.seq == 0 && s.has_start {
-                    if self.mode == Mode::Playing {
-                        return Err(RxError::Busy);
-                    }
-                    if matches!(self.mode, Mode::Finished | Mode::Idle | Mode::Ready) {
-                        // A `Start` that came before the stream's first frame
-                        // belongs to this stream.
-                        let start = (self.mode == Mode::Idle).then_some(self.start_at_us);
-                        self.reset_stream();
-                        if let Some(s) = start {
-                            self.start_at_us = s;
-                        }
+                // A new stream begins only when none is loaded (a frame 0
+                // while one is loaded is a repetition, handled below); the
+                // reset is undone if the frame turns out bad.
+                let mut backup = None;
+                if s.seq == 0 && s.has_start && matches!(self.mode, Mode::Finished | Mode::Idle) {
+                    backup = Some(self.clone());
+                    // A `Start` that came before the stream's first frame
+                    // belongs to this stream.
+                    let start = (self.mode == Mode::Idle).then_some(self.start_at_us);
+                    self.reset_stream();
+                    if let Some(s) = start {
+                        self.start_at_us = s;
                     }
                 }
+                let result = self.read_segments(&s);
+                if result.is_err() {
+                    if let Some(b) = backup {
+                        *self = b;
+                    }
+                }
+                return result;
+            }
+            Message::Status(_) => {}
+            _ => {}
+        }
+        Ok(())
+    }
+
+    /// Reads one segment frame into the queue (all or nothing).
+    fn read_segments(&mut self, s: &mdlg_wire::msg::Segments<'_>) -> Result<(), RxError> {
+        {
+            {
                 if matches!(self.mode, Mode::Stopping | Mode::Stopped) {
                     // A stopped joint ignores the rest of the old stream.
                     return Ok(());
@@ -423,7 +441,7 @@ impl<const N: usize> Interpreter<N> {
                 // Both callbacks advance the one decoder, one after the other.
                 let dec = core::cell::RefCell::new(dec);
                 reader.read(
-                    &s,
+                    s,
                     |st| {
                         let mut dec = dec.borrow_mut();
                         dec.start(st);
@@ -452,8 +470,6 @@ impl<const N: usize> Interpreter<N> {
                     self.mode = Mode::Playing;
                 }
             }
-            Message::Status(_) => {}
-            _ => {}
         }
         Ok(())
     }

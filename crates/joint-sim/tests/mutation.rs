@@ -1,0 +1,179 @@
+//! 100,000 mutated inputs each for the frame decoder (through the joint
+//! interpreter), the candump log reader and the trajectory CSV reader: every
+//! case returns a value or a typed error, never panics; a refused frame
+//! leaves everything accepted before it in place; no reference is ever NaN.
+//! Seeded (xorshift) so a failure names its case.
+
+use joint_sim::{Config, Feedback, Interpreter};
+use mdlg_wire::candump::parse_line;
+use mdlg_wire::frame::DLC_LEN;
+use mdlg_wire::FdFrame;
+
+const LOG: &str = include_str!("../../../assets/frames/pvt5.log");
+const CSV: &str = include_str!("../../../assets/paper/PVT5.csv");
+const CASES: u64 = 100_000;
+
+struct Rng(u64);
+impl Rng {
+    fn next(&mut self) -> u64 {
+        self.0 ^= self.0 << 13;
+        self.0 ^= self.0 >> 7;
+        self.0 ^= self.0 << 17;
+        self.0
+    }
+    fn below(&mut self, n: usize) -> usize {
+        (self.next() % n.max(1) as u64) as usize
+    }
+}
+
+fn frames() -> Vec<(u64, FdFrame)> {
+    LOG.lines()
+        .map(|l| {
+            let (t, _, f) = parse_line(l).unwrap();
+            (t * 1000, f)
+        })
+        .collect()
+}
+
+fn mutate_bytes(rng: &mut Rng, d: &mut Vec<u8>) {
+    match rng.below(4) {
+        0 => {
+            // Flip 1–3 bits.
+            for _ in 0..1 + rng.below(3) {
+                if !d.is_empty() {
+                    let i = rng.below(d.len());
+                    d[i] ^= 1 << rng.below(8);
+                }
+            }
+        }
+        1 => {
+            // Another valid length (truncate or zero-extend).
+            let len = usize::from(DLC_LEN[rng.below(16)]);
+            d.resize(len, 0);
+        }
+        2 => {
+            // Random bytes over a span.
+            if !d.is_empty() {
+                let a = rng.below(d.len());
+                for b in d.iter_mut().skip(a).take(1 + rng.below(8)) {
+                    *b = rng.next() as u8;
+                }
+            }
+        }
+        _ => {
+            // A byte from elsewhere.
+            if d.len() > 1 {
+                let (a, b) = (rng.below(d.len()), rng.below(d.len()));
+                d[a] = d[b];
+            }
+        }
+    }
+}
+
+#[test]
+fn mutated_frames_never_panic_and_lose_nothing_accepted() {
+    let fr = frames();
+    let mut rng = Rng(0x9E37_79B9_7F4A_7C15);
+    let mut refused = 0u64;
+    for case in 0..CASES {
+        // A fresh joint, fed a prefix of the real stream.
+        let mut ip: Interpreter<16> = Interpreter::new(Config {
+            joint: (case % 6) as u8,
+            ..Config::default()
+        });
+        let cut = rng.below(fr.len());
+        for (t, f) in &fr[..cut] {
+            let _ = ip.on_frame(f, *t);
+        }
+        let before = (ip.queued(), ip.next_seq());
+        let (t, f) = fr[rng.below(fr.len())];
+        let mut d = f.data().to_vec();
+        mutate_bytes(&mut rng, &mut d);
+        let id = if rng.below(8) == 0 {
+            (rng.next() & 0x7FF) as u16
+        } else {
+            f.id()
+        };
+        let Ok(m) = FdFrame::new(id, &d) else {
+            continue;
+        };
+        match ip.on_frame(&m, t) {
+            Ok(()) => {}
+            Err(_) => {
+                refused += 1;
+                assert_eq!(
+                    (ip.queued(), ip.next_seq()),
+                    before,
+                    "case {case}: a refused frame changed the state"
+                );
+            }
+        }
+        let tick = ip.tick(t + 1_000_000, Some(Feedback::default()));
+        assert!(
+            tick.reference.p.is_finite()
+                && tick.reference.v.is_finite()
+                && tick.reference.a.is_finite(),
+            "case {case}"
+        );
+    }
+    assert!(
+        refused > CASES / 10,
+        "the mutations should be refused often ({refused})"
+    );
+}
+
+fn mutate_text(rng: &mut Rng, s: &str) -> String {
+    let mut c: Vec<char> = s.chars().collect();
+    for _ in 0..1 + rng.below(3) {
+        let pool = [
+            '0', '9', 'A', 'F', 'x', '#', '.', ' ', '(', ')', '-', ',', 'e', '\n', '\u{00e9}',
+            '\t', 'N', 'a', 'n', '1',
+        ];
+        match rng.below(3) {
+            0 if !c.is_empty() => {
+                let i = rng.below(c.len());
+                c.remove(i);
+            }
+            1 => {
+                let i = rng.below(c.len() + 1);
+                c.insert(i, pool[rng.below(pool.len())]);
+            }
+            _ if !c.is_empty() => {
+                let i = rng.below(c.len());
+                c[i] = pool[rng.below(pool.len())];
+            }
+            _ => {}
+        }
+    }
+    c.into_iter().collect()
+}
+
+#[test]
+fn mutated_candump_lines_never_panic() {
+    let lines: Vec<&str> = LOG.lines().collect();
+    let mut rng = Rng(0x2545_F491_4F6C_DD1D);
+    let mut ok = 0u64;
+    for _ in 0..CASES {
+        let pick = rng.below(lines.len());
+        let l = mutate_text(&mut rng, lines[pick]);
+        if parse_line(&l).is_ok() {
+            ok += 1;
+        }
+    }
+    assert!(ok < CASES, "some mutations must be refused");
+}
+
+#[test]
+fn mutated_csv_never_panics() {
+    // The header and the first 12 samples, mutated.
+    let head: String = CSV.lines().take(13).collect::<Vec<_>>().join("\n");
+    let mut rng = Rng(0xD1B5_4A32_D192_ED03);
+    let mut refused = 0u64;
+    for _ in 0..CASES {
+        let text = mutate_text(&mut rng, &head);
+        if mdlg_core::read_csv(text.as_bytes()).is_err() {
+            refused += 1;
+        }
+    }
+    assert!(refused > CASES / 4, "{refused}");
+}
