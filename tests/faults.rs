@@ -56,3 +56,12 @@ fn a_silent_master_ends_in_one_stop_of_all_joints_together() {
     assert!(r.stop_time_s.unwrap() >= 2.0, "{r:?}");
     assert!(r.max_ref_step_rad <= 1e-6, "{r:?}");
 }
+
+#[test]
+fn bit_errors_spikes_and_a_bus_off_joint_lose_nothing() {
+    let r = run("biterr=1e-4,spike=5ms@2%,busoff=j3@2s");
+    assert_eq!(r.segments_lost, 0, "{r:?}");
+    assert_eq!(r.stops, 0, "{r:?}");
+    assert!(r.ref_err_max_rad <= 1e-6 * 1.5, "{r:?}");
+    assert!(r.max_ref_step_rad <= 1e-6, "{r:?}");
+}
