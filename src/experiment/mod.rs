@@ -869,6 +869,15 @@ fn path_error(setup: &Setup, ts: f64, p: &nalgebra::Vector3<f64>) -> f64 {
 /// Runs one method through bus, joints and arm.
 pub fn run(setup: &Setup, method: Method) -> anyhow::Result<MethodRun> {
     let (plan, mut sides) = plan(setup, method)?;
+    let max = setup.phy.max_payload();
+    if let Some(p) = plan.frames.iter().find(|p| p.frame.data().len() > max) {
+        anyhow::bail!(
+            "method {}: its {}-byte frames do not fit this bus ({} bytes at most)",
+            method.name(),
+            p.frame.data().len(),
+            max
+        );
+    }
     let traj = &setup.traj;
     let duration = traj.duration();
     let mut bus = Bus::new(BusConfig {
