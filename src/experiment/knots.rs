@@ -17,6 +17,25 @@ pub struct Knot {
     pub v: Option<f64>,
 }
 
+/// The cubic Hermite segment from `p0` to `p1` with end slopes `v0`, `v1`
+/// (per unit of `s`), at `s` ∈ [0, 1]: value and first two derivatives in `s`.
+pub fn hermite(p0: f64, v0: f64, p1: f64, v1: f64, s: f64) -> (f64, f64, f64) {
+    let (s2, s3) = (s * s, s * s * s);
+    let p = (2.0 * s3 - 3.0 * s2 + 1.0) * p0
+        + (s3 - 2.0 * s2 + s) * v0
+        + (-2.0 * s3 + 3.0 * s2) * p1
+        + (s3 - s2) * v1;
+    let dp = (6.0 * s2 - 6.0 * s) * p0
+        + (3.0 * s2 - 4.0 * s + 1.0) * v0
+        + (-6.0 * s2 + 6.0 * s) * p1
+        + (3.0 * s2 - 2.0 * s) * v1;
+    let ddp = (12.0 * s - 6.0) * p0
+        + (6.0 * s - 4.0) * v0
+        + (-12.0 * s + 6.0) * p1
+        + (6.0 * s - 2.0) * v1;
+    (p, dp, ddp)
+}
+
 /// Interpolating player for one joint.
 #[derive(Debug, Clone, Default)]
 pub struct KnotPlayer {
@@ -94,20 +113,7 @@ impl KnotPlayer {
         let (k0, k1) = (self.knots[i], self.knots[i + 1]);
         let h = k1.t - k0.t;
         let (v0, v1) = (self.velocity(i) * h, self.velocity(i + 1) * h);
-        let s = (t - k0.t) / h;
-        let (s2, s3) = (s * s, s * s * s);
-        let p = (2.0 * s3 - 3.0 * s2 + 1.0) * k0.p
-            + (s3 - 2.0 * s2 + s) * v0
-            + (-2.0 * s3 + 3.0 * s2) * k1.p
-            + (s3 - s2) * v1;
-        let dp = (6.0 * s2 - 6.0 * s) * k0.p
-            + (3.0 * s2 - 4.0 * s + 1.0) * v0
-            + (-6.0 * s2 + 6.0 * s) * k1.p
-            + (3.0 * s2 - 2.0 * s) * v1;
-        let ddp = (12.0 * s - 6.0) * k0.p
-            + (6.0 * s - 4.0) * v0
-            + (-12.0 * s + 6.0) * k1.p
-            + (6.0 * s - 2.0) * v1;
+        let (p, dp, ddp) = hermite(k0.p, v0, k1.p, v1, (t - k0.t) / h);
         let st = State {
             p,
             v: dp / h,

@@ -456,11 +456,7 @@ fn pvt_knots(traj: &Trajectory, tol: f64) -> Vec<usize> {
             let (pa, pb) = (qp(q[a]), qp(q[b]));
             for k in a + 1..b {
                 let s = (k - a) as f64 / (b - a) as f64;
-                let (s2, s3) = (s * s, s * s * s);
-                let p = (2.0 * s3 - 3.0 * s2 + 1.0) * pa
-                    + (s3 - 2.0 * s2 + s) * v0
-                    + (-2.0 * s3 + 3.0 * s2) * pb
-                    + (s3 - s2) * v1;
+                let (p, _, _) = knots::hermite(pa, v0, pb, v1, s);
                 if (p - q[k]).abs() > tol {
                     return false;
                 }
