@@ -1,8 +1,13 @@
 //! `mdlg`: encode, decode and inspect MDLg trajectories as CAN-FD frames.
 //!
-//! - `mdlg encode <traj.csv> --tol <rad> [--continuity c0|c1|c2] -o <frames.log> [--json]`
+//! - `mdlg encode <traj.csv> --tol <rad> [--method mdlg|paper|stream|pvt] [--continuity c0|c1|c2] -o <frames.log> [--json]`
 //! - `mdlg decode <frames.log> -o <recon.csv> [--at <traj.csv>]`
 //! - `mdlg inspect <frames.log> [--json]`
+//! - `mdlg compare <traj.csv>... --tol <rad>[,<rad>...] [--json]`: MDLg and
+//!   every baseline (PVT, Chebyshev, B-spline, decimated set-points) on the
+//!   same input, each measured on its decoded frames
+//! - `mdlg gen ptp|path|demo [--seed N] [--duration S] -o <traj.csv>`:
+//!   planner-like test trajectories
 
 use anyhow::{bail, Context, Result};
 use clap::{Parser, Subcommand, ValueEnum};
@@ -34,6 +39,28 @@ enum Cont {
     C2,
 }
 
+#[derive(Clone, Copy, PartialEq, ValueEnum)]
+enum EncMethod {
+    /// The default encoder (C1, tolerance-guaranteed).
+    Mdlg,
+    /// The paper's method as published (α, β as f32; grown atoms as setup).
+    Paper,
+    /// Set-points at the slowest rate that meets tol (linear or cubic at the joint, f32).
+    Stream,
+    /// 8-byte position-velocity-time records with adaptive knots.
+    Pvt,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+enum GenKind {
+    /// Jerk-limited, time-synchronised point-to-point moves with rests (Ruckig-like).
+    Ptp,
+    /// Spline path with a time-optimal, bang-bang acceleration time law (TOPP-RA-like).
+    Path,
+    /// Human demonstration: overlapping minimum-jerk sub-movements, 22-bit encoder.
+    Demo,
+}
+
 #[derive(Subcommand)]
 enum Cmd {
     /// Encode a trajectory CSV (`t,q1,...,qN`, s and rad) into a candump log of CAN-FD frames.
@@ -43,7 +70,10 @@ enum Cmd {
         /// Maximum error at every sample [rad].
         #[arg(long)]
         tol: f64,
-        /// Continuity at segment joins.
+        /// Transport.
+        #[arg(long, value_enum, default_value = "mdlg")]
+        method: EncMethod,
+        /// Continuity at segment joins (mdlg).
         #[arg(long, value_enum, default_value = "c1")]
         continuity: Cont,
         /// Output candump log.
@@ -63,6 +93,33 @@ enum Cmd {
         /// Sample at the times of this trajectory (default: every knot tick).
         #[arg(long)]
         at: Option<PathBuf>,
+    },
+    /// Bits and errors of MDLg and every baseline on the same trajectories.
+    Compare {
+        /// Input trajectories.
+        #[arg(required = true)]
+        traj: Vec<PathBuf>,
+        /// Tolerances [rad], comma-separated.
+        #[arg(long, value_delimiter = ',', default_value = "1e-4,1e-5")]
+        tol: Vec<f64>,
+        /// JSON output.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Write a planner-like test trajectory (6 joints, 1 ms).
+    Gen {
+        /// Class of trajectory.
+        #[arg(value_enum)]
+        kind: GenKind,
+        /// Seed.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Approximate duration [s].
+        #[arg(long, default_value_t = 20.0)]
+        duration: f64,
+        /// Output CSV.
+        #[arg(short, long)]
+        output: PathBuf,
     },
     /// Frames, payload bytes and wire bits per message kind.
     Inspect {
@@ -117,11 +174,15 @@ fn main() -> Result<()> {
         Cmd::Encode {
             traj,
             tol,
+            method,
             continuity,
             output,
             json,
         } => {
             let tr = read_csv_file(&traj).with_context(|| format!("reading {}", traj.display()))?;
+            if method != EncMethod::Mdlg {
+                return encode_baseline(&tr, tol, method, &output, json);
+            }
             let continuity = match continuity {
                 Cont::C0 => Continuity::C0,
                 Cont::C1 => Continuity::C1,
@@ -209,6 +270,51 @@ fn main() -> Result<()> {
             let mut f = std::io::BufWriter::new(std::fs::File::create(&output)?);
             write_csv(&out, &mut f)?;
         }
+        Cmd::Compare { traj, tol, json } => {
+            let mut all = Vec::new();
+            for p in &traj {
+                let tr = read_csv_file(p).with_context(|| format!("reading {}", p.display()))?;
+                for &t in &tol {
+                    let figs = mdlg::baselines::compare(&tr, t)
+                        .with_context(|| format!("{} at tol {t}", p.display()))?;
+                    if !json {
+                        print_compare(&p.display().to_string(), t, &figs);
+                    }
+                    all.push(serde_json::json!({"trajectory": p.display().to_string(), "joints": tr.joints(), "samples": tr.len(), "duration_s": tr.duration(), "tol": t, "methods": figs}));
+                }
+            }
+            if json {
+                println!("{}", serde_json::Value::Array(all));
+            }
+        }
+        Cmd::Gen {
+            kind,
+            seed,
+            duration,
+            output,
+        } => {
+            if !(duration.is_finite() && duration > 0.0 && duration <= 3600.0) {
+                bail!("--duration {duration}: expected 0 < s ≤ 3600");
+            }
+            let kind = match kind {
+                GenKind::Ptp => mdlg::gen::Kind::Ptp,
+                GenKind::Path => mdlg::gen::Kind::Path,
+                GenKind::Demo => mdlg::gen::Kind::Demo,
+            };
+            let tr = mdlg::gen::generate(
+                kind,
+                &mdlg::gen::GenParams {
+                    seed,
+                    duration,
+                    ..Default::default()
+                },
+            );
+            let mut f = std::io::BufWriter::new(
+                std::fs::File::create(&output)
+                    .with_context(|| format!("writing {}", output.display()))?,
+            );
+            write_csv(&tr, &mut f)?;
+        }
         Cmd::Inspect { frames, json } => {
             let log = read_log(&frames)?;
             let mut kinds: std::collections::BTreeMap<&str, (usize, usize, u64, u64)> =
@@ -251,6 +357,130 @@ fn main() -> Result<()> {
                 }
             }
         }
+    }
+    Ok(())
+}
+
+fn print_compare(name: &str, tol: f64, figs: &[mdlg::baselines::Figures]) {
+    let best = figs
+        .iter()
+        .filter(|f| f.method != "mdlg")
+        .map(|f| f.wire_bits)
+        .min()
+        .unwrap_or(0);
+    println!("{name}, tol {tol:e} rad");
+    println!(
+        "{:<22} {:>8} {:>7} {:>9} {:>10} {:>11} {:>9}",
+        "method", "numbers", "frames", "payload", "wire bits", "max err", "vs best"
+    );
+    for f in figs {
+        println!(
+            "{:<22} {:>8} {:>7} {:>9} {:>10} {:>11.3e} {:>8.1}%",
+            f.method,
+            f.numbers,
+            f.frames,
+            f.payload_bytes,
+            f.wire_bits,
+            f.max_err_rad,
+            100.0 * f.wire_bits as f64 / best.max(1) as f64
+        );
+    }
+    println!();
+}
+
+/// `encode --method paper|stream|pvt`: the baseline's frames to a log and the
+/// same JSON summary, errors measured on the decoded frames (the paper's on
+/// its in-memory reconstruction: its frames carry numbers, not a parseable
+/// layout of its alphabet).
+fn encode_baseline(
+    tr: &Trajectory,
+    tol: f64,
+    method: EncMethod,
+    output: &PathBuf,
+    json: bool,
+) -> Result<()> {
+    use mdlg::baselines::{decode as bdecode, encode as bencode, paper_frames, Kind};
+    let clock = std::time::Instant::now();
+    let t0 = tr.times()[0];
+    let rel: Vec<f64> = tr.times().iter().map(|t| t - t0).collect();
+    let (setup, frames, recon, segments) = match method {
+        EncMethod::Paper => {
+            let pe = mdlg::core::paper::encode(tr, &mdlg::core::paper::PaperParams::default())?;
+            let (setup, frames) = paper_frames(&pe);
+            let segs: usize = pe.joints.iter().map(|j| j.segments.len()).sum();
+            (setup, frames, pe.reconstruct(tr.times()), segs)
+        }
+        _ => {
+            let kinds: &[Kind] = if method == EncMethod::Pvt {
+                &[Kind::Pvt]
+            } else {
+                &[Kind::DecimatedLinear, Kind::DecimatedCubic]
+            };
+            let mut best: Option<(Kind, mdlg::baselines::Encoded)> = None;
+            for &k in kinds {
+                let e = bencode(k, tr, tol)?;
+                let bits = |e: &mdlg::baselines::Encoded| -> u32 {
+                    e.frames.iter().map(|f| exact_bits(f).total()).sum()
+                };
+                if best.as_ref().is_none_or(|b| bits(&e) < bits(&b.1)) {
+                    best = Some((k, e));
+                }
+            }
+            let (k, e) = best.expect("one kind");
+            let recon = bdecode(k, &e.frames, tr.joints(), &rel)?;
+            let n = e.numbers as usize;
+            (Vec::new(), e.frames, recon, n)
+        }
+    };
+    let secs = clock.elapsed().as_secs_f64();
+    let mut log = String::new();
+    for (i, f) in setup.iter().chain(&frames).enumerate() {
+        write_line(&mut log, i as u64 * 1000, "can0", f)?;
+        log.push('\n');
+    }
+    std::fs::write(output, log).with_context(|| format!("writing {}", output.display()))?;
+    let (mut max, mut sq, mut cnt) = (0.0f64, 0.0f64, 0usize);
+    for j in 0..tr.joints() {
+        for (a, b) in tr.joint(j).iter().zip(&recon[j]) {
+            let e = (a - b).abs();
+            max = if e.is_nan() { f64::INFINITY } else { max.max(e) };
+            sq += e * e;
+            cnt += 1;
+        }
+    }
+    let sum = |fs: &[FdFrame]| -> (usize, u32, u32) {
+        (
+            fs.iter().map(|f| f.data().len()).sum(),
+            fs.iter().map(|f| exact_bits(f).total()).sum(),
+            fs.iter().map(|f| worst_bits(f.data().len()).total()).sum(),
+        )
+    };
+    let (pay, exact, worst) = sum(&frames);
+    let (spay, sexact, _) = sum(&setup);
+    let summary = serde_json::json!({
+        "method": match method { EncMethod::Paper => "paper", EncMethod::Stream => "stream", EncMethod::Pvt => "pvt", EncMethod::Mdlg => "mdlg" },
+        "joints": tr.joints(),
+        "samples": tr.len(),
+        "duration_s": tr.duration(),
+        "segments": segments,
+        "realtime": {"frames": frames.len(), "payload_bytes": pay, "wire_bits_exact": exact, "wire_bits_worst": worst},
+        "setup": {"frames": setup.len(), "payload_bytes": spay, "wire_bits_exact": sexact},
+        "max_abs_err_rad": max,
+        "rms_err_rad": (sq / cnt.max(1) as f64).sqrt(),
+        "encode_seconds": secs,
+    });
+    if json {
+        println!("{summary}");
+    } else {
+        eprintln!(
+            "{} frames, {} payload bytes, {} wire bits (worst {}), setup {} bytes, max error {:.3e} rad",
+            frames.len(),
+            pay,
+            exact,
+            worst,
+            spay,
+            max
+        );
     }
     Ok(())
 }

@@ -5,7 +5,9 @@
 
 pub use mdlg_core as core;
 
+pub mod baselines;
 pub mod experiment;
+pub mod gen;
 
 /// Path of a file under the repository's `assets/` folder.
 pub fn asset(rel: &str) -> std::path::PathBuf {
