@@ -90,6 +90,55 @@ fn arb_stream() -> impl Strategy<Value = (StartRecord, Vec<Row>)> {
 
 proptest! {
     #![proptest_config(ProptestConfig::with_cases(300))]
+    /// Rows straddle frames: every frame but the last is full, the reader
+    /// rebuilds exactly the rows packed, and a lost frame is refused without
+    /// disturbing what was accepted (the go-back-N resend then completes it).
+    #[test]
+    fn continuous_packing_round_trips_and_survives_a_loss(
+        (start, rows) in arb_stream(),
+        lose in 0usize..8,
+    ) {
+        use mdlg_wire::msg::{decode, SegmentReader};
+        let mut frames = Vec::new();
+        pack_stream(&start, &rows, |f| frames.push(f)).unwrap();
+        for f in &frames[..frames.len() - 1] {
+            prop_assert_eq!(f.data().len(), 64);
+        }
+        fn seg(f: &FdFrame) -> mdlg_wire::msg::Segments<'_> {
+            match decode(f).unwrap() {
+                Message::Segments(s) => s,
+                _ => unreachable!(),
+            }
+        }
+        let mut rd = SegmentReader::new();
+        let mut got = Vec::new();
+        let lose = lose % frames.len();
+        for (i, f) in frames.iter().enumerate() {
+            if i == lose + 1 {
+                // The frame after a loss is refused; nothing changes.
+                let before = got.len();
+                let refused = rd.read(&seg(f), |_| {}, |r| got.push(*r)).is_err();
+                prop_assert!(refused);
+                prop_assert_eq!(got.len(), before);
+                rd.read(&seg(&frames[lose]), |_| {}, |r| got.push(*r)).unwrap();
+            }
+            if i != lose || i + 1 == frames.len() {
+                rd.read(&seg(f), |_| {}, |r| got.push(*r)).unwrap();
+            }
+        }
+        // `kb` is only coded for blocks with bubbles.
+        let r = start.config.cont.order() + 1;
+        let mut want = rows.clone();
+        for row in &mut want {
+            for b in &mut row.blocks {
+                if usize::from(b.n) <= r {
+                    b.kb = 0;
+                }
+            }
+        }
+        prop_assert_eq!(got, want);
+    }
+
     /// Position and velocity are continuous across every hand-off (and
     /// acceleration for C2): evaluated 1 ns either side of each boundary.
     #[test]

@@ -38,6 +38,16 @@ impl<'a> BitReader<'a> {
         }
     }
 
+    /// A reader over the first `bits` bits of `buf` (all of it if `bits`
+    /// exceeds it).
+    pub fn with_bits(buf: &'a [u8], bits: usize) -> Self {
+        Self {
+            buf,
+            pos: 0,
+            end: bits.min(buf.len() * 8),
+        }
+    }
+
     /// Bits read so far.
     pub fn position(&self) -> usize {
         self.pos

@@ -156,7 +156,10 @@ pub struct Segments<'a> {
     pub seq: u16,
     /// Whether the payload starts with a start record.
     pub has_start: bool,
-    /// Rows in the frame.
+    /// Whether the bits after the last complete row begin a row that ends in
+    /// the next frame (the frame is then full: 64 bytes, no padding).
+    pub cont: bool,
+    /// Rows that end in this frame (a row begun in the previous frame counts here).
     pub rows: u8,
     /// The bit stream (start record, rows, zero padding).
     pub bits: &'a [u8],
@@ -244,12 +247,13 @@ pub fn decode(f: &FdFrame) -> Result<Message<'_>, DecodeError> {
                     actual: d.len(),
                 });
             }
-            if d[2] & !1 != 0 {
+            if d[2] & !3 != 0 || (d[2] & 2 != 0 && d.len() != 64) {
                 return Err(DecodeError::Reserved);
             }
             Ok(Message::Segments(Segments {
                 seq: u16::from_le_bytes([d[0], d[1]]),
                 has_start: d[2] & 1 == 1,
+                cont: d[2] & 2 == 2,
                 rows: d[3],
                 bits: &d[SEGMENT_HEADER..],
             }))
@@ -301,7 +305,7 @@ pub fn encode(m: &Message<'_>) -> Result<FdFrame, FrameError> {
         Message::Segments(s) => {
             let mut d = [0u8; 64];
             d[..2].copy_from_slice(&s.seq.to_le_bytes());
-            d[2] = u8::from(s.has_start);
+            d[2] = u8::from(s.has_start) | u8::from(s.cont) << 1;
             d[3] = s.rows;
             let n = s.bits.len().min(60);
             d[4..4 + n].copy_from_slice(&s.bits[..n]);
@@ -351,6 +355,7 @@ pub fn pack_segments(
     let f = encode(&Message::Segments(Segments {
         seq,
         has_start: start.is_some(),
+        cont: false,
         rows: n as u8,
         bits: &bits[..bytes],
     }))?;
@@ -359,38 +364,96 @@ pub fn pack_segments(
 
 /// Packs a whole stream (the start record, then every row) into segment
 /// frames numbered from 0, handing each to `emit`; returns the frame count.
-/// Frame 0 carries the start record and as many rows as fit after it.
+///
+/// The rows form one continuous bit stream: a row that does not fit in the
+/// rest of a frame starts there and ends in the next (`cont`), so every
+/// frame but the last is full and no bits are spent on padding.
 pub fn pack_stream(
     start: &StartRecord,
     rows: &[Row],
     mut emit: impl FnMut(FdFrame),
 ) -> Result<u16, FrameError> {
-    let mut i = 0;
+    let cfg = &start.config;
     let mut seq = 0u16;
-    loop {
-        let first = seq == 0;
-        let (f, n) = pack_segments(seq, first.then_some(start), &start.config, &rows[i..])?;
+    let mut buf = [0u8; SEGMENT_BITS / 8];
+    let mut w = BitWriter::new(&mut buf);
+    start.write(&mut w).map_err(|_| FrameError::BadLength(64))?;
+    let mut has_start = true;
+    let mut ended = 0u8;
+    let mut flush = |bits: &[u8], has_start: bool, cont: bool, ended: u8, seq: &mut u16| {
+        let f = encode(&Message::Segments(Segments {
+            seq: *seq,
+            has_start,
+            cont,
+            rows: ended,
+            bits,
+        }))?;
         emit(f);
-        i += n;
-        seq = seq.wrapping_add(1);
-        if i >= rows.len() {
-            return Ok(seq);
+        *seq = seq.wrapping_add(1);
+        Ok::<(), FrameError>(())
+    };
+    for r in rows {
+        let mut rb = [0u8; 64];
+        let mut rw = BitWriter::new(&mut rb);
+        r.write(cfg, &mut rw)
+            .map_err(|_| FrameError::BadLength(64))?;
+        let len = rw.position();
+        if len > SEGMENT_BITS {
+            return Err(FrameError::BadLength(len.div_ceil(8)));
         }
-        if n == 0 && !first {
-            // A row longer than a frame: the encoder never makes one.
-            return Err(FrameError::BadLength(
-                rows[i].bit_len(&start.config) as usize / 8,
-            ));
+        if ended == u8::MAX {
+            let n = w.bytes();
+            flush(&buf[..n], has_start, false, ended, &mut seq)?;
+            has_start = false;
+            ended = 0;
+            buf = [0u8; SEGMENT_BITS / 8];
+            w = BitWriter::new(&mut buf);
         }
+        let mut rr = BitReader::with_bits(&rb, len);
+        let room = SEGMENT_BITS - w.position();
+        if len > room {
+            // Head of the row here, the rest in the next frame.
+            for _ in 0..room {
+                let b = rr.bit().map_err(|_| FrameError::BadLength(64))?;
+                w.bit(b).map_err(|_| FrameError::BadLength(64))?;
+            }
+            flush(&buf, has_start, room > 0, ended, &mut seq)?;
+            has_start = false;
+            ended = 0;
+            buf = [0u8; SEGMENT_BITS / 8];
+            w = BitWriter::new(&mut buf);
+        }
+        while rr.remaining() > 0 {
+            let b = rr.bit().map_err(|_| FrameError::BadLength(64))?;
+            w.bit(b).map_err(|_| FrameError::BadLength(64))?;
+        }
+        ended += 1;
     }
+    let n = w.bytes();
+    flush(&buf[..n], has_start, false, ended, &mut seq)?;
+    Ok(seq)
 }
 
 /// Joint-side reader of segment frames: checks sequence numbers, parses the
 /// start record and rows, and rejects trailing garbage.
-#[derive(Debug, Clone, Default)]
+#[derive(Debug, Clone)]
 pub struct SegmentReader {
     next_seq: u16,
     cfg: Option<StreamConfig>,
+    /// Head of a row begun in the last accepted frame.
+    carry: [u8; SEGMENT_BITS / 8],
+    carry_bits: u16,
+}
+
+impl Default for SegmentReader {
+    fn default() -> Self {
+        Self {
+            next_seq: 0,
+            cfg: None,
+            carry: [0; SEGMENT_BITS / 8],
+            carry_bits: 0,
+        }
+    }
 }
 
 impl SegmentReader {
@@ -432,8 +495,25 @@ impl SegmentReader {
                 found: s.seq,
             });
         }
+        if s.has_start && self.carry_bits > 0 {
+            return Err(DecodeError::Reserved);
+        }
+        // The carried head of a row, then this frame's bits.
+        let mut buf = [0u8; 2 * (SEGMENT_BITS / 8)];
+        let total = {
+            let mut w = BitWriter::new(&mut buf);
+            let mut c = BitReader::with_bits(&self.carry, usize::from(self.carry_bits));
+            let mut f = BitReader::new(s.bits);
+            for rd in [&mut c, &mut f] {
+                while rd.remaining() > 0 {
+                    let b = rd.bit().map_err(StreamError::from)?;
+                    w.bit(b).map_err(StreamError::from)?;
+                }
+            }
+            w.position()
+        };
         // First pass: validate everything.
-        let mut r = BitReader::new(s.bits);
+        let mut r = BitReader::with_bits(&buf, total);
         let start = if s.has_start {
             Some(StartRecord::read(&mut r)?)
         } else {
@@ -446,13 +526,22 @@ impl SegmentReader {
         for _ in 0..s.rows {
             Row::read(&cfg, &mut r)?;
         }
-        while r.remaining() > 0 {
-            if r.bit().map_err(StreamError::from)? {
-                return Err(DecodeError::Padding);
+        let tail = r.position();
+        if s.cont {
+            // The rest begins the next row: at least one bit, at most a row.
+            let left = total - tail;
+            if left == 0 || left > mdlg_core::stream::MAX_ROW_BITS as usize {
+                return Err(DecodeError::Reserved);
+            }
+        } else {
+            while r.remaining() > 0 {
+                if r.bit().map_err(StreamError::from)? {
+                    return Err(DecodeError::Padding);
+                }
             }
         }
         // Second pass: deliver.
-        let mut r = BitReader::new(s.bits);
+        let mut r = BitReader::with_bits(&buf, total);
         if let Some(st) = start {
             let _ = StartRecord::read(&mut r);
             on_start(&st);
@@ -462,6 +551,18 @@ impl SegmentReader {
                 on_row(&row);
             }
         }
+        let mut carry = [0u8; SEGMENT_BITS / 8];
+        let mut carry_bits = 0u16;
+        if s.cont {
+            let mut w = BitWriter::new(&mut carry);
+            while r.remaining() > 0 {
+                let b = r.bit().map_err(StreamError::from)?;
+                w.bit(b).map_err(StreamError::from)?;
+            }
+            carry_bits = w.position() as u16;
+        }
+        self.carry = carry;
+        self.carry_bits = carry_bits;
         self.cfg = Some(cfg);
         self.next_seq = self.next_seq.wrapping_add(1);
         Ok(())
