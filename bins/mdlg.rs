@@ -443,7 +443,11 @@ fn encode_baseline(
     for j in 0..tr.joints() {
         for (a, b) in tr.joint(j).iter().zip(&recon[j]) {
             let e = (a - b).abs();
-            max = if e.is_nan() { f64::INFINITY } else { max.max(e) };
+            max = if e.is_nan() {
+                f64::INFINITY
+            } else {
+                max.max(e)
+            };
             sq += e * e;
             cnt += 1;
         }

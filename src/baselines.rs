@@ -323,11 +323,17 @@ fn pvt_eval(knots: &[(f64, f64, f64)], t: f64) -> f64 {
     hermite(knots[i - 1], knots[i], t)
 }
 
-fn pvt_encode(t: &[f64], q: &[f64], tol: f64, joint: usize) -> Result<Vec<PvtRecord>, BaselineError> {
+fn pvt_encode(
+    t: &[f64],
+    q: &[f64],
+    tol: f64,
+    joint: usize,
+) -> Result<Vec<PvtRecord>, BaselineError> {
     let n = t.len();
     let range = BaselineError::Range {
         joint,
-        what: "position or velocity beyond the PVT record's range, or samples more than 255 ms apart",
+        what:
+            "position or velocity beyond the PVT record's range, or samples more than 255 ms apart",
     };
     let rec = |k: usize, dt_ms: u8| -> Option<PvtRecord> {
         let v = if k == 0 || k + 1 >= n {
@@ -415,7 +421,9 @@ impl F32Model {
                         s
                     })
                     .collect::<Vec<_>>();
-                segs.iter().all(|s| s.1 > s.0).then_some(Self::Cheb { segs })
+                segs.iter()
+                    .all(|s| s.1 > s.0)
+                    .then_some(Self::Cheb { segs })
             }
             Kind::BSpline => (head > 0.0 && rest.len() >= 4).then(|| Self::Spline {
                 h: head,
@@ -680,7 +688,11 @@ fn decimated_eval(period: f64, y: &[f64], cubic: bool, t: f64) -> f64 {
 
 fn decimate_encode(t: &[f64], q: &[f64], tol: f64, cubic: bool) -> Option<Vec<f32>> {
     let n = t.len();
-    let dt = if n > 1 { t[n - 1] / (n - 1) as f64 } else { 1.0 };
+    let dt = if n > 1 {
+        t[n - 1] / (n - 1) as f64
+    } else {
+        1.0
+    };
     let attempt = |m: usize| -> Option<Vec<f32>> {
         let period = (m as f64 * dt) as f32;
         let p = f64::from(period);
@@ -781,8 +793,16 @@ fn figures(method: &str, frames: &[FdFrame], numbers: u64, err: f64) -> Figures 
 
 fn err_of(traj: &Trajectory, rec: &[Vec<f64>]) -> f64 {
     (0..traj.joints())
-        .flat_map(|j| traj.joint(j).iter().zip(&rec[j]).map(|(a, b)| (a - b).abs()))
-        .fold(0.0, |m: f64, e| if e.is_nan() { f64::INFINITY } else { m.max(e) })
+        .flat_map(|j| {
+            traj.joint(j)
+                .iter()
+                .zip(&rec[j])
+                .map(|(a, b)| (a - b).abs())
+        })
+        .fold(
+            0.0,
+            |m: f64, e| if e.is_nan() { f64::INFINITY } else { m.max(e) },
+        )
 }
 
 /// MDLg (default encoder, C1) and every baseline on `traj` at `tol`: each
@@ -820,7 +840,12 @@ pub fn compare(traj: &Trajectory, tol: f64) -> anyhow::Result<Vec<Figures>> {
     for kind in Kind::ALL {
         let e = encode(kind, traj, tol)?;
         let rec = decode(kind, &e.frames, traj.joints(), &rel)?;
-        out.push(figures(kind.name(), &e.frames, e.numbers, err_of(traj, &rec)));
+        out.push(figures(
+            kind.name(),
+            &e.frames,
+            e.numbers,
+            err_of(traj, &rec),
+        ));
     }
     Ok(out)
 }
@@ -880,8 +905,17 @@ mod tests {
         for kind in Kind::ALL {
             let e = encode(kind, &tr, 1e-4).unwrap();
             // Missing joint 1 frames.
-            let only0: Vec<FdFrame> = e.frames.iter().filter(|f| f.id() == ID_BASE).copied().collect();
-            assert!(decode(kind, &only0, 2, tr.times()).is_err(), "{}", kind.name());
+            let only0: Vec<FdFrame> = e
+                .frames
+                .iter()
+                .filter(|f| f.id() == ID_BASE)
+                .copied()
+                .collect();
+            assert!(
+                decode(kind, &only0, 2, tr.times()).is_err(),
+                "{}",
+                kind.name()
+            );
             // A frame of garbage.
             let junk = FdFrame::new(ID_BASE, &[0x7Fu8; 64]).unwrap();
             let _ = decode(kind, &[junk], 1, tr.times());

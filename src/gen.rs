@@ -502,8 +502,14 @@ mod tests {
         let tr = generate(Kind::Ptp, &GenParams::default());
         assert!(tr.duration() >= 20.0);
         for j in 0..JOINTS {
-            assert!(max_deriv(&tr, j, 1) <= VMAX[j] * 1.001, "joint {j} velocity");
-            assert!(max_deriv(&tr, j, 2) <= AMAX[j] * 1.01, "joint {j} acceleration");
+            assert!(
+                max_deriv(&tr, j, 1) <= VMAX[j] * 1.001,
+                "joint {j} velocity"
+            );
+            assert!(
+                max_deriv(&tr, j, 2) <= AMAX[j] * 1.01,
+                "joint {j} acceleration"
+            );
             assert!(max_deriv(&tr, j, 3) <= JMAX[j] * 1.05, "joint {j} jerk");
         }
         // Rests: runs of samples where no joint moves.
@@ -530,7 +536,10 @@ mod tests {
         assert!(tr.duration() >= 20.0);
         for j in 0..JOINTS {
             assert!(max_deriv(&tr, j, 1) <= VMAX[j] * 1.01, "joint {j} velocity");
-            assert!(max_deriv(&tr, j, 2) <= AMAX[j] * 1.1, "joint {j} acceleration");
+            assert!(
+                max_deriv(&tr, j, 2) <= AMAX[j] * 1.1,
+                "joint {j} acceleration"
+            );
         }
     }
 

@@ -241,11 +241,37 @@ fn following_error_and_emergency_stop_are_controlled_stops_reported_in_status() 
 #[test]
 fn full_queue_and_bad_frames_lose_nothing_accepted() {
     let mut ip: Interpreter<2> = Interpreter::new(Config::default());
-    let fr: Vec<FdFrame> = frames()
-        .into_iter()
-        .filter(|(_, f)| f.id() == mdlg_wire::msg::ID_SEGMENTS)
-        .map(|(_, f)| f)
-        .collect();
+    // The PVT5 stream as one row per frame (whole-row frames are valid
+    // too), so that queue capacity is reached frame by frame.
+    let tr = read_csv_file(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../assets/paper/PVT5.csv"
+    ))
+    .unwrap();
+    let enc = encode(
+        &tr,
+        &EncoderParams {
+            tol: 1e-4,
+            // Short rows, each small enough for one frame.
+            max_ticks: 20,
+            ..EncoderParams::default()
+        },
+    )
+    .unwrap();
+    assert!(enc.rows.len() >= 5);
+    let cfg = enc.start.config;
+    let mut fr = vec![
+        mdlg_wire::msg::pack_segments(0, Some(&enc.start), &cfg, &[])
+            .unwrap()
+            .0,
+    ];
+    for (k, r) in enc.rows.iter().enumerate() {
+        let (f, n) =
+            mdlg_wire::msg::pack_segments(k as u16 + 1, None, &cfg, core::slice::from_ref(r))
+                .unwrap();
+        assert_eq!(n, 1);
+        fr.push(f);
+    }
     ip.on_frame(&fr[0], 0).unwrap();
     ip.on_frame(&fr[1], 1).unwrap();
     ip.on_frame(&fr[2], 2).unwrap();

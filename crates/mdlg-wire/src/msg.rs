@@ -33,7 +33,8 @@ pub const ID_STATUS: u16 = 0x200;
 pub const SEGMENT_HEADER: usize = 4;
 /// Payload bits available to rows in one segment frame.
 pub const SEGMENT_BITS: usize = (64 - SEGMENT_HEADER) * 8;
-const _: () = assert!(mdlg_core::stream::MAX_ROW_BITS as usize <= SEGMENT_BITS);
+/// Bytes of an unfinished row a reader can hold.
+const CARRY_BYTES: usize = mdlg_core::stream::MAX_ROW_BITS as usize / 8;
 
 /// Decoding errors.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
@@ -315,9 +316,9 @@ pub fn encode(m: &Message<'_>) -> Result<FdFrame, FrameError> {
 }
 
 /// Packs the start record (if given) and as many of `rows` as fit into one
-/// segment frame with sequence number `seq`. Returns the frame and the number
-/// of rows packed (at least 1 when `rows` is non-empty, since every row fits
-/// in a frame by [`mdlg_core::stream::MAX_ROW_BITS`]).
+/// segment frame with sequence number `seq`, whole rows only. Returns the
+/// frame and the number of rows packed (0 if the first row is longer than a
+/// frame: [`pack_stream`] splits such rows across frames).
 pub fn pack_segments(
     seq: u16,
     start: Option<&StartRecord>,
@@ -393,14 +394,11 @@ pub fn pack_stream(
         Ok::<(), FrameError>(())
     };
     for r in rows {
-        let mut rb = [0u8; 64];
+        let mut rb = [0u8; CARRY_BYTES];
         let mut rw = BitWriter::new(&mut rb);
         r.write(cfg, &mut rw)
-            .map_err(|_| FrameError::BadLength(64))?;
+            .map_err(|_| FrameError::BadLength(CARRY_BYTES))?;
         let len = rw.position();
-        if len > SEGMENT_BITS {
-            return Err(FrameError::BadLength(len.div_ceil(8)));
-        }
         if ended == u8::MAX {
             let n = w.bytes();
             flush(&buf[..n], has_start, false, ended, &mut seq)?;
@@ -410,9 +408,9 @@ pub fn pack_stream(
             w = BitWriter::new(&mut buf);
         }
         let mut rr = BitReader::with_bits(&rb, len);
-        let room = SEGMENT_BITS - w.position();
-        if len > room {
-            // Head of the row here, the rest in the next frame.
+        while rr.remaining() > SEGMENT_BITS - w.position() {
+            // As much of the row as fits here, the rest in the next frames.
+            let room = SEGMENT_BITS - w.position();
             for _ in 0..room {
                 let b = rr.bit().map_err(|_| FrameError::BadLength(64))?;
                 w.bit(b).map_err(|_| FrameError::BadLength(64))?;
@@ -440,8 +438,8 @@ pub fn pack_stream(
 pub struct SegmentReader {
     next_seq: u16,
     cfg: Option<StreamConfig>,
-    /// Head of a row begun in the last accepted frame.
-    carry: [u8; SEGMENT_BITS / 8],
+    /// Head of a row begun in an earlier frame and not finished yet.
+    carry: [u8; CARRY_BYTES],
     carry_bits: u16,
 }
 
@@ -450,7 +448,7 @@ impl Default for SegmentReader {
         Self {
             next_seq: 0,
             cfg: None,
-            carry: [0; SEGMENT_BITS / 8],
+            carry: [0; CARRY_BYTES],
             carry_bits: 0,
         }
     }
@@ -499,7 +497,7 @@ impl SegmentReader {
             return Err(DecodeError::Reserved);
         }
         // The carried head of a row, then this frame's bits.
-        let mut buf = [0u8; 2 * (SEGMENT_BITS / 8)];
+        let mut buf = [0u8; CARRY_BYTES + SEGMENT_BITS / 8];
         let total = {
             let mut w = BitWriter::new(&mut buf);
             let mut c = BitReader::with_bits(&self.carry, usize::from(self.carry_bits));
@@ -551,7 +549,7 @@ impl SegmentReader {
                 on_row(&row);
             }
         }
-        let mut carry = [0u8; SEGMENT_BITS / 8];
+        let mut carry = [0u8; CARRY_BYTES];
         let mut carry_bits = 0u16;
         if s.cont {
             let mut w = BitWriter::new(&mut carry);
