@@ -404,7 +404,7 @@ impl F32Model {
         let head = f64::from(head);
         match kind {
             Kind::Chebyshev => {
-                if !(head >= 0.0 && head <= 30.0 && head.fract() == 0.0) {
+                if !((0.0..=30.0).contains(&head) && head.fract() == 0.0) {
                     return None;
                 }
                 let per = head as usize + 2;

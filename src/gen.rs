@@ -240,7 +240,7 @@ fn ptp(rng: &mut Pcg64Mcg, p: &GenParams) -> (Vec<f64>, Vec<Vec<f64>>) {
     }
     let n = (t / p.dt).ceil() as usize + 1;
     let ts = times(n, p.dt);
-    let mut q = vec![Vec::with_capacity(n); JOINTS];
+    let mut q: Vec<Vec<f64>> = (0..JOINTS).map(|_| Vec::with_capacity(n)).collect();
     let mut m = 0usize;
     for &tk in &ts {
         while m + 1 < moves.len() && tk >= moves[m + 1].0 {
