@@ -33,6 +33,7 @@ pub mod session {
         continuity: mdlg_core::poly::Continuity::C1,
         max_bubbles: mdlg_core::poly::MAX_BUBBLES,
         max_ticks: 4096,
+        end_pull_growth: mdlg_core::encoder::END_PULL_SQRT,
     };
 
     /// Schedule settings [µs].

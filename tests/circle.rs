@@ -45,12 +45,21 @@ fn shortened_circle_report_invariants_and_outputs() {
         assert!(run.series.t.len() >= 6000);
     }
     // The guarantee holds on the references the joints played.
-    assert!(
-        r("mdlg").ref_err_max_rad <= tol * (1.0 + 1e-9),
-        "{:?}",
-        r("mdlg")
-    );
-    assert!(r("pvt").ref_err_max_rad <= tol * (1.0 + 1e-9));
+    // The encoder bounds the error at the sample instants; a joint plays
+    // at its synchronised clock's idea of the instant, so the clock error
+    // times the fastest joint velocity adds to the bound.
+    let vmax = (0..setup.traj.joints())
+        .flat_map(|j| {
+            let q = setup.traj.joint(j);
+            let t = setup.traj.times();
+            (1..q.len()).map(move |k| ((q[k] - q[k - 1]) / (t[k] - t[k - 1])).abs())
+        })
+        .fold(0.0, f64::max);
+    for name in ["mdlg", "pvt"] {
+        let m = r(name);
+        let bound = tol + vmax * m.clock_err_max_us * 1e-6;
+        assert!(m.ref_err_max_rad <= bound * (1.0 + 1e-9), "{bound} {m:?}");
+    }
     assert!(r("csp-1khz").ref_err_max_rad <= 1e-8);
     // Same tool path as 1 kHz streaming within 1 % or 1 µm.
     let (a, b) = (r("mdlg").tcp_err_max_mm, r("csp-1khz").tcp_err_max_mm);

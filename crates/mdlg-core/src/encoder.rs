@@ -42,6 +42,12 @@ pub struct EncoderParams {
     pub max_bubbles: usize,
     /// Longest row [ticks]; also the online encoder's look-ahead. Default 4096.
     pub max_ticks: u32,
+    /// Growth of the end-velocity pull with a block's length: the weight is
+    /// `0.05·max(1, g·√m)` for `m` samples. A stronger pull keeps each row's
+    /// end velocity (which the next row inherits) near the data's and saves
+    /// bits: with the default 2, 20–27 % of the stream bits on `mdlg gen ptp`
+    /// and `path` at 1e-4 rad against 0 (every block gets the weak pull).
+    pub end_pull_growth: f64,
 }
 
 impl Default for EncoderParams {
@@ -51,6 +57,7 @@ impl Default for EncoderParams {
             continuity: Continuity::C1,
             max_bubbles: MAX_BUBBLES,
             max_ticks: 4096,
+            end_pull_growth: END_PULL_SQRT,
         }
     }
 }
@@ -183,8 +190,14 @@ fn cholesky_solve(
     true
 }
 
-/// Weight of the end-derivative pseudo-observations, relative to one sample.
+/// Weight of the end-derivative pseudo-observations, relative to one sample
+/// (before [`EncoderParams::end_pull_growth`]).
 const END_PULL: f64 = 0.05;
+/// Default [`EncoderParams::end_pull_growth`]. Measured with
+/// `mdlg encode --json` on the generated trajectories (`mdlg gen`): against
+/// 0, 20–27 % fewer stream bits on `ptp` and `path` at 1e-4 rad, 13–22 % at
+/// 1e-5 rad, 3 % on `demo`.
+pub const END_PULL_SQRT: f64 = 2.0;
 
 /// Scratch buffers reused across fits.
 #[derive(Default)]
@@ -198,6 +211,7 @@ struct Fitter<'a> {
     cfg: StreamConfig,
     tol: f64,
     max_bubbles: usize,
+    pull_growth: f64,
     t: &'a [f64],
     /// One past the last sample of the current look-ahead window.
     window_hi: usize,
@@ -294,7 +308,7 @@ impl Fitter<'_> {
             // which must inherit it, cannot recover from.
             for (d, target) in end_derivs.iter().enumerate().take(r) {
                 let order = d + 1;
-                let w = END_PULL;
+                let w = END_PULL * (self.pull_growth * crate::math::sqrt(m as f64)).max(1.0);
                 let mut row = [0.0; MAX_COEFS];
                 for (i, v) in row.iter_mut().enumerate().take(n) {
                     let (_, b1, b2) = basis(r, i, 1.0);
@@ -414,6 +428,9 @@ fn validate(traj: &Trajectory, p: &EncoderParams) -> Result<StreamConfig, Encode
     }
     if p.max_ticks == 0 || p.max_ticks > crate::stream::MAX_ROW_TICKS {
         return Err(EncodeError::BadParameter("max_ticks"));
+    }
+    if !(0.0..=1e3).contains(&p.end_pull_growth) {
+        return Err(EncodeError::BadParameter("end_pull_growth"));
     }
     let dt = traj.mean_dt();
     let tick_us = crate::math::round(dt * 1e6);
@@ -550,6 +567,7 @@ impl Session {
             cfg: self.cfg,
             tol: self.p.tol,
             max_bubbles: self.p.max_bubbles,
+            pull_growth: self.p.end_pull_growth,
             t,
             window_hi: 0,
             scratch: Scratch::default(),

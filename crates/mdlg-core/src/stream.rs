@@ -25,9 +25,9 @@ pub const MAX_GOLOMB: u8 = 7;
 pub const MAX_ROW_TICKS: u32 = 1 << 20;
 /// Most bits in one row (60 bytes: a row spans at most two segment frames,
 /// and a joint's reader buffers at most this much of an unfinished row).
-/// The encoder never emits a longer row. 1920 bits was tried: 2–8 % fewer
-/// bits on generated trajectories, but longer rows made the arm's tool path
-/// worse in the circle run (15 µm instead of 6 µm), so rows stay short.
+/// The encoder never emits a longer row. 1920 bits was tried (`mdlg encode
+/// --json` on `mdlg gen` trajectories): from 6 % more to 2 % fewer wire bits,
+/// no clear gain for four times the joint's buffer, so rows stay short.
 pub const MAX_ROW_BITS: u32 = 480;
 /// Bound on any coded coefficient magnitude (keeps decoded values finite and exact in f64).
 pub const MAX_COEF_MAGNITUDE: i64 = 1 << 40;
