@@ -17,7 +17,11 @@
 //! Dynamic stuff bits (SOF to the end of the data field) are counted exactly
 //! over the frame's own bit stream by [`exact_bits`]; [`worst_bits`] adds
 //! `(n − 1)/4` for `n` bits. Stuff bits within the first 17 bits travel at
-//! the nominal rate.
+//! the nominal rate. [`fd_frame_bits`] produces the frame's whole bit
+//! sequence as transmitted, with the real CRC-17 / CRC-21 and the stuff
+//! count, and tests check that its bits equal [`exact_bits`]: the CRC field
+//! is stuffed with fixed stuff bits, so its length does not depend on the
+//! CRC's value.
 
 use crate::frame::FdFrame;
 
@@ -212,6 +216,125 @@ fn for_each_header_bit_no_data(f: &FdFrame, mut put: impl FnMut(bool)) {
     }
 }
 
+/// CRC-17 polynomial of CAN FD (payloads up to 16 bytes), without the x¹⁷ term.
+pub const CRC17_POLY: u32 = 0x1_685B;
+/// CRC-21 polynomial of CAN FD (payloads above 16 bytes), without the x²¹ term.
+pub const CRC21_POLY: u32 = 0x10_2899;
+
+/// Non-reflected CRC of `width` bits over a bit sequence, MSB first, from
+/// register `init`, no final XOR. With `init = 0` and the bits of the ASCII
+/// bytes `123456789` this gives the catalogue check values of CRC-17/CAN-FD
+/// (0x04F03) and CRC-21/CAN-FD (0x0ED841); CAN FD frames start the register
+/// at `1 << (width − 1)` (ISO 11898-1:2015).
+pub fn crc_bits(bits: impl IntoIterator<Item = bool>, width: u32, poly: u32, init: u32) -> u32 {
+    let mask = (1u32 << width) - 1;
+    let mut reg = init & mask;
+    for b in bits {
+        let top = (reg >> (width - 1)) & 1 == 1;
+        reg = (reg << 1) & mask;
+        if top ^ b {
+            reg ^= poly;
+        }
+    }
+    reg
+}
+
+/// Which part of a CAN-FD frame a transmitted bit belongs to.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum BitKind {
+    /// A frame bit (SOF … CRC, delimiters, ACK, EOF, intermission).
+    Frame,
+    /// A dynamic stuff bit (after five equal bits, SOF … data).
+    Stuff,
+    /// A fixed stuff bit of the CRC field.
+    FixedStuff,
+}
+
+/// The frame's whole bit sequence as the transmitter drives it, from SOF to
+/// the end of intermission (ACK slot recessive, as sent): `put(bit,
+/// data_phase, kind)` for each bit. Dynamic stuffing from SOF to the end of
+/// the data field; the stuff count (dynamic stuff bits mod 8, Gray-coded,
+/// then even parity); the CRC-17 or CRC-21 over SOF … stuff count including
+/// the dynamic stuff bits, register started at `1 << (width − 1)`; fixed
+/// stuff bits (the complement of the bit before) ahead of the stuff count
+/// and after every fourth bit of the CRC field. Returns the CRC. The bits
+/// counted here equal [`exact_bits`], split the same way between the
+/// phases; a test checks both on random frames, and that no six equal bits
+/// occur from SOF to the end of the CRC sequence.
+pub fn fd_frame_bits(f: &FdFrame, mut put: impl FnMut(bool, bool, BitKind)) -> u32 {
+    let len = f.data().len();
+    let (width, poly) = if len <= 16 {
+        (17, CRC17_POLY)
+    } else {
+        (21, CRC21_POLY)
+    };
+    let mask = (1u32 << width) - 1;
+    let mut reg = 1u32 << (width - 1);
+    let crc_push = |reg: &mut u32, b: bool| {
+        let top = (*reg >> (width - 1)) & 1 == 1;
+        *reg = (*reg << 1) & mask;
+        if top ^ b {
+            *reg ^= poly;
+        }
+    };
+    let mut run = Run { bit: true, len: 0 };
+    let mut pos = 0u32;
+    let mut stuffed = 0u32;
+    let mut last = true;
+    let mut header = [false; 22 + 8 * 64];
+    let mut n = 0usize;
+    for_each_header_bit_no_data(f, |b| {
+        header[n] = b;
+        n += 1;
+    });
+    for &byte in f.data() {
+        for i in (0..8).rev() {
+            header[n] = (byte >> i) & 1 == 1;
+            n += 1;
+        }
+    }
+    for &b in &header[..n] {
+        pos += 1;
+        let data = pos > 17;
+        put(b, data, BitKind::Frame);
+        crc_push(&mut reg, b);
+        last = b;
+        if run.push(b) {
+            let s = !b;
+            put(s, data, BitKind::Stuff);
+            crc_push(&mut reg, s);
+            stuffed += 1;
+            last = s;
+        }
+    }
+    // Stuff count: Gray code of (count mod 8), then even parity.
+    let c = (stuffed % 8) as u8;
+    let g = c ^ (c >> 1);
+    let sc = [g & 4 != 0, g & 2 != 0, g & 1 != 0, g.count_ones() % 2 == 1];
+    for &b in &sc {
+        crc_push(&mut reg, b);
+    }
+    let crc = reg;
+    // CRC field: stuff count then CRC, a fixed stuff bit first and after every fourth bit.
+    let mut field = [false; 4 + 21];
+    field[..4].copy_from_slice(&sc);
+    for i in 0..width as usize {
+        field[4 + i] = (crc >> (width as usize - 1 - i)) & 1 == 1;
+    }
+    for (i, &b) in field[..4 + width as usize].iter().enumerate() {
+        if i % 4 == 0 {
+            put(!last, true, BitKind::FixedStuff);
+        }
+        put(b, true, BitKind::Frame);
+        last = b;
+    }
+    // CRC delimiter, ACK slot (recessive as sent), ACK delimiter, EOF, intermission.
+    for _ in 0..TAIL_NOMINAL {
+        put(true, false, BitKind::Frame);
+    }
+    crc
+}
+
 /// Classical CAN (ISO 11898-1 CAN 2.0A) frame length in bits, for a payload
 /// of at most 8 bytes, with the bit stream stuffed exactly: SOF, 11-bit ID,
 /// RTR, IDE, r0, DLC, data and the real CRC-15 are stuffed; CRC delimiter,
@@ -300,6 +423,98 @@ pub fn classic_crc15(id: u16, data: &[u8]) -> u16 {
 #[cfg(test)]
 mod tests {
     use super::*;
+    extern crate std;
+    use std::vec::Vec;
+
+    fn ascii_bits(s: &[u8]) -> impl Iterator<Item = bool> + '_ {
+        s.iter()
+            .flat_map(|&b| (0..8).rev().map(move |i| (b >> i) & 1 == 1))
+    }
+
+    #[test]
+    fn crc17_and_crc21_match_the_catalogue() {
+        assert_eq!(
+            crc_bits(ascii_bits(b"123456789"), 17, CRC17_POLY, 0),
+            0x04F03
+        );
+        assert_eq!(
+            crc_bits(ascii_bits(b"123456789"), 21, CRC21_POLY, 0),
+            0x0E_D841
+        );
+    }
+
+    #[test]
+    fn fd_bit_stream_counts_match_exact_bits_and_obey_stuffing() {
+        let mut seed = 0x9E37_79B9_7F4A_7C15u64;
+        let mut next = || {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            seed
+        };
+        for case in 0..3000 {
+            let lens = [0usize, 1, 2, 3, 4, 5, 6, 7, 8, 12, 16, 20, 24, 32, 48, 64];
+            let len = lens[case % lens.len()];
+            let mut d = [0u8; 64];
+            for b in d.iter_mut().take(len) {
+                // Runs of equal bytes too, which stuff the most.
+                *b = match next() % 4 {
+                    0 => 0x00,
+                    1 => 0xFF,
+                    _ => next() as u8,
+                };
+            }
+            let f = FdFrame::new((next() % 0x800) as u16, &d[..len]).unwrap();
+            let (mut nominal, mut data) = (0u32, 0u32);
+            let mut stream = Vec::new();
+            let mut kinds = Vec::new();
+            let crc = fd_frame_bits(&f, |b, dp, k| {
+                if dp {
+                    data += 1;
+                } else {
+                    nominal += 1;
+                }
+                stream.push(b);
+                kinds.push(k);
+            });
+            let e = exact_bits(&f);
+            assert_eq!((nominal, data), (e.nominal, e.data), "case {case}");
+            // No six equal bits from SOF to the end of the CRC sequence.
+            let crc_end = stream.len() - TAIL_NOMINAL as usize;
+            for w in stream[..crc_end].windows(6) {
+                assert!(!w.iter().all(|&b| b == w[0]), "case {case}");
+            }
+            // A receiver's check: drop stuff bits, recompute over SOF … stuff
+            // count, and the CRC it reads must agree; the register fed with
+            // the CRC as well ends at 0.
+            let width = if len <= 16 { 17 } else { 21 };
+            let poly = if width == 17 { CRC17_POLY } else { CRC21_POLY };
+            let plain: Vec<bool> = stream[..crc_end]
+                .iter()
+                .zip(&kinds)
+                .filter(|(_, k)| **k != BitKind::FixedStuff)
+                .map(|(b, _)| *b)
+                .collect();
+            let covered = plain.len() - width;
+            let got = plain[covered..]
+                .iter()
+                .fold(0u32, |a, &b| a << 1 | u32::from(b));
+            assert_eq!(got, crc);
+            assert_eq!(
+                crc_bits(
+                    plain[..covered].iter().copied(),
+                    width as u32,
+                    poly,
+                    1 << (width - 1)
+                ),
+                crc
+            );
+            assert_eq!(
+                crc_bits(plain.iter().copied(), width as u32, poly, 1 << (width - 1)),
+                0
+            );
+        }
+    }
 
     /// The bit-by-bit rule over the whole stream, the reference for the table.
     fn exact_bits_bitwise(f: &FdFrame) -> FrameBits {
