@@ -21,7 +21,8 @@
 //! **Delay.** A row never spans more than `max_ticks` ticks, and the search at
 //! a knot looks at no sample beyond it: [`OnlineEncoder`] emits each row at
 //! most `max_ticks` ticks of input after the row's start, and produces the
-//! same rows as [`encode`].
+//! same rows as [`encode`] with the same end pull (offline, [`encode`] also
+//! tries the weak pull and keeps the smaller stream).
 
 use crate::bits::seg_len;
 use crate::poly::{basis, Continuity, Segment, State, MAX_BUBBLES, MAX_COEFS};
@@ -454,10 +455,27 @@ fn validate(traj: &Trajectory, p: &EncoderParams) -> Result<StreamConfig, Encode
 }
 
 /// Encodes `traj` with the guarantee and search described in the module docs.
+///
+/// With a non-zero [`EncoderParams::end_pull_growth`] the whole trajectory
+/// is also encoded with the weak pull (0) and the stream with fewer bits is
+/// kept (PVT5 at 0.004°: 216 bytes with 0, 240 with 2; generated planner
+/// trajectories: the other way round), which doubles the encode time.
+/// [`OnlineEncoder`] uses the given pull only.
 pub fn encode(traj: &Trajectory, p: &EncoderParams) -> Result<Encoded, EncodeError> {
-    let mut enc = Session::new(traj, p)?;
-    while enc.step(traj.times(), traj.columns()) {}
-    Ok(enc.finish())
+    let run = |p: &EncoderParams| -> Result<Encoded, EncodeError> {
+        let mut enc = Session::new(traj, p)?;
+        while enc.step(traj.times(), traj.columns()) {}
+        Ok(enc.finish())
+    };
+    let a = run(p)?;
+    if p.end_pull_growth == 0.0 {
+        return Ok(a);
+    }
+    let b = run(&EncoderParams {
+        end_pull_growth: 0.0,
+        ..*p
+    })?;
+    Ok(if b.bits() < a.bits() { b } else { a })
 }
 
 /// The encoder's state between rows (shared by [`encode`] and [`OnlineEncoder`]).

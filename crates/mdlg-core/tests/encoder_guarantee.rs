@@ -145,10 +145,29 @@ fn joins_are_continuous_to_the_requested_order() {
 #[test]
 fn online_encoder_emits_the_offline_rows_with_bounded_delay() {
     let traj = planner_like(&[0.5, 0.9], 2, 3000, 0.001);
-    let p = EncoderParams {
+    // With the weak pull `encode` runs once, so the rows must be identical;
+    // with the default pull it also tries the weak one and keeps the
+    // smaller stream, which the online encoder can only match or exceed.
+    let strong = EncoderParams {
         tol: 1e-5,
         max_ticks: 400,
         ..Default::default()
+    };
+    let mut on = OnlineEncoder::new(2, strong);
+    let mut rows = Vec::new();
+    for k in 0..traj.len() {
+        on.push(
+            traj.times()[k],
+            &[traj.joint(0)[k], traj.joint(1)[k]],
+            &mut rows,
+        )
+        .unwrap();
+    }
+    let online_strong = on.finish(&mut rows).unwrap();
+    assert!(online_strong.bits() >= encode(&traj, &strong).unwrap().bits());
+    let p = EncoderParams {
+        end_pull_growth: 0.0,
+        ..strong
     };
     let offline = encode(&traj, &p).unwrap();
     let mut on = OnlineEncoder::new(2, p);
