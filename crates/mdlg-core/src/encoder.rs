@@ -264,9 +264,7 @@ impl Fitter<'_> {
         let nmax = r + 1 + self.max_bubbles;
         for &tau in &sc.tau {
             let mut row = [0.0; MAX_COEFS];
-            for (i, v) in row.iter_mut().enumerate().take(nmax) {
-                *v = basis(r, i, tau).0;
-            }
+            crate::poly::basis_values(r, tau, &mut row[..nmax]);
             sc.basis.push(row);
         }
         let m = sc.tau.len();
@@ -287,41 +285,53 @@ impl Fitter<'_> {
         }
         let mut best: Option<Choice> = None;
         let mut misses_after_pass = 0;
+        // Normal equations, grown one term at a time: the system for n terms
+        // is the leading block of the one for n + 1 (each entry summed in
+        // the same order as a fresh accumulation would, so the result is
+        // bit-identical), and only the new row is accumulated.
+        let mut g_acc = [[0.0; MAX_COEFS]; MAX_COEFS];
+        let mut h_acc = [0.0; MAX_COEFS];
+        let mut have = 0usize;
+        // Soft pull of the end derivatives 1..=r towards the data's own
+        // (finite differences at the last sample). Without it a row can
+        // end in a wild velocity or acceleration that the next row,
+        // which must inherit it, cannot recover from.
+        let w = END_PULL * (self.pull_growth * crate::math::sqrt(m as f64)).max(1.0);
+        let mut pull = [[0.0; MAX_COEFS]; 2];
+        for (d, prow) in pull.iter_mut().enumerate().take(r) {
+            for (i, v) in prow.iter_mut().enumerate().take(nmax) {
+                let (_, b1, b2) = basis(r, i, 1.0);
+                *v = w * if d == 0 { b1 } else { b2 };
+            }
+        }
         for n in (r + 1)..=nmax {
             if m + 1 < n && best.is_some() {
                 // Under-determined and a block already passed: more terms
                 // only add bits.
                 break;
             }
-            let mut g = [[0.0; MAX_COEFS]; MAX_COEFS];
-            let mut h = [0.0; MAX_COEFS];
-            for (b, &y) in sc.basis.iter().zip(&sc.y) {
-                for i in 0..n {
-                    h[i] += b[i] * y;
+            while have < n {
+                let i = have;
+                let (gi, hi) = (&mut g_acc[i], &mut h_acc[i]);
+                for (b, &y) in sc.basis.iter().zip(&sc.y) {
+                    let bi = b[i];
+                    *hi += bi * y;
                     for k in 0..=i {
-                        g[i][k] += b[i] * b[k];
+                        gi[k] += bi * b[k];
                     }
                 }
+                for (d, prow) in pull.iter().enumerate().take(r) {
+                    *hi += prow[i] * (w * end_derivs[d]);
+                    for k in 0..=i {
+                        gi[k] += prow[i] * prow[k];
+                    }
+                }
+                have += 1;
             }
-            // Soft pull of the end derivatives 1..=r towards the data's own
-            // (finite differences at the last sample). Without it a row can
-            // end in a wild velocity or acceleration that the next row,
-            // which must inherit it, cannot recover from.
-            for (d, target) in end_derivs.iter().enumerate().take(r) {
-                let order = d + 1;
-                let w = END_PULL * (self.pull_growth * crate::math::sqrt(m as f64)).max(1.0);
-                let mut row = [0.0; MAX_COEFS];
-                for (i, v) in row.iter_mut().enumerate().take(n) {
-                    let (_, b1, b2) = basis(r, i, 1.0);
-                    *v = w * if order == 1 { b1 } else { b2 };
-                }
-                let y = w * target;
-                for i in 0..n {
-                    h[i] += row[i] * y;
-                    for k in 0..=i {
-                        g[i][k] += row[i] * row[k];
-                    }
-                }
+            let mut g = g_acc;
+            let mut h = h_acc;
+            for v in h.iter_mut().skip(n) {
+                *v = 0.0;
             }
             let (g0, h0) = (g, h);
             if m < n || !cholesky_solve(&mut g, &mut h, n) {

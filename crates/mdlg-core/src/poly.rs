@@ -148,6 +148,49 @@ pub fn basis(r: usize, i: usize, tau: f64) -> (f64, f64, f64) {
     (w * lp, dw * lp + w * ld, ddw * lp + 2.0 * dw * ld + w * ls)
 }
 
+/// Legendre recurrence factors `(2n+1)/(n+1)` and `n/(n+1)` for n = 1 … .
+const LEGENDRE_AB: [(f64, f64); MAX_BUBBLES] = {
+    let mut t = [(0.0, 0.0); MAX_BUBBLES];
+    let mut n = 1;
+    while n < MAX_BUBBLES {
+        let nf = n as f64;
+        t[n] = ((2.0 * nf + 1.0) / (nf + 1.0), nf / (nf + 1.0));
+        n += 1;
+    }
+    t
+};
+
+/// Values of basis functions `0..out.len()` at τ, in one pass, for the
+/// encoder's least-squares fits: `basis(r, i, tau).0` to within a few ulp
+/// (the recurrence multiplies by precomputed factors instead of dividing),
+/// in O(n) instead of O(n²). What the joint plays is checked separately with
+/// [`Segment::pos_tau`], the joint's own arithmetic.
+pub fn basis_values(r: usize, tau: f64, out: &mut [f64]) {
+    let n = out.len();
+    for (e, v) in out.iter_mut().enumerate().take((r + 1).min(n)) {
+        *v = endpoint(r, e, tau).0;
+    }
+    if n <= r + 1 {
+        return;
+    }
+    let w = bubble_weight(r, tau).0;
+    let x = 2.0 * tau - 1.0;
+    let (mut p0, mut p1) = (1.0, x);
+    for (m, v) in out[r + 1..].iter_mut().enumerate() {
+        let lp = match m {
+            0 => 1.0,
+            1 => x,
+            _ => {
+                let (a, b) = LEGENDRE_AB[m - 1];
+                let p2 = a * x * p1 - b * p0;
+                (p0, p1) = (p1, p2);
+                p2
+            }
+        };
+        *v = w * lp;
+    }
+}
+
 /// The bubbles' weight `w = 4^{r+1} u^{r+1}`, `u = τ − τ²`, with its first
 /// two τ-derivatives.
 #[inline]
@@ -246,10 +289,41 @@ impl Segment {
         (q, dq, ddq)
     }
 
-    /// Position only, at normalised time τ.
+    /// Position only, at normalised time τ: the position of [`eval_tau`]
+    /// bit for bit (the same operations in the same order, without the
+    /// derivatives), which is what the encoder checks every sample with.
+    ///
+    /// [`eval_tau`]: Self::eval_tau
     #[inline]
     pub fn pos_tau(&self, tau: f64) -> f64 {
-        self.eval_tau(tau).0
+        let r = self.cont.order();
+        let t = self.dur;
+        let v0 = self.start.v * t;
+        let a0 = self.start.a * t * t;
+        let mut q = self.start.p + v0 * tau + 0.5 * a0 * tau * tau;
+        let n = self.n.min(MAX_COEFS);
+        for i in 0..n.min(r + 1) {
+            q += self.c[i] * endpoint(r, i, tau).0;
+        }
+        if n > r + 1 {
+            let w = bubble_weight(r, tau).0;
+            let x = 2.0 * tau - 1.0;
+            let (mut p0, mut p1) = (1.0, x);
+            for (m, &c) in self.c[r + 1..n].iter().enumerate() {
+                let lp = match m {
+                    0 => p0,
+                    1 => p1,
+                    _ => {
+                        let nf = (m - 1) as f64;
+                        let p2 = ((2.0 * nf + 1.0) * x * p1 - nf * p0) / (nf + 1.0);
+                        (p0, p1) = (p1, p2);
+                        p1
+                    }
+                };
+                q += c * (w * lp);
+            }
+        }
+        q
     }
 
     /// State at time `t` [s], clamped to the segment.
@@ -322,6 +396,43 @@ mod one_pass_tests {
                     (a.to_bits(), b.to_bits(), c.to_bits()),
                     (q.to_bits(), dq.to_bits(), ddq.to_bits())
                 );
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn pos_tau_is_eval_tau_position_bit_for_bit_and_basis_values_agree() {
+        for r in 0..3 {
+            for k in 0..=200 {
+                let tau = k as f64 / 200.0 + if k % 7 == 3 { 1e-3 } else { 0.0 };
+                let mut row = [0.0; MAX_COEFS];
+                let n = r + 1 + MAX_BUBBLES;
+                basis_values(r, tau, &mut row[..n]);
+                for (i, &v) in row.iter().enumerate().take(n) {
+                    let b = basis(r, i, tau).0;
+                    assert!((v - b).abs() <= 1e-14, "r {r} i {i} τ {tau}: {v} vs {b}");
+                }
+                let cont = Continuity::from_order(r as u8).unwrap();
+                let mut seg = Segment::hold(
+                    0.3,
+                    0.25,
+                    State {
+                        p: 0.1,
+                        v: -0.4,
+                        a: 2.0,
+                    },
+                    cont,
+                );
+                seg.n = n;
+                for (i, c) in seg.c.iter_mut().enumerate().take(n) {
+                    *c = 0.01 * (i as f64 + 1.0) * if i % 2 == 0 { 1.0 } else { -1.0 };
+                }
+                assert_eq!(seg.pos_tau(tau).to_bits(), seg.eval_tau(tau).0.to_bits());
             }
         }
     }
