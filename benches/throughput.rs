@@ -65,6 +65,27 @@ fn encode(c: &mut Criterion) {
         });
     }
     g.finish();
+    // A generated planner trajectory (6 joints, 1 ms; `mdlg gen ptp`).
+    let ptp = mdlg::gen::generate(
+        mdlg::gen::Kind::Ptp,
+        &mdlg::gen::GenParams {
+            duration: 5.0,
+            ..Default::default()
+        },
+    );
+    let mut g = c.benchmark_group("throughput/encode");
+    g.sample_size(10);
+    g.throughput(Throughput::Elements((ptp.len() * ptp.joints()) as u64));
+    g.bench_function("mdlg-c1/ptp-5s/0.0001", |b| {
+        b.iter(|| {
+            let p = mdlg::core::encoder::EncoderParams {
+                tol: 1e-4,
+                ..Default::default()
+            };
+            mdlg::core::encoder::encode(black_box(&ptp), &p).unwrap()
+        })
+    });
+    g.finish();
 }
 
 /// The bus emulator: a master and six joints, each joint answering every
