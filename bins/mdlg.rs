@@ -83,7 +83,8 @@ enum Cmd {
         #[arg(long)]
         json: bool,
     },
-    /// Rebuild a trajectory from a candump log, through the joint-side decoder.
+    /// Rebuild a trajectory from a candump log, through the joint-side decoder
+    /// (or a `pvt` / `stream` log through its drive-side interpolation).
     Decode {
         /// Input candump log.
         frames: PathBuf,
@@ -251,6 +252,33 @@ fn main() -> Result<()> {
         }
         Cmd::Decode { frames, output, at } => {
             let log = read_log(&frames)?;
+            // A baseline's log (see `mdlg encode --method pvt|stream`)?
+            let kind = log
+                .iter()
+                .find_map(|(_, f)| mdlg::baselines::Kind::from_id(f.id()));
+            if let Some(kind) = kind {
+                let Some(p) = &at else {
+                    bail!(
+                        "{} holds {} frames: give the sample times with --at <traj.csv>",
+                        frames.display(),
+                        kind.name()
+                    );
+                };
+                let tr = read_csv_file(p).with_context(|| format!("reading {}", p.display()))?;
+                let times: Vec<f64> = tr.times().iter().map(|t| t - tr.times()[0]).collect();
+                let joints = log
+                    .iter()
+                    .filter(|(_, f)| mdlg::baselines::Kind::from_id(f.id()) == Some(kind))
+                    .map(|(_, f)| usize::from(f.id() - kind.id_base()) + 1)
+                    .max()
+                    .unwrap_or(1);
+                let fs: Vec<FdFrame> = log.iter().map(|(_, f)| *f).collect();
+                let q = mdlg::baselines::decode(kind, &fs, joints, &times)?;
+                let out = Trajectory::new(times, q)?;
+                let mut f = std::io::BufWriter::new(std::fs::File::create(&output)?);
+                write_csv(&out, &mut f)?;
+                return Ok(());
+            }
             let (start, rows) = stream_of(&log)?;
             let times: Vec<f64> = match &at {
                 Some(p) => {

@@ -6,8 +6,8 @@
 //! quantisation (checked while encoding, and measured again on the decoded
 //! frames by [`compare`]). The f32 baselines are given the most favourable
 //! framing there is: per joint, their values are packed back to back into
-//! 64-byte frames (16 values each, identifier `0x190 + joint`) with **no
-//! header at all**; the receiver is assumed to know the layout. Only the
+//! 64-byte frames (16 values each, identifier [`Kind::id_base`] `+ joint`)
+//! with **no header at all**; the receiver is assumed to know the layout. Only the
 //! last frame of a joint is padded (with 0xFF bytes, a NaN the decoder skips)
 //! to the next valid CAN-FD length.
 //!
@@ -61,6 +61,26 @@ impl Kind {
         Kind::DecimatedCubic,
     ];
 
+    /// First identifier of this baseline's per-joint frames
+    /// (`id_base() + joint`, 16 joints at most), so that a log says which
+    /// baseline it holds.
+    pub fn id_base(self) -> u16 {
+        match self {
+            Kind::Pvt => 0x190,
+            Kind::Chebyshev => 0x1A0,
+            Kind::BSpline => 0x1B0,
+            Kind::DecimatedLinear => 0x1C0,
+            Kind::DecimatedCubic => 0x1D0,
+        }
+    }
+
+    /// The baseline whose identifiers include `id`.
+    pub fn from_id(id: u16) -> Option<Self> {
+        Self::ALL
+            .into_iter()
+            .find(|k| (k.id_base()..k.id_base() + 16).contains(&id))
+    }
+
     /// Name in reports.
     pub fn name(self) -> &'static str {
         match self {
@@ -73,8 +93,8 @@ impl Kind {
     }
 }
 
-/// First identifier of the baselines' per-joint frames (`0x190 + joint`).
-pub const ID_BASE: u16 = 0x190;
+/// First identifier of the paper method's per-joint frames (`0x1E0 + joint`).
+pub const ID_PAPER: u16 = 0x1E0;
 /// PVT position unit [rad].
 pub const PVT_P_UNIT: f64 = 1e-8;
 /// PVT velocity unit [rad/s].
@@ -133,7 +153,7 @@ pub fn encode(kind: Kind, traj: &Trajectory, tol: f64) -> Result<Encoded, Baseli
     let mut numbers = 0u64;
     for j in 0..traj.joints() {
         let q = traj.joint(j);
-        let id = ID_BASE + j as u16;
+        let id = kind.id_base() + j as u16;
         match kind {
             Kind::Pvt => {
                 let recs = pvt_encode(&t, q, tol, j)?;
@@ -175,7 +195,7 @@ pub fn decode(
 ) -> Result<Vec<Vec<f64>>, BaselineError> {
     (0..joints)
         .map(|j| {
-            let id = ID_BASE + j as u16;
+            let id = kind.id_base() + j as u16;
             let bytes: Vec<u8> = frames
                 .iter()
                 .filter(|f| f.id() == id)
@@ -719,7 +739,7 @@ fn decimate_encode(t: &[f64], q: &[f64], tol: f64, cubic: bool) -> Option<Vec<f3
 pub const ID_PAPER_SETUP: u16 = 0x183;
 
 /// The paper's method as frames: per joint, every segment's β and α as f32
-/// values packed like the baselines (identifier `0x190 + joint`, no
+/// values packed like the baselines (identifier [`ID_PAPER`] `+ joint`, no
 /// header); before them, setup frames that carry every grown atom's samples
 /// as f32 (4-byte frame index, then 15 values per 64-byte frame). Returns
 /// `(setup, realtime)`.
@@ -753,7 +773,7 @@ pub fn paper_frames(pe: &mdlg_core::paper::PaperEncoding) -> (Vec<FdFrame>, Vec<
             .flat_map(|s| core::iter::once(s.beta as f32).chain(s.alpha.iter().map(|&a| a as f32)))
             .collect();
         let bytes: Vec<u8> = vals.iter().flat_map(|v| v.to_le_bytes()).collect();
-        push_frames(&mut realtime, ID_BASE + j as u16, &bytes, 0xFF);
+        push_frames(&mut realtime, ID_PAPER + j as u16, &bytes, 0xFF);
     }
     (setup, realtime)
 }
@@ -908,7 +928,7 @@ mod tests {
             let only0: Vec<FdFrame> = e
                 .frames
                 .iter()
-                .filter(|f| f.id() == ID_BASE)
+                .filter(|f| f.id() == kind.id_base())
                 .copied()
                 .collect();
             assert!(
@@ -917,7 +937,7 @@ mod tests {
                 kind.name()
             );
             // A frame of garbage.
-            let junk = FdFrame::new(ID_BASE, &[0x7Fu8; 64]).unwrap();
+            let junk = FdFrame::new(kind.id_base(), &[0x7Fu8; 64]).unwrap();
             let _ = decode(kind, &[junk], 1, tr.times());
         }
     }

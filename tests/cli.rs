@@ -1,0 +1,108 @@
+//! The `mdlg` binary end to end: gen → encode → decode (and inspect), for
+//! MDLg and a baseline; the rebuilt trajectory meets tol at every sample.
+
+use std::path::Path;
+use std::process::Command;
+
+fn mdlg(args: &[&str]) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_mdlg"))
+        .args(args)
+        .output()
+        .unwrap()
+}
+
+fn max_diff(a: &Path, b: &Path) -> f64 {
+    let ta = mdlg::core::read_csv_file(a).unwrap();
+    let tb = mdlg::core::read_csv_file(b).unwrap();
+    assert_eq!(ta.len(), tb.len());
+    assert_eq!(ta.joints(), tb.joints());
+    (0..ta.joints())
+        .flat_map(|j| {
+            ta.joint(j)
+                .iter()
+                .zip(tb.joint(j))
+                .map(|(x, y)| (x - y).abs())
+                .collect::<Vec<_>>()
+        })
+        .fold(0.0, f64::max)
+}
+
+#[test]
+fn gen_encode_decode_round_trip_within_tol() {
+    let dir = std::env::temp_dir().join(format!("mdlg-cli-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let traj = dir.join("ptp.csv");
+    let s = |p: &Path| p.to_str().unwrap().to_string();
+    let out = mdlg(&[
+        "gen",
+        "ptp",
+        "--seed",
+        "3",
+        "--duration",
+        "2",
+        "-o",
+        &s(&traj),
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let tol = 1e-4;
+    for method in ["mdlg", "pvt", "stream"] {
+        let log = dir.join(format!("{method}.log"));
+        let out = mdlg(&[
+            "encode",
+            &s(&traj),
+            "--tol",
+            "1e-4",
+            "--method",
+            method,
+            "-o",
+            &s(&log),
+            "--json",
+        ]);
+        assert!(
+            out.status.success(),
+            "{method}: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let j: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+        assert_eq!(j["joints"], 6);
+        assert!(
+            j["max_abs_err_rad"].as_f64().unwrap() <= tol,
+            "{method}: {j}"
+        );
+        assert!(j["realtime"]["wire_bits_exact"].as_u64().unwrap() > 0);
+        // The log holds exactly the frames counted.
+        let lines = std::fs::read_to_string(&log).unwrap().lines().count() as u64;
+        assert_eq!(lines, j["realtime"]["frames"].as_u64().unwrap(), "{method}");
+        let rec = dir.join(format!("{method}-rec.csv"));
+        let out = mdlg(&["decode", &s(&log), "--at", &s(&traj), "-o", &s(&rec)]);
+        assert!(
+            out.status.success(),
+            "{method}: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let e = max_diff(&traj, &rec);
+        assert!(e <= tol, "{method}: decoded error {e}");
+        let out = mdlg(&["inspect", &s(&log), "--json"]);
+        assert!(out.status.success());
+        let k: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+        assert_eq!(k["total"]["frames"].as_u64().unwrap(), lines);
+    }
+    // Bad input: a clear error, non-zero exit.
+    let bad = dir.join("bad.csv");
+    std::fs::write(&bad, "t,q1\n0,0\n0.001,NaN\n").unwrap();
+    let out = mdlg(&[
+        "encode",
+        &s(&bad),
+        "--tol",
+        "1e-4",
+        "-o",
+        &s(&dir.join("x.log")),
+    ]);
+    assert!(!out.status.success());
+    assert!(!String::from_utf8_lossy(&out.stderr).is_empty());
+    let _ = std::fs::remove_dir_all(&dir);
+}
