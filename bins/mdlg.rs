@@ -348,7 +348,14 @@ fn main() -> Result<()> {
             let mut kinds: std::collections::BTreeMap<&str, (usize, usize, u64, u64)> =
                 Default::default();
             for (_, f) in &log {
+                let baseline = mdlg::baselines::Kind::from_id(f.id()).map(|k| k.name()).or(
+                    (mdlg::baselines::ID_PAPER..mdlg::baselines::ID_PAPER + 16)
+                        .contains(&f.id())
+                        .then_some("paper"),
+                );
                 let kind = match decode(f) {
+                    _ if baseline.is_some() => baseline.unwrap_or_default(),
+                    Ok(Message::Setup(_)) => "setup",
                     Ok(Message::Segments(_)) => "segments",
                     Ok(Message::Control { .. }) => "control",
                     Ok(Message::EmergencyStop { .. }) => "emergency_stop",
@@ -434,7 +441,7 @@ fn encode_baseline(
     let (setup, frames, recon, segments) = match method {
         EncMethod::Paper => {
             let pe = mdlg::core::paper::encode(tr, &mdlg::core::paper::PaperParams::default())?;
-            let (setup, frames) = paper_frames(&pe);
+            let (setup, frames) = paper_frames(&pe)?;
             let segs: usize = pe.joints.iter().map(|j| j.segments.len()).sum();
             (setup, frames, pe.reconstruct(tr.times()), segs)
         }

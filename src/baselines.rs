@@ -735,17 +735,19 @@ fn decimate_encode(t: &[f64], q: &[f64], tol: f64, cubic: bool) -> Option<Vec<f3
 
 // ------------------------------------------------------------------ the paper
 
-/// Identifier of the paper method's setup frames (grown atoms).
-pub const ID_PAPER_SETUP: u16 = 0x183;
+/// Content code of the paper's grown atoms in a setup transfer.
+pub const SETUP_PAPER_ATOMS: u8 = 1;
 
 /// The paper's method as frames: per joint, every segment's β and α as f32
 /// values packed like the baselines (identifier [`ID_PAPER`] `+ joint`, no
-/// header); before them, setup frames that carry every grown atom's samples
-/// as f32 (4-byte frame index, then 15 values per 64-byte frame). Returns
-/// `(setup, realtime)`.
-pub fn paper_frames(pe: &mdlg_core::paper::PaperEncoding) -> (Vec<FdFrame>, Vec<FdFrame>) {
-    // Every grown atom's samples, joint by joint, as the parser stores Σ_s.
-    let words: Vec<f32> = pe
+/// header); before them, if any atom was grown, one setup transfer
+/// ([`mdlg_wire::setup`]: a descriptor with length and CRC-32, then 61-byte
+/// chunks) of every grown atom's samples as f32, joint by joint, the way the
+/// paper's parser stores Σ_s. Returns `(setup, realtime)`.
+pub fn paper_frames(
+    pe: &mdlg_core::paper::PaperEncoding,
+) -> Result<(Vec<FdFrame>, Vec<FdFrame>), mdlg_wire::FrameError> {
+    let bytes: Vec<u8> = pe
         .joints
         .iter()
         .flat_map(|pj| pj.alphabet.iter())
@@ -753,17 +755,11 @@ pub fn paper_frames(pe: &mdlg_core::paper::PaperEncoding) -> (Vec<FdFrame>, Vec<
             mdlg_core::paper::AtomData::Sampled(v) => Some(v),
             mdlg_core::paper::AtomData::Analytic(_) => None,
         })
-        .flat_map(|v| v.iter().map(|&x| x as f32))
+        .flat_map(|v| v.iter().flat_map(|&x| (x as f32).to_le_bytes()))
         .collect();
     let mut setup = Vec::new();
-    for (i, chunk) in words.chunks(15).enumerate() {
-        let mut d = [0u8; 64];
-        d[..4].copy_from_slice(&(i as u32).to_le_bytes());
-        for (k, w) in chunk.iter().enumerate() {
-            d[4 + 4 * k..8 + 4 * k].copy_from_slice(&w.to_le_bytes());
-        }
-        let len = round_up_len(4 + 4 * chunk.len()).unwrap_or(64);
-        setup.push(FdFrame::new(ID_PAPER_SETUP, &d[..len]).expect("valid length"));
+    if !bytes.is_empty() {
+        mdlg_wire::setup::pack_setup(1, SETUP_PAPER_ATOMS, &bytes, |f| setup.push(f))?;
     }
     let mut realtime = Vec::new();
     for (j, pj) in pe.joints.iter().enumerate() {
@@ -775,7 +771,7 @@ pub fn paper_frames(pe: &mdlg_core::paper::PaperEncoding) -> (Vec<FdFrame>, Vec<
         let bytes: Vec<u8> = vals.iter().flat_map(|v| v.to_le_bytes()).collect();
         push_frames(&mut realtime, ID_PAPER + j as u16, &bytes, 0xFF);
     }
-    (setup, realtime)
+    Ok((setup, realtime))
 }
 
 // ------------------------------------------------------------------ comparison

@@ -254,7 +254,6 @@ const PVT_V_UNIT: f64 = 1e-6;
 const ID_SETPOINT: u16 = 0x180;
 const ID_PVT: u16 = 0x181;
 const ID_PAPER: u16 = 0x182;
-const ID_PAPER_SETUP: u16 = 0x183;
 
 fn q_at(traj: &Trajectory, k: usize) -> [f64; 6] {
     core::array::from_fn(|j| {
@@ -359,7 +358,7 @@ impl Side {
                 ..
             } => {
                 match f.id() {
-                    ID_PAPER_SETUP => *setup_got += 1,
+                    mdlg_wire::setup::ID_SETUP => *setup_got += 1,
                     ID_PAPER => {
                         let seq = usize::from(u16::from_le_bytes([f.data()[0], f.data()[1]]));
                         if seq < got.len() {
@@ -590,14 +589,12 @@ fn plan(setup: &Setup, method: Method) -> anyhow::Result<(Plan, Vec<Side>)> {
         Method::Paper => {
             let pe = Arc::new(paper::encode(traj, &PaperParams::default())?);
             let cost = pe.cost_of(|_| true);
-            // Setup: grown atoms as f32 samples, 60 bytes per 64-byte frame.
-            let setup_bytes: u64 = 4 * cost.grown_samples as u64;
-            let setup_frames = setup_bytes.div_ceil(60);
+            // Setup: the grown atoms as f32 samples in one setup transfer
+            // (descriptor with length and CRC-32, then 61-byte chunks).
+            let (setup, _) = crate::baselines::paper_frames(&pe)?;
+            let setup_frames = setup.len() as u64;
             let mut t = 0u64;
-            for s in 0..setup_frames {
-                let mut d = [0u8; 64];
-                d[..4].copy_from_slice(&(s as u32).to_le_bytes());
-                let f = FdFrame::new(ID_PAPER_SETUP, &d).expect("64 bytes");
+            for f in setup {
                 frames.push(Planned {
                     at_ns: t,
                     frame: f,

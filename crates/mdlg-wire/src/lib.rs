@@ -8,6 +8,7 @@ extern crate std;
 pub mod candump;
 pub mod frame;
 pub mod msg;
+pub mod setup;
 pub mod timing;
 
 pub use frame::{FdFrame, FrameError};

@@ -8,6 +8,7 @@
 //! | 0x000 | [`Message::EmergencyStop`] | any → all | 1 B |
 //! | 0x010 | [`Message::Control`] | master → joints | 8 B |
 //! | 0x020 | [`Message::TimeSync`] | master → joints | 8 B |
+//! | 0x080 | [`Message::Setup`] ([`crate::setup`]) | master → joints | 12 B descriptor, 4–64 B chunks |
 //! | 0x100 | [`Message::Segments`] | master → joints | 4 B header + rows, ≤ 64 B |
 //! | 0x200 + j | [`Message::Status`] | joint j → master | 12 B |
 //!
@@ -82,6 +83,9 @@ pub enum DecodeError {
     /// A segment frame with rows before any start record.
     #[error("segment frame needs a stream configuration (no start record yet)")]
     NoConfig,
+    /// A malformed setup-transfer frame.
+    #[error("setup: {0}")]
+    Setup(#[from] crate::setup::SetupError),
 }
 
 /// Control commands.
@@ -191,6 +195,8 @@ pub enum Message<'a> {
     },
     /// Segment rows.
     Segments(Segments<'a>),
+    /// A chunk of a setup transfer (reassembled by [`crate::setup::SetupReader`]).
+    Setup(crate::setup::SetupChunk<'a>),
     /// A joint's status.
     Status(Status),
 }
@@ -259,6 +265,7 @@ pub fn decode(f: &FdFrame) -> Result<Message<'_>, DecodeError> {
                 bits: &d[SEGMENT_HEADER..],
             }))
         }
+        crate::setup::ID_SETUP => Ok(Message::Setup(crate::setup::decode_chunk(f)?)),
         id if (ID_STATUS..ID_STATUS + 16).contains(&id) => {
             expect_len(f, 12)?;
             let joint = (id - ID_STATUS) as u8;
@@ -282,6 +289,7 @@ pub fn decode(f: &FdFrame) -> Result<Message<'_>, DecodeError> {
 pub fn encode(m: &Message<'_>) -> Result<FdFrame, FrameError> {
     match *m {
         Message::EmergencyStop { source } => FdFrame::new(ID_ESTOP, &[source]),
+        Message::Setup(c) => crate::setup::encode_chunk(&c),
         Message::Control { cmd, at_us } => {
             let t = at_us.to_le_bytes();
             FdFrame::new(ID_CONTROL, &[cmd as u8, 0, 0, 0, t[0], t[1], t[2], t[3]])
