@@ -399,7 +399,7 @@ fn main() -> Result<()> {
 fn print_compare(name: &str, tol: f64, figs: &[mdlg::baselines::Figures]) {
     let best = figs
         .iter()
-        .filter(|f| f.method != "mdlg")
+        .filter(|f| f.method != "mdlg" && f.error.is_none())
         .map(|f| f.wire_bits)
         .min()
         .unwrap_or(0);
@@ -409,6 +409,10 @@ fn print_compare(name: &str, tol: f64, figs: &[mdlg::baselines::Figures]) {
         "method", "numbers", "frames", "payload", "wire bits", "max err", "vs best"
     );
     for f in figs {
+        if let Some(e) = &f.error {
+            println!("{:<22} n/a: {e}", f.method);
+            continue;
+        }
         println!(
             "{:<22} {:>8} {:>7} {:>9} {:>10} {:>11.3e} {:>8.1}%",
             f.method,

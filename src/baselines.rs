@@ -353,15 +353,43 @@ fn pvt_encode(
     let range = BaselineError::Range {
         joint,
         what:
-            "position or velocity beyond the PVT record's range, or samples more than 255 ms apart",
+            "position or velocity beyond the PVT record's range, or tol not met on a 1 ms knot grid",
     };
-    let rec = |k: usize, dt_ms: u8| -> Option<PvtRecord> {
-        let v = if k == 0 || k + 1 >= n {
+    // The data's slope at sample k (one-sided at the ends).
+    let vel = |k: usize| -> f64 {
+        if n < 2 {
             0.0
+        } else if k == 0 {
+            (q[1] - q[0]) / (t[1] - t[0])
+        } else if k + 1 >= n {
+            (q[n - 1] - q[n - 2]) / (t[n - 1] - t[n - 2])
         } else {
             (q[k + 1] - q[k - 1]) / (t[k + 1] - t[k - 1])
-        };
-        let p = (q[k] / PVT_P_UNIT).round();
+        }
+    };
+    // The data's value and slope at time x: cubic Hermite through the
+    // bracketing samples (exact at the samples), held beyond the ends.
+    let at = |x: f64| -> (f64, f64) {
+        if n < 2 || x <= t[0] {
+            return (q[0], if n < 2 { 0.0 } else { vel(0) });
+        }
+        if x >= t[n - 1] {
+            return (q[n - 1], 0.0);
+        }
+        let k = t.partition_point(|&s| s <= x) - 1;
+        let (a, b) = ((t[k], q[k], vel(k)), (t[k + 1], q[k + 1], vel(k + 1)));
+        let h = b.0 - a.0;
+        let s = (x - a.0) / h;
+        let d = (6.0 * s * s - 6.0 * s) * a.1
+            + (3.0 * s * s - 4.0 * s + 1.0) * h * a.2
+            + (-6.0 * s * s + 6.0 * s) * b.1
+            + (3.0 * s * s - 2.0 * s) * h * b.2;
+        (hermite(a, b, x), d / h)
+    };
+    // Knots on the drive's 1 ms grid, whatever the sample times.
+    let rec_at = |ms: u64, dt_ms: u8| -> Option<PvtRecord> {
+        let (p, v) = at(ms as f64 * 1e-3);
+        let p = (p / PVT_P_UNIT).round();
         let vz = (v / PVT_V_UNIT).round();
         (p.abs() < 2.1e9 && vz.abs() < 8.3e6).then_some(PvtRecord {
             p: p as i32,
@@ -369,32 +397,35 @@ fn pvt_encode(
             dt_ms,
         })
     };
-    let mut recs = vec![rec(0, 0).ok_or(range.clone())?];
-    let mut a = 0usize;
+    let end_ms = (t[n - 1] * 1e3 - 1e-6).ceil().max(0.0) as u64;
+    let mut recs = vec![rec_at(0, 0).ok_or(range.clone())?];
     let mut ms_a = 0u64;
-    while a + 1 < n {
-        let ms_of = |b: usize| ((t[b] * 1e3).round() as u64).saturating_sub(ms_a);
-        let fits = |b: usize| -> bool {
-            let dms = ms_of(b);
-            if dms == 0 || dms > 255 {
-                return false;
-            }
-            let (Some(ra), Some(rb)) = (recs.last(), rec(b, dms as u8)) else {
+    // Sample 0 is the first knot's own position.
+    let k0 = (recs[0].p as f64 * PVT_P_UNIT - q[0]).abs();
+    if k0 > tol {
+        return Err(range);
+    }
+    while ms_a < end_ms {
+        let ta = ms_a as f64 * 1e-3;
+        let lo = t.partition_point(|&s| s <= ta + 1e-9);
+        let fits = |d: usize| -> bool {
+            let mb = ms_a + d as u64;
+            let Some(rb) = rec_at(mb, d as u8) else {
                 return false;
             };
-            let k = pvt_knots(&[*ra, rb]);
-            let ka = (ms_a as f64 * 1e-3, k[0].1, k[0].2);
-            let kb = (ka.0 + dms as f64 * 1e-3, k[1].1, k[1].2);
-            max_err(t, q, a + 1, b + 1, |x| hermite(ka, kb, x)) <= tol
+            let k = pvt_knots(&[recs[recs.len() - 1], rb]);
+            let ka = (ta, k[0].1, k[0].2);
+            let kb = (mb as f64 * 1e-3, k[1].1, k[1].2);
+            let hi = t.partition_point(|&s| s <= kb.0 + 1e-9);
+            max_err(t, q, lo, hi, |x| hermite(ka, kb, x)) <= tol
         };
-        if !fits(a + 1) {
+        let most = 255usize.min((end_ms - ms_a) as usize);
+        if !fits(1) {
             return Err(range);
         }
-        let b = largest(a + 1, n - 1, fits);
-        let dms = ms_of(b);
-        recs.push(rec(b, dms as u8).ok_or(range.clone())?);
-        ms_a += dms;
-        a = b;
+        let d = largest(1, most, fits);
+        recs.push(rec_at(ms_a + d as u64, d as u8).ok_or(range.clone())?);
+        ms_a += d as u64;
     }
     Ok(recs)
 }
@@ -791,6 +822,9 @@ pub struct Figures {
     pub wire_bits: u64,
     /// Largest error at any sample of any joint, decoded [rad].
     pub max_err_rad: f64,
+    /// Why this method could not carry the trajectory (then the counts are 0).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub error: Option<String>,
 }
 
 fn figures(method: &str, frames: &[FdFrame], numbers: u64, err: f64) -> Figures {
@@ -804,6 +838,7 @@ fn figures(method: &str, frames: &[FdFrame], numbers: u64, err: f64) -> Figures 
             .map(|f| u64::from(mdlg_wire::timing::exact_bits(f).total()))
             .sum(),
         max_err_rad: err,
+        error: None,
     }
 }
 
@@ -823,6 +858,8 @@ fn err_of(traj: &Trajectory, rec: &[Vec<f64>]) -> f64 {
 
 /// MDLg (default encoder, C1) and every baseline on `traj` at `tol`: each
 /// method's frames, decoded back and compared with the input at every sample.
+/// A baseline that cannot carry the input gets [`Figures::error`]; an MDLg
+/// failure is the error.
 pub fn compare(traj: &Trajectory, tol: f64) -> anyhow::Result<Vec<Figures>> {
     use mdlg_core::encoder::{encode as mdlg_encode, play, EncoderParams};
     let mut out = Vec::new();
@@ -854,14 +891,23 @@ pub fn compare(traj: &Trajectory, tol: f64) -> anyhow::Result<Vec<Figures>> {
     let t0 = traj.times()[0];
     let rel: Vec<f64> = traj.times().iter().map(|t| t - t0).collect();
     for kind in Kind::ALL {
-        let e = encode(kind, traj, tol)?;
-        let rec = decode(kind, &e.frames, traj.joints(), &rel)?;
-        out.push(figures(
-            kind.name(),
-            &e.frames,
-            e.numbers,
-            err_of(traj, &rec),
-        ));
+        // A baseline that cannot carry this input (a PVT position out of
+        // range, decimated set-points on jittered sample times) is reported,
+        // not fatal.
+        let run = || -> Result<Figures, BaselineError> {
+            let e = encode(kind, traj, tol)?;
+            let rec = decode(kind, &e.frames, traj.joints(), &rel)?;
+            Ok(figures(
+                kind.name(),
+                &e.frames,
+                e.numbers,
+                err_of(traj, &rec),
+            ))
+        };
+        out.push(run().unwrap_or_else(|e| Figures {
+            error: Some(e.to_string()),
+            ..figures(kind.name(), &[], 0, f64::NAN)
+        }));
     }
     Ok(out)
 }

@@ -20,6 +20,7 @@ fn mdlg_needs_at_most_half_the_bits_of_the_best_baseline_at_1e_4() {
         let figs = compare(&traj, tol).unwrap();
         assert_eq!(figs.len(), 6);
         for f in &figs {
+            assert!(f.error.is_none(), "{}: {:?}", f.method, f.error);
             assert!(
                 f.max_err_rad <= tol,
                 "{} on {}: {}",

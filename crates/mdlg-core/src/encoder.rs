@@ -8,8 +8,11 @@
 //! trust its own fit: every candidate block is quantised, turned into the
 //! joint's [`Segment`] by the same code the joint runs, and evaluated at every
 //! sample it covers. A block that misses `tol` is rejected. A one-tick row
-//! always passes (its end-point coefficient pins the next sample to within
-//! half a step ≤ tol/2), so encoding never fails on valid input.
+//! passes whenever its coefficients fit the coded range (its end-point
+//! coefficient pins the next sample to within half a step ≤ tol/2); if not
+//! even that holds (motion far too fast for the sampling at this `tol`),
+//! encoding stops with [`EncodeError::Unencodable`]. No row that misses
+//! `tol` is ever emitted.
 //!
 //! **Search.** Rows share knots across joints (planners switch every joint of
 //! a move at the same instants, and a shared duration is sent once). From the
@@ -85,6 +88,17 @@ pub enum EncodeError {
     /// A parameter out of range.
     #[error("parameter `{0}` out of range")]
     BadParameter(&'static str),
+    /// No block meets `tol` for this joint at this knot, not even over one
+    /// tick (a coefficient beyond the coded range: motion far too fast for
+    /// the sample rate at this tolerance). Nothing that misses `tol` is
+    /// ever emitted.
+    #[error("joint {joint}: no segment meets the tolerance at tick {tick} (coefficients beyond the coded range)")]
+    Unencodable {
+        /// Joint index.
+        joint: usize,
+        /// Knot tick.
+        tick: u64,
+    },
 }
 
 /// An encoded trajectory: the start record and the rows.
@@ -271,11 +285,17 @@ impl Fitter<'_> {
         // Data derivatives at the last sample, as targets in τ units, minus
         // what the extrapolated start state already gives there.
         let mut end_derivs = [0.0f64; 2];
-        if r >= 1 && hi >= lo + 3 {
-            // Centred at the row's last sample when the next sample lies in
-            // the look-ahead window (which the online encoder sees too),
-            // else at the second-to-last.
-            let k = if hi < self.window_hi { hi - 1 } else { hi - 2 };
+        // Centred at the row's last sample when the next sample lies in the
+        // look-ahead window (which the online encoder sees too), else at the
+        // second-to-last; short rows use the samples before them, so that
+        // even one-sample rows keep the inherited velocity on the data's
+        // (without it a run of one-tick C1 rows can diverge).
+        let k = if hi < self.window_hi {
+            hi.wrapping_sub(1)
+        } else {
+            hi.wrapping_sub(2)
+        };
+        if r >= 1 && hi > lo && k >= 1 && k + 1 < self.t.len() && k < self.window_hi {
             let (t0_, t1_, t2_) = (self.t[k - 1], self.t[k], self.t[k + 1]);
             let (h0, h1) = (t1_ - t0_, t2_ - t1_);
             let v = ((q[k + 1] - q[k]) / h1 * h0 + (q[k] - q[k - 1]) / h0 * h1) / (h0 + h1);
@@ -474,7 +494,7 @@ fn validate(traj: &Trajectory, p: &EncoderParams) -> Result<StreamConfig, Encode
 pub fn encode(traj: &Trajectory, p: &EncoderParams) -> Result<Encoded, EncodeError> {
     let run = |p: &EncoderParams| -> Result<Encoded, EncodeError> {
         let mut enc = Session::new(traj, p)?;
-        while enc.step(traj.times(), traj.columns()) {}
+        while enc.step(traj.times(), traj.columns())? {}
         Ok(enc.finish())
     };
     let a = run(p)?;
@@ -587,9 +607,9 @@ impl Session {
     /// guarantees that samples reach at least `max_ticks` beyond the current
     /// knot, or the end of the trajectory. Returns false when the stream is
     /// complete.
-    fn step(&mut self, t: &[f64], q: &[Vec<f64>]) -> bool {
+    fn step(&mut self, t: &[f64], q: &[Vec<f64>]) -> Result<bool, EncodeError> {
         if self.tick >= self.end_tick {
-            return false;
+            return Ok(false);
         }
         let mut fitter = Fitter {
             cfg: self.cfg,
@@ -667,25 +687,27 @@ impl Session {
                 }
             }
         }
-        let (_, len, row, ends) = match best {
-            Some(b) => b,
-            None => {
-                // Not expected on valid input (a one-tick row passes); emit
-                // an extrapolating row and carry the state the joint will
-                // compute, so encoder and joint never disagree.
-                let row = Row::default();
-                let mut ends = self.state;
-                let dur = self.cfg.tick();
-                for (j, e) in ends.iter_mut().enumerate().take(n) {
-                    *e = Segment::hold(ka, dur, self.state[j], self.cfg.cont).end_state();
-                }
-                (0.0, 1, row, ends)
-            }
+        let Some((_, len, row, ends)) = best else {
+            // Not even a one-tick row passes: find the joint that fails and
+            // say so (never emit a row that misses tol).
+            let kb = self.knot(self.tick + 1);
+            let hi = t.partition_point(|&x| x <= kb + 1e-9);
+            let joint = (0..n)
+                .find(|&j| {
+                    fitter
+                        .best_block(&q[j], lo, hi, ka, kb - ka, self.state[j])
+                        .is_none()
+                })
+                .unwrap_or(0);
+            return Err(EncodeError::Unencodable {
+                joint,
+                tick: self.tick,
+            });
         };
         self.rows.push(row);
         self.state = ends;
         self.tick += len;
-        true
+        Ok(true)
     }
 
     fn finish(self) -> Encoded {
@@ -756,13 +778,20 @@ impl OnlineEncoder {
         }
         let s = self.session.as_mut().expect("session exists");
         // A row is final once max_ticks of input lie beyond its start.
+        let mut res = Ok(());
         while t + 1e-9 >= s.knot(s.tick + u64::from(self.p.max_ticks)) {
-            if !s.step(&self.times, &self.q) {
-                break;
+            match s.step(&self.times, &self.q) {
+                Ok(true) => {}
+                Ok(false) => break,
+                Err(e) => {
+                    res = Err(e);
+                    break;
+                }
             }
         }
+        // Rows finished before an error are still handed out.
         self.drain(out);
-        Ok(())
+        res
     }
 
     /// The start record, once the session exists.
@@ -777,8 +806,19 @@ impl OnlineEncoder {
         let whole = Session::new(&traj, &self.p)?;
         let s = self.session.get_or_insert(whole);
         s.end_tick = Session::end_tick(&traj, &s.cfg);
-        while s.step(&self.times, &self.q) {}
+        let mut res = Ok(());
+        loop {
+            match s.step(&self.times, &self.q) {
+                Ok(true) => {}
+                Ok(false) => break,
+                Err(e) => {
+                    res = Err(e);
+                    break;
+                }
+            }
+        }
         self.drain(out);
+        res?;
         Ok(self.session.take().expect("session exists").finish())
     }
 }

@@ -221,3 +221,63 @@ proptest! {
         prop_assert!(e <= tol, "max error {e:e} > tol {tol:e}");
     }
 }
+
+/// Motion far beyond anything an arm does (100 rad at 8 rad/s, and a signal
+/// alternating by megaradians every sample): the encoder either meets tol on
+/// the rebuilt signal or returns an error; it never hands out a stream that
+/// misses tol (a run of one-tick C1 rows once diverged here and the rows
+/// that could not be coded were replaced by extrapolation).
+#[test]
+fn extreme_input_meets_tol_or_is_an_error() {
+    let t: Vec<f64> = (0..2000).map(|k| k as f64 * 1e-3).collect();
+    let fast = Trajectory::new(
+        t.clone(),
+        vec![
+            t.iter().map(|x| 100.0 * (8.0 * x).sin()).collect(),
+            t.iter().map(|x| 100.0 * (3.0 * x).sin()).collect(),
+        ],
+    )
+    .unwrap();
+    let wild = Trajectory::new(
+        t.clone(),
+        vec![(0..t.len())
+            .map(|k| if k % 2 == 0 { 4e6 } else { -4e6 } * (k as f64 / 2000.0))
+            .collect()],
+    )
+    .unwrap();
+    for (name, traj) in [("fast", &fast), ("wild", &wild)] {
+        for tol in [1e-4, 1e-5] {
+            let p = EncoderParams {
+                tol,
+                ..Default::default()
+            };
+            match encode(traj, &p) {
+                Ok(enc) => {
+                    let rec = rebuild_from_bits(&enc, traj.times());
+                    for j in 0..traj.joints() {
+                        for (a, b) in traj.joint(j).iter().zip(&rec[j]) {
+                            assert!((a - b).abs() <= tol, "{name} at {tol}: {a} vs {b}");
+                        }
+                    }
+                }
+                Err(e) => assert!(
+                    matches!(
+                        e,
+                        mdlg_core::encoder::EncodeError::Unencodable { .. }
+                            | mdlg_core::encoder::EncodeError::PositionRange { .. }
+                    ),
+                    "{name}: {e}"
+                ),
+            }
+        }
+    }
+    // The fast sine is encodable.
+    assert!(encode(
+        &fast,
+        &EncoderParams {
+            tol: 1e-5,
+            ..Default::default()
+        }
+    )
+    .is_ok());
+}
