@@ -161,3 +161,51 @@ proptest! {
         let _ = parse_line(&s);
     }
 }
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(5_000))]
+    /// A setup transfer with frames dropped, repeated, reordered or bit-flipped
+    /// never panics, and whatever the reader hands out as complete is
+    /// exactly the data sent (the CRC-32 and the strict chunk rules refuse
+    /// the rest).
+    #[test]
+    fn mutated_setup_transfers_deliver_exact_data_or_nothing(
+        data in prop::collection::vec(any::<u8>(), 0..400),
+        ops in prop::collection::vec((0u8..4, any::<u16>(), any::<u16>()), 0..12),
+    ) {
+        use mdlg_wire::setup::{pack_setup, Progress, SetupReader};
+        let mut frames = Vec::new();
+        pack_setup(3, 9, &data, |f| frames.push(f)).unwrap();
+        for (op, a, b) in ops {
+            if frames.is_empty() {
+                break;
+            }
+            let i = usize::from(a) % frames.len();
+            match op {
+                0 => { frames.remove(i); }
+                1 => { let f = frames[i]; frames.insert(usize::from(b) % (frames.len() + 1), f); }
+                2 => { let j = usize::from(b) % frames.len(); frames.swap(i, j); }
+                _ => {
+                    let mut d = frames[i].data().to_vec();
+                    let bit = usize::from(b) % (d.len() * 8);
+                    d[bit / 8] ^= 1 << (bit % 8);
+                    frames[i] = FdFrame::new(frames[i].id(), &d).unwrap();
+                }
+            }
+        }
+        let mut buf = [0u8; 512];
+        let mut rd = SetupReader::new(&mut buf);
+        for f in &frames {
+            if let Ok(Progress::Complete { len, content, .. }) = rd.on_frame(f) {
+                let (_, c, got) = rd.data().unwrap();
+                prop_assert_eq!(c, content);
+                prop_assert_eq!(got.len(), len);
+                // A flipped header can announce another transfer; the data
+                // itself is what was sent, or the CRC would have refused it.
+                if content == 9 && len == data.len() {
+                    prop_assert_eq!(got, &data[..]);
+                }
+            }
+        }
+    }
+}
