@@ -242,8 +242,16 @@ fn push_frames(out: &mut Vec<FdFrame>, id: u16, bytes: &[u8], pad: u8) {
     }
 }
 
+/// Largest |f(tₖ) − qₖ| over `lo..hi`; a NaN or infinite value counts as infinite.
 fn max_err(t: &[f64], q: &[f64], lo: usize, hi: usize, f: impl Fn(f64) -> f64) -> f64 {
-    (lo..hi).fold(0.0, |m, k| m.max((f(t[k]) - q[k]).abs()))
+    (lo..hi).fold(0.0, |m, k| {
+        let e = (f(t[k]) - q[k]).abs();
+        if e.is_finite() {
+            m.max(e)
+        } else {
+            f64::INFINITY
+        }
+    })
 }
 
 /// Exponential then binary search for the largest `len` in `lo..=hi` with
@@ -947,6 +955,22 @@ mod tests {
             let a = encode(kind, &tr, 1e-3).unwrap().numbers;
             let b = encode(kind, &tr, 1e-6).unwrap().numbers;
             assert!(b > a, "{}: {a} vs {b}", kind.name());
+        }
+    }
+
+    #[test]
+    fn values_f32_cannot_hold_are_errors() {
+        let t: Vec<f64> = (0..50).map(|k| k as f64 * 1e-3).collect();
+        let q = vec![t.iter().map(|x| 1e300 * (1.0 + x)).collect()];
+        let tr = Trajectory::new(t, q).unwrap();
+        for kind in [
+            Kind::Chebyshev,
+            Kind::BSpline,
+            Kind::DecimatedLinear,
+            Kind::DecimatedCubic,
+            Kind::Pvt,
+        ] {
+            assert!(encode(kind, &tr, 1e-4).is_err(), "{}", kind.name());
         }
     }
 

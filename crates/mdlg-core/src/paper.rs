@@ -191,6 +191,10 @@ struct Projector {
 impl Projector {
     fn new(waves: &[Vec<f64>], sw: &DVector<f64>, joint: usize) -> Result<Self, PaperError> {
         let (len, n) = (sw.len(), waves.len());
+        if len < n {
+            // Fewer grid points than atoms: G = UᵀWU has rank ≤ len < n.
+            return Err(PaperError::SingularGram { joint, atoms: n });
+        }
         let a = DMatrix::from_fn(len, n, |r, c| sw[r] * waves[c][r]);
         let sv = a.clone().singular_values();
         let (lo, hi) = sv.iter().fold((f64::INFINITY, 0.0f64), |(lo, hi), &s| {

@@ -129,3 +129,15 @@ fn bad_thresholds_are_typed_errors() {
         ));
     }
 }
+
+/// Fewer samples than atoms (4 samples, 8 initial atoms): a typed error, not a panic.
+#[test]
+fn too_short_for_the_alphabet_is_an_error() {
+    let t = vec![0.0, 1.0, 2.0, 3.0];
+    let traj = mdlg_core::Trajectory::new(t, vec![vec![0.0, 1.0, 0.0, 1.0]]).unwrap();
+    let r = mdlg_core::paper::encode(&traj, &mdlg_core::paper::PaperParams::default());
+    assert!(
+        matches!(r, Err(mdlg_core::paper::PaperError::SingularGram { .. })),
+        "{r:?}"
+    );
+}
