@@ -582,7 +582,9 @@ impl<const N: usize> Interpreter<N> {
         };
         let tau = (self.clock.master_ns(now_ns) - start) * 1e-9;
         let done = tau >= plan.duration();
-        let st = plan.state_at(tau.clamp(0.0, plan.duration()));
+        // max/min, not clamp: `f64::clamp` with a run-time bound keeps an
+        // assert whose message formats floats (8 kB of flash on an M3).
+        let st = plan.state_at(tau.max(0.0).min(plan.duration()));
         let (s, sd, sdd) = if done {
             (st.p, 0.0, 0.0)
         } else {

@@ -170,7 +170,8 @@ impl Axis {
         // Velocity PI → torque, plus inertia and external feed-forward.
         let j = self.ff_inertia + p.reflected_inertia();
         let unsat = p.kv * (ev + self.integ) + j * reference.a + ff_torque;
-        let cmd = unsat.clamp(-p.torque_limit, p.torque_limit);
+        // max/min, not clamp (see `Interpreter`): no float-formatting panic path.
+        let cmd = unsat.max(-p.torque_limit).min(p.torque_limit);
         // Anti-windup: integrate only while not saturated in that direction.
         if cmd == unsat || (unsat > cmd) != (ev > 0.0) {
             self.integ += p.ki * ev * dt;
