@@ -442,12 +442,13 @@ fn encode_baseline(
     let clock = std::time::Instant::now();
     let t0 = tr.times()[0];
     let rel: Vec<f64> = tr.times().iter().map(|t| t - t0).collect();
-    let (setup, frames, recon, segments) = match method {
+    let (setup, frames, recon, segments, numbers) = match method {
         EncMethod::Paper => {
             let pe = mdlg::core::paper::encode(tr, &mdlg::core::paper::PaperParams::default())?;
             let (setup, frames) = paper_frames(&pe)?;
             let segs: usize = pe.joints.iter().map(|j| j.segments.len()).sum();
-            (setup, frames, pe.reconstruct(tr.times()), segs)
+            let numbers = pe.cost_of(|_| true).coefficients_and_beta;
+            (setup, frames, pe.reconstruct(tr.times()), segs, numbers)
         }
         _ => {
             let kinds: &[Kind] = if method == EncMethod::Pvt {
@@ -456,8 +457,15 @@ fn encode_baseline(
                 &[Kind::DecimatedLinear, Kind::DecimatedCubic]
             };
             let mut best: Option<(Kind, mdlg::baselines::Encoded)> = None;
+            let mut last_err = None;
             for &k in kinds {
-                let e = bencode(k, tr, tol)?;
+                let e = match bencode(k, tr, tol) {
+                    Ok(e) => e,
+                    Err(e) => {
+                        last_err = Some(e);
+                        continue;
+                    }
+                };
                 let bits = |e: &mdlg::baselines::Encoded| -> u32 {
                     e.frames.iter().map(|f| exact_bits(f).total()).sum()
                 };
@@ -465,10 +473,20 @@ fn encode_baseline(
                     best = Some((k, e));
                 }
             }
-            let (k, e) = best.expect("one kind");
+            let Some((k, e)) = best else {
+                return Err(last_err.map_or_else(|| anyhow::anyhow!("no baseline"), Into::into));
+            };
             let recon = bdecode(k, &e.frames, tr.joints(), &rel)?;
             let n = e.numbers as usize;
-            (Vec::new(), e.frames, recon, n)
+            let joints = tr.joints();
+            // Segments between knots (PVT: 3 numbers per record) or
+            // set-points (stream: one period value per joint).
+            let segs = if k == Kind::Pvt {
+                (n / 3).saturating_sub(joints)
+            } else {
+                n.saturating_sub(2 * joints)
+            };
+            (Vec::new(), e.frames, recon, segs, n)
         }
     };
     let secs = clock.elapsed().as_secs_f64();
@@ -505,8 +523,8 @@ fn encode_baseline(
         "joints": tr.joints(),
         "samples": tr.len(),
         "duration_s": tr.duration(),
-        "segments": if method == EncMethod::Paper { Some(segments) } else { None },
-        "numbers": if method == EncMethod::Paper { None } else { Some(segments) },
+        "segments": segments,
+        "numbers": numbers,
         "realtime": {"frames": frames.len(), "payload_bytes": pay, "wire_bits_exact": exact, "wire_bits_worst": worst},
         "setup": {"frames": setup.len(), "payload_bytes": spay, "wire_bits_exact": sexact},
         "max_abs_err_rad": max,
