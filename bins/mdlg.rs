@@ -287,7 +287,11 @@ fn main() -> Result<()> {
                     tr.times().iter().map(|t| t - tr.times()[0]).collect()
                 }
                 None => {
-                    let ticks: u64 = rows.iter().map(|r| u64::from(r.ticks)).sum();
+                    let mut sched = mdlg_core::stream::Schedule::new(start.config.joints);
+                    for r in &rows {
+                        sched.advance(r);
+                    }
+                    let ticks = sched.horizon();
                     (0..=ticks)
                         .map(|k| k as f64 * start.config.tick())
                         .collect()

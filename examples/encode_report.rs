@@ -56,21 +56,33 @@ fn main() -> anyhow::Result<()> {
         secs * 1e3,
         (traj.len() * traj.joints()) as f64 / secs / 1e6
     );
+    let mut sched = mdlg_core::stream::Schedule::new(enc.start.config.joints);
     for row in &enc.rows {
-        let b: Vec<String> = row.blocks[..traj.joints()]
+        let members: Vec<usize> =
+            mdlg_core::stream::member_iter(row.members, enc.start.config.joints).collect();
+        let b: Vec<String> = members
             .iter()
-            .map(|b| format!("{}/{}", b.n, b.bit_len(continuity)))
+            .map(|&j| {
+                let bl = &row.blocks[j];
+                format!(
+                    "j{j}:{}t/{}/{}b",
+                    row.ticks[j],
+                    bl.n,
+                    bl.bit_len(continuity)
+                )
+            })
             .collect();
         println!(
-            "  ticks {:4}  bits {:4}  blocks n/bits {}",
-            row.ticks,
+            "  at {:5}  bits {:4}  span/n/bits {}",
+            sched.start(),
             row.bit_len(&enc.start.config),
             b.join(" ")
         );
         if std::env::var_os("MDLG_DUMP").is_some() {
-            for bl in &row.blocks[..traj.joints()] {
+            for &j in &members {
+                let bl = &row.blocks[j];
                 println!(
-                    "      s{} k{}/{} z {:?}",
+                    "      j{j} s{} k{}/{} z {:?}",
                     bl.s,
                     bl.k,
                     bl.kb,
@@ -78,6 +90,7 @@ fn main() -> anyhow::Result<()> {
                 );
             }
         }
+        sched.advance(row);
     }
     Ok(())
 }

@@ -34,6 +34,7 @@ pub mod session {
         max_bubbles: mdlg_core::poly::MAX_BUBBLES,
         max_ticks: 4096,
         end_pull_growth: mdlg_core::encoder::END_PULL_SQRT,
+        spans: mdlg_core::encoder::Spans::Best,
     };
 
     /// Schedule settings [µs].
@@ -84,7 +85,7 @@ pub mod session {
                 at_us: start_at as u32,
             })?,
         ));
-        let ticks: u64 = enc.rows.iter().map(|r| u64::from(r.ticks)).sum();
+        let ticks = enc.ticks();
         let end = start_at + ticks * u64::from(enc.start.config.tick_us) + 200_000;
         let mut t = 0;
         let mut seq = 0u8;

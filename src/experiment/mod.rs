@@ -515,7 +515,7 @@ fn plan(setup: &Setup, method: Method) -> anyhow::Result<(Plan, Vec<Side>)> {
             )?;
             let start = base_start;
             let tick = enc.start.config.tick();
-            let mut t_row = 0.0f64;
+            let mut sched = mdlg_core::stream::Schedule::new(enc.start.config.joints);
             let mut row_i = 0usize;
             let mut k = 0u64;
             let mut out = Vec::new();
@@ -525,7 +525,9 @@ fn plan(setup: &Setup, method: Method) -> anyhow::Result<(Plan, Vec<Side>)> {
             for f in out {
                 // Rows in this frame: read its header.
                 let nrows = usize::from(f.data()[3]);
-                let needed = at(start, t_row);
+                // Needed when its first row starts: when the segments that
+                // row continues end.
+                let needed = at(start, sched.start() as f64 * tick);
                 let send = needed.saturating_sub(lead_ns).max(slot);
                 frames.push(Planned {
                     at_ns: send,
@@ -535,7 +537,7 @@ fn plan(setup: &Setup, method: Method) -> anyhow::Result<(Plan, Vec<Side>)> {
                 });
                 slot = send + frame_ns(&f);
                 for r in &rows[row_i..(row_i + nrows).min(rows.len())] {
-                    t_row += f64::from(r.ticks) * tick;
+                    sched.advance(r);
                 }
                 row_i += nrows;
                 k += 1;

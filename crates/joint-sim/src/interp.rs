@@ -138,12 +138,13 @@ pub enum RxError {
     /// The frame does not decode (or its rows do not parse).
     #[error("frame: {0}")]
     Decode(#[from] DecodeError),
-    /// The segment queue cannot take the frame's rows; send it again later.
-    #[error("segment queue full ({free} free, {rows} rows)")]
+    /// The segment queue cannot take the frame's segments for this joint;
+    /// send it again later.
+    #[error("segment queue full ({free} free, {rows} segments for this joint)")]
     QueueFull {
         /// Free places.
         free: usize,
-        /// Rows in the frame.
+        /// This joint's segments in the frame.
         rows: usize,
     },
     /// The stream has fewer joints than this joint's index.
@@ -402,13 +403,6 @@ impl<const N: usize> Interpreter<N> {
                     // A repetition of a frame already accepted.
                     return Ok(());
                 }
-                let free = N - self.queue.len();
-                if usize::from(s.rows) > free {
-                    return Err(RxError::QueueFull {
-                        free,
-                        rows: usize::from(s.rows),
-                    });
-                }
                 let joint = usize::from(self.cfg.joint);
                 if let Some(st) = self.reader.config().copied().or_else(|| {
                     // Peek at the start record's joint count before reading.
@@ -427,6 +421,15 @@ impl<const N: usize> Interpreter<N> {
                             joint: self.cfg.joint,
                         });
                     }
+                }
+                // This joint's segments in the frame (rows carry only the
+                // joints whose segments end at their start).
+                let mut mine = 0usize;
+                self.reader
+                    .peek(s, |row| mine += usize::from(row.members >> joint & 1))?;
+                let free = N - self.queue.len();
+                if mine > free {
+                    return Err(RxError::QueueFull { free, rows: mine });
                 }
                 let Self {
                     reader,
@@ -456,8 +459,10 @@ impl<const N: usize> Interpreter<N> {
                             [Segment::hold(0.0, 1.0, State::default(), row_cont()); MAX_JOINTS];
                         match dec.borrow_mut().row(row, &mut segs) {
                             // Capacity was checked above.
-                            Ok(()) => {
-                                let _ = queue.push_back(segs[joint]);
+                            Ok(m) => {
+                                if m >> joint & 1 == 1 {
+                                    let _ = queue.push_back(segs[joint]);
+                                }
                             }
                             Err(e) => row_err = Some(e),
                         }
@@ -658,9 +663,13 @@ impl<const N: usize> Interpreter<N> {
             if t < seg.t0 + seg.dur {
                 self.reference = seg.eval(t);
                 if !self.ended {
-                    // Brake in time: the queued segments must cover the
-                    // stream time a path stop travels.
-                    let end = self.queue.back().map_or(seg.t0 + seg.dur, |l| l.t0 + l.dur);
+                    // Brake in time: the stream must cover the stream time
+                    // a path stop travels. Coverage is the earliest end of
+                    // any joint's segments (every joint decodes every row,
+                    // so all joints see the same instant and brake together,
+                    // though each joint's own segments may reach further).
+                    let own = self.queue.back().map_or(seg.t0 + seg.dur, |l| l.t0 + l.dur);
+                    let end = own.min(self.dec.next_start());
                     if end - t < self.stop_distance + 0.002 {
                         let from = self.clock.master_ns(now_ns);
                         self.begin_path_stop(Fault::Underrun, from);

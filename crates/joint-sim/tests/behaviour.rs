@@ -4,7 +4,9 @@
 use joint_sim::motor::{Axis, DriveParams, RigidLoad, IRB4600_LOAD_INERTIA};
 use joint_sim::{Config, Feedback, Interpreter, Limits, Mode};
 use mdlg_core::poly::{Continuity, State, MAX_BUBBLES};
-use mdlg_core::stream::{Block, Row, StartRecord, StreamConfig, MAX_JOINTS};
+use mdlg_core::stream::{
+    member_iter, Block, Row, Schedule, StartRecord, StreamConfig, MAX_JOINTS, MAX_ROW_BITS,
+};
 use mdlg_wire::msg::{encode, pack_stream, Command, Fault, Message};
 use mdlg_wire::FdFrame;
 use proptest::prelude::*;
@@ -40,7 +42,7 @@ fn arb_stream() -> impl Strategy<Value = (StartRecord, Vec<Row>)> {
         prop::bool::ANY,
         proptest::collection::vec(
             (
-                20u32..400,
+                proptest::collection::vec((20u32..400, prop::bool::ANY), 6),
                 proptest::collection::vec((0usize..4, -300i64..300), 6),
             ),
             1..12,
@@ -58,16 +60,27 @@ fn arb_stream() -> impl Strategy<Value = (StartRecord, Vec<Row>)> {
             for (j, p) in p0.iter_mut().enumerate().take(usize::from(joints)) {
                 *p = (j as i64 - 2) * 20_000;
             }
+            // Each joint has its own spans; a row carries the joints whose
+            // segments end at its start.
+            let mut sched = Schedule::new(joints);
             let rows = rows
                 .into_iter()
                 .map(|(ticks, blocks)| {
                     let mut row = Row {
-                        ticks,
+                        members: sched.members(),
                         ..Row::default()
                     };
-                    for (j, (bubbles, z)) in
-                        blocks.into_iter().enumerate().take(usize::from(joints))
-                    {
+                    // A member's span: its own, or (half the time) the
+                    // previous member's, which costs one bit.
+                    let mut prev = None;
+                    for j in member_iter(row.members, joints) {
+                        let (t, same) = ticks[j];
+                        row.ticks[j] = match prev {
+                            Some(p) if same => p,
+                            _ => t,
+                        };
+                        prev = Some(row.ticks[j]);
+                        let (bubbles, z) = blocks[j];
                         let n = cont.order() + 1 + bubbles.min(MAX_BUBBLES);
                         let mut b = Block {
                             n: n as u8,
@@ -81,6 +94,23 @@ fn arb_stream() -> impl Strategy<Value = (StartRecord, Vec<Row>)> {
                         }
                         row.blocks[j] = b;
                     }
+                    // Rows are at most MAX_ROW_BITS long: drop bubbles of
+                    // the members until it fits.
+                    while row.bit_len(&cfg) > MAX_ROW_BITS {
+                        let j = member_iter(row.members, joints)
+                            .max_by_key(|&j| row.blocks[j].n)
+                            .unwrap();
+                        // Below the end-point terms a block holds (n = 0).
+                        let b = &mut row.blocks[j];
+                        b.n = if usize::from(b.n) > cont.order() + 1 {
+                            b.n - 1
+                        } else {
+                            0
+                        };
+                        let n = usize::from(b.n);
+                        b.z[n..].iter_mut().for_each(|z| *z = 0);
+                    }
+                    sched.advance(&row);
                     row
                 })
                 .collect();
@@ -144,15 +174,18 @@ proptest! {
     #[test]
     fn hand_offs_are_continuous_on_random_chains((start, rows) in arb_stream()) {
         let joints = start.config.joints;
-        let mut boundaries = Vec::new();
-        let mut t = 0u64;
+        let mut boundaries = vec![Vec::new(); usize::from(joints)];
+        let mut sched = Schedule::new(joints);
         for r in &rows {
-            t += u64::from(r.ticks) * 1_000_000;
-            boundaries.push(t);
+            sched.advance(r);
+            for j in member_iter(r.members, joints) {
+                boundaries[j].push(sched.end(j) * 1_000_000);
+            }
         }
         for j in 0..joints {
             let mut ip = loaded(&start, &rows, j, Limits::default());
-            for &b in &boundaries[..boundaries.len() - 1] {
+            let bs = &boundaries[usize::from(j)];
+            for &b in &bs[..bs.len().saturating_sub(1)] {
                 let before = ip.tick(START_NS + b - 1, None).reference;
                 let after = ip.tick(START_NS + b + 1, None).reference;
                 prop_assert_eq!(ip.mode(), Mode::Playing);
@@ -193,7 +226,8 @@ fn ramp_stream() -> (StartRecord, Vec<Row>) {
     };
     b.z[0] = (0.8 / q).round() as i64; // Δp over the row
     rows.push(Row {
-        ticks: 4000,
+        members: 1,
+        ticks: [4000; MAX_JOINTS],
         blocks: [
             b,
             Block::default(),

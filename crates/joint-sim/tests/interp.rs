@@ -95,8 +95,7 @@ fn plays_exactly_what_the_host_decoder_rebuilds_and_meets_the_bound() {
             .map(|t| t.reference.p)
             .collect();
         for (i, (&a, &b)) in played.iter().zip(&host[j]).enumerate() {
-            let end =
-                enc.rows.iter().map(|r| f64::from(r.ticks)).sum::<f64>() * enc.start.config.tick();
+            let end = enc.ticks() as f64 * enc.start.config.tick();
             if times[i] <= end {
                 // Bit for bit except exactly on a row boundary, where the
                 // joint plays the next row's start and the host decoder the

@@ -14,23 +14,28 @@
 //! encoding stops with [`EncodeError::Unencodable`]. No row that misses
 //! `tol` is ever emitted.
 //!
-//! **Search.** Rows share knots across joints (planners switch every joint of
-//! a move at the same instants, and a shared duration is sent once). From the
-//! current knot, rows of growing length are tried (×1.15 per try); for each,
-//! every joint takes the cheapest passing block over degree (number of bubble
-//! terms) and step; the row with the fewest bits per tick wins. Bits, not
-//! coefficients, are the cost.
+//! **Search.** Each joint has its own chain of segments; a row carries a
+//! segment for every joint whose chain ends earliest (see
+//! [`crate::stream`]). With shared spans ([`Spans::Shared`]) every row
+//! carries all joints with one length: from the current knot, rows of
+//! growing length are tried (×1.15 per try, plus lengths ending on likely
+//! switch points); for each, every joint takes the cheapest passing block
+//! over degree (number of bubble terms) and step; the row with the fewest
+//! bits per tick wins. With per-joint spans ([`Spans::PerJoint`]) each
+//! member joint runs the same search alone, in joint order, and a span equal
+//! to the previous member's costs one bit. Bits, not coefficients, are the
+//! cost; [`encode`] keeps the better of the two.
 //!
-//! **Delay.** A row never spans more than `max_ticks` ticks, and the search at
-//! a knot looks at no sample beyond it: [`OnlineEncoder`] emits each row at
-//! most `max_ticks` ticks of input after the row's start, and produces the
-//! same rows as [`encode`] with the same end pull (offline, [`encode`] also
-//! tries the weak pull and keeps the smaller stream).
+//! **Delay.** A segment never spans more than `max_ticks` ticks, and the
+//! search at a knot looks at no sample beyond it: [`OnlineEncoder`] emits each
+//! row at most `max_ticks` ticks of input after the row's start, and produces
+//! the same rows as [`encode`] with the same [`Spans`] choice.
 
 use crate::bits::seg_len;
 use crate::poly::{basis, Continuity, Segment, State, MAX_BUBBLES, MAX_COEFS};
 use crate::stream::{
-    block_segment, Block, Row, StartRecord, StreamConfig, MAX_GOLOMB, MAX_JOINTS, MAX_STEP_EXP,
+    block_segment, member_iter, span_len, Block, Row, Schedule, StartRecord, StreamConfig,
+    MAX_GOLOMB, MAX_JOINTS, MAX_STEP_EXP,
 };
 use crate::trajectory::Trajectory;
 use alloc::vec::Vec;
@@ -52,6 +57,22 @@ pub struct EncoderParams {
     /// bits: with the default 2, 20–27 % of the stream bits on `mdlg gen ptp`
     /// and `path` at 1e-4 rad against 0 (every block gets the weak pull).
     pub end_pull_growth: f64,
+    /// How segment spans are chosen. Default [`Spans::Best`].
+    pub spans: Spans,
+}
+
+/// How the encoder chooses segment spans (the stream format carries any).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Spans {
+    /// Every joint's segments end at the same knots: each row carries every
+    /// joint, with one span (planners switch all joints of a move at once).
+    Shared,
+    /// Each joint in turn takes the span that costs it the fewest bits per
+    /// tick (joints that move independently).
+    PerJoint,
+    /// [`encode`] tries both and keeps the shorter stream;
+    /// [`OnlineEncoder`], which cannot wait to compare, uses shared spans.
+    Best,
 }
 
 impl Default for EncoderParams {
@@ -62,6 +83,7 @@ impl Default for EncoderParams {
             max_bubbles: MAX_BUBBLES,
             max_ticks: 4096,
             end_pull_growth: END_PULL_SQRT,
+            spans: Spans::Best,
         }
     }
 }
@@ -123,6 +145,15 @@ impl Encoded {
                 .sum::<u64>()
     }
 
+    /// The stream's length [ticks]: where every joint's last segment ends.
+    pub fn ticks(&self) -> u64 {
+        let mut s = Schedule::new(self.start.config.joints);
+        for r in &self.rows {
+            s.advance(r);
+        }
+        s.horizon()
+    }
+
     /// Rebuilds every joint at `times` [s] through [`StreamDecoder`], as a joint would.
     pub fn reconstruct(&self, times: &[f64]) -> Vec<Vec<f64>> {
         play(&self.start, &self.rows, self.t0, times)
@@ -131,33 +162,41 @@ impl Encoded {
 
 /// Plays a start record and rows through [`StreamDecoder`] (the joint-side
 /// code) and samples every joint at `times` [s], which must be sorted. The
-/// stream starts at `t0`; after the last row each joint holds its end state.
+/// stream starts at `t0`; after its last segment each joint holds its end
+/// state. Rows the decoder refuses (another stream's) are skipped.
 pub fn play(start: &StartRecord, rows: &[Row], t0: f64, times: &[f64]) -> Vec<Vec<f64>> {
     let n = usize::from(start.config.joints);
     let mut dec = crate::stream::StreamDecoder::new(t0);
     dec.start(start);
-    let hold = Segment::hold(t0, start.config.tick(), dec.states()[0], start.config.cont);
-    let mut segs = [hold; MAX_JOINTS];
-    for (j, s) in segs.iter_mut().enumerate().take(n) {
-        s.start = dec.states()[j];
-    }
-    let mut it = rows.iter();
-    if let Some(r) = it.next() {
-        // Rows that do not match the start record's joint count are skipped.
-        let _ = dec.row(r, &mut segs);
-    }
-    let mut out = alloc::vec![Vec::with_capacity(times.len()); n];
-    for &t in times {
-        while t > segs[0].t0 + segs[0].dur + 1e-9 {
-            match it.next() {
-                Some(r) => {
-                    let _ = dec.row(r, &mut segs);
-                }
-                None => break,
+    let mut per: Vec<Vec<Segment>> = alloc::vec![Vec::new(); n];
+    let mut segs =
+        [Segment::hold(t0, start.config.tick(), State::default(), start.config.cont); MAX_JOINTS];
+    for r in rows {
+        if let Ok(m) = dec.row(r, &mut segs) {
+            for j in member_iter(m, start.config.joints) {
+                per[j].push(segs[j]);
             }
         }
-        for j in 0..n {
-            out[j].push(segs[j].eval(t).p);
+    }
+    let mut fresh = crate::stream::StreamDecoder::new(t0);
+    fresh.start(start);
+    let mut out = alloc::vec![Vec::with_capacity(times.len()); n];
+    for j in 0..n {
+        if per[j].is_empty() {
+            let hold = Segment::hold(
+                t0,
+                start.config.tick(),
+                fresh.states()[j],
+                start.config.cont,
+            );
+            per[j].push(hold);
+        }
+        let mut i = 0;
+        for &t in times {
+            while i + 1 < per[j].len() && t > per[j][i].t0 + per[j][i].dur + 1e-9 {
+                i += 1;
+            }
+            out[j].push(per[j][i].eval(t).p);
         }
     }
     out
@@ -486,25 +525,26 @@ fn validate(traj: &Trajectory, p: &EncoderParams) -> Result<StreamConfig, Encode
 
 /// Encodes `traj` with the guarantee and search described in the module docs.
 ///
-/// With a non-zero [`EncoderParams::end_pull_growth`] the whole trajectory
-/// is also encoded with the weak pull (0) and the stream with fewer bits is
-/// kept (PVT5 at 0.004°: 216 bytes with 0, 240 with 2; generated planner
-/// trajectories: the other way round), which doubles the encode time.
-/// [`OnlineEncoder`] uses the given pull only.
+/// With [`Spans::Best`] (the default) the whole trajectory is encoded with
+/// shared and with per-joint spans and the stream with fewer bits is kept,
+/// which doubles the encode time. Measured with `mdlg encode --json` on
+/// `mdlg gen … --seed 1` (stream wire bits, shared / per joint): `ptp` at
+/// 1e-4 rad 17,657 / 20,640, at 1e-5 25,799 / 25,294; `path` 18,675 /
+/// 21,976 and 31,379 / 36,175; `demo` 25,253 / 22,926 and 43,000 / 38,729.
+/// The greedy per-joint search lets an easy joint run one long high-degree
+/// segment across a rest that shared knots would have cut; joints that move
+/// independently (the `demo` class) gain from their own knots.
 pub fn encode(traj: &Trajectory, p: &EncoderParams) -> Result<Encoded, EncodeError> {
-    let run = |p: &EncoderParams| -> Result<Encoded, EncodeError> {
-        let mut enc = Session::new(traj, p)?;
+    let run = |spans: Spans| -> Result<Encoded, EncodeError> {
+        let mut enc = Session::new(traj, &EncoderParams { spans, ..*p })?;
         while enc.step(traj.times(), traj.columns())? {}
         Ok(enc.finish())
     };
-    let a = run(p)?;
-    if p.end_pull_growth == 0.0 {
-        return Ok(a);
+    if p.spans != Spans::Best {
+        return run(p.spans);
     }
-    let b = run(&EncoderParams {
-        end_pull_growth: 0.0,
-        ..*p
-    })?;
+    let a = run(Spans::Shared)?;
+    let b = run(Spans::PerJoint)?;
     Ok(if b.bits() < a.bits() { b } else { a })
 }
 
@@ -515,7 +555,7 @@ struct Session {
     start: StartRecord,
     rows: Vec<Row>,
     state: [State; MAX_JOINTS],
-    tick: u64,
+    sched: Schedule,
     end_tick: u64,
     t0: f64,
 }
@@ -582,7 +622,7 @@ impl Session {
             start: StartRecord { config: cfg, p0 },
             rows: Vec::new(),
             state,
-            tick: 0,
+            sched: Schedule::new(cfg.joints),
             end_tick,
             t0,
         })
@@ -603,12 +643,18 @@ impl Session {
         self.t0 + tick as f64 * self.cfg.tick()
     }
 
-    /// Emits the next row from the samples `(t, q)` (`q[j][k]`). The caller
-    /// guarantees that samples reach at least `max_ticks` beyond the current
-    /// knot, or the end of the trajectory. Returns false when the stream is
-    /// complete.
+    /// The tick the next row starts at.
+    fn tick(&self) -> u64 {
+        self.sched.start()
+    }
+
+    /// Emits the next row from the samples `(t, q)` (`q[j][k]`): a segment
+    /// for each joint whose segment ends earliest. The caller guarantees
+    /// that samples reach at least `max_ticks` beyond the row's start, or
+    /// the end of the trajectory. Returns false when the stream is complete.
     fn step(&mut self, t: &[f64], q: &[Vec<f64>]) -> Result<bool, EncodeError> {
-        if self.tick >= self.end_tick {
+        let tick = self.tick();
+        if tick >= self.end_tick {
             return Ok(false);
         }
         let mut fitter = Fitter {
@@ -620,17 +666,15 @@ impl Session {
             window_hi: 0,
             scratch: Scratch::default(),
         };
-        let n = q.len();
-        let ka = self.knot(self.tick);
+        let ka = self.knot(tick);
         let lo = t.partition_point(|&x| x < ka - 1e-9);
-        let max_len = (self.end_tick - self.tick).min(u64::from(self.p.max_ticks));
-        let mut best: Option<(f64, u64, Row, [State; MAX_JOINTS])> = None;
+        let max_len = (self.end_tick - tick).min(u64::from(self.p.max_ticks));
         // Candidate lengths: geometric (×1.15), plus every length that ends
-        // on a likely switch point.
-        let mut cands: Vec<u64> = Vec::new();
+        // on a likely switch point of the joint.
+        let mut geo: Vec<u64> = Vec::new();
         let mut len = 1u64;
         loop {
-            cands.push(len);
+            geo.push(len);
             if len >= max_len {
                 break;
             }
@@ -638,76 +682,187 @@ impl Session {
         }
         // Switch points within this row's look-ahead window only, so that
         // the online encoder (which sees no further) finds the same ones.
-        let win_hi = t.partition_point(|&x| x <= self.knot(self.tick + max_len) + 1e-9);
-        let cols: Vec<&[f64]> = q.iter().map(|c| &c[lo..win_hi]).collect();
-        let kinks = kink_ticks(&t[lo..win_hi], &cols, self.t0, self.cfg.tick());
+        let win_hi = t.partition_point(|&x| x <= self.knot(tick + max_len) + 1e-9);
         fitter.window_hi = win_hi;
-        for &k in kinks.iter().filter(|&&k| k > self.tick) {
-            if k - self.tick > max_len {
-                break;
-            }
-            cands.push(k - self.tick);
-        }
-        cands.sort_unstable();
-        cands.dedup();
-        let mut fails = 0;
-        for &len in &cands {
-            let kb = self.knot(self.tick + len);
-            let hi = t.partition_point(|&x| x <= kb + 1e-9);
-            let mut row = Row {
-                ticks: len as u32,
-                ..Row::default()
-            };
-            let mut ends = [State::default(); MAX_JOINTS];
-            let mut ok = true;
-            for j in 0..n {
-                match fitter.best_block(&q[j], lo, hi, ka, kb - ka, self.state[j]) {
-                    Some(c) => {
-                        row.blocks[j] = c.block;
-                        ends[j] = c.end;
+        let members = self.sched.members();
+        let mut row = Row {
+            members,
+            ..Row::default()
+        };
+        let mut ends = self.state;
+        let mut cands: Vec<u64> = Vec::new();
+        let all: Vec<&[f64]> = q.iter().map(|c| &c[lo..win_hi]).collect();
+        let shared_kinks: Vec<u64> = kink_ticks(&t[lo..win_hi], &all, self.t0, self.cfg.tick())
+            .into_iter()
+            .filter(|&k| k > tick && k - tick <= max_len)
+            .map(|k| k - tick)
+            .collect();
+        if self.p.spans != Spans::PerJoint {
+            cands.extend_from_slice(&geo);
+            cands.extend_from_slice(&shared_kinks);
+            cands.sort_unstable();
+            cands.dedup();
+            let mut best: Option<(f64, Row, [State; MAX_JOINTS])> = None;
+            let mut fails = 0;
+            for &len in &cands {
+                let kb = self.knot(tick + len);
+                let hi = t.partition_point(|&x| x <= kb + 1e-9);
+                let mut cand = row;
+                let mut ok = true;
+                for j in member_iter(members, self.cfg.joints) {
+                    match fitter.best_block(&q[j], lo, hi, ka, kb - ka, self.state[j]) {
+                        Some(c) => {
+                            cand.ticks[j] = len as u32;
+                            cand.blocks[j] = c.block;
+                            ends[j] = c.end;
+                        }
+                        None => {
+                            ok = false;
+                            break;
+                        }
                     }
-                    None => {
-                        ok = false;
+                }
+                // A row must fit one frame.
+                let bits = cand.bit_len(&self.cfg);
+                if ok && bits <= crate::stream::MAX_ROW_BITS {
+                    fails = 0;
+                    let rate = f64::from(bits) / len as f64;
+                    if best.as_ref().is_none_or(|b| rate <= b.0) {
+                        best = Some((rate, cand, ends));
+                    }
+                } else {
+                    fails += 1;
+                    if fails >= 3 {
                         break;
                     }
                 }
             }
-            // A row must fit one frame.
-            ok &= ok && row.bit_len(&self.cfg) <= crate::stream::MAX_ROW_BITS;
-            if ok {
-                fails = 0;
-                let rate = f64::from(row.bit_len(&self.cfg)) / len as f64;
-                if best.as_ref().is_none_or(|b| rate <= b.0) {
-                    best = Some((rate, len, row, ends));
-                }
-            } else {
-                fails += 1;
-                if fails >= 3 {
-                    break;
+            let Some((_, r, e)) = best else {
+                // Not even a one-tick row passes: find the joint that fails
+                // and say so (never emit a row that misses tol).
+                let kb = self.knot(tick + 1);
+                let hi = t.partition_point(|&x| x <= kb + 1e-9);
+                let joint = member_iter(members, self.cfg.joints)
+                    .find(|&j| {
+                        fitter
+                            .best_block(&q[j], lo, hi, ka, kb - ka, self.state[j])
+                            .is_none()
+                    })
+                    .unwrap_or(0);
+                return Err(EncodeError::Unencodable { joint, tick });
+            };
+            row = r;
+            ends = e;
+        }
+        // Per joint. A row must fit `MAX_ROW_BITS`: each member leaves room
+        // for the ones after it, more room on a retry.
+        let mut reserve = 48u32;
+        let n_members = member_iter(members, self.cfg.joints).count() as u32;
+        if self.p.spans == Spans::PerJoint {
+            loop {
+                match self.joint_segments(
+                    &mut fitter,
+                    &geo,
+                    &shared_kinks,
+                    reserve,
+                    (t, q),
+                    &mut row,
+                    &mut ends,
+                ) {
+                    Ok(()) => break,
+                    // No room left to give: the failing joint cannot be
+                    // encoded even alone in the row.
+                    Err(e)
+                        if n_members <= 1
+                            || reserve * (n_members - 1) >= crate::stream::MAX_ROW_BITS =>
+                    {
+                        return Err(e)
+                    }
+                    Err(_) => reserve *= 2,
                 }
             }
         }
-        let Some((_, len, row, ends)) = best else {
-            // Not even a one-tick row passes: find the joint that fails and
-            // say so (never emit a row that misses tol).
-            let kb = self.knot(self.tick + 1);
-            let hi = t.partition_point(|&x| x <= kb + 1e-9);
-            let joint = (0..n)
-                .find(|&j| {
-                    fitter
-                        .best_block(&q[j], lo, hi, ka, kb - ka, self.state[j])
-                        .is_none()
-                })
-                .unwrap_or(0);
-            return Err(EncodeError::Unencodable {
-                joint,
-                tick: self.tick,
-            });
-        };
         self.rows.push(row);
         self.state = ends;
-        self.tick += len;
+        self.sched.advance(&row);
         Ok(true)
+    }
+
+    /// Chooses each member joint's span and block in turn (per-joint spans).
+    #[allow(clippy::too_many_arguments)]
+    fn joint_segments(
+        &self,
+        fitter: &mut Fitter<'_>,
+        geo: &[u64],
+        shared_kinks: &[u64],
+        reserve: u32,
+        (t, q): (&[f64], &[Vec<f64>]),
+        row: &mut Row,
+        ends: &mut [State; MAX_JOINTS],
+    ) -> Result<(), EncodeError> {
+        let tick = self.tick();
+        let ka = self.knot(tick);
+        let lo = t.partition_point(|&x| x < ka - 1e-9);
+        let max_len = (self.end_tick - tick).min(u64::from(self.p.max_ticks));
+        let win_hi = fitter.window_hi;
+        let members = row.members;
+        let mut left = member_iter(members, self.cfg.joints).count() as u32;
+        let mut prev_span: Option<u32> = None;
+        let mut row_bits = 0u32;
+        let mut cands: Vec<u64> = Vec::new();
+        for j in member_iter(members, self.cfg.joints) {
+            cands.clear();
+            cands.extend_from_slice(geo);
+            cands.extend_from_slice(shared_kinks);
+            let col = [&q[j][lo..win_hi]];
+            for k in kink_ticks(&t[lo..win_hi], &col, self.t0, self.cfg.tick()) {
+                if k > tick && k - tick <= max_len {
+                    cands.push(k - tick);
+                }
+            }
+            // The previous member's span costs one bit.
+            if let Some(p) = prev_span {
+                cands.push(u64::from(p));
+            }
+            cands.sort_unstable();
+            cands.dedup();
+            left -= 1;
+            let budget = crate::stream::MAX_ROW_BITS.saturating_sub(reserve * left);
+            let mut best: Option<(f64, u32, u32, Choice)> = None;
+            let mut fails = 0;
+            for &len in &cands {
+                let kb = self.knot(tick + len);
+                let hi = t.partition_point(|&x| x <= kb + 1e-9);
+                let c = fitter.best_block(&q[j], lo, hi, ka, kb - ka, self.state[j]);
+                // A row must fit one frame.
+                match c.map(|c| (c, c.bits + span_len(len as u32, prev_span))) {
+                    Some((c, bits)) if row_bits + bits <= budget => {
+                        fails = 0;
+                        let rate = f64::from(bits) / len as f64;
+                        if best.as_ref().is_none_or(|b| rate <= b.0) {
+                            best = Some((rate, len as u32, bits, c));
+                        }
+                    }
+                    _ => {
+                        fails += 1;
+                        if fails >= 3 {
+                            break;
+                        }
+                    }
+                }
+            }
+            // Not even a one-tick segment passes: say so (never emit a row
+            // that misses tol).
+            let Some((_, len, bits, c)) = best else {
+                return Err(EncodeError::Unencodable { joint: j, tick });
+            };
+            row.ticks[j] = len;
+            row.blocks[j] = c.block;
+            ends[j] = c.end;
+            row_bits += bits;
+            prev_span = Some(len);
+        }
+        Ok(())
     }
 
     fn finish(self) -> Encoded {
@@ -779,7 +934,7 @@ impl OnlineEncoder {
         let s = self.session.as_mut().expect("session exists");
         // A row is final once max_ticks of input lie beyond its start.
         let mut res = Ok(());
-        while t + 1e-9 >= s.knot(s.tick + u64::from(self.p.max_ticks)) {
+        while t + 1e-9 >= s.knot(s.tick() + u64::from(self.p.max_ticks)) {
             match s.step(&self.times, &self.q) {
                 Ok(true) => {}
                 Ok(false) => break,

@@ -2,9 +2,14 @@
 //! bit-exact record format (specified in `docs/wire-format.md`, §Segment stream).
 //!
 //! A stream is one [`StartRecord`] (configuration and initial positions),
-//! then [`Row`]s. A row is one time interval shared by all joints (its
-//! duration is sent once) with one [`Block`] of quantised coefficients per
-//! joint. All integers are exp-Golomb coded (see [`crate::bits`]).
+//! then [`Row`]s. Every joint has its own chain of segments, each with its
+//! own span. A row carries one segment (a span and a [`Block`] of quantised
+//! coefficients) for exactly the joints whose current segments end earliest,
+//! that is, at the row's start. Which joints those are follows from the spans
+//! already decoded ([`Schedule`]), so a row sends no joint mask and a joint
+//! can switch whenever its own motion does. Joints that do share a knot pay
+//! one bit for it: a member's span may be coded as "same as the previous
+//! member's". All integers are exp-Golomb coded (see [`crate::bits`]).
 //!
 //! Decoding is strict and allocation-free: every field is range-checked and
 //! an error names the field; nothing panics on any input.
@@ -62,6 +67,14 @@ pub enum StreamError {
     /// A row arrived before the start record.
     #[error("row before start record")]
     NotStarted,
+    /// The row's joints are not those whose segments end at its start.
+    #[error("row carries joints {found:#04x}, the schedule expects {expected:#04x}")]
+    Members {
+        /// Joints (bit j) the decoder's schedule expects.
+        expected: u8,
+        /// Joints the row carries.
+        found: u8,
+    },
 }
 
 /// Stream configuration, sent once in the start record.
@@ -133,22 +146,91 @@ pub struct Block {
     pub z: [i64; MAX_COEFS],
 }
 
-/// One row: a duration and one block per joint.
+/// One row: a span and a block for each member joint.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Row {
-    /// Duration [ticks], ≥ 1.
-    pub ticks: u32,
-    /// One block per joint; entries past `joints` are unused.
+    /// The joints this row carries (bit `j` for joint `j`): those whose
+    /// segments end at the row's start ([`Schedule::members`]). Implied by
+    /// the stream, not coded.
+    pub members: u8,
+    /// Each member's segment span [ticks], 1 ..= [`MAX_ROW_TICKS`];
+    /// entries of other joints are unused.
+    pub ticks: [u32; MAX_JOINTS],
+    /// Each member's block; entries of other joints are unused.
     pub blocks: [Block; MAX_JOINTS],
 }
 
 impl Default for Row {
+    /// Every joint a member, one tick each, holding.
     fn default() -> Self {
         Self {
-            ticks: 1,
+            members: u8::MAX,
+            ticks: [1; MAX_JOINTS],
             blocks: [Block::default(); MAX_JOINTS],
         }
     }
+}
+
+/// Which joint's segment ends when: the decoder state that says which joints
+/// the next row carries. Integer ticks only, so master and joints agree
+/// exactly.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct Schedule {
+    end: [u64; MAX_JOINTS],
+    joints: u8,
+}
+
+impl Schedule {
+    /// Every joint at tick 0.
+    pub fn new(joints: u8) -> Self {
+        Self {
+            end: [0; MAX_JOINTS],
+            joints: joints.min(MAX_JOINTS as u8),
+        }
+    }
+
+    /// The tick at which joint `j`'s last segment ends.
+    pub fn end(&self, j: usize) -> u64 {
+        self.end[j]
+    }
+
+    /// The tick the next row starts at: the earliest end.
+    pub fn start(&self) -> u64 {
+        self.end[..usize::from(self.joints)]
+            .iter()
+            .copied()
+            .min()
+            .unwrap_or(0)
+    }
+
+    /// The latest end: where the stream has been decoded to for every joint.
+    pub fn horizon(&self) -> u64 {
+        self.end[..usize::from(self.joints)]
+            .iter()
+            .copied()
+            .max()
+            .unwrap_or(0)
+    }
+
+    /// The joints the next row carries (bit `j`): those ending at [`Self::start`].
+    pub fn members(&self) -> u8 {
+        let s = self.start();
+        (0..usize::from(self.joints))
+            .filter(|&j| self.end[j] == s)
+            .fold(0, |m, j| m | 1 << j)
+    }
+
+    /// Advances the members of `row` by their spans.
+    pub fn advance(&mut self, row: &Row) {
+        for j in member_iter(row.members, self.joints) {
+            self.end[j] += u64::from(row.ticks[j]);
+        }
+    }
+}
+
+/// Joint indices `j < joints` with bit `j` set in `members`, ascending.
+pub fn member_iter(members: u8, joints: u8) -> impl Iterator<Item = usize> {
+    (0..usize::from(joints.min(MAX_JOINTS as u8))).filter(move |&j| members & (1 << j) != 0)
 }
 
 const TICKS_K: u32 = 3;
@@ -248,37 +330,78 @@ impl Block {
     }
 }
 
+/// Bits of a member's span: the first member's is exp-Golomb coded; each
+/// later one is a flag (`0`: same as the previous member's) and, if
+/// different, the code.
+pub fn span_len(ticks: u32, prev: Option<u32>) -> u32 {
+    let code = crate::bits::eg_len(u64::from(ticks.saturating_sub(1)), TICKS_K);
+    match prev {
+        None => code,
+        Some(p) if p == ticks => 1,
+        Some(_) => 1 + code,
+    }
+}
+
 impl Row {
     /// Bits this row takes.
     pub fn bit_len(&self, cfg: &StreamConfig) -> u32 {
-        crate::bits::eg_len(u64::from(self.ticks - 1), TICKS_K)
-            + self.blocks[..usize::from(cfg.joints)]
-                .iter()
-                .map(|b| b.bit_len(cfg.cont))
-                .sum::<u32>()
+        let mut prev = None;
+        let mut bits = 0;
+        for j in member_iter(self.members, cfg.joints) {
+            bits += span_len(self.ticks[j], prev) + self.blocks[j].bit_len(cfg.cont);
+            prev = Some(self.ticks[j]);
+        }
+        bits
     }
 
     /// Appends the row to `w`.
     pub fn write(&self, cfg: &StreamConfig, w: &mut BitWriter<'_>) -> Result<(), BitError> {
-        w.eg(u64::from(self.ticks - 1), TICKS_K)?;
-        for b in &self.blocks[..usize::from(cfg.joints)] {
-            b.write(cfg.cont, w)?;
+        let mut prev = None;
+        for j in member_iter(self.members, cfg.joints) {
+            let t = self.ticks[j];
+            match prev {
+                Some(p) if p == t => w.bit(false)?,
+                Some(_) => {
+                    w.bit(true)?;
+                    w.eg(u64::from(t.saturating_sub(1)), TICKS_K)?;
+                }
+                None => w.eg(u64::from(t.saturating_sub(1)), TICKS_K)?,
+            }
+            self.blocks[j].write(cfg.cont, w)?;
+            prev = Some(t);
         }
         Ok(())
     }
 
-    /// Reads one row.
-    pub fn read(cfg: &StreamConfig, r: &mut BitReader<'_>) -> Result<Self, StreamError> {
-        let t = r.eg(TICKS_K)? + 1;
-        if t > u64::from(MAX_ROW_TICKS) {
-            return Err(StreamError::BadDuration(t));
-        }
+    /// Reads one row that carries the joints `members` (from [`Schedule::members`]).
+    pub fn read(
+        cfg: &StreamConfig,
+        members: u8,
+        r: &mut BitReader<'_>,
+    ) -> Result<Self, StreamError> {
         let mut row = Row {
-            ticks: t as u32,
+            members,
             ..Row::default()
         };
-        for b in &mut row.blocks[..usize::from(cfg.joints)] {
-            *b = Block::read(cfg.cont, r)?;
+        let mut prev: Option<u32> = None;
+        for j in member_iter(members, cfg.joints) {
+            let same = match prev {
+                Some(_) => !r.bit()?,
+                None => false,
+            };
+            let t = match prev {
+                Some(p) if same => p,
+                _ => {
+                    let t = r.eg(TICKS_K)? + 1;
+                    if t > u64::from(MAX_ROW_TICKS) {
+                        return Err(StreamError::BadDuration(t));
+                    }
+                    t as u32
+                }
+            };
+            row.ticks[j] = t;
+            row.blocks[j] = Block::read(cfg.cont, r)?;
+            prev = Some(t);
         }
         Ok(row)
     }
@@ -357,12 +480,12 @@ pub fn block_segment(cfg: &StreamConfig, b: &Block, t0: f64, dur: f64, start: St
 }
 
 /// Turns a start record and rows into each joint's segments, carrying end
-/// states from segment to segment. Allocation-free; `J` is the capacity.
+/// states from segment to segment. Allocation-free.
 #[derive(Debug, Clone)]
 pub struct StreamDecoder {
     cfg: Option<StreamConfig>,
     state: [State; MAX_JOINTS],
-    ticks: u64,
+    sched: Schedule,
     t0: f64,
 }
 
@@ -372,7 +495,7 @@ impl StreamDecoder {
         Self {
             cfg: None,
             state: [State::default(); MAX_JOINTS],
-            ticks: 0,
+            sched: Schedule::default(),
             t0,
         }
     }
@@ -393,26 +516,37 @@ impl StreamDecoder {
                 a: 0.0,
             };
         }
-        self.ticks = 0;
+        self.sched = Schedule::new(s.config.joints);
+    }
+
+    /// Which joint's segment ends when.
+    pub fn schedule(&self) -> &Schedule {
+        &self.sched
     }
 
     /// Time at which the next row starts [s].
     pub fn next_start(&self) -> f64 {
+        self.time(self.sched.start())
+    }
+
+    /// Stream time of `tick` [s].
+    pub fn time(&self, tick: u64) -> f64 {
         match self.cfg {
-            Some(c) => self.t0 + self.ticks as f64 * c.tick(),
+            Some(c) => self.t0 + tick as f64 * c.tick(),
             None => self.t0,
         }
     }
 
-    /// Each joint's current state (the end of the last row).
+    /// Each joint's current state (the end of its last segment).
     pub fn states(&self) -> &[State] {
         let n = self.cfg.map_or(0, |c| usize::from(c.joints));
         &self.state[..n]
     }
 
-    /// Applies a row: writes each joint's segment into `out[..joints]` and
-    /// advances every joint to its segment's end state.
-    pub fn row(&mut self, row: &Row, out: &mut [Segment]) -> Result<(), StreamError> {
+    /// Applies a row: writes each member joint's segment into `out[j]`
+    /// (other entries are left alone) and advances those joints to their
+    /// segments' end states. Returns the row's members.
+    pub fn row(&mut self, row: &Row, out: &mut [Segment]) -> Result<u8, StreamError> {
         let cfg = self.cfg.ok_or(StreamError::NotStarted)?;
         let n = usize::from(cfg.joints);
         if out.len() < n {
@@ -421,14 +555,126 @@ impl StreamDecoder {
                 found: n,
             });
         }
-        let t0 = self.next_start();
-        let t1 = self.t0 + (self.ticks + u64::from(row.ticks)) as f64 * cfg.tick();
-        for j in 0..n {
+        let expected = self.sched.members();
+        if row.members != expected {
+            return Err(StreamError::Members {
+                expected,
+                found: row.members,
+            });
+        }
+        for j in member_iter(row.members, cfg.joints) {
+            let a = self.sched.end(j);
+            let (t0, t1) = (self.time(a), self.time(a + u64::from(row.ticks[j])));
             let seg = block_segment(&cfg, &row.blocks[j], t0, t1 - t0, self.state[j]);
             self.state[j] = seg.end_state();
             out[j] = seg;
         }
-        self.ticks += u64::from(row.ticks);
-        Ok(())
+        self.sched.advance(row);
+        Ok(row.members)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn cfg(joints: u8) -> StreamConfig {
+        StreamConfig {
+            joints,
+            cont: Continuity::C1,
+            exp: -16,
+            tick_us: 1000,
+        }
+    }
+
+    /// Three joints with their own spans: rows carry exactly the joints
+    /// whose segments end first, and a span equal to the previous member's
+    /// costs one bit.
+    #[test]
+    fn per_joint_spans_round_trip_and_schedule_members() {
+        let c = cfg(3);
+        let mut sched = Schedule::new(3);
+        assert_eq!(sched.members(), 0b111);
+        let mut rows = alloc::vec::Vec::new();
+        // Row 0: spans 10, 10, 4 → the third costs flag + code.
+        let mut r0 = Row {
+            members: sched.members(),
+            ..Row::default()
+        };
+        r0.ticks[..3].copy_from_slice(&[10, 10, 4]);
+        r0.blocks[1] = Block {
+            n: 2,
+            s: 1,
+            k: 2,
+            ..Block::default()
+        };
+        r0.blocks[1].z[..2].copy_from_slice(&[3, -5]);
+        assert_eq!(
+            r0.bit_len(&c),
+            span_len(10, None)
+                + 1
+                + span_len(4, Some(10))
+                + r0.blocks
+                    .iter()
+                    .take(3)
+                    .map(|b| b.bit_len(c.cont))
+                    .sum::<u32>()
+        );
+        sched.advance(&r0);
+        rows.push(r0);
+        // Now only joint 2 ends first (tick 4).
+        assert_eq!(sched.start(), 4);
+        assert_eq!(sched.members(), 0b100);
+        let mut r1 = Row {
+            members: sched.members(),
+            ..Row::default()
+        };
+        r1.ticks[2] = 6;
+        sched.advance(&r1);
+        rows.push(r1);
+        assert_eq!(sched.members(), 0b111);
+        assert_eq!(sched.horizon(), 10);
+        let mut buf = [0u8; 64];
+        let mut w = BitWriter::new(&mut buf);
+        for r in &rows {
+            r.write(&c, &mut w).unwrap();
+        }
+        let bits = w.position();
+        assert_eq!(bits as u32, rows.iter().map(|r| r.bit_len(&c)).sum::<u32>());
+        let mut rd = BitReader::with_bits(&buf, bits);
+        let mut s2 = Schedule::new(3);
+        for r in &rows {
+            let got = Row::read(&c, s2.members(), &mut rd).unwrap();
+            assert_eq!(&got, r);
+            s2.advance(&got);
+        }
+        assert_eq!(rd.remaining(), 0);
+    }
+
+    #[test]
+    fn decoder_refuses_a_row_with_other_members() {
+        let c = cfg(2);
+        let mut dec = StreamDecoder::new(0.0);
+        dec.start(&StartRecord {
+            config: c,
+            p0: [0; MAX_JOINTS],
+        });
+        let mut segs = [Segment::hold(0.0, 1.0, State::default(), c.cont); MAX_JOINTS];
+        let mut r = Row {
+            members: 0b11,
+            ..Row::default()
+        };
+        r.ticks[1] = 3;
+        assert_eq!(dec.row(&r, &mut segs), Ok(0b11));
+        // Joint 0 ends at tick 1, joint 1 at tick 3: only joint 0 is due.
+        let wrong = Row::default();
+        assert_eq!(
+            dec.row(&wrong, &mut segs),
+            Err(StreamError::Members {
+                expected: 0b01,
+                found: 0xFF
+            })
+        );
+        assert_eq!(dec.next_start(), 1e-3);
     }
 }

@@ -2,9 +2,9 @@
 //! bits: write the stream, read it back, decode, compare with the input.
 
 use mdlg_core::bits::{BitReader, BitWriter};
-use mdlg_core::encoder::{encode, EncoderParams, OnlineEncoder};
+use mdlg_core::encoder::{encode, EncoderParams, OnlineEncoder, Spans};
 use mdlg_core::poly::{Continuity, Segment, State};
-use mdlg_core::stream::{Row, StartRecord, StreamDecoder, MAX_JOINTS};
+use mdlg_core::stream::{member_iter, Row, Schedule, StartRecord, StreamDecoder, MAX_JOINTS};
 use mdlg_core::Trajectory;
 use proptest::prelude::*;
 
@@ -24,26 +24,36 @@ fn rebuild_from_bits(enc: &mdlg_core::encoder::Encoded, times: &[f64]) -> Vec<Ve
     let mut rd = BitReader::new(&buf);
     let start = StartRecord::read(&mut rd).unwrap();
     assert_eq!(start, enc.start);
+    let mut sched = Schedule::new(start.config.joints);
     let rows: Vec<Row> = (0..enc.rows.len())
-        .map(|_| Row::read(&start.config, &mut rd).unwrap())
+        .map(|_| {
+            let r = Row::read(&start.config, sched.members(), &mut rd).unwrap();
+            sched.advance(&r);
+            r
+        })
         .collect();
     assert_eq!(rows, enc.rows);
     let n = usize::from(start.config.joints);
     let mut dec = StreamDecoder::new(enc.t0);
     dec.start(&start);
+    // Each joint's chain of segments, played independently.
+    let mut chains = vec![Vec::new(); n];
     let mut segs = [Segment::hold(0.0, 1.0, State::default(), start.config.cont); MAX_JOINTS];
-    let mut it = rows.iter();
-    dec.row(it.next().unwrap(), &mut segs).unwrap();
-    let mut out = vec![Vec::new(); n];
-    for &t in times {
-        while t > segs[0].t0 + segs[0].dur + 1e-9 {
-            match it.next() {
-                Some(r) => dec.row(r, &mut segs).unwrap(),
-                None => break,
-            }
+    for r in &rows {
+        let m = dec.row(r, &mut segs).unwrap();
+        for j in member_iter(m, start.config.joints) {
+            chains[j].push(segs[j]);
         }
-        for j in 0..n {
-            out[j].push(segs[j].eval(t).p);
+    }
+    let mut out = vec![Vec::new(); n];
+    for j in 0..n {
+        let c = &chains[j];
+        let mut i = 0;
+        for &t in times {
+            while i + 1 < c.len() && t > c[i].t0 + c[i].dur + 1e-9 {
+                i += 1;
+            }
+            out[j].push(c[i].eval(t).p);
         }
     }
     out
@@ -114,15 +124,16 @@ fn joins_are_continuous_to_the_requested_order() {
         .unwrap();
         let mut dec = StreamDecoder::new(enc.t0);
         dec.start(&enc.start);
-        let mut prev = [Segment::hold(0.0, 1.0, State::default(), cont); MAX_JOINTS];
-        let mut cur = prev;
+        let mut prev: [Option<Segment>; MAX_JOINTS] = [None; MAX_JOINTS];
+        let mut cur = [Segment::hold(0.0, 1.0, State::default(), cont); MAX_JOINTS];
         for (i, r) in enc.rows.iter().enumerate() {
-            dec.row(r, &mut cur).unwrap();
-            if i > 0 {
-                for j in 0..3 {
-                    let (a, b) = (
-                        prev[j].eval(prev[j].t0 + prev[j].dur),
-                        cur[j].eval(cur[j].t0),
+            let m = dec.row(r, &mut cur).unwrap();
+            for j in member_iter(m, enc.start.config.joints) {
+                if let Some(p) = prev[j] {
+                    let (a, b) = (p.eval(p.t0 + p.dur), cur[j].eval(cur[j].t0));
+                    assert!(
+                        (p.t0 + p.dur - cur[j].t0).abs() < 1e-9,
+                        "joint {j}: gap at row {i}"
                     );
                     assert_eq!(a.p, b.p, "position jumps at row {i}");
                     assert!(
@@ -136,8 +147,8 @@ fn joins_are_continuous_to_the_requested_order() {
                         );
                     }
                 }
+                prev[j] = Some(cur[j]);
             }
-            prev = cur;
         }
     }
 }
@@ -145,57 +156,50 @@ fn joins_are_continuous_to_the_requested_order() {
 #[test]
 fn online_encoder_emits_the_offline_rows_with_bounded_delay() {
     let traj = planner_like(&[0.5, 0.9], 2, 3000, 0.001);
-    // With the weak pull `encode` runs once, so the rows must be identical;
-    // with the default pull it also tries the weak one and keeps the
-    // smaller stream, which the online encoder can only match or exceed.
-    let strong = EncoderParams {
+    let online = |p: EncoderParams| {
+        let mut on = OnlineEncoder::new(2, p);
+        let mut rows = Vec::new();
+        let mut emitted_at = Vec::new();
+        for k in 0..traj.len() {
+            let before = rows.len();
+            on.push(
+                traj.times()[k],
+                &[traj.joint(0)[k], traj.joint(1)[k]],
+                &mut rows,
+            )
+            .unwrap();
+            for _ in before..rows.len() {
+                emitted_at.push(k);
+            }
+        }
+        let all = on.finish(&mut rows).unwrap();
+        assert_eq!(all.rows, rows);
+        (all, emitted_at)
+    };
+    let best = EncoderParams {
         tol: 1e-5,
         max_ticks: 400,
         ..Default::default()
     };
-    let mut on = OnlineEncoder::new(2, strong);
-    let mut rows = Vec::new();
-    for k in 0..traj.len() {
-        on.push(
-            traj.times()[k],
-            &[traj.joint(0)[k], traj.joint(1)[k]],
-            &mut rows,
-        )
-        .unwrap();
-    }
-    let online_strong = on.finish(&mut rows).unwrap();
-    assert!(online_strong.bits() >= encode(&traj, &strong).unwrap().bits());
-    let p = EncoderParams {
-        end_pull_growth: 0.0,
-        ..strong
-    };
-    let offline = encode(&traj, &p).unwrap();
-    let mut on = OnlineEncoder::new(2, p);
-    let mut rows = Vec::new();
-    let mut emitted_at = Vec::new();
-    for k in 0..traj.len() {
-        let before = rows.len();
-        on.push(
-            traj.times()[k],
-            &[traj.joint(0)[k], traj.joint(1)[k]],
-            &mut rows,
-        )
-        .unwrap();
-        for _ in before..rows.len() {
-            emitted_at.push(k);
+    // With a fixed span choice `encode` runs once and the rows must be
+    // identical; with `Spans::Best` it also tries per-joint spans and keeps
+    // the smaller stream, which the online encoder can only match or exceed.
+    assert!(online(best).0.bits() >= encode(&traj, &best).unwrap().bits());
+    for spans in [Spans::Shared, Spans::PerJoint] {
+        let p = EncoderParams { spans, ..best };
+        let offline = encode(&traj, &p).unwrap();
+        let (all, emitted_at) = online(p);
+        assert_eq!(all.rows, offline.rows, "{spans:?}");
+        // Delay: a row is out within max_ticks samples of its start.
+        let mut sched = Schedule::new(offline.start.config.joints);
+        for (r, &k) in offline.rows.iter().zip(&emitted_at) {
+            let start = sched.start() as usize;
+            assert!(
+                k <= start + 400 + 1,
+                "{spans:?}: row starting at {start} emitted at sample {k}"
+            );
+            sched.advance(r);
         }
-    }
-    let all = on.finish(&mut rows).unwrap();
-    assert_eq!(all.rows, offline.rows);
-    assert_eq!(rows, offline.rows);
-    // Delay: a row is out within max_ticks samples of its start.
-    let mut start = 0usize;
-    for (r, &k) in offline.rows.iter().zip(&emitted_at) {
-        assert!(
-            k <= start + 400 + 1,
-            "row starting at {start} emitted at sample {k}"
-        );
-        start += r.ticks as usize;
     }
 }
 

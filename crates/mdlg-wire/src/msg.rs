@@ -18,7 +18,7 @@
 
 use crate::frame::{FdFrame, FrameError};
 use mdlg_core::bits::{BitReader, BitWriter};
-use mdlg_core::stream::{Row, StartRecord, StreamConfig, StreamError};
+use mdlg_core::stream::{Row, Schedule, StartRecord, StreamConfig, StreamError};
 
 /// Emergency stop identifier (highest priority).
 pub const ID_ESTOP: u16 = 0x000;
@@ -446,6 +446,8 @@ pub fn pack_stream(
 pub struct SegmentReader {
     next_seq: u16,
     cfg: Option<StreamConfig>,
+    /// Which joints the next row carries.
+    sched: Schedule,
     /// Head of a row begun in an earlier frame and not finished yet.
     carry: [u8; CARRY_BYTES],
     carry_bits: u16,
@@ -456,9 +458,46 @@ impl Default for SegmentReader {
         Self {
             next_seq: 0,
             cfg: None,
+            sched: Schedule::default(),
             carry: [0; CARRY_BYTES],
             carry_bits: 0,
         }
+    }
+}
+
+/// A segment frame checked against a reader's state, not yet applied.
+struct Parsed {
+    buf: [u8; CARRY_BYTES + SEGMENT_BITS / 8],
+    total: usize,
+    start: Option<StartRecord>,
+    cfg: StreamConfig,
+    /// The schedule before the frame's first row.
+    sched: Schedule,
+    rows: u8,
+    cont: bool,
+}
+
+impl Parsed {
+    /// Calls `on_start` and `on_row` for the frame's contents; returns the
+    /// schedule after its rows and the bit reader's position.
+    fn deliver(
+        &self,
+        mut on_start: impl FnMut(&StartRecord),
+        mut on_row: impl FnMut(&Row),
+    ) -> (Schedule, usize) {
+        let mut r = BitReader::with_bits(&self.buf, self.total);
+        if let Some(st) = self.start {
+            let _ = StartRecord::read(&mut r);
+            on_start(&st);
+        }
+        let mut sched = self.sched;
+        for _ in 0..self.rows {
+            if let Ok(row) = Row::read(&self.cfg, sched.members(), &mut r) {
+                sched.advance(&row);
+                on_row(&row);
+            }
+        }
+        (sched, r.position())
     }
 }
 
@@ -473,22 +512,18 @@ impl SegmentReader {
         self.cfg.as_ref()
     }
 
+    /// Which joints the next row carries, and when each joint's last segment ends.
+    pub fn schedule(&self) -> &Schedule {
+        &self.sched
+    }
+
     /// The sequence number of the next frame this reader accepts: every
     /// frame before it has been accepted (the joint's acknowledgement).
     pub fn next_seq(&self) -> u16 {
         self.next_seq
     }
 
-    /// Parses one segment frame, calling `on_start` for its start record and
-    /// `on_row` for each row, in order. On error nothing of the frame is
-    /// delivered and the reader's state is unchanged (rows accepted from
-    /// earlier frames stay accepted).
-    pub fn read(
-        &mut self,
-        s: &Segments<'_>,
-        mut on_start: impl FnMut(&StartRecord),
-        mut on_row: impl FnMut(&Row),
-    ) -> Result<(), DecodeError> {
+    fn parse(&self, s: &Segments<'_>) -> Result<Parsed, DecodeError> {
         // A frame from the last 2^15 already accepted is a repetition: it is
         // ignored (retransmission and redundancy make them normal).
         let behind = self.next_seq.wrapping_sub(s.seq);
@@ -518,7 +553,6 @@ impl SegmentReader {
             }
             w.position()
         };
-        // First pass: validate everything.
         let mut r = BitReader::with_bits(&buf, total);
         let start = if s.has_start {
             Some(StartRecord::read(&mut r)?)
@@ -529,8 +563,14 @@ impl SegmentReader {
             .map(|st| st.config)
             .or(self.cfg)
             .ok_or(DecodeError::NoConfig)?;
+        let sched0 = match start {
+            Some(st) => Schedule::new(st.config.joints),
+            None => self.sched,
+        };
+        let mut sched = sched0;
         for _ in 0..s.rows {
-            Row::read(&cfg, &mut r)?;
+            let row = Row::read(&cfg, sched.members(), &mut r)?;
+            sched.advance(&row);
         }
         let tail = r.position();
         if s.cont {
@@ -546,21 +586,45 @@ impl SegmentReader {
                 }
             }
         }
-        // Second pass: deliver.
-        let mut r = BitReader::with_bits(&buf, total);
-        if let Some(st) = start {
-            let _ = StartRecord::read(&mut r);
-            on_start(&st);
-        }
-        for _ in 0..s.rows {
-            if let Ok(row) = Row::read(&cfg, &mut r) {
-                on_row(&row);
-            }
-        }
+        Ok(Parsed {
+            buf,
+            total,
+            start,
+            cfg,
+            sched: sched0,
+            rows: s.rows,
+            cont: s.cont,
+        })
+    }
+
+    /// Checks one segment frame as [`Self::read`] would and calls `on_row`
+    /// for each of its rows, without changing the reader (a joint counts
+    /// its own segments before it commits queue space).
+    pub fn peek(&self, s: &Segments<'_>, on_row: impl FnMut(&Row)) -> Result<(), DecodeError> {
+        self.parse(s)?.deliver(|_| {}, on_row);
+        Ok(())
+    }
+
+    /// Parses one segment frame, calling `on_start` for its start record and
+    /// `on_row` for each row, in order. On error nothing of the frame is
+    /// delivered and the reader's state is unchanged (rows accepted from
+    /// earlier frames stay accepted).
+    pub fn read(
+        &mut self,
+        s: &Segments<'_>,
+        on_start: impl FnMut(&StartRecord),
+        on_row: impl FnMut(&Row),
+    ) -> Result<(), DecodeError> {
+        let p = self.parse(s)?;
+        let (sched, pos) = p.deliver(on_start, on_row);
         let mut carry = [0u8; CARRY_BYTES];
         let mut carry_bits = 0u16;
-        if s.cont {
+        if p.cont {
+            let mut r = BitReader::with_bits(&p.buf, p.total);
             let mut w = BitWriter::new(&mut carry);
+            for _ in 0..pos {
+                let _ = r.bit();
+            }
             while r.remaining() > 0 {
                 let b = r.bit().map_err(StreamError::from)?;
                 w.bit(b).map_err(StreamError::from)?;
@@ -569,7 +633,8 @@ impl SegmentReader {
         }
         self.carry = carry;
         self.carry_bits = carry_bits;
-        self.cfg = Some(cfg);
+        self.cfg = Some(p.cfg);
+        self.sched = sched;
         self.next_seq = self.next_seq.wrapping_add(1);
         Ok(())
     }
