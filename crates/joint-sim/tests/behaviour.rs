@@ -55,6 +55,7 @@ fn arb_stream() -> impl Strategy<Value = (StartRecord, Vec<Row>)> {
                 cont,
                 exp: -16,
                 tick_us: 1000,
+                span_k: 8,
             };
             let mut p0 = [0i64; MAX_JOINTS];
             for (j, p) in p0.iter_mut().enumerate().take(usize::from(joints)) {
@@ -213,6 +214,7 @@ fn ramp_stream() -> (StartRecord, Vec<Row>) {
         cont: Continuity::C1,
         exp: -20,
         tick_us: 1000,
+        span_k: 8,
     };
     // Hermite C1 end-point terms: position change and end velocity (scaled).
     let q = cfg.unit();

@@ -520,6 +520,7 @@ fn validate(traj: &Trajectory, p: &EncoderParams) -> Result<StreamConfig, Encode
         cont: p.continuity,
         exp: exp.clamp(-64, 63) as i8,
         tick_us: tick_us as u32,
+        span_k: crate::stream::span_order(tick_us as u32),
     })
 }
 
@@ -835,7 +836,7 @@ impl Session {
                 let hi = t.partition_point(|&x| x <= kb + 1e-9);
                 let c = fitter.best_block(&q[j], lo, hi, ka, kb - ka, self.state[j]);
                 // A row must fit one frame.
-                match c.map(|c| (c, c.bits + span_len(len as u32, prev_span))) {
+                match c.map(|c| (c, c.bits + span_len(&self.cfg, len as u32, prev_span))) {
                     Some((c, bits)) if row_bits + bits <= budget => {
                         fails = 0;
                         let rate = f64::from(bits) / len as f64;
