@@ -1,6 +1,6 @@
 //! `mdlg`: encode, decode and inspect MDLg trajectories as CAN-FD frames.
 //!
-//! - `mdlg encode <traj.csv> --tol <rad> [--method mdlg|paper|stream|pvt] [--continuity c0|c1|c2] -o <frames.log> [--json]`
+//! - `mdlg encode <traj.csv> --tol <rad> [--method mdlg|paper|stream|pvt] [--continuity c0|c1|c2] [--spans shared|per-joint|best] -o <frames.log> [--json]`
 //! - `mdlg decode <frames.log> -o <recon.csv> [--at <traj.csv>]`
 //! - `mdlg inspect <frames.log> [--json]`
 //! - `mdlg compare <traj.csv>... --tol <rad>[,<rad>...] [--json]`: MDLg and
@@ -11,7 +11,7 @@
 
 use anyhow::{bail, Context, Result};
 use clap::{Parser, Subcommand, ValueEnum};
-use mdlg::core::encoder::{encode, play, EncoderParams};
+use mdlg::core::encoder::{encode, play, EncoderParams, Spans};
 use mdlg::core::poly::Continuity;
 use mdlg::core::stream::{Row, StartRecord};
 use mdlg::core::{read_csv_file, write_csv, Trajectory};
@@ -37,6 +37,16 @@ enum Cont {
     C0,
     C1,
     C2,
+}
+
+#[derive(Clone, Copy, PartialEq, ValueEnum)]
+enum SpansArg {
+    /// Every row carries every joint with one span.
+    Shared,
+    /// Each joint chooses its own spans.
+    PerJoint,
+    /// Both, keep the shorter stream.
+    Best,
 }
 
 #[derive(Clone, Copy, PartialEq, ValueEnum)]
@@ -76,6 +86,9 @@ enum Cmd {
         /// Continuity at segment joins (mdlg).
         #[arg(long, value_enum, default_value = "c1")]
         continuity: Cont,
+        /// How segment spans are chosen (mdlg).
+        #[arg(long, value_enum, default_value = "best")]
+        spans: SpansArg,
         /// Output candump log.
         #[arg(short, long)]
         output: PathBuf,
@@ -177,6 +190,7 @@ fn main() -> Result<()> {
             tol,
             method,
             continuity,
+            spans,
             output,
             json,
         } => {
@@ -195,6 +209,11 @@ fn main() -> Result<()> {
                 &EncoderParams {
                     tol,
                     continuity,
+                    spans: match spans {
+                        SpansArg::Shared => Spans::Shared,
+                        SpansArg::PerJoint => Spans::PerJoint,
+                        SpansArg::Best => Spans::Best,
+                    },
                     ..Default::default()
                 },
             )?;

@@ -35,6 +35,7 @@ pub mod session {
         max_ticks: 4096,
         end_pull_growth: mdlg_core::encoder::END_PULL_SQRT,
         spans: mdlg_core::encoder::Spans::Best,
+        lookahead: mdlg_core::encoder::DEFAULT_LOOKAHEAD,
     };
 
     /// Schedule settings [µs].

@@ -5,7 +5,7 @@
 use joint_sim::clock::SyncClock;
 use joint_sim::motor::{Axis, DriveParams, RigidLoad};
 use joint_sim::{Config, Feedback, Interpreter, Limits, Mode, RxError};
-use mdlg_core::encoder::{encode, play, EncoderParams};
+use mdlg_core::encoder::{encode, play, EncoderParams, Spans};
 use mdlg_core::read_csv_file;
 use mdlg_wire::candump::parse_line;
 use mdlg_wire::msg::{decode, encode as encode_msg, Command, Fault, Message};
@@ -237,6 +237,65 @@ fn following_error_and_emergency_stop_are_controlled_stops_reported_in_status() 
     assert_eq!(ip.fault(), Fault::EmergencyStop);
 }
 
+/// With per-joint spans a row carries only some joints: a joint's queue
+/// holds its own segments, and a frame without any of them needs no room.
+#[test]
+fn per_joint_rows_take_queue_room_only_for_their_joints() {
+    let tr = read_csv_file(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../assets/paper/PVT5.csv"
+    ))
+    .unwrap();
+    let enc = encode(
+        &tr,
+        &EncoderParams {
+            tol: 1e-5,
+            max_ticks: 40,
+            spans: Spans::PerJoint,
+            ..EncoderParams::default()
+        },
+    )
+    .unwrap();
+    let cfg = enc.start.config;
+    assert!(
+        enc.rows
+            .iter()
+            .any(|r| r.members != (1u8 << cfg.joints) - 1),
+        "some row leaves a joint out"
+    );
+    let mut fr = vec![
+        mdlg_wire::msg::pack_segments(0, Some(&enc.start), &cfg, &[])
+            .unwrap()
+            .0,
+    ];
+    for (k, r) in enc.rows.iter().enumerate() {
+        let (f, n) =
+            mdlg_wire::msg::pack_segments(k as u16 + 1, None, &cfg, core::slice::from_ref(r))
+                .unwrap();
+        assert_eq!(n, 1);
+        fr.push(f);
+    }
+    for j in 0..cfg.joints {
+        let mut ip: Interpreter<3> = Interpreter::new(Config {
+            joint: j,
+            ..Config::default()
+        });
+        ip.on_frame(&fr[0], 0).unwrap();
+        let mut mine = 0;
+        for (k, r) in enc.rows.iter().enumerate() {
+            let has = r.members >> j & 1 == 1;
+            let res = ip.on_frame(&fr[k + 1], 0);
+            if has && mine == 3 {
+                assert!(matches!(res, Err(RxError::QueueFull { free: 0, rows: 1 })));
+                break;
+            }
+            res.unwrap();
+            mine += usize::from(has);
+            assert_eq!(ip.queued(), mine, "joint {j} after row {k}");
+        }
+    }
+}
+
 #[test]
 fn full_queue_and_bad_frames_lose_nothing_accepted() {
     let mut ip: Interpreter<2> = Interpreter::new(Config::default());
@@ -251,8 +310,10 @@ fn full_queue_and_bad_frames_lose_nothing_accepted() {
         &tr,
         &EncoderParams {
             tol: 1e-4,
-            // Short rows, each small enough for one frame.
+            // Short rows, each small enough for one frame, every row
+            // carrying every joint.
             max_ticks: 20,
+            spans: Spans::Shared,
             ..EncoderParams::default()
         },
     )

@@ -59,7 +59,20 @@ pub struct EncoderParams {
     pub end_pull_growth: f64,
     /// How segment spans are chosen. Default [`Spans::Best`].
     pub spans: Spans,
+    /// Per-joint spans: how many of the cheapest candidate segments (by bits
+    /// per tick) are judged together with the best segment that would
+    /// follow each, 1 ..= 64 (1: plain greedy). Default
+    /// [`DEFAULT_LOOKAHEAD`].
+    pub lookahead: usize,
 }
+
+/// Default [`EncoderParams::lookahead`]. Measured with `mdlg encode --json`
+/// on `mdlg gen ptp|path|demo --seed 2|3` (sum of wire bits of the six, at
+/// 1e-4 / 1e-5 rad): 1 → 125,516 / 203,735; 8 → 117,975 / 179,945; 12 →
+/// 117,649 / 179,690; 16 → 118,105 / 180,791 (and every candidate, on seed
+/// 1, worse than 8 at 60× the time): the greedy choice by rate alone lets a
+/// joint end where its next segment gets expensive.
+pub const DEFAULT_LOOKAHEAD: usize = 8;
 
 /// How the encoder chooses segment spans (the stream format carries any).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -84,6 +97,7 @@ impl Default for EncoderParams {
             max_ticks: 4096,
             end_pull_growth: END_PULL_SQRT,
             spans: Spans::Best,
+            lookahead: DEFAULT_LOOKAHEAD,
         }
     }
 }
@@ -372,12 +386,19 @@ impl Fitter<'_> {
             while have < n {
                 let i = have;
                 let (gi, hi) = (&mut g_acc[i], &mut h_acc[i]);
+                // One entry at a time in a register: the same additions in
+                // the same order as accumulating sample by sample.
+                let mut acc = 0.0;
                 for (b, &y) in sc.basis.iter().zip(&sc.y) {
-                    let bi = b[i];
-                    *hi += bi * y;
-                    for k in 0..=i {
-                        gi[k] += bi * b[k];
+                    acc += b[i] * y;
+                }
+                *hi += acc;
+                for (k, g) in gi.iter_mut().enumerate().take(i + 1) {
+                    let mut acc = 0.0;
+                    for b in &sc.basis {
+                        acc += b[i] * b[k];
                     }
+                    *g += acc;
                 }
                 for (d, prow) in pull.iter().enumerate().take(r) {
                     *hi += prow[i] * (w * end_derivs[d]);
@@ -498,6 +519,9 @@ fn validate(traj: &Trajectory, p: &EncoderParams) -> Result<StreamConfig, Encode
     }
     if p.max_ticks == 0 || p.max_ticks > crate::stream::MAX_ROW_TICKS {
         return Err(EncodeError::BadParameter("max_ticks"));
+    }
+    if !(1..=64).contains(&p.lookahead) {
+        return Err(EncodeError::BadParameter("lookahead"));
     }
     if !(0.0..=1e3).contains(&p.end_pull_growth) {
         return Err(EncodeError::BadParameter("end_pull_growth"));
@@ -829,7 +853,7 @@ impl Session {
             cands.dedup();
             left -= 1;
             let budget = crate::stream::MAX_ROW_BITS.saturating_sub(reserve * left);
-            let mut best: Option<(f64, u32, u32, Choice)> = None;
+            let mut passing: Vec<(f64, u32, u32, Choice)> = Vec::new();
             let mut fails = 0;
             for &len in &cands {
                 let kb = self.knot(tick + len);
@@ -839,10 +863,7 @@ impl Session {
                 match c.map(|c| (c, c.bits + span_len(&self.cfg, len as u32, prev_span))) {
                     Some((c, bits)) if row_bits + bits <= budget => {
                         fails = 0;
-                        let rate = f64::from(bits) / len as f64;
-                        if best.as_ref().is_none_or(|b| rate <= b.0) {
-                            best = Some((rate, len as u32, bits, c));
-                        }
+                        passing.push((f64::from(bits) / len as f64, len as u32, bits, c));
                     }
                     _ => {
                         fails += 1;
@@ -852,6 +873,37 @@ impl Session {
                     }
                 }
             }
+            // Lowest rate first; among equal rates the longest.
+            passing.sort_by(|a, b| a.0.total_cmp(&b.0).then(b.1.cmp(&a.1)));
+            let la = self.p.lookahead;
+            let best = if la > 1 && passing.len() > 1 {
+                // The few cheapest by rate, judged with the best segment
+                // that would follow each (within this row's window).
+                let mut pick = None;
+                let mut best_rate = f64::INFINITY;
+                for cand in passing.iter().take(la) {
+                    let (_, len, bits, c) = *cand;
+                    let next = self.solo_rate(
+                        fitter,
+                        j,
+                        tick + u64::from(len),
+                        tick + max_len,
+                        c.end,
+                        (t, q),
+                    );
+                    let rate = match next {
+                        Some((b2, l2)) => f64::from(bits + b2) / f64::from(len + l2),
+                        None => f64::from(bits) / f64::from(len),
+                    };
+                    if rate < best_rate {
+                        best_rate = rate;
+                        pick = Some(*cand);
+                    }
+                }
+                pick
+            } else {
+                passing.first().copied()
+            };
             // Not even a one-tick segment passes: say so (never emit a row
             // that misses tol).
             let Some((_, len, bits, c)) = best else {
@@ -864,6 +916,53 @@ impl Session {
             prev_span = Some(len);
         }
         Ok(())
+    }
+
+    /// The cheapest-rate segment (bits, ticks) of joint `j` from `from` with
+    /// state `st`, ending no later than `limit` (no samples beyond it are used).
+    fn solo_rate(
+        &self,
+        fitter: &mut Fitter<'_>,
+        j: usize,
+        from: u64,
+        limit: u64,
+        st: State,
+        (t, q): (&[f64], &[Vec<f64>]),
+    ) -> Option<(u32, u32)> {
+        if from >= limit {
+            return None;
+        }
+        let ka = self.knot(from);
+        let lo = t.partition_point(|&x| x < ka - 1e-9);
+        let max_len = limit - from;
+        let mut best: Option<(f64, u32, u32)> = None;
+        let mut len = 1u64;
+        let mut fails = 0;
+        loop {
+            let kb = self.knot(from + len);
+            let hi = t.partition_point(|&x| x <= kb + 1e-9);
+            match fitter.best_block(&q[j], lo, hi, ka, kb - ka, st) {
+                Some(c) => {
+                    fails = 0;
+                    let bits = c.bits + span_len(&self.cfg, len as u32, None);
+                    let rate = f64::from(bits) / len as f64;
+                    if best.is_none_or(|b| rate <= b.0) {
+                        best = Some((rate, bits, len as u32));
+                    }
+                }
+                None => {
+                    fails += 1;
+                    if fails >= 3 {
+                        break;
+                    }
+                }
+            }
+            if len >= max_len {
+                break;
+            }
+            len = (len + 1).max((len as f64 * 1.15) as u64).min(max_len);
+        }
+        best.map(|(_, b, l)| (b, l))
     }
 
     fn finish(self) -> Encoded {
