@@ -85,6 +85,17 @@ fn encode(c: &mut Criterion) {
             mdlg::core::encoder::encode(black_box(&ptp), &p).unwrap()
         })
     });
+    // Shared spans only: what `OnlineEncoder` runs.
+    g.bench_function("mdlg-c1-shared/ptp-5s/0.0001", |b| {
+        b.iter(|| {
+            let p = mdlg::core::encoder::EncoderParams {
+                tol: 1e-4,
+                spans: mdlg::core::encoder::Spans::Shared,
+                ..Default::default()
+            };
+            mdlg::core::encoder::encode(black_box(&ptp), &p).unwrap()
+        })
+    });
     g.finish();
 }
 
