@@ -1,14 +1,17 @@
 //! MDLg against the baselines a user compares with, on generated
 //! planner-like trajectories: every method meets tol on its decoded frames,
-//! and MDLg needs at most half the wire bits of the best of them at 1e-4 rad.
+//! and MDLg needs at most half the wire bits of the best of them at 1e-4
+//! and 1e-5 rad.
 
 use mdlg::baselines::compare;
 use mdlg::gen::{generate, GenParams, Kind};
 
 #[test]
-fn mdlg_needs_at_most_half_the_bits_of_the_best_baseline_at_1e_4() {
-    let tol = 1e-4;
-    for kind in Kind::ALL {
+fn mdlg_needs_at_most_half_the_bits_of_the_best_baseline() {
+    for (kind, tol) in Kind::ALL
+        .into_iter()
+        .flat_map(|k| [(k, 1e-4), (k, 1e-5)])
+    {
         let traj = generate(
             kind,
             &GenParams {
@@ -34,7 +37,7 @@ fn mdlg_needs_at_most_half_the_bits_of_the_best_baseline_at_1e_4() {
         let best = figs[1..].iter().map(|f| f.wire_bits).min().unwrap();
         assert!(
             2 * mdlg <= best,
-            "{}: mdlg {mdlg} bits, best baseline {best}",
+            "{} at {tol}: mdlg {mdlg} bits, best baseline {best}",
             kind.name()
         );
     }
