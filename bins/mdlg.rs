@@ -11,8 +11,9 @@
 
 use anyhow::{bail, Context, Result};
 use clap::{Parser, Subcommand, ValueEnum};
-use mdlg::core::encoder::{encode, play, EncoderParams, Spans};
+use mdlg::core::encoder::{encode, play_with, EncoderParams, Spans};
 use mdlg::core::poly::Continuity;
+use mdlg::core::stream::LearnedAtoms;
 use mdlg::core::stream::{Row, StartRecord};
 use mdlg::core::{read_csv_file, write_csv, Trajectory};
 use mdlg_wire::candump::{parse_line, write_line};
@@ -89,6 +90,11 @@ enum Cmd {
         /// How segment spans are chosen (mdlg).
         #[arg(long, value_enum, default_value = "best")]
         spans: SpansArg,
+        /// Learned atoms (from `mdlg learn`): sent first as setup frames and
+        /// used where they pay; dropped if the stream plus the setup would
+        /// not be shorter (mdlg).
+        #[arg(long)]
+        atoms: Option<PathBuf>,
         /// Output candump log.
         #[arg(short, long)]
         output: PathBuf,
@@ -135,6 +141,28 @@ enum Cmd {
         #[arg(short, long)]
         output: PathBuf,
     },
+    /// Learn motion atoms from trajectories (principal shapes of their
+    /// segments' bubble parts) and write the alphabet's setup bytes.
+    Learn {
+        /// Training trajectories.
+        #[arg(required = true)]
+        traj: Vec<PathBuf>,
+        /// Tolerance the training trajectories are encoded at [rad].
+        #[arg(long)]
+        tol: f64,
+        /// Atoms to keep, 1 ..= 4.
+        #[arg(long, default_value_t = 4)]
+        atoms: usize,
+        /// Continuity the atoms are for.
+        #[arg(long, value_enum, default_value = "c1")]
+        continuity: Cont,
+        /// Tag (also the setup transfer number).
+        #[arg(long, default_value_t = 1)]
+        tag: u8,
+        /// Output file (the setup transfer's bytes).
+        #[arg(short, long)]
+        output: PathBuf,
+    },
     /// Frames, payload bytes and wire bits per message kind.
     Inspect {
         /// Input candump log.
@@ -166,19 +194,38 @@ fn read_log(path: &PathBuf) -> Result<Vec<(u64, FdFrame)>> {
     Ok(out)
 }
 
-/// Decodes the segment frames of a log into the start record and rows.
-fn stream_of(frames: &[(u64, FdFrame)]) -> Result<(StartRecord, Vec<Row>)> {
+/// Decodes a log's setup frames (learned atoms, if any) and segment frames
+/// into the start record, the rows and the atoms.
+fn stream_of(frames: &[(u64, FdFrame)]) -> Result<(StartRecord, Vec<Row>, Option<LearnedAtoms>)> {
     let mut rd = SegmentReader::new();
     let mut start = None;
     let mut rows = Vec::new();
+    let mut buf =
+        vec![0u8; mdlg::core::stream::LearnedAtoms::byte_len(mdlg::core::stream::MAX_ATOMS)];
+    let mut setup = mdlg_wire::setup::SetupReader::new(&mut buf);
+    let mut atoms = None;
     for (i, (_, f)) in frames.iter().enumerate() {
-        if let Message::Segments(s) = decode(f).with_context(|| format!("frame {}", i + 1))? {
-            rd.read(&s, |st| start = Some(*st), |r| rows.push(*r))
-                .with_context(|| format!("frame {}", i + 1))?;
+        match decode(f).with_context(|| format!("frame {}", i + 1))? {
+            Message::Segments(s) => {
+                rd.read(&s, |st| start = Some(*st), |r| rows.push(*r))
+                    .with_context(|| format!("frame {}", i + 1))?;
+            }
+            Message::Setup(_) => {
+                setup
+                    .on_frame(f)
+                    .map_err(|e| anyhow::anyhow!("frame {}: {e}", i + 1))?;
+                if let Some((_, mdlg::atoms::SETUP_LEARNED_ATOMS, data)) = setup.data() {
+                    atoms = Some(
+                        LearnedAtoms::from_bytes(data)
+                            .with_context(|| format!("frame {}: learned atoms", i + 1))?,
+                    );
+                }
+            }
+            _ => {}
         }
     }
     match start {
-        Some(s) => Ok((s, rows)),
+        Some(s) => Ok((s, rows, atoms)),
         None => bail!("no start record in the log"),
     }
 }
@@ -191,6 +238,7 @@ fn main() -> Result<()> {
             method,
             continuity,
             spans,
+            atoms,
             output,
             json,
         } => {
@@ -203,32 +251,49 @@ fn main() -> Result<()> {
                 Cont::C1 => Continuity::C1,
                 Cont::C2 => Continuity::C2,
             };
-            let clock = std::time::Instant::now();
-            let enc = encode(
-                &tr,
-                &EncoderParams {
-                    tol,
-                    continuity,
-                    spans: match spans {
-                        SpansArg::Shared => Spans::Shared,
-                        SpansArg::PerJoint => Spans::PerJoint,
-                        SpansArg::Best => Spans::Best,
-                    },
-                    ..Default::default()
+            let atoms = match &atoms {
+                Some(p) => {
+                    let b = std::fs::read(p).with_context(|| format!("reading {}", p.display()))?;
+                    Some(
+                        LearnedAtoms::from_bytes(&b).with_context(|| {
+                            format!("{}: not a learned-atoms file", p.display())
+                        })?,
+                    )
+                }
+                None => None,
+            };
+            let params = EncoderParams {
+                tol,
+                continuity,
+                spans: match spans {
+                    SpansArg::Shared => Spans::Shared,
+                    SpansArg::PerJoint => Spans::PerJoint,
+                    SpansArg::Best => Spans::Best,
                 },
-            )?;
+                ..Default::default()
+            };
+            let clock = std::time::Instant::now();
+            let enc = match &atoms {
+                Some(a) => mdlg::atoms::encode_with_atoms(&tr, &params, a)?,
+                None => encode(&tr, &params)?,
+            };
             let secs = clock.elapsed().as_secs_f64();
+            let setup = match &enc.atoms {
+                Some(a) => mdlg::atoms::atoms_frames(a)?,
+                None => Vec::new(),
+            };
             let frames = frames_of(&enc.start, &enc.rows)?;
             let mut log = String::new();
-            for (i, f) in frames.iter().enumerate() {
+            for (i, f) in setup.iter().chain(&frames).enumerate() {
                 write_line(&mut log, i as u64 * 1000, "can0", f)?;
                 log.push('\n');
             }
             std::fs::write(&output, log)
                 .with_context(|| format!("writing {}", output.display()))?;
             // Measured on the frames, as a joint decodes them.
-            let (start, rows) = stream_of(&frames.iter().map(|f| (0, *f)).collect::<Vec<_>>())?;
-            let r = play(&start, &rows, tr.times()[0], tr.times());
+            let all: Vec<(u64, FdFrame)> = setup.iter().chain(&frames).map(|f| (0, *f)).collect();
+            let (start, rows, got_atoms) = stream_of(&all)?;
+            let r = play_with(&start, &rows, got_atoms.as_ref(), tr.times()[0], tr.times());
             let (mut max, mut sq, mut cnt) = (0.0f64, 0.0f64, 0usize);
             for j in 0..tr.joints() {
                 for (a, b) in tr.joint(j).iter().zip(&r[j]) {
@@ -237,6 +302,16 @@ fn main() -> Result<()> {
                     cnt += 1;
                 }
             }
+            let setup_payload: usize = setup.iter().map(|f| f.data().len()).sum();
+            let setup_exact: u32 = setup.iter().map(|f| exact_bits(f).total()).sum();
+            let atom_blocks: usize = rows
+                .iter()
+                .map(|r| {
+                    mdlg::core::stream::member_iter(r.members, start.config.joints)
+                        .filter(|&j| r.blocks[j].atoms)
+                        .count()
+                })
+                .sum();
             let payload: usize = frames.iter().map(|f| f.data().len()).sum();
             let exact: u32 = frames.iter().map(|f| exact_bits(f).total()).sum();
             let worst: u32 = frames
@@ -250,7 +325,8 @@ fn main() -> Result<()> {
                 "segments": enc.rows.iter().map(|r| r.members.count_ones() as usize).sum::<usize>(),
                 "rows": enc.rows.len(),
                 "realtime": {"frames": frames.len(), "payload_bytes": payload, "wire_bits_exact": exact, "wire_bits_worst": worst},
-                "setup": {"frames": 0, "payload_bytes": 0, "wire_bits_exact": 0},
+                "setup": {"frames": setup.len(), "payload_bytes": setup_payload, "wire_bits_exact": setup_exact},
+                "atoms": {"offered": atoms.is_some(), "used": enc.atoms.is_some(), "atom_blocks": atom_blocks},
                 "stream_bits": enc.bits(),
                 "max_abs_err_rad": max,
                 "rms_err_rad": (sq / cnt as f64).sqrt(),
@@ -299,7 +375,7 @@ fn main() -> Result<()> {
                 write_csv(&out, &mut f)?;
                 return Ok(());
             }
-            let (start, rows) = stream_of(&log)?;
+            let (start, rows, atoms) = stream_of(&log)?;
             let times: Vec<f64> = match &at {
                 Some(p) => {
                     let tr =
@@ -317,7 +393,7 @@ fn main() -> Result<()> {
                         .collect()
                 }
             };
-            let q = play(&start, &rows, 0.0, &times);
+            let q = play_with(&start, &rows, atoms.as_ref(), 0.0, &times);
             let out = Trajectory::new(times, q)?;
             let mut f = std::io::BufWriter::new(std::fs::File::create(&output)?);
             write_csv(&out, &mut f)?;
@@ -366,6 +442,36 @@ fn main() -> Result<()> {
                     .with_context(|| format!("writing {}", output.display()))?,
             );
             write_csv(&tr, &mut f)?;
+        }
+        Cmd::Learn {
+            traj,
+            tol,
+            atoms,
+            continuity,
+            tag,
+            output,
+        } => {
+            let trs = traj
+                .iter()
+                .map(|p| read_csv_file(p).with_context(|| format!("reading {}", p.display())))
+                .collect::<Result<Vec<_>>>()?;
+            let cont = match continuity {
+                Cont::C0 => Continuity::C0,
+                Cont::C1 => Continuity::C1,
+                Cont::C2 => Continuity::C2,
+            };
+            let (a, sv) = mdlg::atoms::learn(&trs, tol, cont, atoms, tag)?;
+            let bytes = mdlg::atoms::atoms_bytes(&a);
+            std::fs::write(&output, &bytes)
+                .with_context(|| format!("writing {}", output.display()))?;
+            let total: f64 = sv.iter().map(|s| s * s).sum();
+            let kept: f64 = sv.iter().take(atoms).map(|s| s * s).sum();
+            eprintln!(
+                "{} atoms, {} bytes of setup data; they hold {:.1} % of the segments' shape energy",
+                atoms,
+                bytes.len(),
+                100.0 * kept / total.max(1e-300)
+            );
         }
         Cmd::Inspect { frames, json } => {
             let log = read_log(&frames)?;

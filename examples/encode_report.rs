@@ -68,7 +68,7 @@ fn main() -> anyhow::Result<()> {
                     "j{j}:{}t/{}/{}b",
                     row.ticks[j],
                     bl.n,
-                    bl.bit_len(continuity)
+                    bl.bit_len(&enc.start.config)
                 )
             })
             .collect();

@@ -5,6 +5,7 @@
 
 pub use mdlg_core as core;
 
+pub mod atoms;
 pub mod baselines;
 pub mod experiment;
 pub mod gen;
@@ -36,6 +37,7 @@ pub mod session {
         end_pull_growth: mdlg_core::encoder::END_PULL_SQRT,
         spans: mdlg_core::encoder::Spans::Best,
         lookahead: mdlg_core::encoder::DEFAULT_LOOKAHEAD,
+        atoms: None,
     };
 
     /// Schedule settings [µs].

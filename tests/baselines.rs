@@ -8,10 +8,7 @@ use mdlg::gen::{generate, GenParams, Kind};
 
 #[test]
 fn mdlg_needs_at_most_half_the_bits_of_the_best_baseline() {
-    for (kind, tol) in Kind::ALL
-        .into_iter()
-        .flat_map(|k| [(k, 1e-4), (k, 1e-5)])
-    {
+    for (kind, tol) in Kind::ALL.into_iter().flat_map(|k| [(k, 1e-4), (k, 1e-5)]) {
         let traj = generate(
             kind,
             &GenParams {

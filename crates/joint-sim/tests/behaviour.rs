@@ -56,6 +56,7 @@ fn arb_stream() -> impl Strategy<Value = (StartRecord, Vec<Row>)> {
                 exp: -16,
                 tick_us: 1000,
                 span_k: 8,
+                atoms: None,
             };
             let mut p0 = [0i64; MAX_JOINTS];
             for (j, p) in p0.iter_mut().enumerate().take(usize::from(joints)) {
@@ -215,6 +216,7 @@ fn ramp_stream() -> (StartRecord, Vec<Row>) {
         exp: -20,
         tick_us: 1000,
         span_k: 8,
+        atoms: None,
     };
     // Hermite C1 end-point terms: position change and end velocity (scaled).
     let q = cfg.unit();

@@ -34,8 +34,8 @@
 use crate::bits::seg_len;
 use crate::poly::{basis, Continuity, Segment, State, MAX_BUBBLES, MAX_COEFS};
 use crate::stream::{
-    block_segment, member_iter, span_len, Block, Row, Schedule, StartRecord, StreamConfig,
-    MAX_GOLOMB, MAX_JOINTS, MAX_STEP_EXP,
+    block_segment, member_iter, span_len, Block, LearnedAtoms, Row, Schedule, StartRecord,
+    StreamConfig, MAX_GOLOMB, MAX_JOINTS, MAX_STEP_EXP,
 };
 use crate::trajectory::Trajectory;
 use alloc::vec::Vec;
@@ -64,7 +64,15 @@ pub struct EncoderParams {
     /// follow each, 1 ..= 64 (1: plain greedy). Default
     /// [`DEFAULT_LOOKAHEAD`].
     pub lookahead: usize,
+    /// Learned atoms the joints hold (sent beforehand as setup traffic);
+    /// blocks use them where they take fewer bits than bubbles. Their `r`
+    /// must match `continuity`. Default none.
+    pub atoms: Option<LearnedAtoms>,
 }
+
+/// Samples up to this fraction of a tick after a segment's end are checked
+/// against it too (see `Session::late`).
+const LATE: f64 = 0.5;
 
 /// Default [`EncoderParams::lookahead`]. Measured with `mdlg encode --json`
 /// on `mdlg gen ptp|path|demo --seed 2|3` (sum of wire bits of the six, at
@@ -98,6 +106,7 @@ impl Default for EncoderParams {
             end_pull_growth: END_PULL_SQRT,
             spans: Spans::Best,
             lookahead: DEFAULT_LOOKAHEAD,
+            atoms: None,
         }
     }
 }
@@ -146,6 +155,8 @@ pub struct Encoded {
     pub rows: Vec<Row>,
     /// Time of the first sample [s]; the stream's t = 0.
     pub t0: f64,
+    /// The learned atoms the stream's blocks may use (setup traffic).
+    pub atoms: Option<LearnedAtoms>,
 }
 
 impl Encoded {
@@ -170,7 +181,7 @@ impl Encoded {
 
     /// Rebuilds every joint at `times` [s] through [`StreamDecoder`], as a joint would.
     pub fn reconstruct(&self, times: &[f64]) -> Vec<Vec<f64>> {
-        play(&self.start, &self.rows, self.t0, times)
+        play_with(&self.start, &self.rows, self.atoms.as_ref(), self.t0, times)
     }
 }
 
@@ -179,6 +190,17 @@ impl Encoded {
 /// stream starts at `t0`; after its last segment each joint holds its end
 /// state. Rows the decoder refuses (another stream's) are skipped.
 pub fn play(start: &StartRecord, rows: &[Row], t0: f64, times: &[f64]) -> Vec<Vec<f64>> {
+    play_with(start, rows, None, t0, times)
+}
+
+/// [`play`] for a stream that may use learned atoms.
+pub fn play_with(
+    start: &StartRecord,
+    rows: &[Row],
+    atoms: Option<&LearnedAtoms>,
+    t0: f64,
+    times: &[f64],
+) -> Vec<Vec<f64>> {
     let n = usize::from(start.config.joints);
     let mut dec = crate::stream::StreamDecoder::new(t0);
     dec.start(start);
@@ -186,7 +208,7 @@ pub fn play(start: &StartRecord, rows: &[Row], t0: f64, times: &[f64]) -> Vec<Ve
     let mut segs =
         [Segment::hold(t0, start.config.tick(), State::default(), start.config.cont); MAX_JOINTS];
     for r in rows {
-        if let Ok(m) = dec.row(r, &mut segs) {
+        if let Ok(m) = dec.row_with(r, atoms, &mut segs) {
             for j in member_iter(m, start.config.joints) {
                 per[j].push(segs[j]);
             }
@@ -273,6 +295,7 @@ struct Scratch {
     tau: Vec<f64>,
     y: Vec<f64>,
     basis: Vec<[f64; MAX_COEFS]>,
+    abasis: Vec<[f64; MAX_COEFS]>,
 }
 
 struct Fitter<'a> {
@@ -284,6 +307,7 @@ struct Fitter<'a> {
     /// One past the last sample of the current look-ahead window.
     window_hi: usize,
     scratch: Scratch,
+    atoms: Option<LearnedAtoms>,
 }
 
 /// The cheapest passing block for one joint over one interval.
@@ -435,63 +459,19 @@ impl Fitter<'_> {
             if !fit_ok {
                 continue;
             }
-            let mut passed = false;
-            for s in 0..=MAX_STEP_EXP {
-                let step = self.cfg.step(s);
-                let mut blk = Block {
-                    n: n as u8,
-                    s,
-                    k: 0,
-                    kb: 0,
-                    z: [0; MAX_COEFS],
-                };
-                let mut in_range = true;
-                for i in 0..n {
-                    let z = crate::math::round(h[i] / step);
-                    // Out of the coded range (or NaN): the stream could not carry it.
-                    in_range &= crate::math::abs(z) <= crate::stream::MAX_COEF_MAGNITUDE as f64;
-                    blk.z[i] = z as i64;
+            let cand = quantise_and_check(
+                &self.cfg,
+                self.tol,
+                self.atoms.as_ref(),
+                (&h, n, false),
+                (&sc.tau, &q[lo..hi]),
+                (t0, dur, start),
+            );
+            let passed = cand.is_some();
+            if let Some(c) = cand {
+                if best.is_none_or(|b| c.bits < b.bits) {
+                    best = Some(c);
                 }
-                if !in_range {
-                    break;
-                }
-                let seg = block_segment(&self.cfg, &blk, t0, dur, start);
-                let ok = sc
-                    .tau
-                    .iter()
-                    .zip(&q[lo..hi])
-                    .all(|(&tau, &qk)| crate::math::abs(seg.pos_tau(tau) - qk) <= self.tol);
-                if !ok {
-                    continue;
-                }
-                let group = |range: core::ops::Range<usize>, kmax: u8| {
-                    (0..=kmax)
-                        .map(|k| {
-                            let b: u32 = blk.z[range.clone()]
-                                .iter()
-                                .map(|&z| seg_len(z, u32::from(k)))
-                                .sum();
-                            (k, b)
-                        })
-                        .min_by_key(|&(_, b)| b)
-                        .map_or(0, |(k, _)| k)
-                };
-                blk.k = group(0..(r + 1).min(n), 15);
-                blk.kb = if n > r + 1 {
-                    group(r + 1..n, MAX_GOLOMB)
-                } else {
-                    0
-                };
-                let total = blk.bit_len(self.cfg.cont);
-                if best.is_none_or(|b| total < b.bits) {
-                    best = Some(Choice {
-                        block: blk,
-                        bits: total,
-                        end: seg.end_state(),
-                    });
-                }
-                passed = true;
-                break;
             }
             if passed {
                 misses_after_pass = 0;
@@ -503,8 +483,139 @@ impl Fitter<'_> {
                 break;
             }
         }
+        if let Some(at) = self.atoms.filter(|a| usize::from(a.r) == r) {
+            // Atom blocks: the end-point terms plus the first `ma` atoms.
+            let ka = usize::from(at.k).min(crate::stream::MAX_ATOMS);
+            sc.abasis.clear();
+            for &tau in &sc.tau {
+                let mut full = [0.0; MAX_COEFS];
+                crate::poly::basis_values(r, tau, &mut full[..r + 1 + MAX_BUBBLES]);
+                let mut row = [0.0; MAX_COEFS];
+                row[..=r].copy_from_slice(&full[..=r]);
+                for (m, a) in at.coef[..ka].iter().enumerate() {
+                    row[r + 1 + m] = a.iter().zip(&full[r + 1..]).map(|(c, v)| c * v).sum();
+                }
+                sc.abasis.push(row);
+            }
+            for ma in 1..=ka {
+                let n = r + 1 + ma;
+                if m < n {
+                    break;
+                }
+                let mut g = [[0.0; MAX_COEFS]; MAX_COEFS];
+                let mut h = [0.0; MAX_COEFS];
+                for (b, &y) in sc.abasis.iter().zip(&sc.y) {
+                    for i in 0..n {
+                        h[i] += b[i] * y;
+                        for k in 0..=i {
+                            g[i][k] += b[i] * b[k];
+                        }
+                    }
+                }
+                // The end pull acts on the end-point terms only: atoms, sums
+                // of bubbles, have no end derivatives up to order r.
+                for (d, prow) in pull.iter().enumerate().take(r) {
+                    for i in 0..=r {
+                        h[i] += prow[i] * (w * end_derivs[d]);
+                        for k in 0..=i {
+                            g[i][k] += prow[i] * prow[k];
+                        }
+                    }
+                }
+                if !cholesky_solve(&mut g, &mut h, n) {
+                    continue;
+                }
+                let fit_ok = sc.abasis.iter().zip(&sc.y).all(|(b, &y)| {
+                    let f: f64 = (0..n).map(|i| h[i] * b[i]).sum();
+                    crate::math::abs(f - y) <= self.tol
+                });
+                if !fit_ok {
+                    continue;
+                }
+                let cand = quantise_and_check(
+                    &self.cfg,
+                    self.tol,
+                    Some(&at),
+                    (&h, n, true),
+                    (&sc.tau, &q[lo..hi]),
+                    (t0, dur, start),
+                );
+                if let Some(c) = cand {
+                    if best.is_none_or(|b| c.bits < b.bits) {
+                        best = Some(c);
+                    }
+                }
+            }
+        }
         best
     }
+}
+
+/// The coarsest step at which the fitted coefficients `h[..n]` (bubble or
+/// atom terms) still meet `tol` at every sample, as the joint rebuilds the
+/// block, with the Golomb orders that make it shortest.
+fn quantise_and_check(
+    cfg: &StreamConfig,
+    tol: f64,
+    atoms: Option<&LearnedAtoms>,
+    (h, n, use_atoms): (&[f64; MAX_COEFS], usize, bool),
+    (tau, q): (&[f64], &[f64]),
+    (t0, dur, start): (f64, f64, State),
+) -> Option<Choice> {
+    let r = cfg.cont.order();
+    for s in 0..=MAX_STEP_EXP {
+        let step = cfg.step(s);
+        let mut blk = Block {
+            n: n as u8,
+            s,
+            k: 0,
+            kb: 0,
+            z: [0; MAX_COEFS],
+            atoms: use_atoms,
+        };
+        let mut in_range = true;
+        for i in 0..n {
+            let z = crate::math::round(h[i] / step);
+            // Out of the coded range (or NaN): the stream could not carry it.
+            in_range &= crate::math::abs(z) <= crate::stream::MAX_COEF_MAGNITUDE as f64;
+            blk.z[i] = z as i64;
+        }
+        if !in_range {
+            return None;
+        }
+        let seg = block_segment(cfg, &blk, atoms, t0, dur, start);
+        let ok = tau
+            .iter()
+            .zip(q)
+            .all(|(&tau, &qk)| crate::math::abs(seg.pos_tau(tau) - qk) <= tol);
+        if !ok {
+            continue;
+        }
+        let group = |range: core::ops::Range<usize>, kmax: u8| {
+            (0..=kmax)
+                .map(|k| {
+                    let b: u32 = blk.z[range.clone()]
+                        .iter()
+                        .map(|&z| seg_len(z, u32::from(k)))
+                        .sum();
+                    (k, b)
+                })
+                .min_by_key(|&(_, b)| b)
+                .map_or(0, |(k, _)| k)
+        };
+        blk.k = group(0..(r + 1).min(n), 15);
+        blk.kb = if n > r + 1 {
+            group(r + 1..n, MAX_GOLOMB)
+        } else {
+            0
+        };
+        return Some(Choice {
+            block: blk,
+            bits: blk.bit_len(cfg),
+            end: seg.end_state(),
+        });
+    }
+    None
 }
 
 fn validate(traj: &Trajectory, p: &EncoderParams) -> Result<StreamConfig, EncodeError> {
@@ -519,6 +630,14 @@ fn validate(traj: &Trajectory, p: &EncoderParams) -> Result<StreamConfig, Encode
     }
     if p.max_ticks == 0 || p.max_ticks > crate::stream::MAX_ROW_TICKS {
         return Err(EncodeError::BadParameter("max_ticks"));
+    }
+    if let Some(a) = &p.atoms {
+        if usize::from(a.r) != p.continuity.order()
+            || a.k == 0
+            || usize::from(a.k) > crate::stream::MAX_ATOMS
+        {
+            return Err(EncodeError::BadParameter("atoms"));
+        }
     }
     if !(1..=64).contains(&p.lookahead) {
         return Err(EncodeError::BadParameter("lookahead"));
@@ -545,6 +664,7 @@ fn validate(traj: &Trajectory, p: &EncoderParams) -> Result<StreamConfig, Encode
         exp: exp.clamp(-64, 63) as i8,
         tick_us: tick_us as u32,
         span_k: crate::stream::span_order(tick_us as u32),
+        atoms: p.atoms.map(|a| a.tag),
     })
 }
 
@@ -568,9 +688,14 @@ pub fn encode(traj: &Trajectory, p: &EncoderParams) -> Result<Encoded, EncodeErr
     if p.spans != Spans::Best {
         return run(p.spans);
     }
-    let a = run(Spans::Shared)?;
-    let b = run(Spans::PerJoint)?;
-    Ok(if b.bits() < a.bits() { b } else { a })
+    // Either search can fail where the other passes (a chain of segments
+    // that runs into a state no segment recovers from): keep what passes.
+    match (run(Spans::Shared), run(Spans::PerJoint)) {
+        (Ok(a), Ok(b)) => Ok(if b.bits() < a.bits() { b } else { a }),
+        (Ok(a), Err(_)) => Ok(a),
+        (Err(_), Ok(b)) => Ok(b),
+        (Err(e), Err(_)) => Err(e),
+    }
 }
 
 /// The encoder's state between rows (shared by [`encode`] and [`OnlineEncoder`]).
@@ -668,6 +793,16 @@ impl Session {
         self.t0 + tick as f64 * self.cfg.tick()
     }
 
+    /// How far past its end a segment is also checked [s]: samples that
+    /// late belong to both it and the next segment. The next segment starts
+    /// with this one's end state and can barely move a sample that close to
+    /// its start (by τ² times its coefficients), so it must already be
+    /// within tol there: on jittered sampling a sample 9 µs after a knot
+    /// otherwise makes the next segment unencodable.
+    fn late(&self) -> f64 {
+        LATE * self.cfg.tick()
+    }
+
     /// The tick the next row starts at.
     fn tick(&self) -> u64 {
         self.sched.start()
@@ -690,6 +825,7 @@ impl Session {
             t,
             window_hi: 0,
             scratch: Scratch::default(),
+            atoms: self.p.atoms,
         };
         let ka = self.knot(tick);
         let lo = t.partition_point(|&x| x < ka - 1e-9);
@@ -707,7 +843,7 @@ impl Session {
         }
         // Switch points within this row's look-ahead window only, so that
         // the online encoder (which sees no further) finds the same ones.
-        let win_hi = t.partition_point(|&x| x <= self.knot(tick + max_len) + 1e-9);
+        let win_hi = t.partition_point(|&x| x <= self.knot(tick + max_len) + self.late());
         fitter.window_hi = win_hi;
         let members = self.sched.members();
         let mut row = Row {
@@ -731,7 +867,7 @@ impl Session {
             let mut fails = 0;
             for &len in &cands {
                 let kb = self.knot(tick + len);
-                let hi = t.partition_point(|&x| x <= kb + 1e-9);
+                let hi = t.partition_point(|&x| x <= kb + self.late());
                 let mut cand = row;
                 let mut ok = true;
                 for j in member_iter(members, self.cfg.joints) {
@@ -766,7 +902,7 @@ impl Session {
                 // Not even a one-tick row passes: find the joint that fails
                 // and say so (never emit a row that misses tol).
                 let kb = self.knot(tick + 1);
-                let hi = t.partition_point(|&x| x <= kb + 1e-9);
+                let hi = t.partition_point(|&x| x <= kb + self.late());
                 let joint = member_iter(members, self.cfg.joints)
                     .find(|&j| {
                         fitter
@@ -857,7 +993,7 @@ impl Session {
             let mut fails = 0;
             for &len in &cands {
                 let kb = self.knot(tick + len);
-                let hi = t.partition_point(|&x| x <= kb + 1e-9);
+                let hi = t.partition_point(|&x| x <= kb + self.late());
                 let c = fitter.best_block(&q[j], lo, hi, ka, kb - ka, self.state[j]);
                 // A row must fit one frame.
                 match c.map(|c| (c, c.bits + span_len(&self.cfg, len as u32, prev_span))) {
@@ -940,7 +1076,7 @@ impl Session {
         let mut fails = 0;
         loop {
             let kb = self.knot(from + len);
-            let hi = t.partition_point(|&x| x <= kb + 1e-9);
+            let hi = t.partition_point(|&x| x <= kb + self.late());
             match fitter.best_block(&q[j], lo, hi, ka, kb - ka, st) {
                 Some(c) => {
                     fails = 0;
@@ -970,6 +1106,7 @@ impl Session {
             start: self.start,
             rows: self.rows,
             t0: self.t0,
+            atoms: self.p.atoms,
         }
     }
 }
@@ -1034,7 +1171,7 @@ impl OnlineEncoder {
         let s = self.session.as_mut().expect("session exists");
         // A row is final once max_ticks of input lie beyond its start.
         let mut res = Ok(());
-        while t + 1e-9 >= s.knot(s.tick() + u64::from(self.p.max_ticks)) {
+        while t + 1e-9 >= s.knot(s.tick() + u64::from(self.p.max_ticks)) + s.late() {
             match s.step(&self.times, &self.q) {
                 Ok(true) => {}
                 Ok(false) => break,

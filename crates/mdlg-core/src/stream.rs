@@ -67,6 +67,13 @@ pub enum StreamError {
     /// A row arrived before the start record.
     #[error("row before start record")]
     NotStarted,
+    /// A malformed learned-atoms alphabet.
+    #[error("malformed learned atoms")]
+    BadAtoms,
+    /// A block uses learned atoms the decoder does not hold (or holds for
+    /// another tag or continuity).
+    #[error("block uses learned atoms {0:?} that the decoder does not hold")]
+    NoAtoms(Option<u8>),
     /// The row's joints are not those whose segments end at its start.
     #[error("row carries joints {found:#04x}, the schedule expects {expected:#04x}")]
     Members {
@@ -91,6 +98,86 @@ pub struct StreamConfig {
     /// Exp-Golomb order of segment spans, 0 ..= 15 ([`span_order`] picks it
     /// from the tick).
     pub span_k: u8,
+    /// The tag of the learned atoms ([`LearnedAtoms`]) the stream's blocks
+    /// may use, sent beforehand as setup traffic; `None`: bubbles only (and
+    /// no per-block atom flag).
+    pub atoms: Option<u8>,
+}
+
+/// Most learned atoms in one alphabet.
+pub const MAX_ATOMS: usize = 4;
+
+/// Learned atoms: fixed combinations of the bubble basis, learned from
+/// trajectories (principal shapes of the bubble parts of their segments)
+/// and sent once as setup traffic. An atom block carries one coefficient
+/// per atom used instead of one per bubble. Because an atom is a sum of
+/// bubbles it vanishes at both ends to the stream's continuity order, so
+/// continuity holds exactly as for bubble blocks, and the joint evaluates
+/// it with the same polynomial code.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LearnedAtoms {
+    /// Tag that the start record names.
+    pub tag: u8,
+    /// Continuity order (0, 1, 2) the atoms belong to: bubbles depend on it.
+    pub r: u8,
+    /// Atoms in the alphabet, 1 ..= [`MAX_ATOMS`].
+    pub k: u8,
+    /// Bubble coefficients of each atom (values exactly representable as f32).
+    pub coef: [[f64; MAX_BUBBLES]; MAX_ATOMS],
+}
+
+impl LearnedAtoms {
+    /// Bytes of the serialised alphabet.
+    pub const fn byte_len(k: usize) -> usize {
+        4 + 4 * k * MAX_BUBBLES
+    }
+
+    /// Serialises: `tag, r, k, MAX_BUBBLES`, then `k × MAX_BUBBLES` f32
+    /// little-endian. Returns the bytes written, or `None` if `out` is short.
+    pub fn to_bytes(&self, out: &mut [u8]) -> Option<usize> {
+        let k = usize::from(self.k).min(MAX_ATOMS);
+        let n = Self::byte_len(k);
+        if out.len() < n {
+            return None;
+        }
+        out[..4].copy_from_slice(&[self.tag, self.r, k as u8, MAX_BUBBLES as u8]);
+        for (m, a) in self.coef[..k].iter().enumerate() {
+            for (i, &v) in a.iter().enumerate() {
+                let o = 4 + 4 * (m * MAX_BUBBLES + i);
+                out[o..o + 4].copy_from_slice(&(v as f32).to_le_bytes());
+            }
+        }
+        Some(n)
+    }
+
+    /// Parses [`Self::to_bytes`]'s layout strictly: exact length, known
+    /// continuity, 1 ..= [`MAX_ATOMS`] atoms, finite values of magnitude
+    /// ≤ 2²⁰.
+    pub fn from_bytes(b: &[u8]) -> Result<Self, StreamError> {
+        if b.len() < 4 {
+            return Err(StreamError::BadAtoms);
+        }
+        let (tag, r, k, nb) = (b[0], b[1], b[2], b[3]);
+        let ku = usize::from(k);
+        if r > 2 || ku == 0 || ku > MAX_ATOMS || usize::from(nb) != MAX_BUBBLES {
+            return Err(StreamError::BadAtoms);
+        }
+        if b.len() != Self::byte_len(ku) {
+            return Err(StreamError::BadAtoms);
+        }
+        let mut coef = [[0.0; MAX_BUBBLES]; MAX_ATOMS];
+        for (m, a) in coef[..ku].iter_mut().enumerate() {
+            for (i, v) in a.iter_mut().enumerate() {
+                let o = 4 + 4 * (m * MAX_BUBBLES + i);
+                let x = f32::from_le_bytes([b[o], b[o + 1], b[o + 2], b[o + 3]]);
+                if !x.is_finite() || x.abs() > 1048576.0 {
+                    return Err(StreamError::BadAtoms);
+                }
+                *v = f64::from(x);
+            }
+        }
+        Ok(Self { tag, r, k, coef })
+    }
 }
 
 /// The span order for a tick of `tick_us`: spans up to about 256 ms cost
@@ -160,6 +247,9 @@ pub struct Block {
     pub kb: u8,
     /// Coefficients in steps.
     pub z: [i64; MAX_COEFS],
+    /// The terms after the end-point ones are learned atoms (one per atom,
+    /// in alphabet order) instead of bubbles. Only in streams with atoms.
+    pub atoms: bool,
 }
 
 /// One row: a span and a block for each member joint.
@@ -279,10 +369,12 @@ impl Block {
         bits
     }
 
-    /// Bits this block takes for continuity `cont`.
-    pub fn bit_len(&self, cont: Continuity) -> u32 {
+    /// Bits this block takes in a stream configured by `cfg`.
+    pub fn bit_len(&self, cfg: &StreamConfig) -> u32 {
+        let cont = cfg.cont;
         let r = cont.order();
         self.header_len(cont)
+            + u32::from(self.n > 0 && cfg.atoms.is_some())
             + self.z[..usize::from(self.n)]
                 .iter()
                 .enumerate()
@@ -290,7 +382,8 @@ impl Block {
                 .sum::<u32>()
     }
 
-    fn write(&self, cont: Continuity, w: &mut BitWriter<'_>) -> Result<(), BitError> {
+    fn write(&self, cfg: &StreamConfig, w: &mut BitWriter<'_>) -> Result<(), BitError> {
+        let cont = cfg.cont;
         let r = cont.order();
         let code = self.shape_code(cont);
         for _ in 0..code {
@@ -298,6 +391,9 @@ impl Block {
         }
         if code < 1 + MAX_BUBBLES as u8 {
             w.bit(false)?;
+        }
+        if self.n > 0 && cfg.atoms.is_some() {
+            w.bit(self.atoms)?;
         }
         if self.n > 0 {
             for _ in 0..self.s {
@@ -317,7 +413,8 @@ impl Block {
         Ok(())
     }
 
-    fn read(cont: Continuity, rd: &mut BitReader<'_>) -> Result<Self, StreamError> {
+    fn read(cfg: &StreamConfig, rd: &mut BitReader<'_>) -> Result<Self, StreamError> {
+        let cont = cfg.cont;
         let r = cont.order();
         let mut code = 0u8;
         while code < 1 + MAX_BUBBLES as u8 && rd.bit()? {
@@ -326,6 +423,12 @@ impl Block {
         let mut b = Block::default();
         if code > 0 {
             b.n = code + r as u8;
+            if cfg.atoms.is_some() {
+                b.atoms = rd.bit()?;
+                if b.atoms && usize::from(code) > 1 + MAX_ATOMS {
+                    return Err(StreamError::NoAtoms(cfg.atoms));
+                }
+            }
             while b.s < MAX_STEP_EXP && rd.bit()? {
                 b.s += 1;
             }
@@ -363,7 +466,7 @@ impl Row {
         let mut prev = None;
         let mut bits = 0;
         for j in member_iter(self.members, cfg.joints) {
-            bits += span_len(cfg, self.ticks[j], prev) + self.blocks[j].bit_len(cfg.cont);
+            bits += span_len(cfg, self.ticks[j], prev) + self.blocks[j].bit_len(cfg);
             prev = Some(self.ticks[j]);
         }
         bits
@@ -382,7 +485,7 @@ impl Row {
                 }
                 None => w.eg(u64::from(t.saturating_sub(1)), u32::from(cfg.span_k))?,
             }
-            self.blocks[j].write(cfg.cont, w)?;
+            self.blocks[j].write(cfg, w)?;
             prev = Some(t);
         }
         Ok(())
@@ -415,7 +518,7 @@ impl Row {
                 }
             };
             row.ticks[j] = t;
-            row.blocks[j] = Block::read(cfg.cont, r)?;
+            row.blocks[j] = Block::read(cfg, r)?;
             prev = Some(t);
         }
         Ok(row)
@@ -434,6 +537,8 @@ impl StartRecord {
         2 + 3
             + 7
             + 4
+            + 1
+            + if c.atoms.is_some() { 8 } else { 0 }
             + crate::bits::eg_len(u64::from(c.tick_us - 1), TICK_US_K)
             + self.p0[..usize::from(c.joints)]
                 .iter()
@@ -449,6 +554,10 @@ impl StartRecord {
         w.bits((i64::from(c.exp) + 64) as u64, 7)?;
         w.eg(u64::from(c.tick_us - 1), TICK_US_K)?;
         w.bits(u64::from(c.span_k.min(15)), 4)?;
+        w.bit(c.atoms.is_some())?;
+        if let Some(t) = c.atoms {
+            w.bits(u64::from(t), 8)?;
+        }
         for &z in &self.p0[..usize::from(c.joints)] {
             let k = Self::p0_k(z);
             w.bits(u64::from(k), 5)?;
@@ -468,12 +577,18 @@ impl StartRecord {
             return Err(StreamError::BadTick(tick));
         }
         let span_k = r.bits(4)? as u8;
+        let atoms = if r.bit()? {
+            Some(r.bits(8)? as u8)
+        } else {
+            None
+        };
         let config = StreamConfig {
             joints,
             cont,
             exp,
             tick_us: tick as u32,
             span_k,
+            atoms,
         };
         let mut p0 = [0i64; MAX_JOINTS];
         for z in &mut p0[..usize::from(joints)] {
@@ -488,10 +603,39 @@ impl StartRecord {
 }
 
 /// Builds the segment a block describes, from the joint's current state.
-pub fn block_segment(cfg: &StreamConfig, b: &Block, t0: f64, dur: f64, start: State) -> Segment {
+/// An atom block's terms are expanded into bubble coefficients with
+/// `atoms` (the caller checks that it holds the stream's atoms; without
+/// them an atom block's terms count as zero).
+pub fn block_segment(
+    cfg: &StreamConfig,
+    b: &Block,
+    atoms: Option<&LearnedAtoms>,
+    t0: f64,
+    dur: f64,
+    start: State,
+) -> Segment {
     let mut seg = Segment::hold(t0, dur, start, cfg.cont);
     let step = cfg.step(b.s);
-    seg.n = usize::from(b.n).min(MAX_COEFS);
+    let n = usize::from(b.n).min(MAX_COEFS);
+    let r = cfg.cont.order();
+    if b.atoms && n > r + 1 {
+        for i in 0..=r {
+            seg.c[i] = b.z[i] as f64 * step;
+        }
+        seg.n = r + 1;
+        if let Some(a) = atoms {
+            let m = (n - r - 1).min(usize::from(a.k));
+            for (ai, &z) in a.coef[..m].iter().zip(&b.z[r + 1..]) {
+                let zq = z as f64 * step;
+                for (i, &v) in ai.iter().enumerate() {
+                    seg.c[r + 1 + i] += zq * v;
+                }
+            }
+            seg.n = r + 1 + MAX_BUBBLES;
+        }
+        return seg;
+    }
+    seg.n = n;
     for i in 0..seg.n {
         seg.c[i] = b.z[i] as f64 * step;
     }
@@ -564,8 +708,21 @@ impl StreamDecoder {
 
     /// Applies a row: writes each member joint's segment into `out[j]`
     /// (other entries are left alone) and advances those joints to their
-    /// segments' end states. Returns the row's members.
+    /// segments' end states. Returns the row's members. A row with atom
+    /// blocks is refused ([`StreamError::NoAtoms`]): see [`Self::row_with`].
     pub fn row(&mut self, row: &Row, out: &mut [Segment]) -> Result<u8, StreamError> {
+        self.row_with(row, None, out)
+    }
+
+    /// [`Self::row`] for a stream that may use learned atoms: `atoms` are the
+    /// ones the joint received (caller-owned; they must carry the tag the
+    /// start record names and the stream's continuity).
+    pub fn row_with(
+        &mut self,
+        row: &Row,
+        atoms: Option<&LearnedAtoms>,
+        out: &mut [Segment],
+    ) -> Result<u8, StreamError> {
         let cfg = self.cfg.ok_or(StreamError::NotStarted)?;
         let n = usize::from(cfg.joints);
         if out.len() < n {
@@ -581,10 +738,19 @@ impl StreamDecoder {
                 found: row.members,
             });
         }
+        let atoms =
+            atoms.filter(|a| Some(a.tag) == cfg.atoms && usize::from(a.r) == cfg.cont.order());
+        let r = cfg.cont.order();
+        for j in member_iter(row.members, cfg.joints) {
+            let b = &row.blocks[j];
+            if b.atoms && atoms.is_none_or(|a| usize::from(b.n) > r + 1 + usize::from(a.k)) {
+                return Err(StreamError::NoAtoms(cfg.atoms));
+            }
+        }
         for j in member_iter(row.members, cfg.joints) {
             let a = self.sched.end(j);
             let (t0, t1) = (self.time(a), self.time(a + u64::from(row.ticks[j])));
-            let seg = block_segment(&cfg, &row.blocks[j], t0, t1 - t0, self.state[j]);
+            let seg = block_segment(&cfg, &row.blocks[j], atoms, t0, t1 - t0, self.state[j]);
             self.state[j] = seg.end_state();
             out[j] = seg;
         }
@@ -604,6 +770,7 @@ mod tests {
             exp: -16,
             tick_us: 1000,
             span_k: 8,
+            atoms: None,
         }
     }
 
@@ -634,11 +801,7 @@ mod tests {
             span_len(&c, 10, None)
                 + 1
                 + span_len(&c, 4, Some(10))
-                + r0.blocks
-                    .iter()
-                    .take(3)
-                    .map(|b| b.bit_len(c.cont))
-                    .sum::<u32>()
+                + r0.blocks.iter().take(3).map(|b| b.bit_len(&c)).sum::<u32>()
         );
         sched.advance(&r0);
         rows.push(r0);

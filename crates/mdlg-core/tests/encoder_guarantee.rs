@@ -85,27 +85,42 @@ fn planner_like(seed: &[f64], joints: usize, n: usize, dt: f64) -> Trajectory {
     Trajectory::new(t, q).unwrap()
 }
 
+/// All eight of the paper's circles (25 ms, jittered sample times), every
+/// continuity, both span searches: the bound holds through the bits and no
+/// input is refused (samples a few µs after a knot once made the next
+/// segment unencodable).
 #[test]
 fn paper_data_meets_tol_through_the_bits() {
-    let traj = mdlg_core::read_csv_file(concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/../../assets/paper/PVT5.csv"
-    ))
-    .unwrap();
-    for cont in [Continuity::C0, Continuity::C1, Continuity::C2] {
-        let tol = 0.004f64.to_radians();
-        let enc = encode(
-            &traj,
-            &EncoderParams {
-                tol,
-                continuity: cont,
-                ..Default::default()
-            },
-        )
+    for i in 1..=8 {
+        let traj = mdlg_core::read_csv_file(format!(
+            "{}/../../assets/paper/PVT{i}.csv",
+            env!("CARGO_MANIFEST_DIR")
+        ))
         .unwrap();
-        let r = rebuild_from_bits(&enc, traj.times());
-        let e = max_err(&traj, &r);
-        assert!(e <= tol, "{cont:?}: max error {e:e} > tol {tol:e}");
+        for cont in [Continuity::C0, Continuity::C1, Continuity::C2] {
+            for (tol, spans) in [
+                (1e-4, Spans::Shared),
+                (0.004f64.to_radians(), Spans::Best),
+                (1e-5, Spans::PerJoint),
+            ] {
+                let enc = encode(
+                    &traj,
+                    &EncoderParams {
+                        tol,
+                        continuity: cont,
+                        spans,
+                        ..Default::default()
+                    },
+                )
+                .unwrap_or_else(|e| panic!("PVT{i} {cont:?} {tol:e} {spans:?}: {e}"));
+                let r = rebuild_from_bits(&enc, traj.times());
+                let e = max_err(&traj, &r);
+                assert!(
+                    e <= tol,
+                    "PVT{i} {cont:?} {spans:?}: max error {e:e} > tol {tol:e}"
+                );
+            }
+        }
     }
 }
 
@@ -211,13 +226,19 @@ proptest! {
         tol_exp in 3.0f64..6.0,
         noise in 0.0f64..1.0,
         cont in 0u8..3,
+        jitter in 0.0f64..0.1,
     ) {
         let tol = 10f64.powf(-tol_exp);
         let base = planner_like(&seed, 3, 1500, 0.001);
+        // Sample times jittered by up to ±jitter·Δt (a controller's clock),
+        // so that samples fall just after knots as well as on them.
+        let times: Vec<f64> = base.times().iter().enumerate()
+            .map(|(k, &t)| t + jitter * 1e-3 * ((((k * 2654435761) % 1000) as f64) / 500.0 - 1.0))
+            .collect();
         // Add sensor-like noise of up to 2·tol: the guarantee must still hold.
         let q: Vec<Vec<f64>> = (0..3).map(|j| base.joint(j).iter().enumerate()
             .map(|(k, v)| v + noise * 2.0 * tol * (((k * 7919 + j * 104729) % 1000) as f64 / 500.0 - 1.0)).collect()).collect();
-        let traj = Trajectory::new(base.times().to_vec(), q).unwrap();
+        let traj = Trajectory::new(times, q).unwrap();
         let p = EncoderParams { tol, continuity: Continuity::from_order(cont).unwrap(), ..Default::default() };
         let enc = encode(&traj, &p).unwrap();
         let r = rebuild_from_bits(&enc, traj.times());
