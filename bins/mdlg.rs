@@ -1,8 +1,9 @@
 //! `mdlg`: encode, decode and inspect MDLg trajectories as CAN-FD frames.
 //!
-//! - `mdlg encode <traj.csv> --tol <rad> [--method mdlg|paper|stream|pvt] [--continuity c0|c1|c2] [--spans shared|per-joint|best] -o <frames.log> [--json]`
+//! - `mdlg encode <traj.csv> --tol <rad> [--method mdlg|paper|stream|pvt] [--continuity c0|c1|c2] [--spans shared|per-joint|best] [--lookahead N] [--atoms atoms.bin] -o <frames.log> [--json]`
 //! - `mdlg decode <frames.log> -o <recon.csv> [--at <traj.csv>]`
 //! - `mdlg inspect <frames.log> [--json]`
+//! - `mdlg learn <traj.csv>... --tol <rad> [--atoms 1..4] -o <atoms.bin>`: learned atoms for `encode --atoms`
 //! - `mdlg compare <traj.csv>... --tol <rad>[,<rad>...] [--json]`: MDLg and
 //!   every baseline (PVT, Chebyshev, B-spline, decimated set-points) on the
 //!   same input, each measured on its decoded frames
@@ -90,6 +91,10 @@ enum Cmd {
         /// How segment spans are chosen (mdlg).
         #[arg(long, value_enum, default_value = "best")]
         spans: SpansArg,
+        /// Per-joint search: candidates judged with the segment that would
+        /// follow each (1 = plain greedy; more costs time).
+        #[arg(long, default_value_t = mdlg::core::encoder::DEFAULT_LOOKAHEAD)]
+        lookahead: usize,
         /// Learned atoms (from `mdlg learn`): sent first as setup frames and
         /// used where they pay; dropped if the stream plus the setup would
         /// not be shorter (mdlg).
@@ -238,6 +243,7 @@ fn main() -> Result<()> {
             method,
             continuity,
             spans,
+            lookahead,
             atoms,
             output,
             json,
@@ -270,6 +276,7 @@ fn main() -> Result<()> {
                     SpansArg::PerJoint => Spans::PerJoint,
                     SpansArg::Best => Spans::Best,
                 },
+                lookahead,
                 ..Default::default()
             };
             let clock = std::time::Instant::now();

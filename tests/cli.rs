@@ -106,3 +106,79 @@ fn gen_encode_decode_round_trip_within_tol() {
     assert!(!String::from_utf8_lossy(&out.stderr).is_empty());
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// `learn` writes an alphabet that `encode --atoms` accepts; the log it
+/// writes decodes within tol whether the atoms were kept or dropped, and a
+/// file that is not an alphabet is a clear error.
+#[test]
+fn learn_then_encode_with_atoms_round_trips() {
+    let dir = std::env::temp_dir().join(format!("mdlg-cli-atoms-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let s = |p: &Path| p.to_str().unwrap().to_string();
+    let traj = dir.join("demo.csv");
+    let ok = |o: std::process::Output| {
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        o
+    };
+    ok(mdlg(&[
+        "gen",
+        "demo",
+        "--seed",
+        "4",
+        "--duration",
+        "2",
+        "-o",
+        &s(&traj),
+    ]));
+    let atoms = dir.join("atoms.bin");
+    ok(mdlg(&[
+        "learn",
+        &s(&traj),
+        "--tol",
+        "1e-5",
+        "--atoms",
+        "3",
+        "-o",
+        &s(&atoms),
+    ]));
+    assert_eq!(std::fs::read(&atoms).unwrap().len(), 4 + 3 * 4 * 12);
+    let log = dir.join("a.log");
+    let out = ok(mdlg(&[
+        "encode",
+        &s(&traj),
+        "--tol",
+        "1e-5",
+        "--atoms",
+        &s(&atoms),
+        "-o",
+        &s(&log),
+        "--json",
+    ]));
+    let j: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(j["atoms"]["offered"], true);
+    let used = j["atoms"]["used"].as_bool().unwrap();
+    assert_eq!(used, j["setup"]["frames"].as_u64().unwrap() > 0);
+    assert!(j["max_abs_err_rad"].as_f64().unwrap() <= 1e-5);
+    let recon = dir.join("r.csv");
+    ok(mdlg(&[
+        "decode",
+        &s(&log),
+        "-o",
+        &s(&recon),
+        "--at",
+        &s(&traj),
+    ]));
+    assert!(max_diff(&traj, &recon) <= 1e-5);
+    let out = mdlg(&[
+        "encode",
+        &s(&traj),
+        "--tol",
+        "1e-5",
+        "--atoms",
+        &s(&traj),
+        "-o",
+        &s(&log),
+    ]);
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("not a learned-atoms file"));
+}
