@@ -289,6 +289,27 @@ const END_PULL: f64 = 0.05;
 /// 1e-5 rad, 3 % on `demo`.
 pub const END_PULL_SQRT: f64 = 2.0;
 
+/// `Σₛ basis[s][i] · f(basis[s], s)` over the samples, in four interleaved
+/// partial sums.
+#[inline(always)]
+fn dot4(basis: &[[f64; MAX_COEFS]], i: usize, f: impl Fn(&[f64; MAX_COEFS], usize) -> f64) -> f64 {
+    let mut a = [0.0f64; 4];
+    let mut chunks = basis.chunks_exact(4);
+    let mut s = 0usize;
+    for c in &mut chunks {
+        a[0] += c[0][i] * f(&c[0], s);
+        a[1] += c[1][i] * f(&c[1], s + 1);
+        a[2] += c[2][i] * f(&c[2], s + 2);
+        a[3] += c[3][i] * f(&c[3], s + 3);
+        s += 4;
+    }
+    let mut r = (a[0] + a[1]) + (a[2] + a[3]);
+    for (o, b) in chunks.remainder().iter().enumerate() {
+        r += b[i] * f(b, s + o);
+    }
+    r
+}
+
 /// Scratch buffers reused across fits.
 #[derive(Default)]
 struct Scratch {
@@ -410,19 +431,11 @@ impl Fitter<'_> {
             while have < n {
                 let i = have;
                 let (gi, hi) = (&mut g_acc[i], &mut h_acc[i]);
-                // One entry at a time in a register: the same additions in
-                // the same order as accumulating sample by sample.
-                let mut acc = 0.0;
-                for (b, &y) in sc.basis.iter().zip(&sc.y) {
-                    acc += b[i] * y;
-                }
-                *hi += acc;
+                // One entry at a time, four partial sums (independent
+                // additions pipeline; one chain is latency-bound).
+                *hi += dot4(&sc.basis, i, |_, s| sc.y[s]);
                 for (k, g) in gi.iter_mut().enumerate().take(i + 1) {
-                    let mut acc = 0.0;
-                    for b in &sc.basis {
-                        acc += b[i] * b[k];
-                    }
-                    *g += acc;
+                    *g += dot4(&sc.basis, i, |b, _| b[k]);
                 }
                 for (d, prow) in pull.iter().enumerate().take(r) {
                     *hi += prow[i] * (w * end_derivs[d]);
