@@ -237,6 +237,25 @@ fn following_error_and_emergency_stop_are_controlled_stops_reported_in_status() 
     assert_eq!(ip.fault(), Fault::EmergencyStop);
 }
 
+/// The start record alone in frame 0, then one whole row per frame (valid
+/// too), so that queue room is taken frame by frame.
+fn one_row_per_frame(enc: &mdlg_core::encoder::Encoded) -> Vec<FdFrame> {
+    let cfg = enc.start.config;
+    let mut fr = vec![
+        mdlg_wire::msg::pack_segments(0, Some(&enc.start), &cfg, &[])
+            .unwrap()
+            .0,
+    ];
+    for (k, r) in enc.rows.iter().enumerate() {
+        let (f, n) =
+            mdlg_wire::msg::pack_segments(k as u16 + 1, None, &cfg, core::slice::from_ref(r))
+                .unwrap();
+        assert_eq!(n, 1);
+        fr.push(f);
+    }
+    fr
+}
+
 /// With per-joint spans a row carries only some joints: a joint's queue
 /// holds its own segments, and a frame without any of them needs no room.
 #[test]
@@ -263,18 +282,7 @@ fn per_joint_rows_take_queue_room_only_for_their_joints() {
             .any(|r| r.members != (1u8 << cfg.joints) - 1),
         "some row leaves a joint out"
     );
-    let mut fr = vec![
-        mdlg_wire::msg::pack_segments(0, Some(&enc.start), &cfg, &[])
-            .unwrap()
-            .0,
-    ];
-    for (k, r) in enc.rows.iter().enumerate() {
-        let (f, n) =
-            mdlg_wire::msg::pack_segments(k as u16 + 1, None, &cfg, core::slice::from_ref(r))
-                .unwrap();
-        assert_eq!(n, 1);
-        fr.push(f);
-    }
+    let fr = one_row_per_frame(&enc);
     for j in 0..cfg.joints {
         let mut ip: Interpreter<3> = Interpreter::new(Config {
             joint: j,
@@ -319,19 +327,7 @@ fn full_queue_and_bad_frames_lose_nothing_accepted() {
     )
     .unwrap();
     assert!(enc.rows.len() >= 5);
-    let cfg = enc.start.config;
-    let mut fr = vec![
-        mdlg_wire::msg::pack_segments(0, Some(&enc.start), &cfg, &[])
-            .unwrap()
-            .0,
-    ];
-    for (k, r) in enc.rows.iter().enumerate() {
-        let (f, n) =
-            mdlg_wire::msg::pack_segments(k as u16 + 1, None, &cfg, core::slice::from_ref(r))
-                .unwrap();
-        assert_eq!(n, 1);
-        fr.push(f);
-    }
+    let fr = one_row_per_frame(&enc);
     ip.on_frame(&fr[0], 0).unwrap();
     ip.on_frame(&fr[1], 1).unwrap();
     ip.on_frame(&fr[2], 2).unwrap();

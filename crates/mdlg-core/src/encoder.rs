@@ -465,11 +465,7 @@ impl Fitter<'_> {
                 }
             }
             // Fit error before quantisation: if it misses, no step can pass.
-            let fit_ok = sc.basis.iter().zip(&sc.y).all(|(b, &y)| {
-                let f: f64 = (0..n).map(|i| h[i] * b[i]).sum();
-                crate::math::abs(f - y) <= self.tol
-            });
-            if !fit_ok {
+            if !fit_within(&sc.basis, &sc.y, &h, n, self.tol) {
                 continue;
             }
             let cand = quantise_and_check(
@@ -538,11 +534,7 @@ impl Fitter<'_> {
                 if !cholesky_solve(&mut g, &mut h, n) {
                     continue;
                 }
-                let fit_ok = sc.abasis.iter().zip(&sc.y).all(|(b, &y)| {
-                    let f: f64 = (0..n).map(|i| h[i] * b[i]).sum();
-                    crate::math::abs(f - y) <= self.tol
-                });
-                if !fit_ok {
+                if !fit_within(&sc.abasis, &sc.y, &h, n, self.tol) {
                     continue;
                 }
                 let cand = quantise_and_check(
@@ -562,6 +554,21 @@ impl Fitter<'_> {
         }
         best
     }
+}
+
+/// Whether the unquantised fit `Σ h[i]·basis[s][i]` (first `n` terms) is
+/// within `tol` of `y` at every sample.
+fn fit_within(
+    basis: &[[f64; MAX_COEFS]],
+    y: &[f64],
+    h: &[f64; MAX_COEFS],
+    n: usize,
+    tol: f64,
+) -> bool {
+    basis.iter().zip(y).all(|(b, &y)| {
+        let f: f64 = (0..n).map(|i| h[i] * b[i]).sum();
+        crate::math::abs(f - y) <= tol
+    })
 }
 
 /// The coarsest step at which the fitted coefficients `h[..n]` (bubble or
