@@ -313,11 +313,86 @@ fn dot4(basis: &[[f64; MAX_COEFS]], i: usize, f: impl Fn(&[f64; MAX_COEFS], usiz
 /// Scratch buffers reused across fits.
 #[derive(Default)]
 struct Scratch {
-    tau: Vec<f64>,
     y: Vec<f64>,
-    basis: Vec<[f64; MAX_COEFS]>,
     abasis: Vec<[f64; MAX_COEFS]>,
 }
+
+/// What every joint's fit over one interval shares: the samples'
+/// normalised times, their basis values and the Gram matrix of the
+/// least-squares fit (with the end-pull rows), grown one term at a time.
+/// Joints fitted over the same interval in one row search use one design,
+/// so each is computed once instead of once per joint; every entry is
+/// computed exactly as a fresh per-joint accumulation would, so the blocks
+/// chosen are the same bit for bit.
+#[derive(Default)]
+struct Design {
+    tau: Vec<f64>,
+    /// Basis values per sample (`nmax` terms); empty until a joint needs them.
+    basis: Vec<[f64; MAX_COEFS]>,
+    g: [[f64; MAX_COEFS]; MAX_COEFS],
+    have: usize,
+    /// Weight of the end-pull rows and the rows themselves.
+    w: f64,
+    pull: [[f64; MAX_COEFS]; 2],
+}
+
+impl Design {
+    /// Makes this the design of samples at times `t` on `(t0, dur)`,
+    /// keeping the buffers' capacity.
+    fn reset(&mut self, t: &[f64], t0: f64, dur: f64, r: usize, nmax: usize, pull_growth: f64) {
+        self.tau.clear();
+        self.tau.extend(t.iter().map(|&x| (x - t0) / dur));
+        self.basis.clear();
+        let m = self.tau.len();
+        let w = END_PULL * (pull_growth * crate::math::sqrt(m as f64)).max(1.0);
+        let mut pull = [[0.0; MAX_COEFS]; 2];
+        for (d, prow) in pull.iter_mut().enumerate().take(r) {
+            for (i, v) in prow.iter_mut().enumerate().take(nmax) {
+                let (_, b1, b2) = basis(r, i, 1.0);
+                *v = w * if d == 0 { b1 } else { b2 };
+            }
+        }
+        self.g = [[0.0; MAX_COEFS]; MAX_COEFS];
+        self.have = 0;
+        self.w = w;
+        self.pull = pull;
+    }
+
+    fn ensure_basis(&mut self, r: usize, nmax: usize) {
+        if self.basis.len() == self.tau.len() {
+            return;
+        }
+        self.basis.clear();
+        for &tau in &self.tau {
+            let mut row = [0.0; MAX_COEFS];
+            crate::poly::basis_values(r, tau, &mut row[..nmax]);
+            self.basis.push(row);
+        }
+    }
+
+    /// Accumulates the Gram rows up to `n` terms.
+    fn grow(&mut self, n: usize, r: usize) {
+        while self.have < n {
+            let i = self.have;
+            let gi = &mut self.g[i];
+            // One entry at a time, four partial sums (independent
+            // additions pipeline; one chain is latency-bound).
+            for (k, g) in gi.iter_mut().enumerate().take(i + 1) {
+                *g += dot4(&self.basis, i, |b, _| b[k]);
+            }
+            for prow in self.pull.iter().take(r) {
+                for k in 0..=i {
+                    gi[k] += prow[i] * prow[k];
+                }
+            }
+            self.have += 1;
+        }
+    }
+}
+
+/// Designs kept per row search before the cache is emptied (rows of basis
+/// values: about 8 MB).
+const DESIGN_ROWS: usize = 1 << 16;
 
 struct Fitter<'a> {
     cfg: StreamConfig,
@@ -329,6 +404,12 @@ struct Fitter<'a> {
     window_hi: usize,
     scratch: Scratch,
     atoms: Option<LearnedAtoms>,
+    designs: Vec<Design>,
+    /// Emptied designs whose buffers are reused.
+    spare: Vec<Design>,
+    /// Interval (first sample, end sample, start, duration bits) → design.
+    index: alloc::collections::BTreeMap<(usize, usize, u64, u64), usize>,
+    design_rows: usize,
 }
 
 /// The cheapest passing block for one joint over one interval.
@@ -339,7 +420,46 @@ struct Choice {
     end: State,
 }
 
-impl Fitter<'_> {
+impl<'a> Fitter<'a> {
+    fn new(cfg: StreamConfig, p: &EncoderParams, t: &'a [f64]) -> Self {
+        Self {
+            cfg,
+            tol: p.tol,
+            max_bubbles: p.max_bubbles,
+            pull_growth: p.end_pull_growth,
+            t,
+            window_hi: 0,
+            scratch: Scratch::default(),
+            atoms: p.atoms,
+            designs: Vec::new(),
+            spare: Vec::new(),
+            index: alloc::collections::BTreeMap::new(),
+            design_rows: 0,
+        }
+    }
+
+    /// The design of samples `lo..hi` on the segment `(t0, dur)`.
+    fn design(&mut self, lo: usize, hi: usize, t0: f64, dur: f64) -> usize {
+        let key = (lo, hi, t0.to_bits(), dur.to_bits());
+        if let Some(&i) = self.index.get(&key) {
+            return i;
+        }
+        if self.design_rows > DESIGN_ROWS {
+            self.spare.append(&mut self.designs);
+            self.index.clear();
+            self.design_rows = 0;
+        }
+        let r = self.cfg.cont.order();
+        let nmax = r + 1 + self.max_bubbles;
+        let mut d = self.spare.pop().unwrap_or_default();
+        d.reset(&self.t[lo..hi], t0, dur, r, nmax, self.pull_growth);
+        self.designs.push(d);
+        self.design_rows += hi - lo;
+        let i = self.designs.len() - 1;
+        self.index.insert(key, i);
+        i
+    }
+
     /// Best block for samples `q[lo..hi]` on the segment `(t0, dur)` from `start`.
     fn best_block(
         &mut self,
@@ -351,18 +471,16 @@ impl Fitter<'_> {
         start: State,
     ) -> Option<Choice> {
         let r = self.cfg.cont.order();
+        let di = self.design(lo, hi, t0, dur);
+        let design = &mut self.designs[di];
         let sc = &mut self.scratch;
-        sc.tau.clear();
         sc.y.clear();
-        sc.basis.clear();
         let hold = Segment::hold(t0, dur, start, self.cfg.cont);
         let mut hold_ok = true;
-        for k in lo..hi {
-            let tau = (self.t[k] - t0) / dur;
+        for (&tau, &qk) in design.tau.iter().zip(&q[lo..hi]) {
             let base = hold.pos_tau(tau);
-            sc.tau.push(tau);
-            sc.y.push(q[k] - base);
-            if crate::math::abs(q[k] - base) > self.tol {
+            sc.y.push(qk - base);
+            if crate::math::abs(qk - base) > self.tol {
                 hold_ok = false;
             }
         }
@@ -374,12 +492,8 @@ impl Fitter<'_> {
             });
         }
         let nmax = r + 1 + self.max_bubbles;
-        for &tau in &sc.tau {
-            let mut row = [0.0; MAX_COEFS];
-            crate::poly::basis_values(r, tau, &mut row[..nmax]);
-            sc.basis.push(row);
-        }
-        let m = sc.tau.len();
+        design.ensure_basis(r, nmax);
+        let m = design.tau.len();
         // Data derivatives at the last sample, as targets in τ units, minus
         // what the extrapolated start state already gives there.
         let mut end_derivs = [0.0f64; 2];
@@ -406,56 +520,40 @@ impl Fitter<'_> {
         // Normal equations, grown one term at a time: the system for n terms
         // is the leading block of the one for n + 1 (each entry summed in
         // the same order as a fresh accumulation would, so the result is
-        // bit-identical), and only the new row is accumulated.
-        let mut g_acc = [[0.0; MAX_COEFS]; MAX_COEFS];
+        // bit-identical), and only the new row is accumulated. The Gram
+        // rows live in the shared design; the right-hand side is this
+        // joint's.
         let mut h_acc = [0.0; MAX_COEFS];
         let mut have = 0usize;
         // Soft pull of the end derivatives 1..=r towards the data's own
         // (finite differences at the last sample). Without it a row can
         // end in a wild velocity or acceleration that the next row,
         // which must inherit it, cannot recover from.
-        let w = END_PULL * (self.pull_growth * crate::math::sqrt(m as f64)).max(1.0);
-        let mut pull = [[0.0; MAX_COEFS]; 2];
-        for (d, prow) in pull.iter_mut().enumerate().take(r) {
-            for (i, v) in prow.iter_mut().enumerate().take(nmax) {
-                let (_, b1, b2) = basis(r, i, 1.0);
-                *v = w * if d == 0 { b1 } else { b2 };
-            }
-        }
+        let (w, pull) = (design.w, design.pull);
         for n in (r + 1)..=nmax {
             if m + 1 < n && best.is_some() {
                 // Under-determined and a block already passed: more terms
                 // only add bits.
                 break;
             }
+            design.grow(n, r);
             while have < n {
                 let i = have;
-                let (gi, hi) = (&mut g_acc[i], &mut h_acc[i]);
-                // One entry at a time, four partial sums (independent
-                // additions pipeline; one chain is latency-bound).
-                *hi += dot4(&sc.basis, i, |_, s| sc.y[s]);
-                for (k, g) in gi.iter_mut().enumerate().take(i + 1) {
-                    *g += dot4(&sc.basis, i, |b, _| b[k]);
-                }
+                let hi = &mut h_acc[i];
+                *hi += dot4(&design.basis, i, |_, s| sc.y[s]);
                 for (d, prow) in pull.iter().enumerate().take(r) {
                     *hi += prow[i] * (w * end_derivs[d]);
-                    for k in 0..=i {
-                        gi[k] += prow[i] * prow[k];
-                    }
                 }
                 have += 1;
             }
-            let mut g = g_acc;
+            // `h_acc` holds exactly `n` entries here; the solve works on copies.
+            let mut g = design.g;
             let mut h = h_acc;
-            for v in h.iter_mut().skip(n) {
-                *v = 0.0;
-            }
-            let (g0, h0) = (g, h);
             if m < n || !cholesky_solve(&mut g, &mut h, n) {
                 // Fewer samples than coefficients (a short row under C2), or
                 // samples that cannot separate the terms: a small ridge picks
                 // the smallest-norm fit. The error check below still decides.
-                (g, h) = (g0, h0);
+                (g, h) = (design.g, h_acc);
                 let scale = (0..n).map(|i| g[i][i]).fold(0.0, f64::max).max(1e-300);
                 for (i, gi) in g.iter_mut().enumerate().take(n) {
                     gi[i] += 1e-9 * scale;
@@ -465,7 +563,7 @@ impl Fitter<'_> {
                 }
             }
             // Fit error before quantisation: if it misses, no step can pass.
-            if !fit_within(&sc.basis, &sc.y, &h, n, self.tol) {
+            if !fit_within(&design.basis, &sc.y, &h, n, self.tol) {
                 continue;
             }
             let cand = quantise_and_check(
@@ -473,7 +571,8 @@ impl Fitter<'_> {
                 self.tol,
                 self.atoms.as_ref(),
                 (&h, n, false),
-                (&sc.tau, &q[lo..hi]),
+                (&design.tau, &q[lo..hi]),
+                (&design.basis, &sc.y),
                 (t0, dur, start),
             );
             let passed = cand.is_some();
@@ -496,7 +595,7 @@ impl Fitter<'_> {
             // Atom blocks: the end-point terms plus the first `ma` atoms.
             let ka = usize::from(at.k).min(crate::stream::MAX_ATOMS);
             sc.abasis.clear();
-            for &tau in &sc.tau {
+            for &tau in &design.tau {
                 let mut full = [0.0; MAX_COEFS];
                 crate::poly::basis_values(r, tau, &mut full[..r + 1 + MAX_BUBBLES]);
                 let mut row = [0.0; MAX_COEFS];
@@ -542,7 +641,8 @@ impl Fitter<'_> {
                     self.tol,
                     Some(&at),
                     (&h, n, true),
-                    (&sc.tau, &q[lo..hi]),
+                    (&design.tau, &q[lo..hi]),
+                    (&sc.abasis, &sc.y),
                     (t0, dur, start),
                 );
                 if let Some(c) = cand {
@@ -580,9 +680,13 @@ fn quantise_and_check(
     atoms: Option<&LearnedAtoms>,
     (h, n, use_atoms): (&[f64; MAX_COEFS], usize, bool),
     (tau, q): (&[f64], &[f64]),
+    (basis, y): (&[[f64; MAX_COEFS]], &[f64]),
     (t0, dur, start): (f64, f64, State),
 ) -> Option<Choice> {
     let r = cfg.cont.order();
+    // Rounding bound of the pre-check below against the joint's own
+    // arithmetic: far above a few ulp of every term involved.
+    let qmax = q.iter().fold(0.0f64, |a, &v| a.max(crate::math::abs(v)));
     for s in 0..=MAX_STEP_EXP {
         let step = cfg.step(s);
         let mut blk = Block {
@@ -603,11 +707,31 @@ fn quantise_and_check(
         if !in_range {
             return None;
         }
+        // Check with the fit's own basis values (cheaper than the joint's
+        // evaluation, which recomputes the basis). `slack` bounds the
+        // rounding difference between the two by a wide margin, so an
+        // error beyond tol + slack fails the joint's arithmetic too and one
+        // within tol − slack passes it; only errors in between are decided
+        // by evaluating the segment as the joint does. Decisions are
+        // therefore those of the joint's arithmetic, sample by sample.
+        let mut c = [0.0f64; MAX_COEFS];
+        let mut csum = 0.0;
+        for i in 0..n {
+            c[i] = blk.z[i] as f64 * step;
+            csum += crate::math::abs(c[i]);
+        }
+        let slack = 1e-12 * (1.0 + csum + qmax);
         let seg = block_segment(cfg, &blk, atoms, t0, dur, start);
-        let ok = tau
+        let ok = basis
             .iter()
-            .zip(q)
-            .all(|(&tau, &qk)| crate::math::abs(seg.pos_tau(tau) - qk) <= tol);
+            .zip(y)
+            .zip(tau.iter().zip(q))
+            .all(|((b, &yk), (&tau, &qk))| {
+                let f: f64 = (0..n).map(|i| c[i] * b[i]).sum();
+                let e = crate::math::abs(f - yk);
+                e <= tol - slack
+                    || (e <= tol + slack && crate::math::abs(seg.pos_tau(tau) - qk) <= tol)
+            });
         if !ok {
             continue;
         }
@@ -837,16 +961,7 @@ impl Session {
         if tick >= self.end_tick {
             return Ok(false);
         }
-        let mut fitter = Fitter {
-            cfg: self.cfg,
-            tol: self.p.tol,
-            max_bubbles: self.p.max_bubbles,
-            pull_growth: self.p.end_pull_growth,
-            t,
-            window_hi: 0,
-            scratch: Scratch::default(),
-            atoms: self.p.atoms,
-        };
+        let mut fitter = Fitter::new(self.cfg, &self.p, t);
         let ka = self.knot(tick);
         let lo = t.partition_point(|&x| x < ka - 1e-9);
         let max_len = (self.end_tick - tick).min(u64::from(self.p.max_ticks));
