@@ -64,6 +64,16 @@ fn encode(c: &mut Criterion) {
             })
         });
     }
+    g.bench_function("mdlg-c1-fast/pvt5/0.0001", |b| {
+        b.iter(|| {
+            let p = mdlg::core::encoder::EncoderParams {
+                tol: 1e-4,
+                effort: mdlg::core::encoder::Effort::Fast,
+                ..Default::default()
+            };
+            mdlg::core::encoder::encode(black_box(&traj), &p).unwrap()
+        })
+    });
     g.finish();
     // A generated planner trajectory (6 joints, 1 ms; `mdlg gen ptp`).
     let ptp = mdlg::gen::generate(
@@ -96,6 +106,23 @@ fn encode(c: &mut Criterion) {
             mdlg::core::encoder::encode(black_box(&ptp), &p).unwrap()
         })
     });
+    // The fast search (`Effort::Fast`, `mdlg encode --effort fast`).
+    for tol in [1e-4, 1e-5] {
+        g.bench_with_input(
+            BenchmarkId::new("mdlg-c1-fast/ptp-5s", tol),
+            &tol,
+            |b, &tol| {
+                b.iter(|| {
+                    let p = mdlg::core::encoder::EncoderParams {
+                        tol,
+                        effort: mdlg::core::encoder::Effort::Fast,
+                        ..Default::default()
+                    };
+                    mdlg::core::encoder::encode(black_box(&ptp), &p).unwrap()
+                })
+            },
+        );
+    }
     g.finish();
 }
 

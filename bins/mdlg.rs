@@ -1,6 +1,6 @@
 //! `mdlg`: encode, decode and inspect MDLg trajectories as CAN-FD frames.
 //!
-//! - `mdlg encode <traj.csv> --tol <rad> [--method mdlg|paper|stream|pvt] [--continuity c0|c1|c2] [--spans shared|per-joint|best] [--lookahead N] [--atoms atoms.bin] -o <frames.log> [--json]`
+//! - `mdlg encode <traj.csv> --tol <rad> [--method mdlg|paper|stream|pvt] [--continuity c0|c1|c2] [--spans shared|per-joint|best] [--lookahead N] [--effort best|fast] [--atoms atoms.bin] -o <frames.log> [--json]`
 //! - `mdlg decode <frames.log> -o <recon.csv> [--at <traj.csv>]`
 //! - `mdlg inspect <frames.log> [--json]`
 //! - `mdlg learn <traj.csv>... --tol <rad> [--atoms 1..4] -o <atoms.bin>`: learned atoms for `encode --atoms`
@@ -12,7 +12,7 @@
 
 use anyhow::{bail, Context, Result};
 use clap::{Parser, Subcommand, ValueEnum};
-use mdlg::core::encoder::{encode, play_with, EncoderParams, Spans};
+use mdlg::core::encoder::{encode, play_with, Effort, EncoderParams, Spans};
 use mdlg::core::poly::Continuity;
 use mdlg::core::stream::LearnedAtoms;
 use mdlg::core::stream::{Row, StartRecord};
@@ -49,6 +49,14 @@ enum SpansArg {
     PerJoint,
     /// Both, keep the shorter stream.
     Best,
+}
+
+#[derive(Clone, Copy, PartialEq, ValueEnum)]
+enum EffortArg {
+    /// The full search (fewest bits).
+    Best,
+    /// Shared spans by doubling and bisection (an order of magnitude faster).
+    Fast,
 }
 
 #[derive(Clone, Copy, PartialEq, ValueEnum)]
@@ -95,6 +103,9 @@ enum Cmd {
         /// follow each (1 = plain greedy; more costs time).
         #[arg(long, default_value_t = mdlg::core::encoder::DEFAULT_LOOKAHEAD)]
         lookahead: usize,
+        /// Search effort (mdlg): `fast` uses shared spans whatever `--spans` says.
+        #[arg(long, value_enum, default_value = "best")]
+        effort: EffortArg,
         /// Learned atoms (from `mdlg learn`): sent first as setup frames and
         /// used where they pay; dropped if the stream plus the setup would
         /// not be shorter (mdlg).
@@ -244,6 +255,7 @@ fn main() -> Result<()> {
             continuity,
             spans,
             lookahead,
+            effort,
             atoms,
             output,
             json,
@@ -277,6 +289,10 @@ fn main() -> Result<()> {
                     SpansArg::Best => Spans::Best,
                 },
                 lookahead,
+                effort: match effort {
+                    EffortArg::Best => Effort::Best,
+                    EffortArg::Fast => Effort::Fast,
+                },
                 ..Default::default()
             };
             let clock = std::time::Instant::now();

@@ -37,6 +37,7 @@ pub mod session {
         end_pull_growth: mdlg_core::encoder::END_PULL_SQRT,
         spans: mdlg_core::encoder::Spans::Best,
         lookahead: mdlg_core::encoder::DEFAULT_LOOKAHEAD,
+        effort: mdlg_core::encoder::Effort::Best,
         atoms: None,
     };
 

@@ -64,6 +64,8 @@ pub struct EncoderParams {
     /// follow each, 1 ..= 64 (1: plain greedy). Default
     /// [`DEFAULT_LOOKAHEAD`].
     pub lookahead: usize,
+    /// How hard the encoder searches. Default [`Effort::Best`].
+    pub effort: Effort,
     /// Learned atoms the joints hold (sent beforehand as setup traffic);
     /// blocks use them where they take fewer bits than bubbles. Their `r`
     /// must match `continuity`. Default none.
@@ -96,6 +98,20 @@ pub enum Spans {
     Best,
 }
 
+/// How hard the encoder searches for the shortest stream. Both keep the
+/// guarantee; they differ in bits and time.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Effort {
+    /// Every candidate row length (×1.15 steps and likely switch points)
+    /// with the span mode of [`EncoderParams::spans`].
+    #[default]
+    Best,
+    /// Shared spans only (whatever [`EncoderParams::spans`] says), found by
+    /// doubling and bisection from the previous row's span: an order of
+    /// magnitude fewer fits for some more bits (figures in the README).
+    Fast,
+}
+
 impl Default for EncoderParams {
     fn default() -> Self {
         Self {
@@ -106,6 +122,7 @@ impl Default for EncoderParams {
             end_pull_growth: END_PULL_SQRT,
             spans: Spans::Best,
             lookahead: DEFAULT_LOOKAHEAD,
+            effort: Effort::Best,
             atoms: None,
         }
     }
@@ -329,6 +346,8 @@ struct Design {
     tau: Vec<f64>,
     /// Basis values per sample (`nmax` terms); empty until a joint needs them.
     basis: Vec<[f64; MAX_COEFS]>,
+    /// Basis values computed per sample (the leading columns of `basis`).
+    cols: usize,
     g: [[f64; MAX_COEFS]; MAX_COEFS],
     have: usize,
     /// Weight of the end-pull rows and the rows themselves.
@@ -343,6 +362,7 @@ impl Design {
         self.tau.clear();
         self.tau.extend(t.iter().map(|&x| (x - t0) / dur));
         self.basis.clear();
+        self.cols = 0;
         let m = self.tau.len();
         let w = END_PULL * (pull_growth * crate::math::sqrt(m as f64)).max(1.0);
         let mut pull = [[0.0; MAX_COEFS]; 2];
@@ -358,16 +378,24 @@ impl Design {
         self.pull = pull;
     }
 
-    fn ensure_basis(&mut self, r: usize, nmax: usize) {
-        if self.basis.len() == self.tau.len() {
+    /// Makes the first `n` basis values of every sample available: at
+    /// first [`FIRST_COLS`], then all `nmax` (most blocks need few terms,
+    /// and a column's values do not depend on how many follow it).
+    fn ensure_basis(&mut self, r: usize, n: usize, nmax: usize) {
+        if self.cols >= n && self.basis.len() == self.tau.len() {
             return;
         }
-        self.basis.clear();
-        for &tau in &self.tau {
-            let mut row = [0.0; MAX_COEFS];
-            crate::poly::basis_values(r, tau, &mut row[..nmax]);
-            self.basis.push(row);
+        let cols = if self.cols == 0 {
+            n.max(FIRST_COLS)
+        } else {
+            nmax
         }
+        .min(nmax);
+        self.basis.resize(self.tau.len(), [0.0; MAX_COEFS]);
+        for (row, &tau) in self.basis.iter_mut().zip(&self.tau) {
+            crate::poly::basis_values(r, tau, &mut row[..cols]);
+        }
+        self.cols = cols;
     }
 
     /// Accumulates the Gram rows up to `n` terms.
@@ -389,6 +417,10 @@ impl Design {
         }
     }
 }
+
+/// Basis values a design computes first (C1: the end-point terms and six
+/// bubbles).
+const FIRST_COLS: usize = 8;
 
 /// Designs kept per row search before the cache is emptied (rows of basis
 /// values: about 8 MB).
@@ -412,6 +444,13 @@ struct Fitter<'a> {
     design_rows: usize,
 }
 
+/// Buffers a fitter leaves to the next one (the encoder makes one per row).
+#[derive(Default)]
+struct Pool {
+    designs: Vec<Design>,
+    scratch: Scratch,
+}
+
 /// The cheapest passing block for one joint over one interval.
 #[derive(Clone, Copy)]
 struct Choice {
@@ -421,7 +460,8 @@ struct Choice {
 }
 
 impl<'a> Fitter<'a> {
-    fn new(cfg: StreamConfig, p: &EncoderParams, t: &'a [f64]) -> Self {
+    /// A fitter over sample times `t` that reuses the buffers of `pool`.
+    fn new(cfg: StreamConfig, p: &EncoderParams, t: &'a [f64], pool: Pool) -> Self {
         Self {
             cfg,
             tol: p.tol,
@@ -429,12 +469,21 @@ impl<'a> Fitter<'a> {
             pull_growth: p.end_pull_growth,
             t,
             window_hi: 0,
-            scratch: Scratch::default(),
+            scratch: pool.scratch,
             atoms: p.atoms,
             designs: Vec::new(),
-            spare: Vec::new(),
+            spare: pool.designs,
             index: alloc::collections::BTreeMap::new(),
             design_rows: 0,
+        }
+    }
+
+    /// The buffers, for the next fitter.
+    fn into_pool(mut self) -> Pool {
+        self.spare.append(&mut self.designs);
+        Pool {
+            designs: self.spare,
+            scratch: self.scratch,
         }
     }
 
@@ -492,7 +541,7 @@ impl<'a> Fitter<'a> {
             });
         }
         let nmax = r + 1 + self.max_bubbles;
-        design.ensure_basis(r, nmax);
+        design.ensure_basis(r, r + 1, nmax);
         let m = design.tau.len();
         // Data derivatives at the last sample, as targets in τ units, minus
         // what the extrapolated start state already gives there.
@@ -530,30 +579,44 @@ impl<'a> Fitter<'a> {
         // end in a wild velocity or acceleration that the next row,
         // which must inherit it, cannot recover from.
         let (w, pull) = (design.w, design.pull);
+        // This joint's right-hand side, grown to `n` terms.
+        let grow_h =
+            |design: &Design, y: &[f64], h_acc: &mut [f64; MAX_COEFS], have: &mut usize, n| {
+                while *have < n {
+                    let i = *have;
+                    let hi = &mut h_acc[i];
+                    *hi += dot4(&design.basis, i, |_, s| y[s]);
+                    for (d, prow) in pull.iter().enumerate().take(r) {
+                        *hi += prow[i] * (w * end_derivs[d]);
+                    }
+                    *have += 1;
+                }
+            };
         for n in (r + 1)..=nmax {
             if m + 1 < n && best.is_some() {
                 // Under-determined and a block already passed: more terms
                 // only add bits.
                 break;
             }
+            design.ensure_basis(r, n, nmax);
             design.grow(n, r);
-            while have < n {
-                let i = have;
-                let hi = &mut h_acc[i];
-                *hi += dot4(&design.basis, i, |_, s| sc.y[s]);
-                for (d, prow) in pull.iter().enumerate().take(r) {
-                    *hi += prow[i] * (w * end_derivs[d]);
-                }
-                have += 1;
-            }
-            // `h_acc` holds exactly `n` entries here; the solve works on copies.
+            grow_h(design, &sc.y, &mut h_acc, &mut have, n);
+            // `h_acc` holds at least `n` entries; the solve works on copies
+            // and uses the first `n`.
             let mut g = design.g;
             let mut h = h_acc;
+            for v in h.iter_mut().skip(n) {
+                *v = 0.0;
+            }
             if m < n || !cholesky_solve(&mut g, &mut h, n) {
                 // Fewer samples than coefficients (a short row under C2), or
                 // samples that cannot separate the terms: a small ridge picks
                 // the smallest-norm fit. The error check below still decides.
-                (g, h) = (design.g, h_acc);
+                g = design.g;
+                h = h_acc;
+                for v in h.iter_mut().skip(n) {
+                    *v = 0.0;
+                }
                 let scale = (0..n).map(|i| g[i][i]).fold(0.0, f64::max).max(1e-300);
                 for (i, gi) in g.iter_mut().enumerate().take(n) {
                     gi[i] += 1e-9 * scale;
@@ -829,7 +892,7 @@ pub fn encode(traj: &Trajectory, p: &EncoderParams) -> Result<Encoded, EncodeErr
         while enc.step(traj.times(), traj.columns())? {}
         Ok(enc.finish())
     };
-    if p.spans != Spans::Best {
+    if p.spans != Spans::Best || p.effort == Effort::Fast {
         return run(p.spans);
     }
     // Either search can fail where the other passes (a chain of segments
@@ -852,6 +915,10 @@ struct Session {
     sched: Schedule,
     end_tick: u64,
     t0: f64,
+    /// The previous row's span [ticks] (the fast search starts there).
+    last_len: u64,
+    /// Fit buffers kept from row to row.
+    pool: Pool,
 }
 
 /// Ticks at which the motion likely switches (a jump in acceleration: a
@@ -919,6 +986,8 @@ impl Session {
             sched: Schedule::new(cfg.joints),
             end_tick,
             t0,
+            last_len: 1,
+            pool: Pool::default(),
         })
     }
 
@@ -957,11 +1026,23 @@ impl Session {
     /// that samples reach at least `max_ticks` beyond the row's start, or
     /// the end of the trajectory. Returns false when the stream is complete.
     fn step(&mut self, t: &[f64], q: &[Vec<f64>]) -> Result<bool, EncodeError> {
+        let pool = core::mem::take(&mut self.pool);
+        let mut fitter = Fitter::new(self.cfg, &self.p, t, pool);
+        let res = self.step_with(&mut fitter, t, q);
+        self.pool = fitter.into_pool();
+        res
+    }
+
+    fn step_with(
+        &mut self,
+        fitter: &mut Fitter<'_>,
+        t: &[f64],
+        q: &[Vec<f64>],
+    ) -> Result<bool, EncodeError> {
         let tick = self.tick();
         if tick >= self.end_tick {
             return Ok(false);
         }
-        let mut fitter = Fitter::new(self.cfg, &self.p, t);
         let ka = self.knot(tick);
         let lo = t.partition_point(|&x| x < ka - 1e-9);
         let max_len = (self.end_tick - tick).min(u64::from(self.p.max_ticks));
@@ -980,6 +1061,18 @@ impl Session {
         // the online encoder (which sees no further) finds the same ones.
         let win_hi = t.partition_point(|&x| x <= self.knot(tick + max_len) + self.late());
         fitter.window_hi = win_hi;
+        if self.p.effort == Effort::Fast {
+            let (row, ends) = self.fast_row(fitter, (t, q), max_len)?;
+            self.last_len = u64::from(
+                row.ticks[member_iter(row.members, self.cfg.joints)
+                    .next()
+                    .unwrap_or(0)],
+            );
+            self.rows.push(row);
+            self.state = ends;
+            self.sched.advance(&row);
+            return Ok(true);
+        }
         let members = self.sched.members();
         let mut row = Row {
             members,
@@ -1001,30 +1094,11 @@ impl Session {
             let mut best: Option<(f64, Row, [State; MAX_JOINTS])> = None;
             let mut fails = 0;
             for &len in &cands {
-                let kb = self.knot(tick + len);
-                let hi = t.partition_point(|&x| x <= kb + self.late());
-                let mut cand = row;
-                let mut ok = true;
-                for j in member_iter(members, self.cfg.joints) {
-                    match fitter.best_block(&q[j], lo, hi, ka, kb - ka, self.state[j]) {
-                        Some(c) => {
-                            cand.ticks[j] = len as u32;
-                            cand.blocks[j] = c.block;
-                            ends[j] = c.end;
-                        }
-                        None => {
-                            ok = false;
-                            break;
-                        }
-                    }
-                }
-                // A row must fit one frame.
-                let bits = cand.bit_len(&self.cfg);
-                if ok && bits <= crate::stream::MAX_ROW_BITS {
+                if let Some((bits, cand, e)) = self.try_row(fitter, (t, q), len) {
                     fails = 0;
                     let rate = f64::from(bits) / len as f64;
                     if best.as_ref().is_none_or(|b| rate <= b.0) {
-                        best = Some((rate, cand, ends));
+                        best = Some((rate, cand, e));
                     }
                 } else {
                     fails += 1;
@@ -1034,18 +1108,7 @@ impl Session {
                 }
             }
             let Some((_, r, e)) = best else {
-                // Not even a one-tick row passes: find the joint that fails
-                // and say so (never emit a row that misses tol).
-                let kb = self.knot(tick + 1);
-                let hi = t.partition_point(|&x| x <= kb + self.late());
-                let joint = member_iter(members, self.cfg.joints)
-                    .find(|&j| {
-                        fitter
-                            .best_block(&q[j], lo, hi, ka, kb - ka, self.state[j])
-                            .is_none()
-                    })
-                    .unwrap_or(0);
-                return Err(EncodeError::Unencodable { joint, tick });
+                return Err(self.unencodable(fitter, (t, q)));
             };
             row = r;
             ends = e;
@@ -1057,7 +1120,7 @@ impl Session {
         if self.p.spans == Spans::PerJoint {
             loop {
                 match self.joint_segments(
-                    &mut fitter,
+                    fitter,
                     &geo,
                     &shared_kinks,
                     reserve,
@@ -1082,6 +1145,115 @@ impl Session {
         self.state = ends;
         self.sched.advance(&row);
         Ok(true)
+    }
+
+    /// The row of span `len` [ticks] in which every member joint takes its
+    /// cheapest passing block, with its bits and the joints' end states;
+    /// `None` if a joint has no passing block or the row exceeds
+    /// [`crate::stream::MAX_ROW_BITS`].
+    fn try_row(
+        &self,
+        fitter: &mut Fitter<'_>,
+        (t, q): (&[f64], &[Vec<f64>]),
+        len: u64,
+    ) -> Option<(u32, Row, [State; MAX_JOINTS])> {
+        let tick = self.tick();
+        let ka = self.knot(tick);
+        let lo = t.partition_point(|&x| x < ka - 1e-9);
+        let kb = self.knot(tick + len);
+        let hi = t.partition_point(|&x| x <= kb + self.late());
+        let mut row = Row {
+            members: self.sched.members(),
+            ..Row::default()
+        };
+        let mut ends = self.state;
+        for j in member_iter(row.members, self.cfg.joints) {
+            let c = fitter.best_block(&q[j], lo, hi, ka, kb - ka, self.state[j])?;
+            row.ticks[j] = len as u32;
+            row.blocks[j] = c.block;
+            ends[j] = c.end;
+        }
+        // A row must fit one frame.
+        let bits = row.bit_len(&self.cfg);
+        (bits <= crate::stream::MAX_ROW_BITS).then_some((bits, row, ends))
+    }
+
+    /// The error when not even a one-tick row passes: the first member
+    /// joint without a passing block (never emit a row that misses tol).
+    fn unencodable(&self, fitter: &mut Fitter<'_>, (t, q): (&[f64], &[Vec<f64>])) -> EncodeError {
+        let tick = self.tick();
+        let ka = self.knot(tick);
+        let lo = t.partition_point(|&x| x < ka - 1e-9);
+        let kb = self.knot(tick + 1);
+        let hi = t.partition_point(|&x| x <= kb + self.late());
+        let joint = member_iter(self.sched.members(), self.cfg.joints)
+            .find(|&j| {
+                fitter
+                    .best_block(&q[j], lo, hi, ka, kb - ka, self.state[j])
+                    .is_none()
+            })
+            .unwrap_or(0);
+        EncodeError::Unencodable { joint, tick }
+    }
+
+    /// [`Effort::Fast`]: shared spans; a local search for the fewest bits
+    /// per tick from the previous row's span (rows tend to be alike): halve
+    /// until a row passes, then step 25 % longer while the rate falls, or
+    /// else 20 % shorter while it falls. Three to five row fits instead of
+    /// the full search's sixty-odd, and no switch-point scan.
+    fn fast_row(
+        &self,
+        fitter: &mut Fitter<'_>,
+        (t, q): (&[f64], &[Vec<f64>]),
+        max_len: u64,
+    ) -> Result<(Row, [State; MAX_JOINTS]), EncodeError> {
+        let mut best: Option<(f64, Row, [State; MAX_JOINTS])> = None;
+        let guess = self.last_len.clamp(1, max_len);
+        // Bits per tick of the row of span `len` (None: no such row).
+        let mut rate = |fitter: &mut Fitter<'_>, len: u64| -> Option<f64> {
+            let (bits, row, ends) = self.try_row(fitter, (t, q), len)?;
+            let r = f64::from(bits) / len as f64;
+            if best.as_ref().is_none_or(|b| r <= b.0) {
+                best = Some((r, row, ends));
+            }
+            Some(r)
+        };
+        let up = |len: u64| (len + len.div_ceil(4)).min(max_len);
+        let down = |len: u64| len - len / 5;
+        // A passing span near the guess: halve from a failing guess.
+        let (mut at, mut r_at) = (guess, rate(fitter, guess));
+        let mut fail_above = None;
+        while r_at.is_none() && at > 1 {
+            fail_above = Some(at);
+            at /= 2;
+            r_at = rate(fitter, at);
+        }
+        let Some(mut r_at) = r_at else {
+            return Err(self.unencodable(fitter, (t, q)));
+        };
+        // Walk towards the lower rate in 25 % steps while it falls.
+        let mut moved_up = false;
+        while at < max_len && fail_above.is_none_or(|f| up(at) < f) {
+            match rate(fitter, up(at)) {
+                Some(r) if r < r_at => {
+                    (at, r_at) = (up(at), r);
+                    moved_up = true;
+                }
+                _ => break,
+            }
+        }
+        if !moved_up {
+            while at > 1 {
+                match rate(fitter, down(at)) {
+                    Some(r) if r < r_at => (at, r_at) = (down(at), r),
+                    _ => break,
+                }
+            }
+        }
+        match best {
+            Some((_, row, ends)) => Ok((row, ends)),
+            None => Err(self.unencodable(fitter, (t, q))),
+        }
     }
 
     /// Chooses each member joint's span and block in turn (per-joint spans).

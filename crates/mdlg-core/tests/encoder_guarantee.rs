@@ -2,7 +2,7 @@
 //! bits: write the stream, read it back, decode, compare with the input.
 
 use mdlg_core::bits::{BitReader, BitWriter};
-use mdlg_core::encoder::{encode, EncoderParams, OnlineEncoder, Spans};
+use mdlg_core::encoder::{encode, Effort, EncoderParams, OnlineEncoder, Spans};
 use mdlg_core::poly::{Continuity, Segment, State};
 use mdlg_core::stream::{member_iter, Row, Schedule, StartRecord, StreamDecoder, MAX_JOINTS};
 use mdlg_core::Trajectory;
@@ -98,10 +98,12 @@ fn paper_data_meets_tol_through_the_bits() {
         ))
         .unwrap();
         for cont in [Continuity::C0, Continuity::C1, Continuity::C2] {
-            for (tol, spans) in [
-                (1e-4, Spans::Shared),
-                (0.004f64.to_radians(), Spans::Best),
-                (1e-5, Spans::PerJoint),
+            for (tol, spans, effort) in [
+                (1e-4, Spans::Shared, Effort::Best),
+                (0.004f64.to_radians(), Spans::Best, Effort::Best),
+                (1e-5, Spans::PerJoint, Effort::Best),
+                (1e-4, Spans::Best, Effort::Fast),
+                (1e-5, Spans::Best, Effort::Fast),
             ] {
                 let enc = encode(
                     &traj,
@@ -109,10 +111,11 @@ fn paper_data_meets_tol_through_the_bits() {
                         tol,
                         continuity: cont,
                         spans,
+                        effort,
                         ..Default::default()
                     },
                 )
-                .unwrap_or_else(|e| panic!("PVT{i} {cont:?} {tol:e} {spans:?}: {e}"));
+                .unwrap_or_else(|e| panic!("PVT{i} {cont:?} {tol:e} {spans:?} {effort:?}: {e}"));
                 let r = rebuild_from_bits(&enc, traj.times());
                 let e = max_err(&traj, &r);
                 assert!(
@@ -200,8 +203,29 @@ fn online_encoder_emits_the_offline_rows_with_bounded_delay() {
     // identical; with `Spans::Best` it also tries per-joint spans and keeps
     // the smaller stream, which the online encoder can only match or exceed.
     assert!(online(best).0.bits() >= encode(&traj, &best).unwrap().bits());
-    for spans in [Spans::Shared, Spans::PerJoint] {
-        let p = EncoderParams { spans, ..best };
+    let fast = EncoderParams {
+        effort: Effort::Fast,
+        ..best
+    };
+    for (spans, p) in [
+        (
+            Spans::Shared,
+            EncoderParams {
+                spans: Spans::Shared,
+                ..best
+            },
+        ),
+        (
+            Spans::PerJoint,
+            EncoderParams {
+                spans: Spans::PerJoint,
+                ..best
+            },
+        ),
+        // The fast search keeps state from row to row (the previous span):
+        // online it must make the same choices.
+        (Spans::Best, fast),
+    ] {
         let offline = encode(&traj, &p).unwrap();
         let (all, emitted_at) = online(p);
         assert_eq!(all.rows, offline.rows, "{spans:?}");
@@ -227,6 +251,7 @@ proptest! {
         noise in 0.0f64..1.0,
         cont in 0u8..3,
         jitter in 0.0f64..0.1,
+        fast in any::<bool>(),
     ) {
         let tol = 10f64.powf(-tol_exp);
         let base = planner_like(&seed, 3, 1500, 0.001);
@@ -239,11 +264,12 @@ proptest! {
         let q: Vec<Vec<f64>> = (0..3).map(|j| base.joint(j).iter().enumerate()
             .map(|(k, v)| v + noise * 2.0 * tol * (((k * 7919 + j * 104729) % 1000) as f64 / 500.0 - 1.0)).collect()).collect();
         let traj = Trajectory::new(times, q).unwrap();
-        let p = EncoderParams { tol, continuity: Continuity::from_order(cont).unwrap(), ..Default::default() };
+        let effort = if fast { Effort::Fast } else { Effort::Best };
+        let p = EncoderParams { tol, continuity: Continuity::from_order(cont).unwrap(), effort, ..Default::default() };
         let enc = encode(&traj, &p).unwrap();
         let r = rebuild_from_bits(&enc, traj.times());
         let e = max_err(&traj, &r);
-        prop_assert!(e <= tol, "max error {e:e} > tol {tol:e}");
+        prop_assert!(e <= tol, "{effort:?}: max error {e:e} > tol {tol:e}");
     }
 }
 
@@ -271,9 +297,15 @@ fn extreme_input_meets_tol_or_is_an_error() {
     )
     .unwrap();
     for (name, traj) in [("fast", &fast), ("wild", &wild)] {
-        for tol in [1e-4, 1e-5] {
+        for (tol, effort) in [
+            (1e-4, Effort::Best),
+            (1e-5, Effort::Best),
+            (1e-4, Effort::Fast),
+            (1e-5, Effort::Fast),
+        ] {
             let p = EncoderParams {
                 tol,
+                effort,
                 ..Default::default()
             };
             match encode(traj, &p) {
