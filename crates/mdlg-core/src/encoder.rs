@@ -442,6 +442,8 @@ struct Fitter<'a> {
     /// Interval (first sample, end sample, start, duration bits) → design.
     index: alloc::collections::BTreeMap<(usize, usize, u64, u64), usize>,
     design_rows: usize,
+    /// [`Effort::Fast`]: take the first passing number of terms.
+    fast: bool,
 }
 
 /// Buffers a fitter leaves to the next one (the encoder makes one per row).
@@ -475,6 +477,7 @@ impl<'a> Fitter<'a> {
             spare: pool.designs,
             index: alloc::collections::BTreeMap::new(),
             design_rows: 0,
+            fast: p.effort == Effort::Fast,
         }
     }
 
@@ -526,8 +529,10 @@ impl<'a> Fitter<'a> {
         sc.y.clear();
         let hold = Segment::hold(t0, dur, start, self.cfg.cont);
         let mut hold_ok = true;
+        // `hold.pos_tau(τ)`, operation for operation.
+        let (v0, a0) = (start.v * dur, start.a * dur * dur);
         for (&tau, &qk) in design.tau.iter().zip(&q[lo..hi]) {
-            let base = hold.pos_tau(tau);
+            let base = start.p + v0 * tau + 0.5 * a0 * tau * tau;
             sc.y.push(qk - base);
             if crate::math::abs(qk - base) > self.tol {
                 hold_ok = false;
@@ -650,7 +655,7 @@ impl<'a> Fitter<'a> {
                 misses_after_pass += 1;
             }
             // Past the first passing degree, more terms rarely save bits.
-            if best.is_some() && (passed || misses_after_pass > 1) && n > r + 2 {
+            if best.is_some() && (passed || misses_after_pass > 1) && (n > r + 2 || self.fast) {
                 break;
             }
         }
