@@ -348,6 +348,8 @@ struct Design {
     basis: Vec<[f64; MAX_COEFS]>,
     /// Basis values computed per sample (the leading columns of `basis`).
     cols: usize,
+    /// Per sample, the recurrence state after the last column computed.
+    leg: Vec<[f64; 4]>,
     g: [[f64; MAX_COEFS]; MAX_COEFS],
     have: usize,
     /// Weight of the end-pull rows and the rows themselves.
@@ -362,6 +364,7 @@ impl Design {
         self.tau.clear();
         self.tau.extend(t.iter().map(|&x| (x - t0) / dur));
         self.basis.clear();
+        self.leg.clear();
         self.cols = 0;
         let m = self.tau.len();
         let w = END_PULL * (pull_growth * crate::math::sqrt(m as f64)).max(1.0);
@@ -379,21 +382,18 @@ impl Design {
     }
 
     /// Makes the first `n` basis values of every sample available: at
-    /// first [`FIRST_COLS`], then all `nmax` (most blocks need few terms,
-    /// and a column's values do not depend on how many follow it).
+    /// first at least [`FIRST_COLS`], later only the columns added (most
+    /// blocks need few terms; the recurrence resumes where it stopped).
     fn ensure_basis(&mut self, r: usize, n: usize, nmax: usize) {
-        if self.cols >= n && self.basis.len() == self.tau.len() {
+        if self.cols >= n {
             return;
         }
-        let cols = if self.cols == 0 {
-            n.max(FIRST_COLS)
-        } else {
-            nmax
-        }
-        .min(nmax);
+        let cols = if self.cols == 0 { n.max(FIRST_COLS) } else { n }.min(nmax);
+        let from = self.cols;
         self.basis.resize(self.tau.len(), [0.0; MAX_COEFS]);
-        for (row, &tau) in self.basis.iter_mut().zip(&self.tau) {
-            crate::poly::basis_values(r, tau, &mut row[..cols]);
+        self.leg.resize(self.tau.len(), [0.0; 4]);
+        for ((row, st), &tau) in self.basis.iter_mut().zip(&mut self.leg).zip(&self.tau) {
+            crate::poly::basis_values_from(r, tau, &mut row[..cols], from, st);
         }
         self.cols = cols;
     }

@@ -166,17 +166,33 @@ const LEGENDRE_AB: [(f64, f64); MAX_BUBBLES] = {
 /// in O(n) instead of O(n²). What the joint plays is checked separately with
 /// [`Segment::pos_tau`], the joint's own arithmetic.
 pub fn basis_values(r: usize, tau: f64, out: &mut [f64]) {
+    let mut st = [0.0; 4];
+    basis_values_from(r, tau, out, 0, &mut st);
+}
+
+/// [`basis_values`] in steps: writes the values `from..out.len()`, where
+/// `st` is what the call that wrote `..from` left (anything when `from` is
+/// 0). `from` is 0 or at least `r + 1`. The values are those of one
+/// [`basis_values`] call, bit for bit (the same operations in the same
+/// order), so a fit can add terms without recomputing the first ones.
+pub fn basis_values_from(r: usize, tau: f64, out: &mut [f64], from: usize, st: &mut [f64; 4]) {
     let n = out.len();
-    for (e, v) in out.iter_mut().enumerate().take((r + 1).min(n)) {
-        *v = endpoint(r, e, tau).0;
+    // st = [w, x, p0, p1]: the bubbles' weight, 2τ − 1, and the last two
+    // Legendre values of the recurrence.
+    if from == 0 {
+        for (e, v) in out.iter_mut().enumerate().take((r + 1).min(n)) {
+            *v = endpoint(r, e, tau).0;
+        }
+        if n <= r + 1 {
+            return;
+        }
+        let x = 2.0 * tau - 1.0;
+        *st = [bubble_weight(r, tau).0, x, 1.0, x];
     }
-    if n <= r + 1 {
-        return;
-    }
-    let w = bubble_weight(r, tau).0;
-    let x = 2.0 * tau - 1.0;
-    let (mut p0, mut p1) = (1.0, x);
-    for (m, v) in out[r + 1..].iter_mut().enumerate() {
+    let [w, x, mut p0, mut p1] = *st;
+    let first = from.max(r + 1);
+    for (k, v) in out.iter_mut().enumerate().skip(first) {
+        let m = k - r - 1;
         let lp = match m {
             0 => 1.0,
             1 => x,
@@ -189,6 +205,7 @@ pub fn basis_values(r: usize, tau: f64, out: &mut [f64]) {
         };
         *v = w * lp;
     }
+    *st = [w, x, p0, p1];
 }
 
 /// The bubbles' weight `w = 4^{r+1} u^{r+1}`, `u = τ − τ²`, with its first
