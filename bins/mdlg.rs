@@ -552,7 +552,7 @@ fn main() -> Result<()> {
 fn print_compare(name: &str, tol: f64, figs: &[mdlg::baselines::Figures]) {
     let best = figs
         .iter()
-        .filter(|f| f.method != "mdlg" && f.error.is_none())
+        .filter(|f| !f.method.starts_with("mdlg") && f.error.is_none())
         .map(|f| f.wire_bits)
         .min()
         .unwrap_or(0);

@@ -864,38 +864,41 @@ fn err_of(traj: &Trajectory, rec: &[Vec<f64>]) -> f64 {
         )
 }
 
-/// MDLg (default encoder, C1) and every baseline on `traj` at `tol`: each
-/// method's frames, decoded back and compared with the input at every sample.
-/// A baseline that cannot carry the input gets [`Figures::error`]; an MDLg
-/// failure is the error.
+/// MDLg (default encoder, C1; then its fast search, `mdlg-fast`) and every
+/// baseline on `traj` at `tol`: each method's frames, decoded back and
+/// compared with the input at every sample. A baseline that cannot carry
+/// the input gets [`Figures::error`]; an MDLg failure is the error.
 pub fn compare(traj: &Trajectory, tol: f64) -> anyhow::Result<Vec<Figures>> {
-    use mdlg_core::encoder::{encode as mdlg_encode, play, EncoderParams};
+    use mdlg_core::encoder::{encode as mdlg_encode, play, Effort, EncoderParams};
     let mut out = Vec::new();
-    let enc = mdlg_encode(
-        traj,
-        &EncoderParams {
-            tol,
-            ..EncoderParams::default()
-        },
-    )?;
-    let mut frames = Vec::new();
-    mdlg_wire::msg::pack_stream(&enc.start, &enc.rows, |f| frames.push(f))?;
-    // Decode from the frames alone.
-    let mut rd = mdlg_wire::msg::SegmentReader::new();
-    let (mut start, mut rows) = (None, Vec::new());
-    for f in &frames {
-        if let mdlg_wire::msg::Message::Segments(s) = mdlg_wire::msg::decode(f)? {
-            rd.read(&s, |st| start = Some(*st), |r| rows.push(*r))?;
+    for (name, effort) in [("mdlg", Effort::Best), ("mdlg-fast", Effort::Fast)] {
+        let enc = mdlg_encode(
+            traj,
+            &EncoderParams {
+                tol,
+                effort,
+                ..EncoderParams::default()
+            },
+        )?;
+        let mut frames = Vec::new();
+        mdlg_wire::msg::pack_stream(&enc.start, &enc.rows, |f| frames.push(f))?;
+        // Decode from the frames alone.
+        let mut rd = mdlg_wire::msg::SegmentReader::new();
+        let (mut start, mut rows) = (None, Vec::new());
+        for f in &frames {
+            if let mdlg_wire::msg::Message::Segments(s) = mdlg_wire::msg::decode(f)? {
+                rd.read(&s, |st| start = Some(*st), |r| rows.push(*r))?;
+            }
         }
+        let start = start.ok_or_else(|| anyhow::anyhow!("no start record"))?;
+        let rec = play(&start, &rows, traj.times()[0], traj.times());
+        let numbers = rows
+            .iter()
+            .map(|r| r.blocks.iter().map(|b| u64::from(b.n)).sum::<u64>())
+            .sum::<u64>()
+            + u64::from(start.config.joints);
+        out.push(figures(name, &frames, numbers, err_of(traj, &rec)));
     }
-    let start = start.ok_or_else(|| anyhow::anyhow!("no start record"))?;
-    let rec = play(&start, &rows, traj.times()[0], traj.times());
-    let numbers = rows
-        .iter()
-        .map(|r| r.blocks.iter().map(|b| u64::from(b.n)).sum::<u64>())
-        .sum::<u64>()
-        + u64::from(start.config.joints);
-    out.push(figures("mdlg", &frames, numbers, err_of(traj, &rec)));
     let t0 = traj.times()[0];
     let rel: Vec<f64> = traj.times().iter().map(|t| t - t0).collect();
     for kind in Kind::ALL {

@@ -18,7 +18,11 @@ fn mdlg_needs_at_most_half_the_bits_of_the_best_baseline() {
             },
         );
         let figs = compare(&traj, tol).unwrap();
-        assert_eq!(figs.len(), 6);
+        assert_eq!(figs.len(), 7);
+        assert_eq!(
+            (figs[0].method.as_str(), figs[1].method.as_str()),
+            ("mdlg", "mdlg-fast")
+        );
         for f in &figs {
             assert!(f.error.is_none(), "{}: {:?}", f.method, f.error);
             assert!(
@@ -31,7 +35,7 @@ fn mdlg_needs_at_most_half_the_bits_of_the_best_baseline() {
             assert!(f.wire_bits > 0 && f.frames > 0);
         }
         let mdlg = figs[0].wire_bits;
-        let best = figs[1..].iter().map(|f| f.wire_bits).min().unwrap();
+        let best = figs[2..].iter().map(|f| f.wire_bits).min().unwrap();
         assert!(
             2 * mdlg <= best,
             "{} at {tol}: mdlg {mdlg} bits, best baseline {best}",
