@@ -922,6 +922,8 @@ struct Session {
     t0: f64,
     /// The previous row's span [ticks] (the fast search starts there).
     last_len: u64,
+    /// The fast search's first direction from the previous span (longer?).
+    up_first: core::cell::Cell<bool>,
     /// Fit buffers kept from row to row.
     pool: Pool,
 }
@@ -992,6 +994,7 @@ impl Session {
             end_tick,
             t0,
             last_len: 1,
+            up_first: core::cell::Cell::new(true),
             pool: Pool::default(),
         })
     }
@@ -1236,24 +1239,28 @@ impl Session {
         let Some(mut r_at) = r_at else {
             return Err(self.unencodable(fitter, (t, q)));
         };
-        // Walk towards the lower rate in 25 % steps while it falls.
-        let mut moved_up = false;
-        while at < max_len && fail_above.is_none_or(|f| up(at) < f) {
-            match rate(fitter, up(at)) {
-                Some(r) if r < r_at => {
-                    (at, r_at) = (up(at), r);
-                    moved_up = true;
-                }
-                _ => break,
-            }
-        }
-        if !moved_up {
-            while at > 1 {
-                match rate(fitter, down(at)) {
-                    Some(r) if r < r_at => (at, r_at) = (down(at), r),
+        // Walk in the direction that paid last time, in 25 % / 20 % steps
+        // while the rate falls; a walk that does not move turns the next
+        // row's first direction round.
+        let up_first = self.up_first.get();
+        let mut moved = false;
+        if up_first {
+            while at < max_len && fail_above.is_none_or(|f| up(at) < f) {
+                match rate(fitter, up(at)) {
+                    Some(r) if r < r_at => (at, r_at, moved) = (up(at), r, true),
                     _ => break,
                 }
             }
+        } else {
+            while at > 1 {
+                match rate(fitter, down(at)) {
+                    Some(r) if r < r_at => (at, r_at, moved) = (down(at), r, true),
+                    _ => break,
+                }
+            }
+        }
+        if !moved {
+            self.up_first.set(!up_first);
         }
         match best {
             Some((_, row, ends)) => Ok((row, ends)),
