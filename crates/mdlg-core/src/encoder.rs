@@ -382,13 +382,19 @@ impl Design {
     }
 
     /// Makes the first `n` basis values of every sample available: at
-    /// first at least [`FIRST_COLS`], later only the columns added (most
-    /// blocks need few terms; the recurrence resumes where it stopped).
+    /// first at least [`FIRST_COLS`], later at least three more at a time
+    /// (most blocks need few terms; the recurrence resumes where it
+    /// stopped, so no value is computed twice).
     fn ensure_basis(&mut self, r: usize, n: usize, nmax: usize) {
         if self.cols >= n {
             return;
         }
-        let cols = if self.cols == 0 { n.max(FIRST_COLS) } else { n }.min(nmax);
+        let cols = if self.cols == 0 {
+            n.max(FIRST_COLS)
+        } else {
+            n.max(self.cols + 3)
+        }
+        .min(nmax);
         let from = self.cols;
         self.basis.resize(self.tau.len(), [0.0; MAX_COEFS]);
         self.leg.resize(self.tau.len(), [0.0; 4]);
@@ -418,9 +424,10 @@ impl Design {
     }
 }
 
-/// Basis values a design computes first (C1: the end-point terms and six
-/// bubbles).
-const FIRST_COLS: usize = 8;
+/// Basis values a design computes first (C1: the end-point terms and four
+/// bubbles). Measured by instruction counts (callgrind) of the fast search
+/// on a generated 20 s `ptp` trajectory: 4, 6, 8 and all are within 10 %.
+const FIRST_COLS: usize = 6;
 
 /// Designs kept per row search before the cache is emptied (rows of basis
 /// values: about 8 MB).
@@ -733,8 +740,9 @@ fn fit_within(
     n: usize,
     tol: f64,
 ) -> bool {
+    let h = &h[..n];
     basis.iter().zip(y).all(|(b, &y)| {
-        let f: f64 = (0..n).map(|i| h[i] * b[i]).sum();
+        let f: f64 = h.iter().zip(&b[..n]).map(|(c, v)| c * v).sum();
         crate::math::abs(f - y) <= tol
     })
 }
@@ -795,7 +803,7 @@ fn quantise_and_check(
             .zip(y)
             .zip(tau.iter().zip(q))
             .all(|((b, &yk), (&tau, &qk))| {
-                let f: f64 = (0..n).map(|i| c[i] * b[i]).sum();
+                let f: f64 = c[..n].iter().zip(&b[..n]).map(|(c, v)| c * v).sum();
                 let e = crate::math::abs(f - yk);
                 e <= tol - slack
                     || (e <= tol + slack && crate::math::abs(seg.pos_tau(tau) - qk) <= tol)

@@ -190,20 +190,19 @@ pub fn basis_values_from(r: usize, tau: f64, out: &mut [f64], from: usize, st: &
         *st = [bubble_weight(r, tau).0, x, 1.0, x];
     }
     let [w, x, mut p0, mut p1] = *st;
-    let first = from.max(r + 1);
-    for (k, v) in out.iter_mut().enumerate().skip(first) {
-        let m = k - r - 1;
-        let lp = match m {
-            0 => 1.0,
-            1 => x,
-            _ => {
-                let (a, b) = LEGENDRE_AB[m - 1];
-                let p2 = a * x * p1 - b * p0;
-                (p0, p1) = (p1, p2);
-                p2
-            }
-        };
-        *v = w * lp;
+    let mut k = from.max(r + 1);
+    // The first two bubbles, then the recurrence.
+    while k < n && k < r + 3 {
+        out[k] = w * if k == r + 1 { 1.0 } else { x };
+        k += 1;
+    }
+    let ab = &LEGENDRE_AB[..];
+    while k < n {
+        let (a, b) = ab[k - r - 2];
+        let p2 = a * x * p1 - b * p0;
+        (p0, p1) = (p1, p2);
+        out[k] = w * p2;
+        k += 1;
     }
     *st = [w, x, p0, p1];
 }
