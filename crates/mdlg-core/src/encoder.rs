@@ -6,8 +6,11 @@
 //! `|q̂ⱼ(tₖ) − qⱼ(tₖ)| ≤ tol`, where `q̂` is what [`StreamDecoder`] rebuilds
 //! from the quantised rows, i.e. what a joint plays. The encoder does not
 //! trust its own fit: every candidate block is quantised, turned into the
-//! joint's [`Segment`] by the same code the joint runs, and evaluated at every
-//! sample it covers. A block that misses `tol` is rejected. A one-tick row
+//! joint's [`Segment`] by the same code the joint runs, and checked at every
+//! sample it covers: with the fit's basis values where the error lies more
+//! than a rounding margin (10⁻¹² of the magnitudes involved) from `tol`, by
+//! evaluating the segment exactly as the joint does where it lies closer.
+//! A block that misses `tol` is rejected. A one-tick row
 //! passes whenever its coefficients fit the coded range (its end-point
 //! coefficient pins the next sample to within half a step ≤ tol/2); if not
 //! even that holds (motion far too fast for the sampling at this `tol`),
@@ -24,7 +27,11 @@
 //! bits per tick wins. With per-joint spans ([`Spans::PerJoint`]) each
 //! member joint runs the same search alone, in joint order, and a span equal
 //! to the previous member's costs one bit. Bits, not coefficients, are the
-//! cost; [`encode`] keeps the better of the two.
+//! cost; [`encode`] keeps the better of the two. [`Effort::Fast`] replaces
+//! the candidate scan by a local search from the previous row's span
+//! (shared spans only): three to five row fits per row instead of
+//! sixty-odd, for more bits (figures in the README). Every joint fitted
+//! over the same interval shares its basis values and Gram matrix.
 //!
 //! **Delay.** A segment never spans more than `max_ticks` ticks, and the
 //! search at a knot looks at no sample beyond it: [`OnlineEncoder`] emits each
