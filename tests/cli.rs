@@ -49,7 +49,14 @@ fn gen_encode_decode_round_trip_within_tol() {
         String::from_utf8_lossy(&out.stderr)
     );
     let tol = 1e-4;
-    for method in ["mdlg", "pvt", "stream"] {
+    for (transport, effort) in [
+        ("mdlg", "best"),
+        ("mdlg", "fast"),
+        ("pvt", "best"),
+        ("stream", "best"),
+    ] {
+        // `method` names the run in messages and file names.
+        let method = &*format!("{transport}-{effort}");
         let log = dir.join(format!("{method}.log"));
         let out = mdlg(&[
             "encode",
@@ -57,7 +64,9 @@ fn gen_encode_decode_round_trip_within_tol() {
             "--tol",
             "1e-4",
             "--method",
-            method,
+            transport,
+            "--effort",
+            effort,
             "-o",
             &s(&log),
             "--json",
