@@ -1,6 +1,6 @@
 //! `mdlg`: encode, decode and inspect MDLg trajectories as CAN-FD frames.
 //!
-//! - `mdlg encode <traj.csv> --tol <rad> [--method mdlg|paper|stream|pvt] [--continuity c0|c1|c2] [--spans shared|per-joint|best] [--lookahead N] [--effort best|fast] [--atoms atoms.bin] -o <frames.log> [--json]`
+//! - `mdlg encode <traj.csv> --tol <rad> [--method mdlg|paper|stream|pvt] [--continuity c0|c1|c2] [--spans shared|per-joint|best] [--lookahead N] [--effort best|fast] [--no-warps] [--atoms atoms.bin] -o <frames.log> [--json]`
 //! - `mdlg decode <frames.log> -o <recon.csv> [--at <traj.csv>]`
 //! - `mdlg inspect <frames.log> [--json]`
 //! - `mdlg learn <traj.csv>... --tol <rad> [--atoms 1..4] -o <atoms.bin>`: learned atoms for `encode --atoms`
@@ -55,7 +55,7 @@ enum SpansArg {
 enum EffortArg {
     /// The full search (fewest bits).
     Best,
-    /// Shared spans by doubling and bisection (an order of magnitude faster).
+    /// Shared spans by a local search from the previous row (two orders of magnitude faster).
     Fast,
 }
 
@@ -106,6 +106,10 @@ enum Cmd {
         /// Search effort (mdlg): `fast` uses shared spans whatever `--spans` says.
         #[arg(long, value_enum, default_value = "best")]
         effort: EffortArg,
+        /// No time-warped blocks (mdlg, full search; the start record then
+        /// says so and blocks spend no bit on it).
+        #[arg(long)]
+        no_warps: bool,
         /// Learned atoms (from `mdlg learn`): sent first as setup frames and
         /// used where they pay; dropped if the stream plus the setup would
         /// not be shorter (mdlg).
@@ -256,6 +260,7 @@ fn main() -> Result<()> {
             spans,
             lookahead,
             effort,
+            no_warps,
             atoms,
             output,
             json,
@@ -293,6 +298,7 @@ fn main() -> Result<()> {
                     EffortArg::Best => Effort::Best,
                     EffortArg::Fast => Effort::Fast,
                 },
+                warps: !no_warps,
                 ..Default::default()
             };
             let clock = std::time::Instant::now();

@@ -65,10 +65,11 @@ fn main() -> anyhow::Result<()> {
             .map(|&j| {
                 let bl = &row.blocks[j];
                 format!(
-                    "j{j}:{}t/{}/{}b",
+                    "j{j}:{}t/{}/{}b/w{}",
                     row.ticks[j],
                     bl.n,
-                    bl.bit_len(&enc.start.config)
+                    bl.bit_len(&enc.start.config),
+                    bl.warp
                 )
             })
             .collect();

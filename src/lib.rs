@@ -38,6 +38,7 @@ pub mod session {
         spans: mdlg_core::encoder::Spans::Best,
         lookahead: mdlg_core::encoder::DEFAULT_LOOKAHEAD,
         effort: mdlg_core::encoder::Effort::Best,
+        warps: true,
         atoms: None,
     };
 

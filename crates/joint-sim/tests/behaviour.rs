@@ -57,6 +57,7 @@ fn arb_stream() -> impl Strategy<Value = (StartRecord, Vec<Row>)> {
                 tick_us: 1000,
                 span_k: 8,
                 atoms: None,
+                warps: true,
             };
             let mut p0 = [0i64; MAX_JOINTS];
             for (j, p) in p0.iter_mut().enumerate().take(usize::from(joints)) {
@@ -84,11 +85,16 @@ fn arb_stream() -> impl Strategy<Value = (StartRecord, Vec<Row>)> {
                         prev = Some(row.ticks[j]);
                         let (bubbles, z) = blocks[j];
                         let n = cont.order() + 1 + bubbles.min(MAX_BUBBLES);
+                        // Mild warps, −3 ..= 3 eighths (strong ones amplify the
+                        // inherited velocity, 1/(1 + a), and random chains of
+                        // them run off to magnitudes where the checks below
+                        // measure rounding).
                         let mut b = Block {
                             n: n as u8,
                             s: 0,
                             k: 4,
                             kb: 3,
+                            warp: (z.rem_euclid(7) - 3) as i8,
                             ..Block::default()
                         };
                         for i in 0..n {
@@ -217,6 +223,7 @@ fn ramp_stream() -> (StartRecord, Vec<Row>) {
         tick_us: 1000,
         span_k: 8,
         atoms: None,
+        warps: false,
     };
     // Hermite C1 end-point terms: position change and end velocity (scaled).
     let q = cfg.unit();

@@ -73,6 +73,9 @@ pub struct EncoderParams {
     pub lookahead: usize,
     /// How hard the encoder searches. Default [`Effort::Best`].
     pub effort: Effort,
+    /// Let blocks carry a time warp ([`crate::poly::warp`]) where it saves
+    /// bits (full search only). Default true.
+    pub warps: bool,
     /// Learned atoms the joints hold (sent beforehand as setup traffic);
     /// blocks use them where they take fewer bits than bubbles. Their `r`
     /// must match `continuity`. Default none.
@@ -114,8 +117,10 @@ pub enum Effort {
     #[default]
     Best,
     /// Shared spans only (whatever [`EncoderParams::spans`] says), found by
-    /// doubling and bisection from the previous row's span: an order of
-    /// magnitude fewer fits for some more bits (figures in the README).
+    /// a local search from the previous row's span: two orders of magnitude
+    /// faster for some more bits (figures in the README). If its chain of
+    /// rows gets stuck (no row passes), [`encode`] falls back to the full
+    /// search; [`OnlineEncoder`] returns the error.
     Fast,
 }
 
@@ -130,6 +135,7 @@ impl Default for EncoderParams {
             spans: Spans::Best,
             lookahead: DEFAULT_LOOKAHEAD,
             effort: Effort::Best,
+            warps: true,
             atoms: None,
         }
     }
@@ -357,6 +363,8 @@ struct Design {
     cols: usize,
     /// Per sample, the recurrence state after the last column computed.
     leg: Vec<[f64; 4]>,
+    /// The blocks' time warp `a` (the basis runs on `u(τ)`).
+    warp: f64,
     g: [[f64; MAX_COEFS]; MAX_COEFS],
     have: usize,
     /// Weight of the end-pull rows and the rows themselves.
@@ -367,7 +375,18 @@ struct Design {
 impl Design {
     /// Makes this the design of samples at times `t` on `(t0, dur)`,
     /// keeping the buffers' capacity.
-    fn reset(&mut self, t: &[f64], t0: f64, dur: f64, r: usize, nmax: usize, pull_growth: f64) {
+    #[allow(clippy::too_many_arguments)]
+    fn reset(
+        &mut self,
+        t: &[f64],
+        t0: f64,
+        dur: f64,
+        r: usize,
+        nmax: usize,
+        pull_growth: f64,
+        warp: f64,
+    ) {
+        self.warp = warp;
         self.tau.clear();
         self.tau.extend(t.iter().map(|&x| (x - t0) / dur));
         self.basis.clear();
@@ -376,10 +395,17 @@ impl Design {
         let m = self.tau.len();
         let w = END_PULL * (pull_growth * crate::math::sqrt(m as f64)).max(1.0);
         let mut pull = [[0.0; MAX_COEFS]; 2];
+        // τ-derivatives at τ = 1 of each basis function of u(τ).
+        let (_, du, ddu) = crate::poly::warp(warp, 1.0);
         for (d, prow) in pull.iter_mut().enumerate().take(r) {
             for (i, v) in prow.iter_mut().enumerate().take(nmax) {
                 let (_, b1, b2) = basis(r, i, 1.0);
-                *v = w * if d == 0 { b1 } else { b2 };
+                let (d1, d2) = if warp == 0.0 {
+                    (b1, b2)
+                } else {
+                    (b1 * du, b2 * du * du + b1 * ddu)
+                };
+                *v = w * if d == 0 { d1 } else { d2 };
             }
         }
         self.g = [[0.0; MAX_COEFS]; MAX_COEFS];
@@ -405,8 +431,14 @@ impl Design {
         let from = self.cols;
         self.basis.resize(self.tau.len(), [0.0; MAX_COEFS]);
         self.leg.resize(self.tau.len(), [0.0; 4]);
+        let a = self.warp;
         for ((row, st), &tau) in self.basis.iter_mut().zip(&mut self.leg).zip(&self.tau) {
-            crate::poly::basis_values_from(r, tau, &mut row[..cols], from, st);
+            let u = if a == 0.0 {
+                tau
+            } else {
+                crate::poly::warp(a, tau).0
+            };
+            crate::poly::basis_values_from(r, u, &mut row[..cols], from, st);
         }
         self.cols = cols;
     }
@@ -436,6 +468,9 @@ impl Design {
 /// on a generated 20 s `ptp` trajectory: 4, 6, 8 and all are within 10 %.
 const FIRST_COLS: usize = 6;
 
+/// Bits a warped block must save over the unwarped one to be taken.
+const WARP_MARGIN: u32 = 3;
+
 /// Designs kept per row search before the cache is emptied (rows of basis
 /// values: about 8 MB).
 const DESIGN_ROWS: usize = 1 << 16;
@@ -453,11 +488,14 @@ struct Fitter<'a> {
     designs: Vec<Design>,
     /// Emptied designs whose buffers are reused.
     spare: Vec<Design>,
-    /// Interval (first sample, end sample, start, duration bits) → design.
-    index: alloc::collections::BTreeMap<(usize, usize, u64, u64), usize>,
+    /// Interval (first sample, end sample, start, duration bits, warp) → design.
+    index: alloc::collections::BTreeMap<(usize, usize, u64, u64, i8), usize>,
     design_rows: usize,
     /// [`Effort::Fast`]: take the first passing number of terms.
     fast: bool,
+    /// Try warped blocks (in streams with warps); off while the per-joint
+    /// look-ahead only estimates the rate of the segment that would follow.
+    try_warps: bool,
 }
 
 /// Buffers a fitter leaves to the next one (the encoder makes one per row).
@@ -492,6 +530,7 @@ impl<'a> Fitter<'a> {
             index: alloc::collections::BTreeMap::new(),
             design_rows: 0,
             fast: p.effort == Effort::Fast,
+            try_warps: true,
         }
     }
 
@@ -505,8 +544,8 @@ impl<'a> Fitter<'a> {
     }
 
     /// The design of samples `lo..hi` on the segment `(t0, dur)`.
-    fn design(&mut self, lo: usize, hi: usize, t0: f64, dur: f64) -> usize {
-        let key = (lo, hi, t0.to_bits(), dur.to_bits());
+    fn design(&mut self, lo: usize, hi: usize, t0: f64, dur: f64, warp: i8) -> usize {
+        let key = (lo, hi, t0.to_bits(), dur.to_bits(), warp);
         if let Some(&i) = self.index.get(&key) {
             return i;
         }
@@ -518,7 +557,15 @@ impl<'a> Fitter<'a> {
         let r = self.cfg.cont.order();
         let nmax = r + 1 + self.max_bubbles;
         let mut d = self.spare.pop().unwrap_or_default();
-        d.reset(&self.t[lo..hi], t0, dur, r, nmax, self.pull_growth);
+        d.reset(
+            &self.t[lo..hi],
+            t0,
+            dur,
+            r,
+            nmax,
+            self.pull_growth,
+            f64::from(warp) / 8.0,
+        );
         self.designs.push(d);
         self.design_rows += hi - lo;
         let i = self.designs.len() - 1;
@@ -526,7 +573,9 @@ impl<'a> Fitter<'a> {
         i
     }
 
-    /// Best block for samples `q[lo..hi]` on the segment `(t0, dur)` from `start`.
+    /// Best block for samples `q[lo..hi]` on the segment `(t0, dur)` from
+    /// `start`: unwarped, and (in streams with warps) with the warp the
+    /// data's end velocities suggest, whichever takes fewer bits.
     fn best_block(
         &mut self,
         q: &[f64],
@@ -536,20 +585,74 @@ impl<'a> Fitter<'a> {
         dur: f64,
         start: State,
     ) -> Option<Choice> {
+        let plain = self.best_block_warped(q, lo, hi, t0, dur, start, 0);
+        if !self.cfg.warps
+            || !self.try_warps
+            || plain.is_some_and(|c| c.block.n == 0)
+            || hi < lo + 4
+        {
+            return plain;
+        }
+        // A motion q₀ + Δ·u(τ) has velocities Δ(1 + a) and Δ(1 − a) at its
+        // ends: a from the data's end velocities.
+        let (t, ql) = (self.t, q);
+        let vs = (ql[lo + 1] - ql[lo]) / (t[lo + 1] - t[lo]);
+        let ve = (ql[hi - 1] - ql[hi - 2]) / (t[hi - 1] - t[hi - 2]);
+        let sum = vs + ve;
+        if !(sum.is_finite() && crate::math::abs(sum) > 0.0) || vs * ve < 0.0 {
+            return plain;
+        }
+        let a = (vs - ve) / sum;
+        // Full warp −1 (u = τ² at the start) only from rest: it ignores the
+        // inherited velocity.
+        let at_rest = crate::math::abs(start.v) <= 1e-9 && crate::math::abs(start.a) <= 1e-6;
+        let lo_k = if at_rest { -8.0 } else { -7.0 };
+        let k = crate::math::round(a * 8.0).clamp(lo_k, 8.0) as i8;
+        if k == 0 {
+            return plain;
+        }
+        let warped = self.best_block_warped(q, lo, hi, t0, dur, start, k);
+        match (plain, warped) {
+            (Some(p), Some(w)) => Some(if w.bits + WARP_MARGIN < p.bits { w } else { p }),
+            (p, w) => p.or(w),
+        }
+    }
+
+    /// Best block with warp `wk` (eighths; 0: none).
+    #[allow(clippy::too_many_arguments)]
+    fn best_block_warped(
+        &mut self,
+        q: &[f64],
+        lo: usize,
+        hi: usize,
+        t0: f64,
+        dur: f64,
+        start: State,
+        wk: i8,
+    ) -> Option<Choice> {
         let r = self.cfg.cont.order();
-        let di = self.design(lo, hi, t0, dur);
+        let di = self.design(lo, hi, t0, dur, wk);
         let design = &mut self.designs[di];
         let sc = &mut self.scratch;
         sc.y.clear();
-        let hold = Segment::hold(t0, dur, start, self.cfg.cont);
-        let mut hold_ok = true;
-        // `hold.pos_tau(τ)`, operation for operation.
-        let (v0, a0) = (start.v * dur, start.a * dur * dur);
-        for (&tau, &qk) in design.tau.iter().zip(&q[lo..hi]) {
-            let base = start.p + v0 * tau + 0.5 * a0 * tau * tau;
-            sc.y.push(qk - base);
-            if crate::math::abs(qk - base) > self.tol {
-                hold_ok = false;
+        let mut hold = Segment::hold(t0, dur, start, self.cfg.cont);
+        hold.warp = f64::from(wk) / 8.0;
+        let mut hold_ok = wk == 0;
+        if wk == 0 {
+            // `hold.pos_tau(τ)`, operation for operation.
+            let (v0, a0) = (start.v * dur, start.a * dur * dur);
+            for (&tau, &qk) in design.tau.iter().zip(&q[lo..hi]) {
+                let base = start.p + v0 * tau + 0.5 * a0 * tau * tau;
+                sc.y.push(qk - base);
+                if crate::math::abs(qk - base) > self.tol {
+                    hold_ok = false;
+                }
+            }
+        } else {
+            // The inherited terms of a warped block (a warped hold is never
+            // sent: holds carry no warp).
+            for (&tau, &qk) in design.tau.iter().zip(&q[lo..hi]) {
+                sc.y.push(qk - hold.pos_tau(tau));
             }
         }
         if hold_ok {
@@ -652,7 +755,7 @@ impl<'a> Fitter<'a> {
                 &self.cfg,
                 self.tol,
                 self.atoms.as_ref(),
-                (&h, n, false),
+                (&h, n, false, wk),
                 (&design.tau, &q[lo..hi]),
                 (&design.basis, &sc.y),
                 (t0, dur, start),
@@ -673,7 +776,7 @@ impl<'a> Fitter<'a> {
                 break;
             }
         }
-        if let Some(at) = self.atoms.filter(|a| usize::from(a.r) == r) {
+        if let Some(at) = self.atoms.filter(|a| usize::from(a.r) == r && wk == 0) {
             // Atom blocks: the end-point terms plus the first `ma` atoms.
             let ka = usize::from(at.k).min(crate::stream::MAX_ATOMS);
             sc.abasis.clear();
@@ -722,7 +825,7 @@ impl<'a> Fitter<'a> {
                     &self.cfg,
                     self.tol,
                     Some(&at),
-                    (&h, n, true),
+                    (&h, n, true, 0),
                     (&design.tau, &q[lo..hi]),
                     (&sc.abasis, &sc.y),
                     (t0, dur, start),
@@ -761,7 +864,7 @@ fn quantise_and_check(
     cfg: &StreamConfig,
     tol: f64,
     atoms: Option<&LearnedAtoms>,
-    (h, n, use_atoms): (&[f64; MAX_COEFS], usize, bool),
+    (h, n, use_atoms, warp): (&[f64; MAX_COEFS], usize, bool, i8),
     (tau, q): (&[f64], &[f64]),
     (basis, y): (&[[f64; MAX_COEFS]], &[f64]),
     (t0, dur, start): (f64, f64, State),
@@ -779,6 +882,7 @@ fn quantise_and_check(
             kb: 0,
             z: [0; MAX_COEFS],
             atoms: use_atoms,
+            warp,
         };
         let mut in_range = true;
         for i in 0..n {
@@ -892,14 +996,16 @@ fn validate(traj: &Trajectory, p: &EncoderParams) -> Result<StreamConfig, Encode
         tick_us: tick_us as u32,
         span_k: crate::stream::span_order(tick_us as u32),
         atoms: p.atoms.map(|a| a.tag),
+        warps: p.warps && p.effort == Effort::Best,
     })
 }
 
 /// Encodes `traj` with the guarantee and search described in the module docs.
 ///
 /// With [`Spans::Best`] (the default) the whole trajectory is encoded with
-/// shared and with per-joint spans and the stream with fewer bits is kept,
-/// which doubles the encode time. Measured with `mdlg encode --json` on
+/// shared and with per-joint spans, each with and without time warps
+/// ([`EncoderParams::warps`]), and the stream with fewer bits is kept: four
+/// searches ([`Effort::Fast`]: one). Measured, before warps, with `mdlg encode --json` on
 /// `mdlg gen … --seed 1` (stream wire bits, shared / per joint): `ptp` at
 /// 1e-4 rad 17,657 / 20,640, at 1e-5 25,799 / 25,294; `path` 18,675 /
 /// 21,976 and 31,379 / 36,175; `demo` 25,253 / 22,926 and 43,000 / 38,729.
@@ -907,21 +1013,55 @@ fn validate(traj: &Trajectory, p: &EncoderParams) -> Result<StreamConfig, Encode
 /// segment across a rest that shared knots would have cut; joints that move
 /// independently (the `demo` class) gain from their own knots.
 pub fn encode(traj: &Trajectory, p: &EncoderParams) -> Result<Encoded, EncodeError> {
-    let run = |spans: Spans| -> Result<Encoded, EncodeError> {
-        let mut enc = Session::new(traj, &EncoderParams { spans, ..*p })?;
+    let run = |spans: Spans, warps: bool| -> Result<Encoded, EncodeError> {
+        let mut enc = Session::new(traj, &EncoderParams { spans, warps, ..*p })?;
         while enc.step(traj.times(), traj.columns())? {}
         Ok(enc.finish())
     };
-    if p.spans != Spans::Best || p.effort == Effort::Fast {
-        return run(p.spans);
+    if p.effort == Effort::Fast {
+        // The fast chain of rows can run into a state from which no row
+        // passes (seen on sample times jittered by 9 % of the interval);
+        // the full search, with its four variants, then encodes it.
+        return run(p.spans, false).or_else(|_| {
+            encode(
+                traj,
+                &EncoderParams {
+                    effort: Effort::Best,
+                    ..*p
+                },
+            )
+        });
     }
-    // Either search can fail where the other passes (a chain of segments
-    // that runs into a state no segment recovers from): keep what passes.
-    match (run(Spans::Shared), run(Spans::PerJoint)) {
-        (Ok(a), Ok(b)) => Ok(if b.bits() < a.bits() { b } else { a }),
-        (Ok(a), Err(_)) => Ok(a),
-        (Err(_), Ok(b)) => Ok(b),
-        (Err(e), Err(_)) => Err(e),
+    let spans: &[Spans] = match p.spans {
+        Spans::Best => &[Spans::Shared, Spans::PerJoint],
+        Spans::Shared => &[Spans::Shared],
+        Spans::PerJoint => &[Spans::PerJoint],
+    };
+    // Warped blocks are chosen greedily, by their own bits; their end
+    // states can make later segments dearer (up to 5 % more bits on some
+    // generated files), so a stream without warps is encoded too.
+    let warps: &[bool] = if p.warps { &[true, false] } else { &[false] };
+    // Any search can fail where another passes (a chain of segments that
+    // runs into a state no segment recovers from): keep the shortest that
+    // passes.
+    let mut best: Option<Encoded> = None;
+    let mut err = None;
+    for &sp in spans {
+        for &w in warps {
+            match run(sp, w) {
+                Ok(e) => {
+                    if best.as_ref().is_none_or(|b| e.bits() < b.bits()) {
+                        best = Some(e);
+                    }
+                }
+                Err(e) => err = err.or(Some(e)),
+            }
+        }
+    }
+    match (best, err) {
+        (Some(b), _) => Ok(b),
+        (None, Some(e)) => Err(e),
+        (None, None) => Err(EncodeError::BadParameter("spans")),
     }
 }
 
@@ -1405,6 +1545,8 @@ impl Session {
         let ka = self.knot(from);
         let lo = t.partition_point(|&x| x < ka - 1e-9);
         let max_len = limit - from;
+        // The follower's rate is an estimate: unwarped blocks only.
+        fitter.try_warps = false;
         let mut best: Option<(f64, u32, u32)> = None;
         let mut len = 1u64;
         let mut fails = 0;
@@ -1432,6 +1574,7 @@ impl Session {
             }
             len = (len + 1).max((len as f64 * 1.15) as u64).min(max_len);
         }
+        fitter.try_warps = true;
         best.map(|(_, b, l)| (b, l))
     }
 

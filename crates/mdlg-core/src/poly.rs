@@ -242,6 +242,41 @@ pub struct Segment {
     pub n: usize,
     /// Coefficients in radians (the basis is dimensionless).
     pub c: [f64; MAX_COEFS],
+    /// Time warp `a`, −1 ..= 1 (0: none): the polynomial is evaluated at
+    /// `u = τ + a·τ(1 − τ)` instead of τ (see [`warp`]).
+    pub warp: f64,
+}
+
+/// The warped time `u(τ) = τ + a·τ(1 − τ)` with du/dτ and d²u/dτ², and the
+/// inherited start terms `(V₀, A₀)` in `u` that give the segment the start
+/// velocity `v0·T` and acceleration `a0·T²` per τ (arguments already in τ
+/// units).
+///
+/// A warp stretches a segment's start and compresses its end (a < 0) or
+/// the reverse (a > 0) while both ends stay put: a planner's accelerating
+/// or braking phase, whose joints follow a smooth path under a quadratic
+/// time law, becomes a low-degree polynomial in `u`. With a = 0, u = τ.
+#[inline]
+pub fn warp(a: f64, tau: f64) -> (f64, f64, f64) {
+    (
+        tau + a * tau * (1.0 - tau),
+        1.0 + a - 2.0 * a * tau,
+        -2.0 * a,
+    )
+}
+
+/// Start terms in `u` for warp `a` from the start terms per τ. With
+/// a = −1 (du/dτ = 0 at the start: a segment that leaves rest) the
+/// segment starts at rest in `u` whatever it inherits; the encoder uses
+/// that warp only from rest.
+#[inline]
+fn warped_start(a: f64, v0: f64, a0: f64) -> (f64, f64) {
+    let d = 1.0 + a;
+    if d <= 0.0 {
+        return (0.0, 0.0);
+    }
+    let vu = v0 / d;
+    (vu, (a0 + 2.0 * a * vu) / (d * d))
 }
 
 impl Segment {
@@ -254,16 +289,30 @@ impl Segment {
             cont,
             n: 0,
             c: [0.0; MAX_COEFS],
+            warp: 0.0,
         }
     }
 
     /// (Q, dQ/dτ, d²Q/dτ²) at normalised time τ (not clamped).
     #[inline]
     pub fn eval_tau(&self, tau: f64) -> (f64, f64, f64) {
-        let r = self.cont.order();
         let t = self.dur;
         let v0 = self.start.v * t;
         let a0 = self.start.a * t * t;
+        if self.warp == 0.0 {
+            return self.eval_poly(tau, v0, a0);
+        }
+        let (u, du, ddu) = warp(self.warp, tau);
+        let (vu, au) = warped_start(self.warp, v0, a0);
+        let (q, dq, ddq) = self.eval_poly(u, vu, au);
+        (q, dq * du, ddq * du * du + dq * ddu)
+    }
+
+    /// The polynomial and its first two derivatives at `tau`, with the
+    /// inherited start terms `v0`, `a0` (in the units of `tau`).
+    #[inline]
+    fn eval_poly(&self, tau: f64, v0: f64, a0: f64) -> (f64, f64, f64) {
+        let r = self.cont.order();
         let mut q = self.start.p + v0 * tau + 0.5 * a0 * tau * tau;
         let mut dq = v0 + a0 * tau;
         let mut ddq = a0;
@@ -312,10 +361,21 @@ impl Segment {
     /// [`eval_tau`]: Self::eval_tau
     #[inline]
     pub fn pos_tau(&self, tau: f64) -> f64 {
-        let r = self.cont.order();
         let t = self.dur;
         let v0 = self.start.v * t;
         let a0 = self.start.a * t * t;
+        if self.warp == 0.0 {
+            return self.pos_poly(tau, v0, a0);
+        }
+        let (u, _, _) = warp(self.warp, tau);
+        let (vu, au) = warped_start(self.warp, v0, a0);
+        self.pos_poly(u, vu, au)
+    }
+
+    /// The position of [`Self::eval_poly`], operation for operation.
+    #[inline]
+    fn pos_poly(&self, tau: f64, v0: f64, a0: f64) -> f64 {
+        let r = self.cont.order();
         let mut q = self.start.p + v0 * tau + 0.5 * a0 * tau * tau;
         let n = self.n.min(MAX_COEFS);
         for i in 0..n.min(r + 1) {
@@ -420,6 +480,66 @@ mod one_pass_tests {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A warped segment keeps its inherited start state (position,
+    /// velocity, acceleration: continuity at the join), its derivatives
+    /// are those of its position (finite differences), `pos_tau` is
+    /// `eval_tau`'s position bit for bit, and warp −1 from rest starts at
+    /// rest, warp +1 ends at rest.
+    #[test]
+    fn warped_segments_keep_the_start_state_and_their_derivatives() {
+        for cont in [Continuity::C1, Continuity::C2] {
+            for k in [-8i32, -7, -3, 2, 7, 8] {
+                let rest = k == -8;
+                let start = if rest {
+                    State::default()
+                } else {
+                    State {
+                        p: 0.3,
+                        v: -0.7,
+                        a: 1.9,
+                    }
+                };
+                let mut seg = Segment::hold(0.0, 0.4, start, cont);
+                seg.warp = f64::from(k) / 8.0;
+                seg.n = cont.order() + 4;
+                for (i, c) in seg.c.iter_mut().enumerate().take(seg.n) {
+                    *c = 0.01 * (i as f64 + 1.0) * if i % 2 == 0 { 1.0 } else { -0.5 };
+                }
+                let s0 = seg.eval(0.0);
+                assert_eq!(s0.p, start.p);
+                assert!(
+                    (s0.v - start.v).abs() <= 1e-12,
+                    "k {k}: v {} vs {}",
+                    s0.v,
+                    start.v
+                );
+                if cont == Continuity::C2 {
+                    assert!(
+                        (s0.a - start.a).abs() <= 1e-9,
+                        "k {k}: a {} vs {}",
+                        s0.a,
+                        start.a
+                    );
+                }
+                for i in 1..20 {
+                    let tau = i as f64 / 20.0;
+                    let h = 1e-5;
+                    let (q, dq, ddq) = seg.eval_tau(tau);
+                    assert_eq!(q.to_bits(), seg.pos_tau(tau).to_bits());
+                    let (qp, qm) = (seg.pos_tau(tau + h), seg.pos_tau(tau - h));
+                    assert!((dq - (qp - qm) / (2.0 * h)).abs() <= 1e-6, "k {k} τ {tau}");
+                    assert!(
+                        (ddq - (qp - 2.0 * q + qm) / (h * h)).abs() <= 1e-3,
+                        "k {k} τ {tau}"
+                    );
+                }
+                if k == 8 {
+                    assert_eq!(seg.end_state().v, 0.0);
+                }
+            }
+        }
+    }
 
     #[test]
     fn pos_tau_is_eval_tau_position_bit_for_bit_and_basis_values_agree() {

@@ -102,7 +102,13 @@ pub struct StreamConfig {
     /// may use, sent beforehand as setup traffic; `None`: bubbles only (and
     /// no per-block atom flag).
     pub atoms: Option<u8>,
+    /// Blocks may carry a time warp ([`Block::warp`]); `false`: no per-block
+    /// warp flag.
+    pub warps: bool,
 }
+
+/// Largest |warp step| of a block: warps are `k/8`, |k| ≤ 8.
+pub const MAX_WARP: i8 = 8;
 
 /// Most learned atoms in one alphabet.
 pub const MAX_ATOMS: usize = 4;
@@ -250,6 +256,11 @@ pub struct Block {
     /// The terms after the end-point ones are learned atoms (one per atom,
     /// in alphabet order) instead of bubbles. Only in streams with atoms.
     pub atoms: bool,
+    /// Time warp in eighths, −[`MAX_WARP`] ..= [`MAX_WARP`]: the segment's
+    /// polynomial runs on `u = τ + (warp/8)·τ(1 − τ)`
+    /// ([`crate::poly::warp`]). Only in streams with warps, only with
+    /// coefficients.
+    pub warp: i8,
 }
 
 /// One row: a span and a block for each member joint.
@@ -375,6 +386,11 @@ impl Block {
         let r = cont.order();
         self.header_len(cont)
             + u32::from(self.n > 0 && cfg.atoms.is_some())
+            + if self.n > 0 && cfg.warps {
+                1 + if self.warp != 0 { 4 } else { 0 }
+            } else {
+                0
+            }
             + self.z[..usize::from(self.n)]
                 .iter()
                 .enumerate()
@@ -394,6 +410,12 @@ impl Block {
         }
         if self.n > 0 && cfg.atoms.is_some() {
             w.bit(self.atoms)?;
+        }
+        if self.n > 0 && cfg.warps {
+            w.bit(self.warp != 0)?;
+            if self.warp != 0 {
+                w.bits(u64::from(warp_code(self.warp)), 4)?;
+            }
         }
         if self.n > 0 {
             for _ in 0..self.s {
@@ -429,6 +451,11 @@ impl Block {
                     return Err(StreamError::NoAtoms(cfg.atoms));
                 }
             }
+            if cfg.warps && rd.bit()? {
+                let c = rd.bits(4)? as u8;
+                // Every 4-bit code is a warp.
+                b.warp = warp_from_code(c).unwrap_or(0);
+            }
             while b.s < MAX_STEP_EXP && rd.bit()? {
                 b.s += 1;
             }
@@ -445,6 +472,27 @@ impl Block {
             }
         }
         Ok(b)
+    }
+}
+
+/// The 4-bit code of warp `k` (±1 ..= ±8): 0..=6 for −7..=−1, 7..=13 for
+/// 1..=7, 14 for −8, 15 for 8.
+fn warp_code(k: i8) -> u8 {
+    match k.clamp(-MAX_WARP, MAX_WARP) {
+        -8 => 14,
+        8 => 15,
+        k if k < 0 => (k + 7) as u8,
+        k => (k + 6) as u8,
+    }
+}
+
+fn warp_from_code(c: u8) -> Option<i8> {
+    match c {
+        0..=6 => Some(c as i8 - 7),
+        7..=13 => Some(c as i8 - 6),
+        14 => Some(-8),
+        15 => Some(8),
+        _ => None,
     }
 }
 
@@ -538,6 +586,7 @@ impl StartRecord {
             + 7
             + 4
             + 1
+            + 1
             + if c.atoms.is_some() { 8 } else { 0 }
             + crate::bits::eg_len(u64::from(c.tick_us - 1), TICK_US_K)
             + self.p0[..usize::from(c.joints)]
@@ -558,6 +607,7 @@ impl StartRecord {
         if let Some(t) = c.atoms {
             w.bits(u64::from(t), 8)?;
         }
+        w.bit(c.warps)?;
         for &z in &self.p0[..usize::from(c.joints)] {
             let k = Self::p0_k(z);
             w.bits(u64::from(k), 5)?;
@@ -582,6 +632,7 @@ impl StartRecord {
         } else {
             None
         };
+        let warps = r.bit()?;
         let config = StreamConfig {
             joints,
             cont,
@@ -589,6 +640,7 @@ impl StartRecord {
             tick_us: tick as u32,
             span_k,
             atoms,
+            warps,
         };
         let mut p0 = [0i64; MAX_JOINTS];
         for z in &mut p0[..usize::from(joints)] {
@@ -615,6 +667,9 @@ pub fn block_segment(
     start: State,
 ) -> Segment {
     let mut seg = Segment::hold(t0, dur, start, cfg.cont);
+    if b.n > 0 && cfg.warps {
+        seg.warp = f64::from(b.warp.clamp(-MAX_WARP, MAX_WARP)) / 8.0;
+    }
     let step = cfg.step(b.s);
     let n = usize::from(b.n).min(MAX_COEFS);
     let r = cfg.cont.order();
@@ -771,7 +826,52 @@ mod tests {
             tick_us: 1000,
             span_k: 8,
             atoms: None,
+            warps: false,
         }
+    }
+
+    /// Every warp round-trips through its 4-bit code; a stream without
+    /// warps spends no bit on them, one with warps one bit per block with
+    /// coefficients plus four for a warp; the decoder builds the warped
+    /// segment.
+    #[test]
+    fn warps_round_trip_and_cost_what_bit_len_says() {
+        for k in -MAX_WARP..=MAX_WARP {
+            if k != 0 {
+                assert_eq!(warp_from_code(warp_code(k)), Some(k));
+            }
+        }
+        let plain = cfg(1);
+        let warped = StreamConfig {
+            warps: true,
+            ..plain
+        };
+        let mut b = Block {
+            n: 4,
+            s: 0,
+            k: 3,
+            kb: 1,
+            warp: -8,
+            ..Block::default()
+        };
+        b.z[..4].copy_from_slice(&[9, -4, 2, 1]);
+        let unwarped = Block { warp: 0, ..b };
+        assert_eq!(b.bit_len(&warped), unwarped.bit_len(&plain) + 5);
+        assert_eq!(unwarped.bit_len(&warped), unwarped.bit_len(&plain) + 1);
+        for blk in [b, unwarped, Block { warp: 8, ..b }, Block { warp: 3, ..b }] {
+            let mut buf = [0u8; 32];
+            let mut w = BitWriter::new(&mut buf);
+            blk.write(&warped, &mut w).unwrap();
+            let bits = w.position();
+            assert_eq!(bits as u32, blk.bit_len(&warped));
+            let mut rd = BitReader::with_bits(&buf, bits);
+            assert_eq!(Block::read(&warped, &mut rd).unwrap(), blk);
+            let seg = block_segment(&warped, &blk, None, 0.0, 1.0, State::default());
+            assert_eq!(seg.warp, f64::from(blk.warp) / 8.0);
+        }
+        // In a stream without warps a block's warp is not coded (and not applied).
+        let seg = block_segment(&plain, &b, None, 0.0, 1.0, State::default());
+        assert_eq!(seg.warp, 0.0);
     }
 
     /// Three joints with their own spans: rows carry exactly the joints

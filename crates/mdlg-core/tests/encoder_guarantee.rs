@@ -199,14 +199,28 @@ fn online_encoder_emits_the_offline_rows_with_bounded_delay() {
         max_ticks: 400,
         ..Default::default()
     };
-    // With a fixed span choice `encode` runs once and the rows must be
-    // identical; with `Spans::Best` it also tries per-joint spans and keeps
-    // the smaller stream, which the online encoder can only match or exceed.
+    // With a fixed span choice and no warps `encode` runs once and the rows
+    // must be identical; with `Spans::Best` it also tries per-joint spans,
+    // and with warps streams with and without them, and keeps the smallest,
+    // which the online encoder can only match or exceed.
     assert!(online(best).0.bits() >= encode(&traj, &best).unwrap().bits());
     let fast = EncoderParams {
         effort: Effort::Fast,
         ..best
     };
+    let best = EncoderParams {
+        warps: false,
+        ..best
+    };
+    // Warps on, spans fixed: the online stream is the warped one.
+    let warped = EncoderParams {
+        spans: Spans::Shared,
+        warps: true,
+        ..best
+    };
+    let (on_w, _) = online(warped);
+    assert!(on_w.start.config.warps);
+    assert!(on_w.bits() >= encode(&traj, &warped).unwrap().bits());
     for (spans, p) in [
         (
             Spans::Shared,
