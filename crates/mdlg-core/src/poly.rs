@@ -23,6 +23,12 @@
 //! - bubbles `Bₘ(τ) = 4^{r+1} (τ(1−τ))^{r+1} Pₘ(2τ − 1)` (Pₘ Legendre,
 //!   m = 0, 1, …), which leave both end states untouched, max|Bₘ| ≤ 1.
 //!
+//! A segment may carry a time warp `a` ∈ [−1, 1] ([`warp`]): `Q` is then
+//! evaluated at `u = τ + a·τ(1 − τ)`, with the inherited terms rescaled so
+//! that the start state is still the previous segment's end state. A joint
+//! that follows a smooth path under an accelerating (a < 0) or braking
+//! (a > 0) time law is a low-degree polynomial in `u`.
+//!
 //! Derivatives 0…r of consecutive segments therefore agree at the joint by
 //! construction: the next segment inherits the end state this code computes.
 //! Position continuity is exact in floating point (every term but the
