@@ -95,7 +95,8 @@ fn encode(c: &mut Criterion) {
             mdlg::core::encoder::encode(black_box(&ptp), &p).unwrap()
         })
     });
-    // Shared spans only: what `OnlineEncoder` runs.
+    // Shared spans only, with and without warps (`OnlineEncoder` runs the
+    // warped search alone).
     g.bench_function("mdlg-c1-shared/ptp-5s/0.0001", |b| {
         b.iter(|| {
             let p = mdlg::core::encoder::EncoderParams {

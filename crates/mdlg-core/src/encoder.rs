@@ -1382,7 +1382,8 @@ impl Session {
             Some(r)
         };
         let up = |len: u64| (len + len.div_ceil(4)).min(max_len);
-        let down = |len: u64| len - len / 5;
+        // Strictly shorter (a fifth rounds to 0 below 5 ticks).
+        let down = |len: u64| len - (len / 5).max(1);
         // A passing span near the guess: halve from a failing guess.
         let (mut at, mut r_at) = (guess, rate(fitter, guess));
         let mut fail_above = None;
