@@ -9,7 +9,7 @@
 
 use mdlg::core::{paper, read_csv_file};
 
-/// A joint is "moving" if it leaves its start by more than this [rad].
+/// A joint is "moving" if it leaves its start by more than this \[rad\].
 const STILL: f64 = 1e-6;
 
 fn main() -> anyhow::Result<()> {

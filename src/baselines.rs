@@ -95,7 +95,7 @@ impl Kind {
 
 /// First identifier of the paper method's per-joint frames (`0x1E0 + joint`).
 pub const ID_PAPER: u16 = 0x1E0;
-/// PVT position unit [rad].
+/// PVT position unit \[rad\].
 pub const PVT_P_UNIT: f64 = 1e-8;
 /// PVT velocity unit [rad/s].
 pub const PVT_V_UNIT: f64 = 1e-6;
@@ -315,7 +315,7 @@ impl PvtRecord {
     }
 }
 
-/// Knots (time [s], position, velocity) of a record list.
+/// Knots (time \[s\], position, velocity) of a record list.
 fn pvt_knots(recs: &[PvtRecord]) -> Vec<(f64, f64, f64)> {
     let mut ms = 0u64;
     recs.iter()
@@ -516,7 +516,7 @@ impl F32Model {
     }
 }
 
-/// A sample this close past a segment's end still belongs to it [s]: f32
+/// A sample this close past a segment's end still belongs to it \[s\]: f32
 /// durations round the boundaries by far less than a sample interval.
 const BOUNDARY_SLACK: f64 = 1e-5;
 
@@ -828,7 +828,7 @@ pub struct Figures {
     pub payload_bytes: u64,
     /// Exact wire bits (stuffing over the real bits, FD, bit-rate switch).
     pub wire_bits: u64,
-    /// Largest error at any sample of any joint, decoded [rad].
+    /// Largest error at any sample of any joint, decoded \[rad\].
     pub max_err_rad: f64,
     /// Why this method could not carry the trajectory (then the counts are 0).
     #[serde(skip_serializing_if = "Option::is_none")]

@@ -61,9 +61,9 @@ impl Kind {
 pub struct GenParams {
     /// Seed of every random draw.
     pub seed: u64,
-    /// Approximate duration [s] (moves are whole).
+    /// Approximate duration \[s\] (moves are whole).
     pub duration: f64,
-    /// Sample interval [s].
+    /// Sample interval \[s\].
     pub dt: f64,
 }
 
@@ -85,7 +85,7 @@ pub const VMAX: [f64; JOINTS] = [2.9, 2.6, 2.6, 3.1, 3.1, 4.5];
 pub const AMAX: [f64; JOINTS] = [8.0, 7.0, 8.0, 15.0, 15.0, 20.0];
 /// Jerk limits [rad/s³] (point-to-point moves).
 pub const JMAX: [f64; JOINTS] = [60.0, 50.0, 60.0, 120.0, 120.0, 160.0];
-/// Position range used for targets and waypoints [rad].
+/// Position range used for targets and waypoints \[rad\].
 pub const RANGE: [f64; JOINTS] = [2.5, 1.2, 1.2, 3.0, 1.8, 3.0];
 
 /// Generates a trajectory of `kind`.
@@ -449,7 +449,7 @@ fn min_jerk(tau: f64) -> f64 {
     t * t * t * (10.0 - 15.0 * t + 6.0 * t * t)
 }
 
-/// Encoder resolution of the demonstration: 22 bits per revolution [rad].
+/// Encoder resolution of the demonstration: 22 bits per revolution \[rad\].
 pub const DEMO_COUNT: f64 = core::f64::consts::TAU / (1u64 << 22) as f64;
 
 fn demo(rng: &mut Pcg64Mcg, p: &GenParams) -> (Vec<f64>, Vec<Vec<f64>>) {

@@ -19,7 +19,7 @@ pub fn asset(rel: &str) -> std::path::PathBuf {
 
 pub mod session {
     //! A master's frame schedule for one encoded stream, as a candump log:
-    //! what a joint receives, stamped with arrival times [µs]. Used to make
+    //! what a joint receives, stamped with arrival times \[µs\]. Used to make
     //! the recorded frame sequence the firmware plays (`assets/frames/`).
 
     use mdlg_core::encoder::Encoded;
@@ -42,7 +42,7 @@ pub mod session {
         atoms: None,
     };
 
-    /// Schedule settings [µs].
+    /// Schedule settings \[µs\].
     #[derive(Debug, Clone, Copy, PartialEq, Eq)]
     pub struct Schedule {
         /// Gap between segment frames. Default 1 ms.

@@ -7,7 +7,7 @@ use joint_sim::motor::{Axis, DriveParams, IRB4600_LOAD_INERTIA};
 use mdlg::core::poly::State;
 
 /// Runs `secs` of the home pose with drives, returns the largest joint
-/// deviation [rad] after the first 0.1 s.
+/// deviation \[rad\] after the first 0.1 s.
 fn hold(chain: &Chain, home: [f64; 6], secs: f64, payload_ff: bool) -> f64 {
     let params: [DriveParams; 6] =
         core::array::from_fn(|j| DriveParams::irb4600(j, IRB4600_LOAD_INERTIA[j]));

@@ -11,15 +11,15 @@ pub struct FaultSpec {
     pub loss: f64,
     /// Bit error rate seen by every node's transceiver.
     pub biterr: f64,
-    /// Receive-side latency spike: (extra delay [s], probability).
+    /// Receive-side latency spike: (extra delay \[s\], probability).
     pub spike: Option<(f64, f64)>,
-    /// Joint clock drift magnitude [ppm]: odd joints fast, even joints slow.
+    /// Joint clock drift magnitude \[ppm\]: odd joints fast, even joints slow.
     pub drift_ppm: f64,
-    /// One joint's controller forced bus-off: (joint index 0 … 5, time [s]).
+    /// One joint's controller forced bus-off: (joint index 0 … 5, time \[s\]).
     pub busoff: Option<(usize, f64)>,
-    /// One joint's drive loses track (following-error predicate): (joint, time [s]).
+    /// One joint's drive loses track (following-error predicate): (joint, time \[s\]).
     pub ferr: Option<(usize, f64)>,
-    /// The master stops sending at this time [s].
+    /// The master stops sending at this time \[s\].
     pub master_silent: Option<f64>,
 }
 
@@ -144,7 +144,7 @@ impl FaultSpec {
         *self == FaultSpec::default()
     }
 
-    /// Drift of joint `j` [ppm]: + for joints 1, 3, 5; − for 2, 4, 6.
+    /// Drift of joint `j` \[ppm\]: + for joints 1, 3, 5; − for 2, 4, 6.
     pub fn drift_of(&self, j: usize) -> f64 {
         if j % 2 == 0 {
             self.drift_ppm

@@ -6,12 +6,12 @@
 
 use mdlg_core::poly::State;
 
-/// One knot: stream time [s], position [rad], velocity [rad/s] if sent.
+/// One knot: stream time \[s\], position \[rad\], velocity [rad/s] if sent.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Knot {
-    /// Stream time [s].
+    /// Stream time \[s\].
     pub t: f64,
-    /// Position [rad].
+    /// Position \[rad\].
     pub p: f64,
     /// Velocity [rad/s], when the method transmits it.
     pub v: Option<f64>,
@@ -70,7 +70,7 @@ impl KnotPlayer {
         (self.knots[b].p - self.knots[a].p) / (self.knots[b].t - self.knots[a].t)
     }
 
-    /// The reference at stream time `t` [s]: `None` until the first knot.
+    /// The reference at stream time `t` \[s\]: `None` until the first knot.
     /// A knot not yet received holds the last reference (an underrun).
     pub fn eval(&mut self, t: f64) -> Option<State> {
         let n = self.knots.len();

@@ -47,12 +47,12 @@ use serde::Serialize;
 pub use faults::{FaultSpec, FaultSpecError};
 pub use knots::{Knot, KnotPlayer};
 
-/// Earliest a segment frame is sent before it is needed [s].
+/// Earliest a segment frame is sent before it is needed \[s\].
 pub const LEAD_S: f64 = 0.3;
-/// Servo tick and physics step [s].
+/// Servo tick and physics step \[s\].
 pub const DT: f64 = 1e-3;
 const DT_NS: u64 = 1_000_000;
-/// Status period of every joint [s].
+/// Status period of every joint \[s\].
 pub const STATUS_PERIOD_S: f64 = 0.01;
 
 /// A transport method.
@@ -120,7 +120,7 @@ pub struct Setup {
     pub ideal: Ideal,
     /// Bus bit rates.
     pub phy: Phy,
-    /// Encoder tolerance [rad] (MDLg, PVT).
+    /// Encoder tolerance \[rad\] (MDLg, PVT).
     pub tol: f64,
     /// Fault seed.
     pub seed: u64,
@@ -148,13 +148,13 @@ pub struct MethodReport {
     pub bus_load_pct: f64,
     /// Payload bytes sent before motion (alphabets).
     pub setup_bytes: u64,
-    /// Largest |q_ref − q| over joints and ticks of the motion [rad].
+    /// Largest |q_ref − q| over joints and ticks of the motion \[rad\].
     pub ref_err_max_rad: f64,
-    /// RMS of the same [rad].
+    /// RMS of the same \[rad\].
     pub ref_err_rms_rad: f64,
-    /// Largest tool-path error of the simulated arm [mm].
+    /// Largest tool-path error of the simulated arm \[mm\].
     pub tcp_err_max_mm: f64,
-    /// RMS tool-path error [mm].
+    /// RMS tool-path error \[mm\].
     pub tcp_err_rms_mm: f64,
     /// Frames that came off the bus after their deadline.
     pub deadline_misses: u64,
@@ -165,35 +165,35 @@ pub struct MethodReport {
     /// Largest jump of any joint reference between ticks: the distance of
     /// each reference position from the previous tick's position, velocity
     /// and acceleration carried forward one tick (what a smooth reference
-    /// does to within jerk·dt³/6) [rad].
+    /// does to within jerk·dt³/6) \[rad\].
     pub max_ref_step_rad: f64,
     /// Ticks at which a baseline joint found the knot it needed missing
     /// (worst joint).
     pub underrun_ticks: u64,
     /// Largest difference between a joint's synchronised stream time and
-    /// the true one during the motion [µs] (MDLg joints; 0 for the others,
+    /// the true one during the motion \[µs\] (MDLg joints; 0 for the others,
     /// which are given the true time).
     pub clock_err_max_us: f64,
     /// Segment frames the master sent again (acknowledgement timeouts).
     pub retransmissions: u64,
-    /// Stream time at which the first joint began a stop [s] (none: null).
+    /// Stream time at which the first joint began a stop \[s\] (none: null).
     pub stop_time_s: Option<f64>,
-    /// Time between the first and the last joint beginning their stops [ms].
+    /// Time between the first and the last joint beginning their stops \[ms\].
     pub stop_spread_ms: f64,
 }
 
 /// Time series of one run, for plots and MCAP.
 #[derive(Debug, Clone, Default)]
 pub struct Series {
-    /// Stream time of each tick [s].
+    /// Stream time of each tick \[s\].
     pub t: Vec<f64>,
     /// Reference per tick.
     pub q_ref: Vec<[f64; 6]>,
     /// Arm joint positions per tick.
     pub q: Vec<[f64; 6]>,
-    /// Tool (flange) position per tick [m].
+    /// Tool (flange) position per tick \[m\].
     pub tool: Vec<[f64; 3]>,
-    /// Tool-path error per tick [m].
+    /// Tool-path error per tick \[m\].
     pub path_err: Vec<f64>,
     /// Link poses (base … link_6) every 10 ticks: (stream time, poses).
     pub links: Vec<(f64, [nalgebra::Isometry3<f64>; 7])>,
@@ -208,7 +208,7 @@ pub struct MethodRun {
     pub series: Series,
     /// The bus after the run (records, metrics).
     pub bus: Bus,
-    /// Stream start on the bus clock [ns].
+    /// Stream start on the bus clock \[ns\].
     pub start_ns: u64,
 }
 
@@ -228,14 +228,14 @@ enum Side {
         pvt: bool,
         next_t: f64,
         period: f64,
-        /// Stream start on the bus clock [ns]: a set-point's cycle is read
+        /// Stream start on the bus clock \[ns\]: a set-point's cycle is read
         /// from its arrival, as a CSP drive reads it from the SYNC cycle.
         start_ns: u64,
     },
     Paper {
         enc: Arc<PaperEncoding>,
         joint: usize,
-        /// Stream time up to which the frames have arrived [s].
+        /// Stream time up to which the frames have arrived \[s\].
         covered: f64,
         /// Frame coverage: (seq → stream time it makes playable).
         coverage: Arc<Vec<f64>>,
@@ -247,7 +247,7 @@ enum Side {
     },
 }
 
-/// Set-point unit [rad].
+/// Set-point unit \[rad\].
 const SP_UNIT: f64 = 1e-8;
 /// PVT velocity unit [rad/s].
 const PVT_V_UNIT: f64 = 1e-6;

@@ -29,9 +29,9 @@ pub struct Report {
     pub variant: String,
     /// Bus.
     pub bus: BusReport,
-    /// Trajectory duration [s].
+    /// Trajectory duration \[s\].
     pub duration_s: f64,
-    /// Encoder tolerance [rad].
+    /// Encoder tolerance \[rad\].
     pub tol_rad: f64,
     /// Fault specification (empty: none).
     pub faults: String,

@@ -15,13 +15,13 @@ use crate::model::Chain;
 /// Circle settings. Defaults: the paper's run (PVT5).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Circle {
-    /// Centre [m] (default (1.2365, 0, 0.8248)).
+    /// Centre \[m\] (default (1.2365, 0, 0.8248)).
     pub centre: Vector3<f64>,
-    /// Radius [m] (default 0.4217).
+    /// Radius \[m\] (default 0.4217).
     pub radius: f64,
-    /// Duration [s] (default 12.95).
+    /// Duration \[s\] (default 12.95).
     pub duration: f64,
-    /// Sample period [s] (default 1 ms).
+    /// Sample period \[s\] (default 1 ms).
     pub dt: f64,
 }
 
@@ -46,7 +46,7 @@ pub enum CircleError {
     /// A point of the circle is out of reach or breaks a joint limit.
     #[error("point at t = {t} s is out of reach")]
     Unreachable {
-        /// Time [s].
+        /// Time \[s\].
         t: f64,
     },
 }
@@ -54,14 +54,14 @@ pub enum CircleError {
 /// A sampled joint trajectory.
 #[derive(Debug, Clone, PartialEq)]
 pub struct JointPath {
-    /// Sample times [s].
+    /// Sample times \[s\].
     pub t: Vec<f64>,
-    /// Joint angles per sample [rad].
+    /// Joint angles per sample \[rad\].
     pub q: Vec<[f64; 6]>,
 }
 
 impl Circle {
-    /// Angle along the circle at time `t` [rad], from the near point
+    /// Angle along the circle at time `t` \[rad\], from the near point
     /// (closest to the base), counter-clockwise seen from above.
     pub fn angle(&self, t: f64) -> f64 {
         let tau = (t / self.duration).clamp(0.0, 1.0);
@@ -108,5 +108,5 @@ impl Circle {
     }
 }
 
-/// The paper's start and end pose [deg].
+/// The paper's start and end pose \[deg\].
 pub const START_POSE_DEG: [f64; 6] = [0.0, -30.0, 60.0, 0.0, 60.0, 0.0];

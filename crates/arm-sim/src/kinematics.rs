@@ -60,7 +60,7 @@ impl Chain {
 
     /// Torques [N·m] that hold the arm still against gravity at `q`
     /// (`∂V/∂q`, with `V` the links' potential energy), plus a point
-    /// `payload` [kg] at the `tool0` origin.
+    /// `payload` \[kg\] at the `tool0` origin.
     pub fn gravity_torques(&self, q: &[f64; 6], payload: f64) -> [f64; 6] {
         let poses = self.link_poses(q);
         let axes = self.axes(&poses);
@@ -194,7 +194,7 @@ fn dist(a: &[f64; 6], b: &[f64; 6]) -> f64 {
     a.iter().zip(b).map(|(x, y)| (x - y) * (x - y)).sum()
 }
 
-/// Ortho-parallel arm parameters [m]: shoulder height c1, shoulder offset
+/// Ortho-parallel arm parameters \[m\]: shoulder height c1, shoulder offset
 /// a1, lower arm c2, elbow offset b4 (along link_3 z), forearm c3, wrist to
 /// flange c4.
 #[derive(Debug, Clone, Copy)]

@@ -46,9 +46,9 @@ pub struct Joint {
     pub origin: Isometry3<f64>,
     /// Axis in the child (= joint) frame, unit.
     pub axis: Unit<Vector3<f64>>,
-    /// Lower limit [rad].
+    /// Lower limit \[rad\].
     pub lower: f64,
-    /// Upper limit [rad].
+    /// Upper limit \[rad\].
     pub upper: f64,
     /// Speed limit [rad/s].
     pub velocity: f64,
@@ -61,9 +61,9 @@ pub struct Joint {
 pub struct Link {
     /// Name.
     pub name: String,
-    /// Mass [kg].
+    /// Mass \[kg\].
     pub mass: f64,
-    /// Centre of mass in the link frame [m].
+    /// Centre of mass in the link frame \[m\].
     pub com: Vector3<f64>,
     /// Inertia about the centre of mass, in the link frame [kg·m²].
     pub inertia: Matrix3<f64>,

@@ -18,7 +18,7 @@ use crate::model::Chain;
 /// Simulation settings.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ArmConfig {
-    /// Step [s]. Default 1 ms.
+    /// Step \[s\]. Default 1 ms.
     pub dt: f64,
     /// Gravity along −z [m/s²]. Default 9.81.
     pub gravity: f64,
@@ -37,10 +37,10 @@ impl Default for ArmConfig {
     }
 }
 
-/// Joint positions [rad] and velocities [rad/s].
+/// Joint positions \[rad\] and velocities [rad/s].
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ArmState {
-    /// Positions [rad].
+    /// Positions \[rad\].
     pub q: [f64; 6],
     /// Velocities [rad/s].
     pub v: [f64; 6],
@@ -158,7 +158,7 @@ impl Arm {
         arm
     }
 
-    /// Simulated time [s].
+    /// Simulated time \[s\].
     pub fn time(&self) -> f64 {
         self.time
     }

@@ -41,9 +41,9 @@ pub enum SendError {
     /// `now` is before an instant the bus has already simulated.
     #[error("time went backwards: {now_ns} ns < {bus_ns} ns")]
     TimeWentBack {
-        /// Given instant [ns].
+        /// Given instant \[ns\].
         now_ns: u64,
-        /// Bus time [ns].
+        /// Bus time \[ns\].
         bus_ns: u64,
     },
     /// No such node.
@@ -54,22 +54,22 @@ pub enum SendError {
 /// A frame delivered to a node.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Delivery {
-    /// Instant the receiving software has it [ns].
+    /// Instant the receiving software has it \[ns\].
     pub at_ns: u64,
     /// Sender.
     pub from: NodeId,
     /// The frame.
     pub frame: FdFrame,
-    /// When the sender called [`Bus::send`] [ns].
+    /// When the sender called [`Bus::send`] \[ns\].
     pub sent_ns: u64,
 }
 
 /// One frame attempt on the bus, kept when [`BusConfig::record`] is set.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Record {
-    /// Start of frame [ns].
+    /// Start of frame \[ns\].
     pub start_ns: u64,
-    /// End of the frame or of the error frame [ns].
+    /// End of the frame or of the error frame \[ns\].
     pub end_ns: u64,
     /// Sender.
     pub from: NodeId,
@@ -262,7 +262,7 @@ impl Bus {
         self.nodes.get(n.0).map(|x| &x.cfg)
     }
 
-    /// The instant simulated so far [ns].
+    /// The instant simulated so far \[ns\].
     pub fn now_ns(&self) -> u64 {
         self.now_ns
     }

@@ -55,7 +55,7 @@ impl Phy {
         }
     }
 
-    /// Largest payload this physical layer carries [bytes].
+    /// Largest payload this physical layer carries \[bytes\].
     pub fn max_payload(&self) -> usize {
         match self {
             Phy::Fd { .. } => 64,
@@ -63,7 +63,7 @@ impl Phy {
         }
     }
 
-    /// Duration of `bits` nominal-rate bits [ns], rounded up.
+    /// Duration of `bits` nominal-rate bits \[ns\], rounded up.
     pub fn nominal_ns(&self, bits: u64) -> u64 {
         div_ceil(bits * 1_000_000_000, u64::from(self.nominal_bps()))
     }
@@ -76,7 +76,7 @@ impl Phy {
         }
     }
 
-    /// Time on the bus of `f` [ns] (SOF to the end of intermission), from
+    /// Time on the bus of `f` \[ns\] (SOF to the end of intermission), from
     /// the exact bit length with stuffing over its actual bits; `None` if
     /// the payload does not fit this layer.
     pub fn frame_ns(&self, f: &FdFrame) -> Option<u64> {
@@ -109,7 +109,7 @@ pub struct BusConfig {
     pub phy: Phy,
     /// Seed of every random fault draw. Default: 1.
     pub seed: u64,
-    /// Width of one bus-load bucket [ns]. Default: 1 ms.
+    /// Width of one bus-load bucket \[ns\]. Default: 1 ms.
     pub load_bucket_ns: u64,
     /// Keep a record of every frame on the bus (for candump / MCAP output).
     /// Default: false.
@@ -137,7 +137,7 @@ impl Default for BusConfig {
 pub struct Spike {
     /// Probability per delivered frame, 0 ..= 1.
     pub probability: f64,
-    /// Added delay [ns].
+    /// Added delay \[ns\].
     pub extra_ns: u64,
 }
 
@@ -146,11 +146,11 @@ pub struct Spike {
 pub struct Babble {
     /// Identifier it sends (low = high priority).
     pub id: u16,
-    /// Payload length [bytes] (a valid length for the layer).
+    /// Payload length \[bytes\] (a valid length for the layer).
     pub len: usize,
-    /// Start [ns].
+    /// Start \[ns\].
     pub from_ns: u64,
-    /// End [ns].
+    /// End \[ns\].
     pub until_ns: u64,
 }
 
@@ -168,10 +168,10 @@ pub struct NodeFaults {
     pub spike: Option<Spike>,
     /// Flooding with a high-priority identifier.
     pub babble: Option<Babble>,
-    /// Windows `[from, until)` [ns] in which the node is disconnected: it
+    /// Windows `[from, until)` \[ns\] in which the node is disconnected: it
     /// neither sends, receives nor acknowledges; its queue waits.
     pub offline: Vec<(u64, u64)>,
-    /// Instants [ns] at which the controller is forced into bus-off (as if
+    /// Instants \[ns\] at which the controller is forced into bus-off (as if
     /// its transmit error counter had passed 255).
     pub bus_off_at: Vec<u64>,
 }
@@ -181,16 +181,16 @@ pub struct NodeFaults {
 pub struct NodeConfig {
     /// Name, for logs and reports.
     pub name: String,
-    /// Transmit queue depth [frames]; a full queue refuses. Default: 32.
+    /// Transmit queue depth \[frames\]; a full queue refuses. Default: 32.
     pub tx_depth: usize,
-    /// Receive queue depth [frames]; a frame arriving at a full queue is
+    /// Receive queue depth \[frames\]; a frame arriving at a full queue is
     /// lost and counted. Default: 64.
     pub rx_depth: usize,
     /// Controller + transceiver delay from `send` to the earliest start of
-    /// arbitration [ns]. Default: 2 µs.
+    /// arbitration \[ns\]. Default: 2 µs.
     pub tx_delay_ns: u64,
     /// Receive processing delay from the end of the frame to delivery
-    /// [ns]. Default: 5 µs.
+    /// \[ns\]. Default: 5 µs.
     pub rx_delay_ns: u64,
     /// Acceptance filters `(id, mask)`: a frame is accepted if any filter
     /// has `frame.id & mask == id & mask`. Empty: accept everything.

@@ -17,22 +17,22 @@ pub struct IdStats {
     pub refused: u64,
     /// Frames whose end of frame came after their deadline.
     pub deadline_misses: u64,
-    /// Latency of each frame, from `send` to its end of frame [ns].
+    /// Latency of each frame, from `send` to its end of frame \[ns\].
     pub latencies_ns: Vec<u64>,
 }
 
-/// Latency summary [ns].
+/// Latency summary \[ns\].
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Latency {
     /// Frames.
     pub count: usize,
-    /// Minimum [ns].
+    /// Minimum \[ns\].
     pub min: u64,
-    /// Median [ns].
+    /// Median \[ns\].
     pub median: u64,
-    /// 99th percentile (nearest rank) [ns].
+    /// 99th percentile (nearest rank) \[ns\].
     pub p99: u64,
-    /// Maximum [ns].
+    /// Maximum \[ns\].
     pub max: u64,
 }
 
@@ -172,12 +172,12 @@ impl Metrics {
         }
     }
 
-    /// Width of one load bucket [ns].
+    /// Width of one load bucket \[ns\].
     pub fn bucket_ns(&self) -> u64 {
         self.bucket_ns
     }
 
-    /// Busy time per bucket [ns], bucket `k` covering `[k·w, (k+1)·w)`.
+    /// Busy time per bucket \[ns\], bucket `k` covering `[k·w, (k+1)·w)`.
     pub fn busy_per_bucket(&self) -> &[u64] {
         &self.busy_ns
     }

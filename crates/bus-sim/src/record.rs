@@ -60,7 +60,7 @@ const LOAD_SCHEMA: &str = r#"{"type":"object","title":"mdlg.BusLoad","properties
 /// Adds `{prefix}/bus/frames` and `{prefix}/bus/load` (sliding window of
 /// `window` load buckets) channels to an MCAP writer and writes `bus`'s
 /// records into them, log times shifted by `offset_ns` (the frames' end
-/// instants and the buckets' ends [ns] + offset).
+/// instants and the buckets' ends \[ns\] + offset).
 pub fn write_mcap<W: Write + Seek>(
     bus: &Bus,
     window: usize,

@@ -31,7 +31,7 @@ pub struct SyncClock {
     offset: f64,
     fitted: bool,
     synced: bool,
-    /// Last prediction error [ns].
+    /// Last prediction error \[ns\].
     last_error_ns: f64,
 }
 
@@ -66,12 +66,12 @@ impl SyncClock {
         self.rate
     }
 
-    /// The last sync's prediction error (master − predicted) [ns].
+    /// The last sync's prediction error (master − predicted) \[ns\].
     pub fn last_error_ns(&self) -> f64 {
         self.last_error_ns
     }
 
-    /// Master time [ns] at local time `local_ns`.
+    /// Master time \[ns\] at local time `local_ns`.
     pub fn master_ns(&self, local_ns: u64) -> f64 {
         if !self.synced {
             return local_ns as f64;

@@ -1,7 +1,7 @@
 //! The segment interpreter: frames in; set-points, faults and status
 //! frames out. Sans-IO and allocation-free: the caller passes every frame
 //! with its local time of arrival and calls [`Interpreter::tick`] at the
-//! servo rate with the local time [ns] and the drive's feedback.
+//! servo rate with the local time \[ns\] and the drive's feedback.
 //!
 //! Life of a stream: a segment frame with a start record configures the
 //! stream (the joint holds the start position); rows fill a queue of
@@ -41,13 +41,13 @@ use crate::stop::{Stop, StopLimits};
 /// per axis.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Limits {
-    /// Largest |reference − measured position| [rad]. Default 0.05.
+    /// Largest |reference − measured position| \[rad\]. Default 0.05.
     pub following_error: f64,
     /// Largest |measured velocity| [rad/s]. Default 5.
     pub velocity: f64,
     /// Largest |measured torque| [N·m]. Default: unlimited.
     pub torque: f64,
-    /// Position range [rad]. Default: unlimited.
+    /// Position range \[rad\]. Default: unlimited.
     pub position: (f64, f64),
 }
 
@@ -106,7 +106,7 @@ impl Default for Config {
 /// Drive feedback for one tick.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct Feedback {
-    /// Measured joint position [rad].
+    /// Measured joint position \[rad\].
     pub position: f64,
     /// Measured joint velocity [rad/s].
     pub velocity: f64,
@@ -163,7 +163,7 @@ pub enum RxError {
 /// One tick's output.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Tick {
-    /// Reference: position [rad], velocity [rad/s], acceleration [rad/s²].
+    /// Reference: position \[rad\], velocity [rad/s], acceleration [rad/s²].
     pub reference: State,
     /// Mode after the tick.
     pub mode: Mode,
@@ -187,7 +187,7 @@ pub struct Interpreter<const N: usize> {
     /// Path stop: the braking profile of stream time and its start
     /// [master ns].
     time_stop: Option<(Stop, f64)>,
-    /// Stream time a path stop travels from full speed [s].
+    /// Stream time a path stop travels from full speed \[s\].
     stop_distance: f64,
     clock: SyncClock,
     start_at_us: Option<u32>,
@@ -313,7 +313,7 @@ impl<const N: usize> Interpreter<N> {
         self.last_status_ns = None; // report at once
     }
 
-    /// Handles one received frame at local time `now_ns` [ns].
+    /// Handles one received frame at local time `now_ns` \[ns\].
     pub fn on_frame(&mut self, f: &FdFrame, now_ns: u64) -> Result<(), RxError> {
         match decode(f)? {
             Message::EmergencyStop { .. } => {
@@ -489,13 +489,13 @@ impl<const N: usize> Interpreter<N> {
         self.stop = None;
     }
 
-    /// Stream time [s] at local time `now_ns`, once started.
+    /// Stream time \[s\] at local time `now_ns`, once started.
     pub fn stream_time(&self, now_ns: u64) -> Option<f64> {
         let at = self.start_at_us?;
         Some((self.clock.master_ns(now_ns) - f64::from(at) * 1e3) * 1e-9)
     }
 
-    /// One servo tick at local time `now_ns` [ns] with the drive's
+    /// One servo tick at local time `now_ns` \[ns\] with the drive's
     /// feedback (`None` before the drive reports).
     pub fn tick(&mut self, now_ns: u64, fb: Option<Feedback>) -> Tick {
         let dt = self

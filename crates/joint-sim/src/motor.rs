@@ -3,7 +3,7 @@
 //! as a first-order lag of its bandwidth, torque saturation, a gearbox with
 //! ratio and efficiency, Coulomb and viscous friction, and a quantising
 //! encoder on the motor shaft. Everything is referred to the joint side:
-//! torques [N·m] and positions [rad] at the joint, with the rotor inertia
+//! torques [N·m] and positions \[rad\] at the joint, with the rotor inertia
 //! reflected through the ratio (`J_m·N²`).
 //!
 //! [`Axis`] is the drive (controller + actuator); [`RigidLoad`] is the
@@ -29,7 +29,7 @@ pub struct DriveParams {
     pub coulomb: f64,
     /// Viscous friction at the joint [N·m·s/rad].
     pub viscous: f64,
-    /// Current (torque) loop bandwidth [Hz].
+    /// Current (torque) loop bandwidth \[Hz\].
     pub current_bandwidth_hz: f64,
     /// Encoder resolution [bits per motor revolution].
     pub encoder_bits: u32,
@@ -39,7 +39,7 @@ pub struct DriveParams {
     pub kv: f64,
     /// Velocity loop integral corner [rad/s] (PI zero: `kv·(1 + ki/s)`).
     pub ki: f64,
-    /// Velocity filter bandwidth [Hz] (on the encoder difference).
+    /// Velocity filter bandwidth \[Hz\] (on the encoder difference).
     pub velocity_filter_hz: f64,
 }
 
@@ -113,7 +113,7 @@ pub struct Axis {
 /// What the drive measured and commanded in one control period.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct AxisOut {
-    /// Encoder position at the joint [rad] (quantised).
+    /// Encoder position at the joint \[rad\] (quantised).
     pub position: f64,
     /// Filtered velocity estimate [rad/s].
     pub velocity: f64,
@@ -137,14 +137,14 @@ impl Axis {
         }
     }
 
-    /// Encoder reading of joint position `q` [rad].
+    /// Encoder reading of joint position `q` \[rad\].
     pub fn encoder(&self, q: f64) -> f64 {
         let counts = (1u64 << self.params.encoder_bits.min(40)) as f64 * self.params.gear_ratio;
         let step = 2.0 * PI / counts;
         floor(q / step + 0.5) * step
     }
 
-    /// One control period `dt` [s]: reads the encoder at true joint
+    /// One control period `dt` \[s\]: reads the encoder at true joint
     /// position `q`, runs the loops against `reference` with extra
     /// feed-forward torque `ff_torque` [N·m] (gravity), and advances the
     /// current loop. Returns what the drive did; apply `torque` to the plant
@@ -201,14 +201,14 @@ impl Axis {
 pub struct RigidLoad {
     /// Load inertia [kg·m²] (the rotor's reflected inertia is added).
     pub inertia: f64,
-    /// Position [rad].
+    /// Position \[rad\].
     pub q: f64,
     /// Velocity [rad/s].
     pub v: f64,
 }
 
 impl RigidLoad {
-    /// Advances by `dt` [s] under drive torque `torque` and the axis's
+    /// Advances by `dt` \[s\] under drive torque `torque` and the axis's
     /// friction, in `substeps` semi-implicit Euler steps.
     pub fn step(&mut self, axis: &Axis, torque: f64, dt: f64, substeps: u32) {
         let n = substeps.max(1);

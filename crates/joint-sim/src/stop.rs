@@ -25,7 +25,7 @@ pub struct StopLimits {
     pub jerk: f64,
 }
 
-/// Up to three phases of constant jerk: (jerk [rad/s³], duration [s]).
+/// Up to three phases of constant jerk: (jerk [rad/s³], duration \[s\]).
 #[derive(Debug, Clone, Copy, PartialEq)]
 struct Plan {
     from: State,
@@ -60,7 +60,7 @@ impl Plan {
         self.phases.iter().map(|p| p.1).sum()
     }
 
-    /// The state `t` [s] after the start (clamped to the plan's end).
+    /// The state `t` \[s\] after the start (clamped to the plan's end).
     fn eval(&self, mut t: f64) -> State {
         let mut x = self.from;
         for &(j, d) in &self.phases {
@@ -115,14 +115,14 @@ impl Stop {
         self.state
     }
 
-    /// The state `elapsed` [s] after the start of the first plan (no
+    /// The state `elapsed` \[s\] after the start of the first plan (no
     /// re-planning: exact when the start acceleration is within the limit).
     pub fn state_at(&self, elapsed: f64) -> State {
         self.plan.eval(elapsed)
     }
 
     /// The same profile started at `new_start` instead of `old_start`
-    /// (both [ns]): the plan's start state is moved along the unbraked
+    /// (both \[ns\]): the plan's start state is moved along the unbraked
     /// motion (rate 1) by the difference.
     pub fn retimed(&self, new_start: f64, old_start: f64) -> Self {
         let mut from = self.plan.from;
@@ -130,17 +130,17 @@ impl Stop {
         Stop::new(from, self.lim)
     }
 
-    /// Duration of the first plan [s].
+    /// Duration of the first plan \[s\].
     pub fn duration(&self) -> f64 {
         self.plan.duration()
     }
 
-    /// Time left in the current plan [s].
+    /// Time left in the current plan \[s\].
     pub fn remaining(&self) -> f64 {
         (self.plan.duration() - self.elapsed).max(0.0)
     }
 
-    /// Advances by `dt` [s] and returns the new state.
+    /// Advances by `dt` \[s\] and returns the new state.
     pub fn step(&mut self, dt: f64) -> State {
         if self.done || dt.is_nan() || dt <= 0.0 {
             return self.state;

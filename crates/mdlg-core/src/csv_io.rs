@@ -74,9 +74,9 @@ pub enum CsvError {
     TimeNotIncreasing {
         /// Line number.
         line: u64,
-        /// Time on this line [s].
+        /// Time on this line \[s\].
         t: f64,
-        /// Time on the previous data line [s].
+        /// Time on the previous data line \[s\].
         previous: f64,
     },
     /// Fewer than 3 data lines.

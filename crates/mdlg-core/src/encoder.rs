@@ -3,7 +3,7 @@
 //! minimise bits.
 //!
 //! **Guarantee.** For every joint `j` and every input sample `k`,
-//! `|q̂ⱼ(tₖ) − qⱼ(tₖ)| ≤ tol`, where `q̂` is what [`StreamDecoder`] rebuilds
+//! `|q̂ⱼ(tₖ) − qⱼ(tₖ)| ≤ tol`, where `q̂` is what [`StreamDecoder`](crate::stream::StreamDecoder) rebuilds
 //! from the quantised rows, i.e. what a joint plays. The encoder does not
 //! trust its own fit: every candidate block is quantised, turned into the
 //! joint's [`Segment`] by the same code the joint runs, and checked at every
@@ -50,13 +50,13 @@ use alloc::vec::Vec;
 /// Encoder parameters.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct EncoderParams {
-    /// Maximum error at every input sample [rad]. Default 1e-4.
+    /// Maximum error at every input sample \[rad\]. Default 1e-4.
     pub tol: f64,
     /// Continuity at joins. Default C1.
     pub continuity: Continuity,
     /// Most bubble terms per segment, 0 ..= 6. Default 6.
     pub max_bubbles: usize,
-    /// Longest row [ticks]; also the online encoder's look-ahead. Default 4096.
+    /// Longest row \[ticks\]; also the online encoder's look-ahead. Default 4096.
     pub max_ticks: u32,
     /// Growth of the end-velocity pull with a block's length: the weight is
     /// `0.05·max(1, g·√m)` for `m` samples. A stronger pull keeps each row's
@@ -183,7 +183,7 @@ pub struct Encoded {
     pub start: StartRecord,
     /// The rows, in order.
     pub rows: Vec<Row>,
-    /// Time of the first sample [s]; the stream's t = 0.
+    /// Time of the first sample \[s\]; the stream's t = 0.
     pub t0: f64,
     /// The learned atoms the stream's blocks may use (setup traffic).
     pub atoms: Option<LearnedAtoms>,
@@ -200,7 +200,7 @@ impl Encoded {
                 .sum::<u64>()
     }
 
-    /// The stream's length [ticks]: where every joint's last segment ends.
+    /// The stream's length \[ticks\]: where every joint's last segment ends.
     pub fn ticks(&self) -> u64 {
         let mut s = Schedule::new(self.start.config.joints);
         for r in &self.rows {
@@ -209,14 +209,14 @@ impl Encoded {
         s.horizon()
     }
 
-    /// Rebuilds every joint at `times` [s] through [`StreamDecoder`], as a joint would.
+    /// Rebuilds every joint at `times` \[s\] through [`StreamDecoder`](crate::stream::StreamDecoder), as a joint would.
     pub fn reconstruct(&self, times: &[f64]) -> Vec<Vec<f64>> {
         play_with(&self.start, &self.rows, self.atoms.as_ref(), self.t0, times)
     }
 }
 
-/// Plays a start record and rows through [`StreamDecoder`] (the joint-side
-/// code) and samples every joint at `times` [s], which must be sorted. The
+/// Plays a start record and rows through [`StreamDecoder`](crate::stream::StreamDecoder) (the joint-side
+/// code) and samples every joint at `times` \[s\], which must be sorted. The
 /// stream starts at `t0`; after its last segment each joint holds its end
 /// state. Rows the decoder refuses (another stream's) are skipped.
 pub fn play(start: &StartRecord, rows: &[Row], t0: f64, times: &[f64]) -> Vec<Vec<f64>> {
@@ -1075,7 +1075,7 @@ struct Session {
     sched: Schedule,
     end_tick: u64,
     t0: f64,
-    /// The previous row's span [ticks] (the fast search starts there).
+    /// The previous row's span \[ticks\] (the fast search starts there).
     last_len: u64,
     /// The fast search's first direction from the previous span (longer?).
     up_first: core::cell::Cell<bool>,
@@ -1169,7 +1169,7 @@ impl Session {
         self.t0 + tick as f64 * self.cfg.tick()
     }
 
-    /// How far past its end a segment is also checked [s]: samples that
+    /// How far past its end a segment is also checked \[s\]: samples that
     /// late belong to both it and the next segment. The next segment starts
     /// with this one's end state and can barely move a sample that close to
     /// its start (by τ² times its coefficients), so it must already be
@@ -1310,7 +1310,7 @@ impl Session {
         Ok(true)
     }
 
-    /// The row of span `len` [ticks] in which every member joint takes its
+    /// The row of span `len` \[ticks\] in which every member joint takes its
     /// cheapest passing block, with its bits and the joints' end states;
     /// `None` if a joint has no passing block or the row exceeds
     /// [`crate::stream::MAX_ROW_BITS`].
@@ -1621,7 +1621,7 @@ impl OnlineEncoder {
         }
     }
 
-    /// Adds one sample (time [s], one position per joint [rad]) and appends any
+    /// Adds one sample (time \[s\], one position per joint \[rad\]) and appends any
     /// rows that are now final to `out`. The stream's tick is the first two
     /// intervals' mean (rounded to 1 µs), so on uniformly sampled input the
     /// rows equal those of [`encode`].

@@ -10,13 +10,13 @@ pub fn sqrt(x: f64) -> f64 {
     libm::sqrt(x)
 }
 
-/// Sine of `x` [rad].
+/// Sine of `x` \[rad\].
 #[inline]
 pub fn sin(x: f64) -> f64 {
     libm::sin(x)
 }
 
-/// Cosine of `x` [rad].
+/// Cosine of `x` \[rad\].
 #[inline]
 pub fn cos(x: f64) -> f64 {
     libm::cos(x)

@@ -117,9 +117,9 @@ pub struct PaperJoint {
     pub alphabet: Vec<AtomData>,
     /// The MDLg string.
     pub segments: Vec<PaperSegment>,
-    /// Common stretched length `L` [samples].
+    /// Common stretched length `L` \[samples\].
     pub len: usize,
-    /// Common stretched duration `T_s = (L − 1)·Δt` [s], with Δt the mean
+    /// Common stretched duration `T_s = (L − 1)·Δt` \[s\], with Δt the mean
     /// sample interval.
     pub t_s: f64,
     /// Largest 2-norm condition number of `G` met while coding this joint.
@@ -129,7 +129,7 @@ pub struct PaperJoint {
 /// The published method's output for a whole trajectory.
 #[derive(Debug, Clone, PartialEq)]
 pub struct PaperEncoding {
-    /// Start time of the trajectory [s].
+    /// Start time of the trajectory \[s\].
     pub t0: f64,
     /// One entry per joint.
     pub joints: Vec<PaperJoint>,
@@ -297,7 +297,7 @@ pub fn encode(traj: &Trajectory, p: &PaperParams) -> Result<PaperEncoding, Paper
 }
 
 impl PaperJoint {
-    /// The parser of section 4.3: the joint's reference at time `t` [s],
+    /// The parser of section 4.3: the joint's reference at time `t` \[s\],
     /// rebuilt from the alphabet, the α rows and the β values alone (segment
     /// start times are accumulated from `β · T_s`). Before the first segment
     /// and after the last, the nearest segment end is held.
@@ -365,7 +365,7 @@ impl core::ops::Add for PaperCost {
 }
 
 impl PaperEncoding {
-    /// Rebuilds every joint at `times` [s]: `out[j][k]`.
+    /// Rebuilds every joint at `times` \[s\]: `out[j][k]`.
     pub fn reconstruct(&self, times: &[f64]) -> Vec<Vec<f64>> {
         self.joints
             .iter()

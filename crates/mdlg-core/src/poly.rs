@@ -69,10 +69,10 @@ impl Continuity {
     }
 }
 
-/// Position [rad], velocity [rad/s] and acceleration [rad/s²] at an instant.
+/// Position \[rad\], velocity [rad/s] and acceleration [rad/s²] at an instant.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct State {
-    /// Position [rad].
+    /// Position \[rad\].
     pub p: f64,
     /// Velocity [rad/s].
     pub v: f64,
@@ -236,9 +236,9 @@ fn bubble_weight(r: usize, tau: f64) -> (f64, f64, f64) {
 /// One joint's segment as the joint plays it.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Segment {
-    /// Start time [s].
+    /// Start time \[s\].
     pub t0: f64,
-    /// Duration `T` [s], > 0.
+    /// Duration `T` \[s\], > 0.
     pub dur: f64,
     /// Start state (inherited from the previous segment's end).
     pub start: State,
@@ -408,7 +408,7 @@ impl Segment {
         q
     }
 
-    /// State at time `t` [s], clamped to the segment.
+    /// State at time `t` \[s\], clamped to the segment.
     #[inline]
     pub fn eval(&self, t: f64) -> State {
         let tau = ((t - self.t0) / self.dur).clamp(0.0, 1.0);

@@ -26,7 +26,7 @@ pub const MAX_JOINTS: usize = 8;
 pub const MAX_STEP_EXP: u8 = 7;
 /// Largest exp-Golomb order of a block's coefficients.
 pub const MAX_GOLOMB: u8 = 7;
-/// Largest row duration [ticks].
+/// Largest row duration \[ticks\].
 pub const MAX_ROW_TICKS: u32 = 1 << 20;
 /// Most bits in one row (60 bytes: a row spans at most two segment frames,
 /// and a joint's reader buffers at most this much of an unfinished row).
@@ -91,9 +91,9 @@ pub struct StreamConfig {
     pub joints: u8,
     /// Continuity at joins.
     pub cont: Continuity,
-    /// Quantisation unit `Q = 2^exp` [rad], −64 ..= 63.
+    /// Quantisation unit `Q = 2^exp` \[rad\], −64 ..= 63.
     pub exp: i8,
-    /// Knot tick [µs], 1 ..= 1,000,000: segment spans are whole ticks.
+    /// Knot tick \[µs\], 1 ..= 1,000,000: segment spans are whole ticks.
     pub tick_us: u32,
     /// Exp-Golomb order of segment spans, 0 ..= 15 ([`span_order`] picks it
     /// from the tick).
@@ -200,15 +200,15 @@ pub fn span_order(tick_us: u32) -> u8 {
 }
 
 impl StreamConfig {
-    /// `Q` [rad].
+    /// `Q` \[rad\].
     pub fn unit(&self) -> f64 {
         pow2(i32::from(self.exp))
     }
-    /// The tick [s].
+    /// The tick \[s\].
     pub fn tick(&self) -> f64 {
         f64::from(self.tick_us) * 1e-6
     }
-    /// Step for exponent `s` [rad]: `Q·2^−s`.
+    /// Step for exponent `s` \[rad\]: `Q·2^−s`.
     pub fn step(&self, s: u8) -> f64 {
         pow2(i32::from(self.exp) - i32::from(s))
     }
@@ -270,7 +270,7 @@ pub struct Row {
     /// segments end at the row's start ([`Schedule::members`]). Implied by
     /// the stream, not coded.
     pub members: u8,
-    /// Each member's segment span [ticks], 1 ..= [`MAX_ROW_TICKS`];
+    /// Each member's segment span \[ticks\], 1 ..= [`MAX_ROW_TICKS`];
     /// entries of other joints are unused.
     pub ticks: [u32; MAX_JOINTS],
     /// Each member's block; entries of other joints are unused.
@@ -708,7 +708,7 @@ pub struct StreamDecoder {
 }
 
 impl StreamDecoder {
-    /// A decoder whose stream starts at time `t0` [s].
+    /// A decoder whose stream starts at time `t0` \[s\].
     pub fn new(t0: f64) -> Self {
         Self {
             cfg: None,
@@ -742,12 +742,12 @@ impl StreamDecoder {
         &self.sched
     }
 
-    /// Time at which the next row starts [s].
+    /// Time at which the next row starts \[s\].
     pub fn next_start(&self) -> f64 {
         self.time(self.sched.start())
     }
 
-    /// Stream time of `tick` [s].
+    /// Stream time of `tick` \[s\].
     pub fn time(&self, tick: u64) -> f64 {
         match self.cfg {
             Some(c) => self.t0 + tick as f64 * c.tick(),

@@ -46,7 +46,7 @@ pub enum TrajectoryError {
     },
 }
 
-/// `N` joint positions [rad] sampled at strictly increasing times [s].
+/// `N` joint positions \[rad\] sampled at strictly increasing times \[s\].
 #[derive(Debug, Clone, PartialEq)]
 pub struct Trajectory {
     t: Vec<f64>,
@@ -94,12 +94,12 @@ impl Trajectory {
         Ok(Self { t, q })
     }
 
-    /// Sample times [s].
+    /// Sample times \[s\].
     pub fn times(&self) -> &[f64] {
         &self.t
     }
 
-    /// Positions of joint `j` [rad], one per sample. Panics if `j >= joints()`.
+    /// Positions of joint `j` \[rad\], one per sample. Panics if `j >= joints()`.
     pub fn joint(&self, j: usize) -> &[f64] {
         &self.q[j]
     }
@@ -124,17 +124,17 @@ impl Trajectory {
         false
     }
 
-    /// `t[last] - t[0]` [s].
+    /// `t[last] - t[0]` \[s\].
     pub fn duration(&self) -> f64 {
         self.t[self.t.len() - 1] - self.t[0]
     }
 
-    /// Mean sample interval [s].
+    /// Mean sample interval \[s\].
     pub fn mean_dt(&self) -> f64 {
         self.duration() / (self.t.len() - 1) as f64
     }
 
-    /// True for joints that never move by more than `threshold` [rad] from
+    /// True for joints that never move by more than `threshold` \[rad\] from
     /// their first sample.
     pub fn is_still(&self, j: usize, threshold: f64) -> bool {
         let q0 = self.q[j][0];

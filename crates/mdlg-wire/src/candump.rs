@@ -37,7 +37,7 @@ fn hex(c: u8) -> Option<u8> {
     }
 }
 
-/// Parses one line into (time [µs], interface name, frame).
+/// Parses one line into (time \[µs\], interface name, frame).
 pub fn parse_line(line: &str) -> Result<(u64, &str, FdFrame), CandumpError> {
     let line = line.trim();
     let rest = line.strip_prefix('(').ok_or(CandumpError::Syntax)?;

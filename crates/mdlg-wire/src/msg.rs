@@ -148,9 +148,9 @@ pub struct Status {
     /// Low byte of the next segment frame sequence number the joint expects
     /// (its acknowledgement: every frame before it has been accepted).
     pub next_seq: u8,
-    /// Position [µrad].
+    /// Position \[µrad\].
     pub position_urad: i32,
-    /// Following error [nrad].
+    /// Following error \[nrad\].
     pub following_error_nrad: i32,
 }
 
@@ -190,7 +190,7 @@ pub enum Message<'a> {
     TimeSync {
         /// Sync sequence number.
         seq: u8,
-        /// Master time [ns], 56 bits (2.28 years).
+        /// Master time \[ns\], 56 bits (2.28 years).
         time_ns: u64,
     },
     /// Segment rows.

@@ -40,7 +40,7 @@ impl FrameBits {
         self.nominal + self.data
     }
 
-    /// Time on the bus [s] at `nominal_bps` / `data_bps`.
+    /// Time on the bus \[s\] at `nominal_bps` / `data_bps`.
     pub fn seconds(&self, nominal_bps: f64, data_bps: f64) -> f64 {
         f64::from(self.nominal) / nominal_bps + f64::from(self.data) / data_bps
     }
