@@ -18,8 +18,7 @@ use mdlg_core::poly::{Continuity, MAX_BUBBLES};
 use mdlg_core::stream::{member_iter, LearnedAtoms, MAX_ATOMS};
 use mdlg_core::Trajectory;
 
-/// Setup content code of a learned-atoms alphabet ([`LearnedAtoms::to_bytes`]).
-pub const SETUP_LEARNED_ATOMS: u8 = 2;
+pub use mdlg_core::stream::SETUP_LEARNED_ATOMS;
 
 /// Why atoms could not be learned.
 #[derive(Debug, thiserror::Error)]

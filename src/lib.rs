@@ -64,12 +64,19 @@ pub mod session {
         }
     }
 
-    /// The frames of `enc` with their send instants: segment frames, `End`,
+    /// The frames of `enc` with their send instants: the learned-atoms
+    /// setup transfer if the stream uses atoms, segment frames, `End`,
     /// `Start` (stream time 0 after the lead), time syncs until the stream's
     /// end + 0.2 s. Sorted by time; ties keep that order.
     pub fn frames(enc: &Encoded, s: &Schedule) -> anyhow::Result<Vec<(u64, FdFrame)>> {
         let mut out = Vec::new();
         let mut k = 0u64;
+        if let Some(a) = &enc.atoms {
+            for f in crate::atoms::atoms_frames(a)? {
+                out.push((k * s.frame_gap_us, f));
+                k += 1;
+            }
+        }
         pack_stream(&enc.start, &enc.rows, |f| {
             out.push((k * s.frame_gap_us, f));
             k += 1;

@@ -147,3 +147,171 @@ fn malformed_atoms_are_refused() {
     cont[1] = 3;
     assert!(LearnedAtoms::from_bytes(&cont).is_err());
 }
+
+/// Plays `frames` ([µs], frame) to joint `j` at 1 kHz with a perfect drive;
+/// returns each tick's reference position and the errors of refused frames.
+fn play_joint(
+    j: u8,
+    frames: &[(u64, mdlg_wire::FdFrame)],
+    ticks: u64,
+) -> (Vec<f64>, Vec<joint_sim::RxError>) {
+    let mut ip: joint_sim::Interpreter<16> = joint_sim::Interpreter::new(joint_sim::Config {
+        joint: j,
+        ..joint_sim::Config::default()
+    });
+    let (mut k, mut out, mut errs) = (0, Vec::new(), Vec::new());
+    for n in 0..ticks {
+        let now = n * 1000;
+        while k < frames.len() && frames[k].0 <= now {
+            if let Err(e) = ip.on_frame(&frames[k].1, frames[k].0 * 1000) {
+                errs.push(e);
+            }
+            k += 1;
+        }
+        out.push(ip.tick(now * 1000, None).reference.p);
+    }
+    (out, errs)
+}
+
+/// A joint takes the learned-atoms setup transfer, plays atom blocks exactly
+/// as the host decoder does (and within tol at every input sample), refuses
+/// a segment frame whose atom blocks it cannot expand yet without losing
+/// anything, and refuses a transfer while a stream is loaded.
+#[test]
+fn the_joint_interpreter_takes_the_setup_transfer_and_plays_atom_blocks() {
+    let train: Vec<_> = [1, 2]
+        .iter()
+        .map(|&seed| {
+            let p = GenParams {
+                seed,
+                duration: 3.0,
+                ..GenParams::default()
+            };
+            generate(Kind::Demo, &p)
+        })
+        .collect();
+    let tol = 1e-5;
+    let (atoms, _) = learn(&train, tol, Continuity::C1, MAX_ATOMS, 7).unwrap();
+    let gp = GenParams {
+        seed: 3,
+        duration: 3.0,
+        ..GenParams::default()
+    };
+    let test = generate(Kind::Demo, &gp);
+    let enc = encode(
+        &test,
+        &EncoderParams {
+            tol,
+            atoms: Some(atoms),
+            ..EncoderParams::default()
+        },
+    )
+    .unwrap();
+    let used = enc
+        .rows
+        .iter()
+        .flat_map(|r| member_iter(r.members, enc.start.config.joints).map(move |j| r.blocks[j]))
+        .filter(|b| b.atoms)
+        .count();
+    assert!(used > 0, "the forced encoding uses atom blocks");
+    let sched = mdlg::session::Schedule::default();
+    let frames = mdlg::session::frames(&enc, &sched).unwrap();
+    let of = |id: u16| -> Vec<(u64, mdlg_wire::FdFrame)> {
+        frames
+            .iter()
+            .filter(|(_, f)| f.id() == id)
+            .cloned()
+            .collect()
+    };
+    let setup = of(mdlg_wire::setup::ID_SETUP);
+    let segs = of(mdlg_wire::msg::ID_SEGMENTS);
+    assert_eq!(setup.len(), atoms_frames(&atoms).unwrap().len());
+    assert!(
+        setup.last().unwrap().0 < segs[0].0,
+        "the transfer goes first"
+    );
+    let start_us = frames
+        .iter()
+        .find_map(|(_, f)| match mdlg_wire::msg::decode(f) {
+            Ok(mdlg_wire::msg::Message::Control {
+                cmd: mdlg_wire::msg::Command::Start,
+                at_us,
+            }) => Some(u64::from(at_us)),
+            _ => None,
+        })
+        .unwrap();
+    let ticks = start_us / 1000 + enc.ticks() + 50;
+    // Stream time of every tick, in the interpreter's own arithmetic.
+    let times: Vec<f64> = (0..ticks)
+        .map(|n| ((n * 1_000_000) as f64 - start_us as f64 * 1e3) * 1e-9)
+        .collect();
+    let first = times.iter().position(|&t| t >= 0.0).unwrap();
+    let host = play_with(&enc.start, &enc.rows, Some(&atoms), 0.0, &times[first..]);
+    // The segment frames first (as if the transfer were lost), then the
+    // transfer, then every segment frame again (the master's resend).
+    let mut late: Vec<(u64, mdlg_wire::FdFrame)> = Vec::new();
+    late.extend(segs.iter().map(|&(_, f)| (0, f)));
+    late.extend(setup.iter().map(|&(_, f)| (0, f)));
+    late.extend(segs.iter().map(|&(_, f)| (0, f)));
+    late.extend(frames.iter().filter(|(_, f)| {
+        f.id() != mdlg_wire::msg::ID_SEGMENTS && f.id() != mdlg_wire::setup::ID_SETUP
+    }));
+    late.sort_by_key(|&(t, _)| t);
+    for j in 0..test.joints() as u8 {
+        let (played, errs) = play_joint(j, &frames, ticks);
+        assert!(errs.is_empty(), "joint {j}: {errs:?}");
+        let end = enc.ticks() as f64 * enc.start.config.tick();
+        for (i, &t) in times[first..].iter().enumerate() {
+            if t <= end {
+                let (a, b) = (played[first + i], host[usize::from(j)][i]);
+                assert!((a - b).abs() <= 1e-12, "joint {j} at {t}: {a} vs {b}");
+            }
+        }
+        for (i, &t) in test.times().iter().enumerate() {
+            let k = first + (t * 1e3).round() as usize;
+            let e = (played[k] - test.joint(usize::from(j))[i]).abs();
+            assert!(e <= tol, "joint {j} sample {i}: {e:e}");
+        }
+        let (again, errs) = play_joint(j, &late, ticks);
+        assert!(
+            errs.iter().any(|e| matches!(
+                e,
+                joint_sim::RxError::Decode(mdlg_wire::msg::DecodeError::Stream(
+                    mdlg::core::stream::StreamError::NoAtoms(Some(7))
+                ))
+            )),
+            "joint {j}: a frame with atom blocks before the transfer is refused: {errs:?}"
+        );
+        // From stream time 0 on (before it the late joint already holds
+        // the start position, the other one nothing yet).
+        let diff = again[first..]
+            .iter()
+            .zip(&played[first..])
+            .position(|(a, b)| a != b);
+        assert!(
+            diff.is_none(),
+            "joint {j}: nothing lost after the resend; first difference at tick {diff:?} of {}; {errs:?}",
+            played.len()
+        );
+    }
+    // While a stream that uses them is loaded, other atoms are refused; a
+    // repetition of the same transfer is harmless.
+    let mut ip: joint_sim::Interpreter<16> = joint_sim::Interpreter::new(Default::default());
+    for (_, f) in setup.iter().chain(&segs[..1]) {
+        ip.on_frame(f, 0).unwrap();
+    }
+    assert_eq!(ip.atoms(), Some(&atoms));
+    for (_, f) in &setup {
+        ip.on_frame(f, 0).unwrap();
+    }
+    let other = LearnedAtoms { tag: 8, ..atoms };
+    let mut res = Vec::new();
+    for f in atoms_frames(&other).unwrap() {
+        res.push(ip.on_frame(&f, 0));
+    }
+    assert!(
+        matches!(res.last(), Some(Err(joint_sim::RxError::Busy))),
+        "{res:?}"
+    );
+    assert_eq!(ip.atoms(), Some(&atoms));
+}

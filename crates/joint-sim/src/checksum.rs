@@ -46,13 +46,17 @@ pub const QUEUE: usize = 16;
 /// joints, ticking every `tick_us` from the first frame until every joint
 /// has finished or stopped, or `max_ticks` ticks.
 pub fn play_log<const J: usize>(log: &str, tick_us: u64, max_ticks: u32) -> Playback {
-    let mut joints: [Interpreter<QUEUE>; J] = core::array::from_fn(|j| {
-        Interpreter::new(Config {
+    // Built in place, one at a time: `core::array::from_fn` builds the
+    // whole array beside its destination first, twice the interpreters'
+    // RAM on the stack, which a 64 KiB Cortex-M3 does not have for six.
+    let mut slots: [Option<Interpreter<QUEUE>>; J] = [const { None }; J];
+    for (j, s) in slots.iter_mut().enumerate() {
+        *s = Some(Interpreter::new(Config {
             joint: j as u8,
             status_period_us: 0,
             ..Config::default()
-        })
-    });
+        }));
+    }
     let mut lines = log.lines().filter(|l| !l.trim().is_empty()).peekable();
     let mut h = Fnv1a::default();
     let mut samples = 0u32;
@@ -66,7 +70,7 @@ pub fn play_log<const J: usize>(log: &str, tick_us: u64, max_ticks: u32) -> Play
                     if t > now {
                         break;
                     }
-                    for ip in joints.iter_mut() {
+                    for ip in slots.iter_mut().flatten() {
                         if ip.on_frame(&f, t * 1000).is_err() {
                             rejected += 1;
                         }
@@ -77,7 +81,7 @@ pub fn play_log<const J: usize>(log: &str, tick_us: u64, max_ticks: u32) -> Play
             lines.next();
         }
         let mut all_done = lines.peek().is_none();
-        for ip in joints.iter_mut() {
+        for ip in slots.iter_mut().flatten() {
             let t = ip.tick(now * 1000, None);
             h.write(&t.reference.p.to_le_bytes());
             samples += 1;

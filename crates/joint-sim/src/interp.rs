@@ -26,12 +26,24 @@
 //! from its current reference state instead. Either way the reference never
 //! jumps, and the fault goes to the master in a status frame at once. `Resume` clears a stopped joint,
 //! which then waits for a new stream (a new start record in frame 0).
+//!
+//! Learned atoms: a setup transfer (`0x080`, content
+//! [`SETUP_LEARNED_ATOMS`]) is reassembled, checked (CRC-32, then
+//! [`LearnedAtoms::from_bytes`]) and kept across streams until another
+//! replaces it; a stream whose start record names its tag plays atom blocks
+//! with it. A segment frame with an atom block the joint cannot expand (no
+//! alphabet yet, another tag) is refused whole, so the master's resend
+//! delivers it once the transfer is in. A transfer that would replace the
+//! alphabet a loaded stream plays with is refused ([`RxError::Busy`]).
 
 use heapless::Deque;
 use mdlg_core::math::abs;
 use mdlg_core::poly::{Segment, State};
-use mdlg_core::stream::{StreamDecoder, MAX_JOINTS};
+use mdlg_core::stream::{
+    usable_atoms, LearnedAtoms, StreamDecoder, StreamError, MAX_JOINTS, SETUP_LEARNED_ATOMS,
+};
 use mdlg_wire::msg::{decode, encode, Command, DecodeError, Fault, Message, SegmentReader, Status};
+use mdlg_wire::setup::{Progress, SetupError, SetupReader};
 use mdlg_wire::FdFrame;
 
 use crate::clock::SyncClock;
@@ -155,9 +167,19 @@ pub enum RxError {
         /// This joint.
         joint: u8,
     },
-    /// A new stream (start record) while one is playing.
-    #[error("start record while playing")]
+    /// A new stream (start record) while one is playing, or a setup
+    /// transfer that would replace the learned atoms a loaded stream plays
+    /// with (they do not change under it).
+    #[error("start record while playing, or new atoms while a stream uses the held ones")]
     Busy,
+    /// A setup transfer out of order, too long or failing its CRC (a CRC
+    /// failure discards the transfer; the atoms held before stay).
+    #[error("setup transfer: {0}")]
+    Setup(SetupError),
+    /// A complete learned-atoms transfer whose bytes do not parse; the
+    /// atoms held before stay.
+    #[error("learned atoms: {0}")]
+    Atoms(StreamError),
 }
 
 /// One tick's output.
@@ -171,6 +193,20 @@ pub struct Tick {
     pub fault: Fault,
     /// A status frame to send, when one is due.
     pub status: Option<FdFrame>,
+}
+
+/// The state a refused first frame of a new stream must leave as it was.
+#[derive(Debug, Clone)]
+struct Snapshot {
+    reader: SegmentReader,
+    dec: StreamDecoder,
+    current: Option<Segment>,
+    mode: Mode,
+    start_at_us: Option<u32>,
+    ended: bool,
+    stop: Option<Stop>,
+    reference: State,
+    have_reference: bool,
 }
 
 /// The interpreter; `N` is the segment queue capacity.
@@ -198,6 +234,10 @@ pub struct Interpreter<const N: usize> {
     last_tick_ns: Option<u64>,
     following_error: f64,
     last_position: f64,
+    /// Reassembles setup transfers (the largest learned alphabet fits).
+    setup: SetupReader<[u8; LearnedAtoms::MAX_BYTES]>,
+    /// The learned atoms received last, kept across streams.
+    atoms: Option<LearnedAtoms>,
 }
 
 impl<const N: usize> Interpreter<N> {
@@ -233,7 +273,15 @@ impl<const N: usize> Interpreter<N> {
             last_tick_ns: None,
             following_error: 0.0,
             last_position: 0.0,
+            setup: SetupReader::new([0; LearnedAtoms::MAX_BYTES]),
+            atoms: None,
         }
+    }
+
+    /// The learned atoms this joint holds (from the last complete setup
+    /// transfer of content [`SETUP_LEARNED_ATOMS`]).
+    pub fn atoms(&self) -> Option<&LearnedAtoms> {
+        self.atoms.as_ref()
     }
 
     /// The mode.
@@ -367,7 +415,7 @@ impl<const N: usize> Interpreter<N> {
                 // reset is undone if the frame turns out bad.
                 let mut backup = None;
                 if s.seq == 0 && s.has_start && matches!(self.mode, Mode::Finished | Mode::Idle) {
-                    backup = Some(self.clone());
+                    backup = Some(self.snapshot());
                     // A `Start` that came before the stream's first frame
                     // belongs to this stream.
                     let start = (self.mode == Mode::Idle).then_some(self.start_at_us);
@@ -379,15 +427,42 @@ impl<const N: usize> Interpreter<N> {
                 let result = self.read_segments(&s);
                 if result.is_err() {
                     if let Some(b) = backup {
-                        *self = b;
+                        self.restore(b);
                     }
                 }
                 return result;
             }
+            Message::Setup(_) => return self.on_setup(f),
             Message::Status(_) => {}
             _ => {}
         }
         Ok(())
+    }
+
+    /// A setup frame: reassembled while no stream is loaded; a complete
+    /// learned-atoms transfer replaces the atoms (other contents are for
+    /// other consumers and are ignored).
+    fn on_setup(&mut self, f: &FdFrame) -> Result<(), RxError> {
+        match self.setup.on_frame(f).map_err(RxError::Setup)? {
+            Progress::Complete { content, .. } if content == SETUP_LEARNED_ATOMS => {
+                let Some((_, _, data)) = self.setup.data() else {
+                    return Ok(());
+                };
+                let new = LearnedAtoms::from_bytes(data).map_err(RxError::Atoms)?;
+                if self.atoms == Some(new) {
+                    return Ok(());
+                }
+                // A loaded stream that plays the held alphabet keeps it.
+                let loaded = matches!(self.mode, Mode::Ready | Mode::Playing | Mode::Stopping);
+                let in_use = self.dec.config().and_then(|c| c.atoms);
+                if loaded && in_use.is_some() && in_use == self.atoms.map(|a| a.tag) {
+                    return Err(RxError::Busy);
+                }
+                self.atoms = Some(new);
+                Ok(())
+            }
+            _ => Ok(()),
+        }
     }
 
     /// Reads one segment frame into the queue (all or nothing).
@@ -404,7 +479,7 @@ impl<const N: usize> Interpreter<N> {
                     return Ok(());
                 }
                 let joint = usize::from(self.cfg.joint);
-                if let Some(st) = self.reader.config().copied().or_else(|| {
+                let stream_cfg = self.reader.config().copied().or_else(|| {
                     // Peek at the start record's joint count before reading.
                     let mut r = mdlg_core::bits::BitReader::new(s.bits);
                     if s.has_start {
@@ -414,7 +489,8 @@ impl<const N: usize> Interpreter<N> {
                     } else {
                         None
                     }
-                }) {
+                });
+                if let Some(st) = stream_cfg {
                     if usize::from(st.joints) <= joint {
                         return Err(RxError::NoSuchJoint {
                             joints: st.joints,
@@ -424,9 +500,21 @@ impl<const N: usize> Interpreter<N> {
                 }
                 // This joint's segments in the frame (rows carry only the
                 // joints whose segments end at their start).
+                // Every atom block must be playable before any row is taken.
                 let mut mine = 0usize;
-                self.reader
-                    .peek(s, |row| mine += usize::from(row.members >> joint & 1))?;
+                let mut atoms_err = None;
+                let held = self.atoms.as_ref();
+                self.reader.peek(s, |row| {
+                    mine += usize::from(row.members >> joint & 1);
+                    if let Some(c) = &stream_cfg {
+                        if let Err(e) = usable_atoms(c, row, held) {
+                            atoms_err = atoms_err.or(Some(e));
+                        }
+                    }
+                })?;
+                if let Some(e) = atoms_err {
+                    return Err(RxError::Decode(DecodeError::Stream(e)));
+                }
                 let free = N - self.queue.len();
                 if mine > free {
                     return Err(RxError::QueueFull { free, rows: mine });
@@ -438,8 +526,10 @@ impl<const N: usize> Interpreter<N> {
                     mode,
                     reference,
                     have_reference,
+                    atoms,
                     ..
                 } = self;
+                let atoms = atoms.as_ref();
                 let mut row_err = None;
                 // Both callbacks advance the one decoder, one after the other.
                 let dec = core::cell::RefCell::new(dec);
@@ -457,7 +547,7 @@ impl<const N: usize> Interpreter<N> {
                     |row| {
                         let mut segs =
                             [Segment::hold(0.0, 1.0, State::default(), row_cont()); MAX_JOINTS];
-                        match dec.borrow_mut().row(row, &mut segs) {
+                        match dec.borrow_mut().row_with(row, atoms, &mut segs) {
                             // Capacity was checked above.
                             Ok(m) => {
                                 if m >> joint & 1 == 1 {
@@ -477,6 +567,37 @@ impl<const N: usize> Interpreter<N> {
             }
         }
         Ok(())
+    }
+
+    /// What [`Self::reset_stream`] and a frame read change, for a joint
+    /// with an empty queue (idle or finished): a few hundred bytes rather
+    /// than a copy of the interpreter and its queue on the stack.
+    fn snapshot(&self) -> Snapshot {
+        debug_assert!(self.queue.is_empty());
+        Snapshot {
+            reader: self.reader.clone(),
+            dec: self.dec.clone(),
+            current: self.current,
+            mode: self.mode,
+            start_at_us: self.start_at_us,
+            ended: self.ended,
+            stop: self.stop,
+            reference: self.reference,
+            have_reference: self.have_reference,
+        }
+    }
+
+    fn restore(&mut self, b: Snapshot) {
+        self.queue.clear();
+        self.reader = b.reader;
+        self.dec = b.dec;
+        self.current = b.current;
+        self.mode = b.mode;
+        self.start_at_us = b.start_at_us;
+        self.ended = b.ended;
+        self.stop = b.stop;
+        self.reference = b.reference;
+        self.have_reference = b.have_reference;
     }
 
     fn reset_stream(&mut self) {

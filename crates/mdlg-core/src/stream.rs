@@ -113,6 +113,9 @@ pub const MAX_WARP: i8 = 8;
 /// Most learned atoms in one alphabet.
 pub const MAX_ATOMS: usize = 4;
 
+/// Setup content code of a learned-atoms alphabet ([`LearnedAtoms::to_bytes`]).
+pub const SETUP_LEARNED_ATOMS: u8 = 2;
+
 /// Learned atoms: fixed combinations of the bubble basis, learned from
 /// trajectories (principal shapes of the bubble parts of their segments)
 /// and sent once as setup traffic. An atom block carries one coefficient
@@ -137,6 +140,10 @@ impl LearnedAtoms {
     pub const fn byte_len(k: usize) -> usize {
         4 + 4 * k * MAX_BUBBLES
     }
+
+    /// Bytes of the largest alphabet ([`MAX_ATOMS`] atoms): the buffer a
+    /// joint needs for the setup transfer.
+    pub const MAX_BYTES: usize = Self::byte_len(MAX_ATOMS);
 
     /// Serialises: `tag, r, k, MAX_BUBBLES`, then `k × MAX_BUBBLES` f32
     /// little-endian. Returns the bytes written, or `None` if `out` is short.
@@ -697,6 +704,27 @@ pub fn block_segment(
     seg
 }
 
+/// The atoms a row of a stream with configuration `cfg` is decoded with:
+/// `atoms` if they are the stream's (its tag and continuity), else none;
+/// an error if a block of the row needs atoms that are not there
+/// ([`StreamError::NoAtoms`]). A joint checks a whole frame's rows with it
+/// before it accepts any of them.
+pub fn usable_atoms<'a>(
+    cfg: &StreamConfig,
+    row: &Row,
+    atoms: Option<&'a LearnedAtoms>,
+) -> Result<Option<&'a LearnedAtoms>, StreamError> {
+    let atoms = atoms.filter(|a| Some(a.tag) == cfg.atoms && usize::from(a.r) == cfg.cont.order());
+    let r = cfg.cont.order();
+    for j in member_iter(row.members, cfg.joints) {
+        let b = &row.blocks[j];
+        if b.atoms && atoms.is_none_or(|a| usize::from(b.n) > r + 1 + usize::from(a.k)) {
+            return Err(StreamError::NoAtoms(cfg.atoms));
+        }
+    }
+    Ok(atoms)
+}
+
 /// Turns a start record and rows into each joint's segments, carrying end
 /// states from segment to segment. Allocation-free.
 #[derive(Debug, Clone)]
@@ -793,15 +821,7 @@ impl StreamDecoder {
                 found: row.members,
             });
         }
-        let atoms =
-            atoms.filter(|a| Some(a.tag) == cfg.atoms && usize::from(a.r) == cfg.cont.order());
-        let r = cfg.cont.order();
-        for j in member_iter(row.members, cfg.joints) {
-            let b = &row.blocks[j];
-            if b.atoms && atoms.is_none_or(|a| usize::from(b.n) > r + 1 + usize::from(a.k)) {
-                return Err(StreamError::NoAtoms(cfg.atoms));
-            }
-        }
+        let atoms = usable_atoms(&cfg, row, atoms)?;
         for j in member_iter(row.members, cfg.joints) {
             let a = self.sched.end(j);
             let (t0, t1) = (self.time(a), self.time(a + u64::from(row.ticks[j])));

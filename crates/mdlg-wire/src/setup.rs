@@ -210,17 +210,19 @@ struct Pending {
     received: usize,
 }
 
-/// Reassembles setup transfers into a caller-owned buffer.
-#[derive(Debug)]
-pub struct SetupReader<'b> {
-    buf: &'b mut [u8],
+/// Reassembles setup transfers into a caller-owned buffer `B`: a borrowed
+/// slice (`&mut [u8]`, host tools) or an array the reader owns (`[u8; N]`,
+/// a joint that keeps the reader in its state).
+#[derive(Debug, Clone)]
+pub struct SetupReader<B> {
+    buf: B,
     pending: Option<Pending>,
     done: Option<(u8, u8, usize)>,
 }
 
-impl<'b> SetupReader<'b> {
+impl<B: AsRef<[u8]> + AsMut<[u8]>> SetupReader<B> {
     /// A reader that holds transfers of up to `buf.len()` bytes.
-    pub fn new(buf: &'b mut [u8]) -> Self {
+    pub fn new(buf: B) -> Self {
         Self {
             buf,
             pending: None,
@@ -230,7 +232,7 @@ impl<'b> SetupReader<'b> {
 
     /// The last complete, checked transfer: (transfer, content, data).
     pub fn data(&self) -> Option<(u8, u8, &[u8])> {
-        self.done.map(|(t, c, n)| (t, c, &self.buf[..n]))
+        self.done.map(|(t, c, n)| (t, c, &self.buf.as_ref()[..n]))
     }
 
     /// Feeds one setup frame. On error nothing already accepted changes,
@@ -253,7 +255,7 @@ impl<'b> SetupReader<'b> {
                 {
                     return Ok(Progress::Duplicate);
                 }
-                let room = self.buf.len().min(MAX_SETUP_BYTES);
+                let room = self.buf.as_ref().len().min(MAX_SETUP_BYTES);
                 if len as usize > room {
                     return Err(SetupError::TooLong { len, room });
                 }
@@ -299,7 +301,7 @@ impl<'b> SetupReader<'b> {
                 {
                     return Err(SetupError::BadChunk(index));
                 }
-                self.buf[p.received..p.received + want].copy_from_slice(&data[..want]);
+                self.buf.as_mut()[p.received..p.received + want].copy_from_slice(&data[..want]);
                 self.pending = Some(Pending {
                     next: p.next + 1,
                     received: p.received + want,
@@ -320,7 +322,7 @@ impl<'b> SetupReader<'b> {
         }
         self.pending = None;
         let mut h = crc32fast::Hasher::new();
-        h.update(&self.buf[..p.len]);
+        h.update(&self.buf.as_ref()[..p.len]);
         let found = h.finalize();
         if found != p.crc {
             return Err(SetupError::Integrity {
