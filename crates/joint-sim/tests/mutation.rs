@@ -177,3 +177,55 @@ fn mutated_csv_never_panics() {
     }
     assert!(refused > CASES / 4, "{refused}");
 }
+
+/// A learned-atoms setup transfer with one mutated frame in it (then the
+/// rest of the transfer): never a panic, and the joint ends up holding the
+/// true alphabet or none, never a corrupted one (the CRC-32 and the strict
+/// parse stand between the bus and the atoms).
+#[test]
+fn mutated_setup_transfers_never_install_wrong_atoms() {
+    use mdlg_core::poly::MAX_BUBBLES;
+    use mdlg_core::stream::{LearnedAtoms, MAX_ATOMS, SETUP_LEARNED_ATOMS};
+    let mut coef = [[0.0; MAX_BUBBLES]; MAX_ATOMS];
+    for (m, a) in coef.iter_mut().enumerate() {
+        for (i, v) in a.iter_mut().enumerate() {
+            *v = f64::from(((m * 31 + i * 7) % 17) as f32 / 16.0 - 0.5);
+        }
+    }
+    let atoms = LearnedAtoms {
+        tag: 3,
+        r: 1,
+        k: MAX_ATOMS as u8,
+        coef,
+    };
+    let mut bytes = [0u8; LearnedAtoms::MAX_BYTES];
+    let n = atoms.to_bytes(&mut bytes).unwrap();
+    let mut setup = Vec::new();
+    mdlg_wire::setup::pack_setup(1, SETUP_LEARNED_ATOMS, &bytes[..n], |f| setup.push(f)).unwrap();
+    assert!(setup.len() >= 4, "descriptor and chunks");
+    let mut rng = Rng(0x2545_F491_4F6C_DD1D);
+    let (mut kept, mut lost) = (0u32, 0u32);
+    for case in 0..20_000u64 {
+        let mut ip: Interpreter<4> = Interpreter::new(Config::default());
+        let at = rng.below(setup.len());
+        for f in &setup[..at] {
+            ip.on_frame(f, 0).unwrap();
+        }
+        let mut d = setup[at].data().to_vec();
+        mutate_bytes(&mut rng, &mut d);
+        if let Ok(m) = FdFrame::new(setup[at].id(), &d) {
+            let _ = ip.on_frame(&m, 0);
+        }
+        for f in &setup[at + 1..] {
+            let _ = ip.on_frame(f, 0);
+        }
+        match ip.atoms() {
+            Some(a) => {
+                assert_eq!(a, &atoms, "case {case}: corrupted atoms installed");
+                kept += 1;
+            }
+            None => lost += 1,
+        }
+    }
+    assert!(kept > 0 && lost > 0, "kept {kept}, lost {lost}");
+}
