@@ -5,7 +5,7 @@
 //!
 //! Identifier [`ID_SETUP`] (`0x080`: after time sync, before the segment
 //! stream). A transfer is a descriptor chunk (index 0) that gives the length,
-//! the CRC-32 (IEEE 802.3, as `crc32fast` computes it) and a content code,
+//! the CRC-32 (IEEE 802.3 / ISO-HDLC, [`SETUP_CRC`]) and a content code,
 //! then data chunks 1, 2, … of up to [`CHUNK_DATA`] bytes in order.
 //! [`SetupReader`] reassembles into a caller-owned buffer, sans-IO and
 //! allocation-free: a chunk ahead of the next expected one is refused and
@@ -13,6 +13,13 @@
 //! once the CRC over all of it matches.
 
 use crate::frame::{round_up_len, FdFrame, FrameError};
+
+/// The transfer's CRC-32 (IEEE 802.3 / ISO-HDLC: reflected, polynomial
+/// 0x04C11DB7, initial and final XOR 0xFFFFFFFF), from the `crc` crate with
+/// one 256-entry table (1 KiB of flash): a joint checks a few hundred bytes
+/// once, so a slice-by-16 table (16 KiB, `crc32fast`'s) would not pay.
+pub const SETUP_CRC: crc::Crc<u32, crc::Table<1>> =
+    crc::Crc::<u32, crc::Table<1>>::new(&crc::CRC_32_ISO_HDLC);
 
 /// Setup transfer identifier.
 pub const ID_SETUP: u16 = 0x080;
@@ -156,12 +163,10 @@ pub fn pack_setup(
     if data.len() > MAX_SETUP_BYTES {
         return Err(FrameError::BadLength(data.len()));
     }
-    let mut crc = crc32fast::Hasher::new();
-    crc.update(data);
     emit(encode_chunk(&SetupChunk::Descriptor {
         transfer,
         len: data.len() as u32,
-        crc: crc.finalize(),
+        crc: SETUP_CRC.checksum(data),
         content,
     })?);
     let mut n = 1;
@@ -321,9 +326,7 @@ impl<B: AsRef<[u8]> + AsMut<[u8]>> SetupReader<B> {
             });
         }
         self.pending = None;
-        let mut h = crc32fast::Hasher::new();
-        h.update(&self.buf.as_ref()[..p.len]);
-        let found = h.finalize();
+        let found = SETUP_CRC.checksum(&self.buf.as_ref()[..p.len]);
         if found != p.crc {
             return Err(SetupError::Integrity {
                 expected: p.crc,
@@ -352,10 +355,16 @@ mod tests {
     }
 
     #[test]
-    fn crc32_check_value() {
-        let mut h = crc32fast::Hasher::new();
-        h.update(b"123456789");
-        assert_eq!(h.finalize(), 0xCBF4_3926);
+    fn crc32_check_value_and_agreement_with_crc32fast() {
+        assert_eq!(SETUP_CRC.checksum(b"123456789"), 0xCBF4_3926);
+        // The same CRC as the zlib / IEEE one `crc32fast` computes, on
+        // lengths that cross the table's and crc32fast's block boundaries.
+        let data: Vec<u8> = (0..1000u32).map(|i| (i * 37 % 251) as u8).collect();
+        for n in [0, 1, 15, 16, 17, 63, 64, 196, 1000] {
+            let mut h = crc32fast::Hasher::new();
+            h.update(&data[..n]);
+            assert_eq!(SETUP_CRC.checksum(&data[..n]), h.finalize(), "{n} bytes");
+        }
     }
 
     #[test]
