@@ -439,9 +439,9 @@ impl<const N: usize> Interpreter<N> {
         Ok(())
     }
 
-    /// A setup frame: reassembled while no stream is loaded; a complete
-    /// learned-atoms transfer replaces the atoms (other contents are for
-    /// other consumers and are ignored).
+    /// A setup frame, in any mode: a complete learned-atoms transfer
+    /// replaces the held atoms unless a loaded stream plays with them
+    /// (other contents are for other consumers and are ignored).
     fn on_setup(&mut self, f: &FdFrame) -> Result<(), RxError> {
         match self.setup.on_frame(f).map_err(RxError::Setup)? {
             Progress::Complete { content, .. } if content == SETUP_LEARNED_ATOMS => {
