@@ -40,6 +40,7 @@ pub mod session {
         effort: mdlg_core::encoder::Effort::Best,
         warps: true,
         atoms: None,
+        laws: true,
     };
 
     /// Schedule settings \[µs\].

@@ -58,6 +58,7 @@ fn arb_stream() -> impl Strategy<Value = (StartRecord, Vec<Row>)> {
                 span_k: 8,
                 atoms: None,
                 warps: true,
+                laws: false,
             };
             let mut p0 = [0i64; MAX_JOINTS];
             for (j, p) in p0.iter_mut().enumerate().take(usize::from(joints)) {
@@ -224,6 +225,7 @@ fn ramp_stream() -> (StartRecord, Vec<Row>) {
         span_k: 8,
         atoms: None,
         warps: false,
+        laws: false,
     };
     // Hermite C1 end-point terms: position change and end velocity (scaled).
     let q = cfg.unit();
@@ -249,6 +251,7 @@ fn ramp_stream() -> (StartRecord, Vec<Row>) {
             Block::default(),
             Block::default(),
         ],
+        law: None,
     });
     (
         StartRecord {

@@ -39,7 +39,7 @@
 //! the same rows as [`encode`] with the same [`Spans`] choice.
 
 use crate::bits::seg_len;
-use crate::poly::{basis, Continuity, Segment, State, MAX_BUBBLES, MAX_COEFS};
+use crate::poly::{basis, Continuity, Law, Segment, State, MAX_BUBBLES, MAX_COEFS};
 use crate::stream::{
     block_segment, member_iter, span_len, Block, LearnedAtoms, Row, Schedule, StartRecord,
     StreamConfig, MAX_GOLOMB, MAX_JOINTS, MAX_STEP_EXP,
@@ -80,6 +80,10 @@ pub struct EncoderParams {
     /// blocks use them where they take fewer bits than bubbles. Their `r`
     /// must match `continuity`. Default none.
     pub atoms: Option<LearnedAtoms>,
+    /// Let rows carry a shared trapezoidal time law ([`crate::poly::Law`])
+    /// where it saves bits (full search with shared spans and warps, C0
+    /// and C1 only). Default true.
+    pub laws: bool,
 }
 
 /// Samples up to this fraction of a tick after a segment's end are checked
@@ -137,6 +141,7 @@ impl Default for EncoderParams {
             effort: Effort::Best,
             warps: true,
             atoms: None,
+            laws: true,
         }
     }
 }
@@ -365,6 +370,8 @@ struct Design {
     leg: Vec<[f64; 4]>,
     /// The blocks' time warp `a` (the basis runs on `u(τ)`).
     warp: f64,
+    /// Or the row's time law.
+    law: Option<Law>,
     g: [[f64; MAX_COEFS]; MAX_COEFS],
     have: usize,
     /// Weight of the end-pull rows and the rows themselves.
@@ -384,23 +391,34 @@ impl Design {
         r: usize,
         nmax: usize,
         pull_growth: f64,
-        warp: f64,
+        (warp, law): (f64, Option<Law>),
     ) {
         self.warp = warp;
+        self.law = law;
         self.tau.clear();
         self.tau.extend(t.iter().map(|&x| (x - t0) / dur));
         self.basis.clear();
         self.leg.clear();
         self.cols = 0;
         let m = self.tau.len();
-        let w = END_PULL * (pull_growth * crate::math::sqrt(m as f64)).max(1.0);
+        // No pull under a time law: the end velocity is the path slope
+        // times the law's end speed, which may be nearly 0 (a move that
+        // brakes), and pulling it would distort the whole fit.
+        let w = if law.is_some() {
+            0.0
+        } else {
+            END_PULL * (pull_growth * crate::math::sqrt(m as f64)).max(1.0)
+        };
         let mut pull = [[0.0; MAX_COEFS]; 2];
         // τ-derivatives at τ = 1 of each basis function of u(τ).
-        let (_, du, ddu) = crate::poly::warp(warp, 1.0);
+        let (_, du, ddu) = match &law {
+            Some(l) => l.at(1.0),
+            None => crate::poly::warp(warp, 1.0),
+        };
         for (d, prow) in pull.iter_mut().enumerate().take(r) {
             for (i, v) in prow.iter_mut().enumerate().take(nmax) {
                 let (_, b1, b2) = basis(r, i, 1.0);
-                let (d1, d2) = if warp == 0.0 {
+                let (d1, d2) = if warp == 0.0 && law.is_none() {
                     (b1, b2)
                 } else {
                     (b1 * du, b2 * du * du + b1 * ddu)
@@ -431,12 +449,12 @@ impl Design {
         let from = self.cols;
         self.basis.resize(self.tau.len(), [0.0; MAX_COEFS]);
         self.leg.resize(self.tau.len(), [0.0; 4]);
-        let a = self.warp;
+        let (a, law) = (self.warp, self.law);
         for ((row, st), &tau) in self.basis.iter_mut().zip(&mut self.leg).zip(&self.tau) {
-            let u = if a == 0.0 {
-                tau
-            } else {
-                crate::poly::warp(a, tau).0
+            let u = match &law {
+                Some(l) => l.at(tau).0,
+                None if a == 0.0 => tau,
+                None => crate::poly::warp(a, tau).0,
             };
             crate::poly::basis_values_from(r, u, &mut row[..cols], from, st);
         }
@@ -471,6 +489,23 @@ const FIRST_COLS: usize = 6;
 /// Bits a warped block must save over the unwarped one to be taken.
 const WARP_MARGIN: u32 = 3;
 
+/// Shortest law row \[ticks\]: shorter moves are a row or two anyway.
+const MIN_LAW_TICKS: u64 = 24;
+
+/// Spans of the plain rows tried before a law row \[ticks\]: data that
+/// begin in motion begin where no law from rest fits, so a short row takes
+/// the joints from rest onto the path first, into the start state the law
+/// asks for. The law's start is the more sensitive to that state's velocity
+/// the slower it starts, so longer lead-ins are tried too.
+const LAW_LEAD_INS: [u64; 6] = [0, 2, 4, 8, 16, 32];
+
+/// Error of a law row's start slope in `u` (in tol) that a lead-in row may
+/// leave: the law row's bubbles absorb it except near its start.
+const LEAD_IN_SLOPE_TOL: f64 = 4.0;
+
+/// Most bubbles of a lead-in row's blocks.
+const LEAD_IN_BUBBLES: usize = 6;
+
 /// Designs kept per row search before the cache is emptied (rows of basis
 /// values: about 8 MB).
 const DESIGN_ROWS: usize = 1 << 16;
@@ -488,8 +523,8 @@ struct Fitter<'a> {
     designs: Vec<Design>,
     /// Emptied designs whose buffers are reused.
     spare: Vec<Design>,
-    /// Interval (first sample, end sample, start, duration bits, warp) → design.
-    index: alloc::collections::BTreeMap<(usize, usize, u64, u64, i8), usize>,
+    /// Interval (first sample, end sample, start, duration bits, warp, law) → design.
+    index: alloc::collections::BTreeMap<(usize, usize, u64, u64, i8, u64), usize>,
     design_rows: usize,
     /// [`Effort::Fast`]: take the first passing number of terms.
     fast: bool,
@@ -544,8 +579,22 @@ impl<'a> Fitter<'a> {
     }
 
     /// The design of samples `lo..hi` on the segment `(t0, dur)`.
-    fn design(&mut self, lo: usize, hi: usize, t0: f64, dur: f64, warp: i8) -> usize {
-        let key = (lo, hi, t0.to_bits(), dur.to_bits(), warp);
+    fn design(
+        &mut self,
+        (lo, hi): (usize, usize),
+        t0: f64,
+        dur: f64,
+        warp: i8,
+        law: Option<Law>,
+    ) -> usize {
+        let law_key = law.map_or(0, |l| {
+            1 << 63
+                | u64::from(l.ta) << 48
+                | u64::from(l.te) << 32
+                | u64::from(l.s0) << 16
+                | u64::from(l.s1)
+        });
+        let key = (lo, hi, t0.to_bits(), dur.to_bits(), warp, law_key);
         if let Some(&i) = self.index.get(&key) {
             return i;
         }
@@ -564,7 +613,7 @@ impl<'a> Fitter<'a> {
             r,
             nmax,
             self.pull_growth,
-            f64::from(warp) / 8.0,
+            (f64::from(warp) / 8.0, law),
         );
         self.designs.push(d);
         self.design_rows += hi - lo;
@@ -585,7 +634,7 @@ impl<'a> Fitter<'a> {
         dur: f64,
         start: State,
     ) -> Option<Choice> {
-        let plain = self.best_block_warped(q, lo, hi, t0, dur, start, 0);
+        let plain = self.best_block_warped(q, lo, hi, t0, dur, start, 0, None);
         if !self.cfg.warps
             || !self.try_warps
             || plain.is_some_and(|c| c.block.n == 0)
@@ -611,14 +660,15 @@ impl<'a> Fitter<'a> {
         if k == 0 {
             return plain;
         }
-        let warped = self.best_block_warped(q, lo, hi, t0, dur, start, k);
+        let warped = self.best_block_warped(q, lo, hi, t0, dur, start, k, None);
         match (plain, warped) {
             (Some(p), Some(w)) => Some(if w.bits + WARP_MARGIN < p.bits { w } else { p }),
             (p, w) => p.or(w),
         }
     }
 
-    /// Best block with warp `wk` (eighths; 0: none).
+    /// Best block with warp `wk` (eighths; 0: none), or in a row with time
+    /// law `law` (then `wk` is 0).
     #[allow(clippy::too_many_arguments)]
     fn best_block_warped(
         &mut self,
@@ -629,16 +679,21 @@ impl<'a> Fitter<'a> {
         dur: f64,
         start: State,
         wk: i8,
+        law: Option<Law>,
     ) -> Option<Choice> {
         let r = self.cfg.cont.order();
-        let di = self.design(lo, hi, t0, dur, wk);
+        let di = self.design((lo, hi), t0, dur, wk, law);
         let design = &mut self.designs[di];
         let sc = &mut self.scratch;
         sc.y.clear();
         let mut hold = Segment::hold(t0, dur, start, self.cfg.cont);
         hold.warp = f64::from(wk) / 8.0;
-        let mut hold_ok = wk == 0;
-        if wk == 0 {
+        hold.law = law;
+        let plain = wk == 0 && law.is_none();
+        // A hold carries no warp or law: in a law row it is the plain
+        // extrapolation, which the unwarped search already tried.
+        let mut hold_ok = plain;
+        if plain {
             // `hold.pos_tau(τ)`, operation for operation.
             let (v0, a0) = (start.v * dur, start.a * dur * dur);
             for (&tau, &qk) in design.tau.iter().zip(&q[lo..hi]) {
@@ -755,7 +810,7 @@ impl<'a> Fitter<'a> {
                 &self.cfg,
                 self.tol,
                 self.atoms.as_ref(),
-                (&h, n, false, wk),
+                (&h, n, false, wk, law),
                 (&design.tau, &q[lo..hi]),
                 (&design.basis, &sc.y),
                 (t0, dur, start),
@@ -776,7 +831,7 @@ impl<'a> Fitter<'a> {
                 break;
             }
         }
-        if let Some(at) = self.atoms.filter(|a| usize::from(a.r) == r && wk == 0) {
+        if let Some(at) = self.atoms.filter(|a| usize::from(a.r) == r && plain) {
             // Atom blocks: the end-point terms plus the first `ma` atoms.
             let ka = usize::from(at.k).min(crate::stream::MAX_ATOMS);
             sc.abasis.clear();
@@ -825,7 +880,7 @@ impl<'a> Fitter<'a> {
                     &self.cfg,
                     self.tol,
                     Some(&at),
-                    (&h, n, true, 0),
+                    (&h, n, true, 0, None),
                     (&design.tau, &q[lo..hi]),
                     (&sc.abasis, &sc.y),
                     (t0, dur, start),
@@ -864,7 +919,7 @@ fn quantise_and_check(
     cfg: &StreamConfig,
     tol: f64,
     atoms: Option<&LearnedAtoms>,
-    (h, n, use_atoms, warp): (&[f64; MAX_COEFS], usize, bool, i8),
+    (h, n, use_atoms, warp, law): (&[f64; MAX_COEFS], usize, bool, i8, Option<Law>),
     (tau, q): (&[f64], &[f64]),
     (basis, y): (&[[f64; MAX_COEFS]], &[f64]),
     (t0, dur, start): (f64, f64, State),
@@ -908,7 +963,7 @@ fn quantise_and_check(
             csum += crate::math::abs(c[i]);
         }
         let slack = 1e-12 * (1.0 + csum + qmax);
-        let seg = block_segment(cfg, &blk, atoms, t0, dur, start);
+        let seg = block_segment(cfg, &blk, atoms, law.as_ref(), (t0, dur), start);
         let ok = basis
             .iter()
             .zip(y)
@@ -922,31 +977,40 @@ fn quantise_and_check(
         if !ok {
             continue;
         }
-        let group = |range: core::ops::Range<usize>, kmax: u8| {
-            (0..=kmax)
-                .map(|k| {
-                    let b: u32 = blk.z[range.clone()]
-                        .iter()
-                        .map(|&z| seg_len(z, u32::from(k)))
-                        .sum();
-                    (k, b)
-                })
-                .min_by_key(|&(_, b)| b)
-                .map_or(0, |(k, _)| k)
-        };
-        blk.k = group(0..(r + 1).min(n), 15);
-        blk.kb = if n > r + 1 {
-            group(r + 1..n, MAX_GOLOMB)
-        } else {
-            0
-        };
+        set_orders(&mut blk, r);
         return Some(Choice {
             block: blk,
-            bits: blk.bit_len(cfg),
+            bits: blk.bit_len_in(cfg, law.is_some()),
             end: seg.end_state(),
         });
     }
     None
+}
+
+/// Sets a block's Golomb orders to those that code its coefficients in
+/// the fewest bits.
+fn set_orders(blk: &mut Block, r: usize) {
+    let n = usize::from(blk.n);
+    let group = |range: core::ops::Range<usize>, kmax: u8| {
+        (0..=kmax)
+            .map(|k| {
+                let b: u32 = blk.z[range.clone()]
+                    .iter()
+                    .map(|&z| seg_len(z, u32::from(k)))
+                    .sum();
+                (k, b)
+            })
+            .min_by_key(|&(_, b)| b)
+            .map_or(0, |(k, _)| k)
+    };
+    let k = group(0..(r + 1).min(n), 15);
+    let kb = if n > r + 1 {
+        group(r + 1..n, MAX_GOLOMB)
+    } else {
+        0
+    };
+    blk.k = k;
+    blk.kb = kb;
 }
 
 fn validate(traj: &Trajectory, p: &EncoderParams) -> Result<StreamConfig, EncodeError> {
@@ -997,6 +1061,7 @@ fn validate(traj: &Trajectory, p: &EncoderParams) -> Result<StreamConfig, Encode
         span_k: crate::stream::span_order(tick_us as u32),
         atoms: p.atoms.map(|a| a.tag),
         warps: p.warps && p.effort == Effort::Best,
+        laws: p.laws && p.warps && p.effort == Effort::Best && p.continuity.order() <= 1,
     })
 }
 
@@ -1016,7 +1081,13 @@ pub fn encode(traj: &Trajectory, p: &EncoderParams) -> Result<Encoded, EncodeErr
     let run = |spans: Spans, warps: bool| -> Result<Encoded, EncodeError> {
         let mut enc = Session::new(traj, &EncoderParams { spans, warps, ..*p })?;
         while enc.step(traj.times(), traj.columns())? {}
-        Ok(enc.finish())
+        let mut e = enc.finish();
+        // No row took a law: drop the per-row law flag (the rows are the
+        // same; each is a bit shorter).
+        if !e.rows.iter().any(|r| r.law.is_some()) {
+            e.start.config.laws = false;
+        }
+        Ok(e)
     };
     if p.effort == Effort::Fast {
         // The fast chain of rows can run into a state from which no row
@@ -1081,6 +1152,11 @@ struct Session {
     up_first: core::cell::Cell<bool>,
     /// Fit buffers kept from row to row.
     pool: Pool,
+    /// A law row planned to follow the row just emitted: (start tick, end
+    /// tick, law).
+    law_plan: Option<(u64, u64, Law)>,
+    /// End ticks a law row was already tried for (each is tried once).
+    law_tried: Vec<u64>,
 }
 
 /// Ticks at which the motion likely switches (a jump in acceleration: a
@@ -1151,6 +1227,8 @@ impl Session {
             last_len: 1,
             up_first: core::cell::Cell::new(true),
             pool: Pool::default(),
+            law_plan: None,
+            law_tried: Vec::new(),
         })
     }
 
@@ -1237,6 +1315,18 @@ impl Session {
             return Ok(true);
         }
         let members = self.sched.members();
+        if let Some((at, end, law)) = self.law_plan.take() {
+            if at == tick {
+                if let Some((_, row, ends)) =
+                    self.try_law_row(fitter, (t, q), (tick, &self.state), end - tick, law)
+                {
+                    self.rows.push(row);
+                    self.state = ends;
+                    self.sched.advance(&row);
+                    return Ok(true);
+                }
+            }
+        }
         let mut row = Row {
             members,
             ..Row::default()
@@ -1270,11 +1360,20 @@ impl Session {
                     }
                 }
             }
-            let Some((_, r, e)) = best else {
+            let Some((rate, r, e)) = best else {
                 return Err(self.unencodable(fitter, (t, q)));
             };
             row = r;
             ends = e;
+            if let Some((lrate, lrow, lends, plan)) =
+                self.law_candidate(fitter, (t, q), max_len, win_hi, &shared_kinks)
+            {
+                if lrate < rate {
+                    row = lrow;
+                    ends = lends;
+                    self.law_plan = plan;
+                }
+            }
         }
         // Per joint. A row must fit `MAX_ROW_BITS`: each member leaves room
         // for the ones after it, more room on a retry.
@@ -1339,6 +1438,273 @@ impl Session {
         // A row must fit one frame.
         let bits = row.bit_len(&self.cfg);
         (bits <= crate::stream::MAX_ROW_BITS).then_some((bits, row, ends))
+    }
+
+    /// The row from `tick` (joint states `states`) of span `len` \[ticks\]
+    /// in which every member's block runs on `law` (or holds), with its
+    /// bits and end states; `None` if a joint has no passing block, no
+    /// joint moves, or the row is too long.
+    fn try_law_row(
+        &self,
+        fitter: &mut Fitter<'_>,
+        (t, q): (&[f64], &[Vec<f64>]),
+        (tick, states): (u64, &[State; MAX_JOINTS]),
+        len: u64,
+        law: Law,
+    ) -> Option<(u32, Row, [State; MAX_JOINTS])> {
+        let ka = self.knot(tick);
+        let lo = t.partition_point(|&x| x < ka - 1e-9);
+        let kb = self.knot(tick + len);
+        let hi = t.partition_point(|&x| x <= kb + self.late());
+        let dur = kb - ka;
+        let mut row = Row {
+            members: self.sched.members(),
+            law: Some(law),
+            ..Row::default()
+        };
+        let mut ends = *states;
+        let mut moving = false;
+        for j in member_iter(row.members, self.cfg.joints) {
+            row.ticks[j] = len as u32;
+            let hold = Segment::hold(ka, dur, states[j], self.cfg.cont);
+            let holds = (lo..hi)
+                .all(|i| crate::math::abs(hold.pos_tau((t[i] - ka) / dur) - q[j][i]) <= self.p.tol);
+            if holds {
+                ends[j] = hold.end_state();
+                continue;
+            }
+            let c = fitter.best_block_warped(&q[j], lo, hi, ka, dur, states[j], 0, Some(law))?;
+            row.blocks[j] = c.block;
+            ends[j] = c.end;
+            moving = true;
+        }
+        let bits = row.bit_len(&self.cfg);
+        (moving && bits <= crate::stream::MAX_ROW_BITS).then_some((bits, row, ends))
+    }
+
+    /// A plain row of span `len` from the current tick whose members end
+    /// in the states `target` (as nearly as quantisation allows: end-point
+    /// terms only), if every sample stays within tol.
+    fn lead_in_row(
+        &self,
+        (t, q): (&[f64], &[Vec<f64>]),
+        len: u64,
+        target: &[State; MAX_JOINTS],
+        vtol: f64,
+    ) -> Option<(u32, Row, [State; MAX_JOINTS])> {
+        let tick = self.tick();
+        let ka = self.knot(tick);
+        let lo = t.partition_point(|&x| x < ka - 1e-9);
+        let kb = self.knot(tick + len);
+        let hi = t.partition_point(|&x| x <= kb + self.late());
+        let dur = kb - ka;
+        let r = self.cfg.cont.order();
+        let mut row = Row {
+            members: self.sched.members(),
+            ..Row::default()
+        };
+        let mut ends = self.state;
+        let within = |seg: &Segment, j: usize| {
+            (lo..hi)
+                .all(|i| crate::math::abs(seg.pos_tau((t[i] - ka) / dur) - q[j][i]) <= self.p.tol)
+        };
+        for j in member_iter(row.members, self.cfg.joints) {
+            row.ticks[j] = len as u32;
+            let hold = Segment::hold(ka, dur, self.state[j], self.cfg.cont);
+            let (hp, hdq, _) = hold.eval_tau(1.0);
+            // H₀(1) = 1, H₁'(1) = 27/4, every other end value 0.
+            let c = [target[j].p - hp, (target[j].v * dur - hdq) / 6.75];
+            let ne = (r + 1).min(2);
+            let taus: Vec<f64> = (lo..hi).map(|i| (t[i] - ka) / dur).collect();
+            let mut found: Option<(Block, State, u32)> = None;
+            for s in 0..=MAX_STEP_EXP {
+                let step = self.cfg.step(s);
+                let mut blk = Block {
+                    n: ne as u8,
+                    s,
+                    ..Block::default()
+                };
+                for (z, &v) in blk.z.iter_mut().zip(&c).take(ne) {
+                    let x = crate::math::round(v / step);
+                    if crate::math::abs(x) > crate::stream::MAX_COEF_MAGNITUDE as f64 {
+                        return None;
+                    }
+                    *z = x as i64;
+                }
+                // Coarser steps end farther from the target.
+                let ends_near = {
+                    let e = block_segment(&self.cfg, &blk, None, None, (ka, dur), self.state[j])
+                        .end_state();
+                    crate::math::abs(e.p - target[j].p) <= 0.25 * self.p.tol
+                        && (r == 0 || crate::math::abs(e.v - target[j].v) <= vtol)
+                };
+                if !ends_near {
+                    continue;
+                }
+                // Bubbles (which leave the end state alone) for the samples
+                // in between, fewest first.
+                let base = block_segment(&self.cfg, &blk, None, None, (ka, dur), self.state[j]);
+                let y: Vec<f64> = (lo..hi)
+                    .zip(&taus)
+                    .map(|(i, &tk)| q[j][i] - base.pos_tau(tk))
+                    .collect();
+                for nb in 0..=LEAD_IN_BUBBLES.min(self.p.max_bubbles) {
+                    let mut b = blk;
+                    if nb > 0 {
+                        let n = ne + nb;
+                        let mut g = [[0.0; MAX_COEFS]; MAX_COEFS];
+                        let mut h = [0.0; MAX_COEFS];
+                        for (&tk, &yk) in taus.iter().zip(&y) {
+                            let mut v = [0.0; MAX_COEFS];
+                            crate::poly::basis_values(r, tk, &mut v[..n]);
+                            for a in ne..n {
+                                h[a - ne] += v[a] * yk;
+                                for cc in ne..=a {
+                                    g[a - ne][cc - ne] += v[a] * v[cc];
+                                }
+                            }
+                        }
+                        if taus.len() < nb || !cholesky_solve(&mut g, &mut h, nb) {
+                            break;
+                        }
+                        b.n = n as u8;
+                        for (z, &v) in b.z[ne..n].iter_mut().zip(&h[..nb]) {
+                            *z = crate::math::round(v / step) as i64;
+                        }
+                    }
+                    if b.z[..usize::from(b.n)].iter().all(|&z| z == 0) {
+                        b = Block::default();
+                    }
+                    set_orders(&mut b, r);
+                    let seg = block_segment(&self.cfg, &b, None, None, (ka, dur), self.state[j]);
+                    if within(&seg, j) {
+                        let bits = b.bit_len(&self.cfg);
+                        if found.as_ref().is_none_or(|f| bits < f.2) {
+                            found = Some((b, seg.end_state(), bits));
+                        }
+                        break;
+                    }
+                }
+            }
+            let (blk, end, _) = found?;
+            row.blocks[j] = blk;
+            ends[j] = end;
+        }
+        let bits = row.bit_len(&self.cfg);
+        (bits <= crate::stream::MAX_ROW_BITS).then_some((bits, row, ends))
+    }
+
+    /// The law row, or a short plain row and the law row after it (found
+    /// by [`crate::lawfit`]), that covers the most ticks at the fewest bits
+    /// per tick from the current tick to the end of the trajectory or of a
+    /// move (where every joint comes to rest), if any passes: its rate,
+    /// the row to emit now, its end states, and the law row planned next.
+    #[allow(clippy::type_complexity)]
+    fn law_candidate(
+        &mut self,
+        fitter: &mut Fitter<'_>,
+        (t, q): (&[f64], &[Vec<f64>]),
+        max_len: u64,
+        win_hi: usize,
+        kinks: &[u64],
+    ) -> Option<(f64, Row, [State; MAX_JOINTS], Option<(u64, u64, Law)>)> {
+        let tick = self.tick();
+        let all = (1u16 << self.cfg.joints) - 1;
+        if !self.cfg.laws || u16::from(self.sched.members()) != all {
+            return None;
+        }
+        // Ends: the trajectory's (if in reach) and every switch after which
+        // all joints rest for a few samples.
+        let mut ends: Vec<u64> = Vec::new();
+        if self.end_tick - tick <= max_len {
+            ends.push(self.end_tick);
+        }
+        for &k in kinks {
+            let i = t.partition_point(|&x| x < self.knot(tick + k) - 1e-9);
+            let rest = i + 4 <= win_hi
+                && q.iter().all(|c| {
+                    c[i..i + 4]
+                        .iter()
+                        .all(|&v| crate::math::abs(v - c[i]) <= 0.5 * self.p.tol)
+                });
+            if rest {
+                ends.push(tick + k);
+            }
+        }
+        ends.retain(|&e| e >= tick + MIN_LAW_TICKS && !self.law_tried.contains(&e));
+        ends.sort_unstable();
+        ends.dedup();
+        let r = self.cfg.cont.order();
+        let mut best: Option<(f64, Row, [State; MAX_JOINTS], Option<(u64, u64, Law)>)> = None;
+        for &e in &ends {
+            self.law_tried.push(e);
+            for k in LAW_LEAD_INS {
+                if tick + k + MIN_LAW_TICKS > e {
+                    break;
+                }
+                let at = tick + k;
+                let (ka, kb) = (self.knot(at), self.knot(e));
+                let lo = t.partition_point(|&x| x < ka - 1e-9);
+                let hi = t.partition_point(|&x| x <= kb + self.late());
+                let from_rest = k == 0
+                    && member_iter(self.sched.members(), self.cfg.joints)
+                        .all(|j| crate::math::abs(self.state[j].v) <= 1e-9);
+                let mut problem = crate::lawfit::LawProblem {
+                    r,
+                    t: &t[lo..hi],
+                    joints: member_iter(self.sched.members(), self.cfg.joints)
+                        .map(|j| (&q[j][lo..hi], self.state[j]))
+                        .collect(),
+                    t0: ka,
+                    dur: kb - ka,
+                    free_start: k > 0,
+                };
+                let Some((law, _sc)) = problem.solve(from_rest) else {
+                    continue;
+                };
+                // A short row first: into the start state the law's fit asks for.
+                let (pre_bits, pre, start) = if k == 0 {
+                    (0, None, self.state)
+                } else {
+                    let Some(st) = problem.start_states(&law) else {
+                        continue;
+                    };
+                    let mut target = self.state;
+                    for (j, s) in member_iter(self.sched.members(), self.cfg.joints).zip(st) {
+                        target[j] = s;
+                    }
+                    // The law row's start slope in u is v·T/u'(0): a
+                    // velocity error that its bubbles can absorb.
+                    let vtol = LEAD_IN_SLOPE_TOL * self.p.tol * law.at(0.0).1 / (kb - ka);
+                    let Some((b, row, st)) = self.lead_in_row((t, q), k, &target, vtol) else {
+                        continue;
+                    };
+                    (b, Some(row), st)
+                };
+                problem.free_start = false;
+                for (js, j) in problem
+                    .joints
+                    .iter_mut()
+                    .zip(member_iter(self.sched.members(), self.cfg.joints))
+                {
+                    js.1 = start[j];
+                }
+
+                let Some((bits, row, ends)) =
+                    self.try_law_row(fitter, (t, q), (at, &start), e - at, law)
+                else {
+                    continue;
+                };
+                let rate = f64::from(pre_bits + bits) / (e - tick) as f64;
+                if best.as_ref().is_none_or(|b| rate < b.0) {
+                    best = Some(match pre {
+                        None => (rate, row, ends, None),
+                        Some(p) => (rate, p, start, Some((at, e, law))),
+                    });
+                }
+            }
+        }
+        best
     }
 
     /// The error when not even a one-tick row passes: the first member

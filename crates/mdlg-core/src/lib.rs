@@ -18,6 +18,8 @@ pub mod csv_io;
 #[cfg(feature = "alloc")]
 pub mod encoder;
 #[cfg(feature = "alloc")]
+mod lawfit;
+#[cfg(feature = "alloc")]
 pub mod paper;
 #[cfg(feature = "alloc")]
 pub mod segment;

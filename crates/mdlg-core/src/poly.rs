@@ -251,6 +251,112 @@ pub struct Segment {
     /// Time warp `a`, −1 ..= 1 (0: none): the polynomial is evaluated at
     /// `u = τ + a·τ(1 − τ)` instead of τ (see [`warp`]).
     pub warp: f64,
+    /// A trapezoidal time law ([`Law`]) the polynomial runs on instead (then
+    /// `warp` is 0).
+    pub law: Option<Law>,
+}
+
+/// Units of a [`Law`]'s knots: fractions of the segment in 1/4096.
+pub const LAW_KNOT_UNIT: u16 = 4096;
+/// Units of a [`Law`]'s end speeds: fractions of the cruise speed in 1/1024.
+pub const LAW_SPEED_UNIT: u16 = 1024;
+
+/// A trapezoidal time law on one segment: `u(τ)` with a piecewise-linear
+/// speed du/dτ that rises linearly from `s0` (relative to the cruise speed)
+/// at τ = 0 to 1 at τ = `ta`, stays there until `td`, and falls linearly to
+/// `s1` at τ = 1; scaled so that u(0) = 0 and u(1) = 1 exactly.
+///
+/// It is what a planner's constant-acceleration / cruise / constant-braking
+/// move looks like in time, shared by every joint on the path: each joint is
+/// then a smooth function of the path parameter alone, a low-degree
+/// polynomial in `u` over the whole move, where a polynomial in τ would
+/// need a segment per phase. A [`warp`] is the one-phase special case. The
+/// law is C1 (its speed is continuous; its acceleration jumps at `ta` and
+/// `td`, as the planner's does), so streams use it only under C0 or C1.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default)]
+pub struct Law {
+    /// End of the speed ramp-up, in 1/[`LAW_KNOT_UNIT`] of the segment.
+    pub ta: u16,
+    /// Length of the ramp-down (1 − start of braking), in 1/[`LAW_KNOT_UNIT`];
+    /// `ta + te ≤ LAW_KNOT_UNIT`.
+    pub te: u16,
+    /// Start speed in 1/[`LAW_SPEED_UNIT`] of the cruise speed, ≤ 1024;
+    /// 0 when `ta` is 0 (no ramp-up: the segment starts at cruise speed).
+    pub s0: u16,
+    /// End speed, like `s0`; 0 when `te` is 0.
+    pub s1: u16,
+}
+
+impl Law {
+    /// Whether the fields are in range (and canonical).
+    pub fn is_valid(&self) -> bool {
+        u32::from(self.ta) + u32::from(self.te) <= u32::from(LAW_KNOT_UNIT)
+            && self.s0 <= LAW_SPEED_UNIT
+            && self.s1 <= LAW_SPEED_UNIT
+            && (self.ta > 0 || self.s0 == 0)
+            && (self.te > 0 || self.s1 == 0)
+    }
+
+    /// `(ta, td, s0, s1, A)` as reals: knots, end speeds and the area under
+    /// the unscaled speed.
+    #[inline]
+    fn reals(&self) -> (f64, f64, f64, f64, f64) {
+        let k = f64::from(LAW_KNOT_UNIT);
+        let v = f64::from(LAW_SPEED_UNIT);
+        let ta = f64::from(self.ta) / k;
+        let td = 1.0 - f64::from(self.te) / k;
+        let s0 = if self.ta > 0 {
+            f64::from(self.s0) / v
+        } else {
+            1.0
+        };
+        let s1 = if self.te > 0 {
+            f64::from(self.s1) / v
+        } else {
+            1.0
+        };
+        let area = 0.5 * ta * (1.0 + s0) + (td - ta) + 0.5 * (1.0 - td) * (1.0 + s1);
+        (ta, td, s0, s1, area)
+    }
+
+    /// `(u, du/dτ, d²u/dτ²)` at τ (not clamped: beyond the segment the end
+    /// phases continue).
+    #[inline]
+    pub fn at(&self, tau: f64) -> (f64, f64, f64) {
+        let (ta, td, s0, s1, area) = self.reals();
+        if self.ta > 0 && tau < ta {
+            let g = (1.0 - s0) / ta;
+            let f = s0 + g * tau;
+            let big_f = s0 * tau + 0.5 * g * tau * tau;
+            (big_f / area, f / area, g / area)
+        } else if self.te > 0 && tau > td {
+            // From the end, so that u(1) = 1 exactly.
+            let w = 1.0 - tau;
+            let g = (1.0 - s1) / (1.0 - td);
+            let f = s1 + g * w;
+            let big_g = s1 * w + 0.5 * g * w * w;
+            (1.0 - big_g / area, f / area, -g / area)
+        } else {
+            let big_f = 0.5 * ta * (1.0 + s0) + (tau - ta);
+            (big_f / area, 1.0 / area, 0.0)
+        }
+    }
+
+    /// Start terms in `u` from the start velocity per τ (`v0 = v·T`) for
+    /// continuity order `r`: under C1 the segment starts with the inherited
+    /// velocity (`V₀ = v0/u'(0)`); nothing else is inherited (a law is
+    /// used under C0 and C1 only, and an inherited acceleration, divided by
+    /// u'(0)², would swamp a slowly starting law). A law that starts at
+    /// rest (s0 = 0) starts at rest whatever it inherits; the encoder uses
+    /// such a law only from rest.
+    #[inline]
+    fn start_terms(&self, r: usize, v0: f64) -> (f64, f64) {
+        let du = self.at(0.0).1;
+        if r == 0 || du <= 0.0 {
+            return (0.0, 0.0);
+        }
+        (v0 / du, 0.0)
+    }
 }
 
 /// The warped time `u(τ) = τ + a·τ(1 − τ)` with du/dτ and d²u/dτ², and the
@@ -296,6 +402,7 @@ impl Segment {
             n: 0,
             c: [0.0; MAX_COEFS],
             warp: 0.0,
+            law: None,
         }
     }
 
@@ -305,6 +412,12 @@ impl Segment {
         let t = self.dur;
         let v0 = self.start.v * t;
         let a0 = self.start.a * t * t;
+        if let Some(law) = &self.law {
+            let (u, du, ddu) = law.at(tau);
+            let (vu, au) = law.start_terms(self.cont.order(), v0);
+            let (q, dq, ddq) = self.eval_poly(u, vu, au);
+            return (q, dq * du, ddq * du * du + dq * ddu);
+        }
         if self.warp == 0.0 {
             return self.eval_poly(tau, v0, a0);
         }
@@ -370,6 +483,10 @@ impl Segment {
         let t = self.dur;
         let v0 = self.start.v * t;
         let a0 = self.start.a * t * t;
+        if let Some(law) = &self.law {
+            let (vu, au) = law.start_terms(self.cont.order(), v0);
+            return self.pos_poly(law.at(tau).0, vu, au);
+        }
         if self.warp == 0.0 {
             return self.pos_poly(tau, v0, a0);
         }

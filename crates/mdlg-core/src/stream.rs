@@ -18,7 +18,7 @@
 //! continuous at the joint.
 
 use crate::bits::{seg_len, BitError, BitReader, BitWriter};
-use crate::poly::{Continuity, Segment, State, MAX_BUBBLES, MAX_COEFS};
+use crate::poly::{Continuity, Law, Segment, State, LAW_SPEED_UNIT, MAX_BUBBLES, MAX_COEFS};
 
 /// Most joints in one stream.
 pub const MAX_JOINTS: usize = 8;
@@ -28,12 +28,14 @@ pub const MAX_STEP_EXP: u8 = 7;
 pub const MAX_GOLOMB: u8 = 7;
 /// Largest row duration \[ticks\].
 pub const MAX_ROW_TICKS: u32 = 1 << 20;
-/// Most bits in one row (60 bytes: a row spans at most two segment frames,
-/// and a joint's reader buffers at most this much of an unfinished row).
-/// The encoder never emits a longer row. 1920 bits was tried (`mdlg encode
-/// --json` on `mdlg gen` trajectories): from 6 % more to 2 % fewer wire bits,
-/// no clear gain for four times the joint's buffer, so rows stay short.
-pub const MAX_ROW_BITS: u32 = 480;
+/// Most bits in one row (128 bytes: a joint's reader buffers at most this
+/// much of an unfinished row, which spans at most three segment frames).
+/// The encoder never emits a longer row. Plain rows gain little from more
+/// room (1920 instead of 480 bits was tried with `mdlg encode --json` on
+/// `mdlg gen` trajectories: from 6 % more to 2 % fewer wire bits), but a
+/// row with a time law carries a whole move of every joint (the paper's
+/// circle: 691 bits), so rows may be 1024 bits long.
+pub const MAX_ROW_BITS: u32 = 1024;
 /// Bound on any coded coefficient magnitude (keeps decoded values finite and exact in f64).
 pub const MAX_COEF_MAGNITUDE: i64 = 1 << 40;
 
@@ -82,6 +84,10 @@ pub enum StreamError {
         /// Joints the row carries.
         found: u8,
     },
+    /// A time law out of range, or one in a C2 stream (a law's
+    /// acceleration jumps at its knots).
+    #[error("time law out of range or not allowed")]
+    BadLaw,
 }
 
 /// Stream configuration, sent once in the start record.
@@ -105,6 +111,9 @@ pub struct StreamConfig {
     /// Blocks may carry a time warp ([`Block::warp`]); `false`: no per-block
     /// warp flag.
     pub warps: bool,
+    /// Rows may carry a shared time law ([`Row::law`]); `false`: no per-row
+    /// law flag. Only under C0 and C1.
+    pub laws: bool,
 }
 
 /// Largest |warp step| of a block: warps are `k/8`, |k| ≤ 8.
@@ -282,6 +291,9 @@ pub struct Row {
     pub ticks: [u32; MAX_JOINTS],
     /// Each member's block; entries of other joints are unused.
     pub blocks: [Block; MAX_JOINTS],
+    /// A time law that every member's block with coefficients runs on
+    /// (instead of a warp of its own). Only in streams with laws.
+    pub law: Option<Law>,
 }
 
 impl Default for Row {
@@ -291,6 +303,7 @@ impl Default for Row {
             members: u8::MAX,
             ticks: [1; MAX_JOINTS],
             blocks: [Block::default(); MAX_JOINTS],
+            law: None,
         }
     }
 }
@@ -387,13 +400,20 @@ impl Block {
         bits
     }
 
-    /// Bits this block takes in a stream configured by `cfg`.
+    /// Bits this block takes in a stream configured by `cfg`, in a row
+    /// without a time law.
     pub fn bit_len(&self, cfg: &StreamConfig) -> u32 {
+        self.bit_len_in(cfg, false)
+    }
+
+    /// Bits this block takes, in a row with a time law if `law` (its blocks
+    /// carry no warp field).
+    pub fn bit_len_in(&self, cfg: &StreamConfig, law: bool) -> u32 {
         let cont = cfg.cont;
         let r = cont.order();
         self.header_len(cont)
             + u32::from(self.n > 0 && cfg.atoms.is_some())
-            + if self.n > 0 && cfg.warps {
+            + if self.n > 0 && cfg.warps && !law {
                 1 + if self.warp != 0 { 4 } else { 0 }
             } else {
                 0
@@ -405,7 +425,7 @@ impl Block {
                 .sum::<u32>()
     }
 
-    fn write(&self, cfg: &StreamConfig, w: &mut BitWriter<'_>) -> Result<(), BitError> {
+    fn write(&self, cfg: &StreamConfig, law: bool, w: &mut BitWriter<'_>) -> Result<(), BitError> {
         let cont = cfg.cont;
         let r = cont.order();
         let code = self.shape_code(cont);
@@ -418,7 +438,7 @@ impl Block {
         if self.n > 0 && cfg.atoms.is_some() {
             w.bit(self.atoms)?;
         }
-        if self.n > 0 && cfg.warps {
+        if self.n > 0 && cfg.warps && !law {
             w.bit(self.warp != 0)?;
             if self.warp != 0 {
                 w.bits(u64::from(warp_code(self.warp)), 4)?;
@@ -442,7 +462,7 @@ impl Block {
         Ok(())
     }
 
-    fn read(cfg: &StreamConfig, rd: &mut BitReader<'_>) -> Result<Self, StreamError> {
+    fn read(cfg: &StreamConfig, law: bool, rd: &mut BitReader<'_>) -> Result<Self, StreamError> {
         let cont = cfg.cont;
         let r = cont.order();
         let mut code = 0u8;
@@ -458,7 +478,7 @@ impl Block {
                     return Err(StreamError::NoAtoms(cfg.atoms));
                 }
             }
-            if cfg.warps && rd.bit()? {
+            if cfg.warps && !law && rd.bit()? {
                 let c = rd.bits(4)? as u8;
                 // Every 4-bit code is a warp.
                 b.warp = warp_from_code(c).unwrap_or(0);
@@ -515,13 +535,80 @@ pub fn span_len(cfg: &StreamConfig, ticks: u32, prev: Option<u32>) -> u32 {
     }
 }
 
+/// Exp-Golomb order of a law's end speeds.
+const LAW_SPEED_K: u32 = 4;
+/// Bits of a law's knot fields.
+const LAW_KNOT_BITS: u32 = 12;
+
+/// Bits of a row's law field in a stream with laws: the flag, and the law.
+pub fn law_len(law: Option<&Law>) -> u32 {
+    1 + law.map_or(0, |l| {
+        2 * LAW_KNOT_BITS
+            + if l.ta > 0 {
+                crate::bits::eg_len(u64::from(l.s0), LAW_SPEED_K)
+            } else {
+                0
+            }
+            + if l.te > 0 {
+                crate::bits::eg_len(u64::from(l.s1), LAW_SPEED_K)
+            } else {
+                0
+            }
+    })
+}
+
+fn write_law(law: Option<&Law>, w: &mut BitWriter<'_>) -> Result<(), BitError> {
+    w.bit(law.is_some())?;
+    if let Some(l) = law {
+        w.bits(u64::from(l.ta), LAW_KNOT_BITS)?;
+        w.bits(u64::from(l.te), LAW_KNOT_BITS)?;
+        if l.ta > 0 {
+            w.eg(u64::from(l.s0), LAW_SPEED_K)?;
+        }
+        if l.te > 0 {
+            w.eg(u64::from(l.s1), LAW_SPEED_K)?;
+        }
+    }
+    Ok(())
+}
+
+fn read_law(cfg: &StreamConfig, r: &mut BitReader<'_>) -> Result<Option<Law>, StreamError> {
+    if !r.bit()? {
+        return Ok(None);
+    }
+    let ta = r.bits(LAW_KNOT_BITS)? as u16;
+    let te = r.bits(LAW_KNOT_BITS)? as u16;
+    let mut speed = |on: bool| -> Result<u16, StreamError> {
+        if !on {
+            return Ok(0);
+        }
+        let v = r.eg(LAW_SPEED_K)?;
+        if v > u64::from(LAW_SPEED_UNIT) {
+            return Err(StreamError::BadLaw);
+        }
+        Ok(v as u16)
+    };
+    let s0 = speed(ta > 0)?;
+    let s1 = speed(te > 0)?;
+    let law = Law { ta, te, s0, s1 };
+    if !law.is_valid() || cfg.cont.order() > 1 {
+        return Err(StreamError::BadLaw);
+    }
+    Ok(Some(law))
+}
+
 impl Row {
     /// Bits this row takes.
     pub fn bit_len(&self, cfg: &StreamConfig) -> u32 {
         let mut prev = None;
-        let mut bits = 0;
+        let law = cfg.laws && self.law.is_some();
+        let mut bits = if cfg.laws {
+            law_len(self.law.as_ref())
+        } else {
+            0
+        };
         for j in member_iter(self.members, cfg.joints) {
-            bits += span_len(cfg, self.ticks[j], prev) + self.blocks[j].bit_len(cfg);
+            bits += span_len(cfg, self.ticks[j], prev) + self.blocks[j].bit_len_in(cfg, law);
             prev = Some(self.ticks[j]);
         }
         bits
@@ -530,6 +617,10 @@ impl Row {
     /// Appends the row to `w`.
     pub fn write(&self, cfg: &StreamConfig, w: &mut BitWriter<'_>) -> Result<(), BitError> {
         let mut prev = None;
+        let law = cfg.laws && self.law.is_some();
+        if cfg.laws {
+            write_law(self.law.as_ref(), w)?;
+        }
         for j in member_iter(self.members, cfg.joints) {
             let t = self.ticks[j];
             match prev {
@@ -540,7 +631,7 @@ impl Row {
                 }
                 None => w.eg(u64::from(t.saturating_sub(1)), u32::from(cfg.span_k))?,
             }
-            self.blocks[j].write(cfg, w)?;
+            self.blocks[j].write(cfg, law, w)?;
             prev = Some(t);
         }
         Ok(())
@@ -556,6 +647,10 @@ impl Row {
             members,
             ..Row::default()
         };
+        if cfg.laws {
+            row.law = read_law(cfg, r)?;
+        }
+        let law = row.law.is_some();
         let mut prev: Option<u32> = None;
         for j in member_iter(members, cfg.joints) {
             let same = match prev {
@@ -573,7 +668,7 @@ impl Row {
                 }
             };
             row.ticks[j] = t;
-            row.blocks[j] = Block::read(cfg, r)?;
+            row.blocks[j] = Block::read(cfg, law, r)?;
             prev = Some(t);
         }
         Ok(row)
@@ -592,6 +687,7 @@ impl StartRecord {
         2 + 3
             + 7
             + 4
+            + 1
             + 1
             + 1
             + if c.atoms.is_some() { 8 } else { 0 }
@@ -615,6 +711,7 @@ impl StartRecord {
             w.bits(u64::from(t), 8)?;
         }
         w.bit(c.warps)?;
+        w.bit(c.laws)?;
         for &z in &self.p0[..usize::from(c.joints)] {
             let k = Self::p0_k(z);
             w.bits(u64::from(k), 5)?;
@@ -640,6 +737,10 @@ impl StartRecord {
             None
         };
         let warps = r.bit()?;
+        let laws = r.bit()?;
+        if laws && cont.order() > 1 {
+            return Err(StreamError::BadLaw);
+        }
         let config = StreamConfig {
             joints,
             cont,
@@ -648,6 +749,7 @@ impl StartRecord {
             span_k,
             atoms,
             warps,
+            laws,
         };
         let mut p0 = [0i64; MAX_JOINTS];
         for z in &mut p0[..usize::from(joints)] {
@@ -664,17 +766,21 @@ impl StartRecord {
 /// Builds the segment a block describes, from the joint's current state.
 /// An atom block's terms are expanded into bubble coefficients with
 /// `atoms` (the caller checks that it holds the stream's atoms; without
-/// them an atom block's terms count as zero).
+/// them an atom block's terms count as zero). `law` is the row's time law
+/// (ignored in streams without laws).
 pub fn block_segment(
     cfg: &StreamConfig,
     b: &Block,
     atoms: Option<&LearnedAtoms>,
-    t0: f64,
-    dur: f64,
+    law: Option<&Law>,
+    (t0, dur): (f64, f64),
     start: State,
 ) -> Segment {
     let mut seg = Segment::hold(t0, dur, start, cfg.cont);
-    if b.n > 0 && cfg.warps {
+    let law = law.filter(|_| cfg.laws && b.n > 0);
+    if let Some(l) = law {
+        seg.law = Some(*l);
+    } else if b.n > 0 && cfg.warps {
         seg.warp = f64::from(b.warp.clamp(-MAX_WARP, MAX_WARP)) / 8.0;
     }
     let step = cfg.step(b.s);
@@ -825,7 +931,14 @@ impl StreamDecoder {
         for j in member_iter(row.members, cfg.joints) {
             let a = self.sched.end(j);
             let (t0, t1) = (self.time(a), self.time(a + u64::from(row.ticks[j])));
-            let seg = block_segment(&cfg, &row.blocks[j], atoms, t0, t1 - t0, self.state[j]);
+            let seg = block_segment(
+                &cfg,
+                &row.blocks[j],
+                atoms,
+                row.law.as_ref(),
+                (t0, t1 - t0),
+                self.state[j],
+            );
             self.state[j] = seg.end_state();
             out[j] = seg;
         }
@@ -847,6 +960,7 @@ mod tests {
             span_k: 8,
             atoms: None,
             warps: false,
+            laws: false,
         }
     }
 
@@ -881,16 +995,16 @@ mod tests {
         for blk in [b, unwarped, Block { warp: 8, ..b }, Block { warp: 3, ..b }] {
             let mut buf = [0u8; 32];
             let mut w = BitWriter::new(&mut buf);
-            blk.write(&warped, &mut w).unwrap();
+            blk.write(&warped, false, &mut w).unwrap();
             let bits = w.position();
             assert_eq!(bits as u32, blk.bit_len(&warped));
             let mut rd = BitReader::with_bits(&buf, bits);
-            assert_eq!(Block::read(&warped, &mut rd).unwrap(), blk);
-            let seg = block_segment(&warped, &blk, None, 0.0, 1.0, State::default());
+            assert_eq!(Block::read(&warped, false, &mut rd).unwrap(), blk);
+            let seg = block_segment(&warped, &blk, None, None, (0.0, 1.0), State::default());
             assert_eq!(seg.warp, f64::from(blk.warp) / 8.0);
         }
         // In a stream without warps a block's warp is not coded (and not applied).
-        let seg = block_segment(&plain, &b, None, 0.0, 1.0, State::default());
+        let seg = block_segment(&plain, &b, None, None, (0.0, 1.0), State::default());
         assert_eq!(seg.warp, 0.0);
     }
 

@@ -210,12 +210,14 @@ fn online_encoder_emits_the_offline_rows_with_bounded_delay() {
     };
     let best = EncoderParams {
         warps: false,
+        laws: false,
         ..best
     };
     // Warps on, spans fixed: the online stream is the warped one.
     let warped = EncoderParams {
         spans: Spans::Shared,
         warps: true,
+        laws: false,
         ..best
     };
     let (on_w, _) = online(warped);

@@ -1,0 +1,287 @@
+//! Finding a row's shared time law ([`Law`]) from the joints' samples.
+//!
+//! Every joint of one planned move is a smooth function of the path
+//! parameter: `q_j(t) = P_j(u(t))`. For a trial law the best `P_j` of a given
+//! degree is a linear least-squares fit, so the law is found by variable
+//! projection: minimise, over the law's four integers, the summed squared
+//! residual of those fits. The search is a coarse grid followed by a
+//! pattern search on the coded integers themselves (so the law found is one
+//! the stream can carry), on at most [`SUBSAMPLE`] samples. Whether the law
+//! pays, and the guarantee, are decided afterwards by the block fitter on
+//! every sample.
+
+use crate::poly::{basis_values, Law, Segment, State, LAW_KNOT_UNIT, LAW_SPEED_UNIT, MAX_COEFS};
+use alloc::vec::Vec;
+
+/// Most samples a trial law is scored on.
+pub(crate) const SUBSAMPLE: usize = 160;
+/// Bubbles of the trial fits (plus the end-point terms).
+const TRIAL_BUBBLES: usize = 10;
+
+/// The samples and start states a law is fitted to.
+pub(crate) struct LawProblem<'a> {
+    /// Continuity order.
+    pub r: usize,
+    /// Sample times, already restricted to the segment.
+    pub t: &'a [f64],
+    /// Per member joint: its samples (same length as `t`) and start state.
+    pub joints: Vec<(&'a [f64], State)>,
+    /// Segment start and duration \[s\].
+    pub t0: f64,
+    pub dur: f64,
+    /// Fit each joint's start position and path slope too (instead of
+    /// inheriting them from its start state): the law for a row that a
+    /// short row will lead into, whose end state is then set to match.
+    pub free_start: bool,
+}
+
+/// Trial basis value `i` at `u`: with a free start, a constant and the
+/// start slope `u(1 − u)²` come first.
+fn trial_basis(r: usize, free: bool, u: f64, out: &mut [f64; MAX_COEFS], n: usize) {
+    if free {
+        let lead = if r == 0 { 1 } else { 2 };
+        out[0] = 1.0;
+        if lead == 2 {
+            out[1] = u * (1.0 - u) * (1.0 - u);
+        }
+        basis_values(r, u, &mut out[lead..n]);
+    } else {
+        basis_values(r, u, &mut out[..n]);
+    }
+}
+
+impl LawProblem<'_> {
+    /// Summed squared residual of every joint's trial fit under `law`
+    /// (`None` if a fit is singular).
+    fn score(&self, law: &Law, idx: &[usize]) -> Option<f64> {
+        self.fit(law, idx, TRIAL_BUBBLES, |_, _| {})
+    }
+
+    /// Leading terms of the free start: constant (and slope).
+    fn lead(&self) -> usize {
+        match (self.free_start, self.r) {
+            (false, _) => 0,
+            (true, 0) => 1,
+            (true, _) => 2,
+        }
+    }
+
+    /// [`Self::score`], handing each joint's coefficients to `each`.
+    fn fit(
+        &self,
+        law: &Law,
+        idx: &[usize],
+        bubbles: usize,
+        mut each: impl FnMut(usize, &[f64; MAX_COEFS]),
+    ) -> Option<f64> {
+        let n = self.lead() + self.r + 1 + bubbles;
+        let mut rows: Vec<[f64; MAX_COEFS]> = Vec::with_capacity(idx.len());
+        let mut tau = Vec::with_capacity(idx.len());
+        let mut g = [[0.0; MAX_COEFS]; MAX_COEFS];
+        for &i in idx {
+            let tk = (self.t[i] - self.t0) / self.dur;
+            let mut b = [0.0; MAX_COEFS];
+            trial_basis(self.r, self.free_start, law.at(tk).0, &mut b, n);
+            for a in 0..n {
+                for c in 0..=a {
+                    g[a][c] += b[a] * b[c];
+                }
+            }
+            rows.push(b);
+            tau.push(tk);
+        }
+        // Factor once for all joints.
+        let mut l = g;
+        if !cholesky(&mut l, n) {
+            return None;
+        }
+        let cont = crate::poly::Continuity::from_order(self.r as u8)?;
+        let mut total = 0.0;
+        for (jn, &(q, start)) in self.joints.iter().enumerate() {
+            let mut hold = Segment::hold(self.t0, self.dur, start, cont);
+            hold.law = Some(*law);
+            let mut h = [0.0; MAX_COEFS];
+            let mut yy = 0.0;
+            let ys: Vec<f64> = idx
+                .iter()
+                .zip(&tau)
+                .map(|(&i, &tk)| {
+                    if self.free_start {
+                        q[i]
+                    } else {
+                        q[i] - hold.pos_tau(tk)
+                    }
+                })
+                .collect();
+            for (b, &y) in rows.iter().zip(&ys) {
+                yy += y * y;
+                for a in 0..n {
+                    h[a] += b[a] * y;
+                }
+            }
+            let mut c = h;
+            solve(&l, &mut c, n);
+            // Residual = yᵀy − hᵀc for the least-squares solution.
+            let fit: f64 = (0..n).map(|a| h[a] * c[a]).sum();
+            total += (yy - fit).max(0.0);
+            each(jn, &c);
+        }
+        Some(total)
+    }
+
+    /// With a free start: each joint's fitted start state under `law`
+    /// (position, and velocity \[rad/s\]), from the same samples as the
+    /// search.
+    pub(crate) fn start_states(&self, law: &Law) -> Option<Vec<State>> {
+        // Every sample and the most bubbles a block may carry after the
+        // lead terms: the start state is what the law row will inherit.
+        let idx: Vec<usize> = (0..self.t.len()).collect();
+        let mut out = alloc::vec![State::default(); self.joints.len()];
+        let du0 = law.at(0.0).1;
+        let bubbles = crate::poly::MAX_BUBBLES - self.lead();
+        self.fit(law, &idx, bubbles, |j, c| {
+            out[j].p = c[0];
+            if self.lead() == 2 {
+                out[j].v = c[1] * du0 / self.dur;
+            }
+        })?;
+        Some(out)
+    }
+
+    fn subsample(&self) -> Vec<usize> {
+        let m = self.t.len();
+        let stride = m.div_ceil(SUBSAMPLE).max(1);
+        (0..m)
+            .step_by(stride)
+            .chain(core::iter::once(m - 1))
+            .collect()
+    }
+
+    /// The best law found, with its score; `None` if none could be scored.
+    pub(crate) fn solve(&self, from_rest: bool) -> Option<(Law, f64)> {
+        let m = self.t.len();
+        if m < 3 * (self.lead() + self.r + 1 + TRIAL_BUBBLES) {
+            return None;
+        }
+        let idx = self.subsample();
+        let k = f64::from(LAW_KNOT_UNIT);
+        let v = f64::from(LAW_SPEED_UNIT);
+        let make = |ta: f64, td: f64, s0: f64, s1: f64| {
+            let ta = crate::math::round(ta * k) as u16;
+            let te = crate::math::round((1.0 - td) * k) as u16;
+            canonical(ta, te, (s0 * v) as i32, (s1 * v) as i32)
+        };
+        let s0s: &[f64] = if from_rest {
+            &[0.0]
+        } else {
+            &[0.005, 0.01, 0.02, 0.05, 0.1, 0.2, 0.5, 1.0]
+        };
+        let mut best: Option<(Law, f64)> = None;
+        let consider = |law: Law, best: &mut Option<(Law, f64)>| {
+            if let Some(s) = self.score(&law, &idx) {
+                if best.is_none_or(|b| s < b.1) {
+                    *best = Some((law, s));
+                }
+            }
+        };
+        for ta in [0.0, 0.1, 0.2, 0.3, 0.4] {
+            for td in [0.6, 0.7, 0.8, 0.9, 1.0] {
+                for &s0 in s0s {
+                    for s1 in [0.0, 0.005, 0.01, 0.02, 0.05, 0.1, 0.3] {
+                        consider(make(ta, td, s0, s1), &mut best);
+                    }
+                }
+            }
+        }
+        // Pattern search on the integers: every coordinate ± step, the step
+        // halved when nothing improves.
+        let mut step = 256i32;
+        while step >= 1 {
+            let mut improved = false;
+            let (cur, _) = best?;
+            for d in 0..4 {
+                for sgn in [-1, 1] {
+                    let mut x = [
+                        i32::from(cur.ta),
+                        i32::from(cur.te),
+                        i32::from(cur.s0),
+                        i32::from(cur.s1),
+                    ];
+                    // Speeds move in quarter steps of the knots' scale.
+                    x[d] += sgn * if d < 2 { step } else { (step / 4).max(1) };
+                    if x[0] < 0 || x[1] < 0 || (from_rest && d == 2) {
+                        continue;
+                    }
+                    let law = canonical(x[0] as u16, x[1] as u16, x[2], x[3]);
+                    if law == cur || !law.is_valid() {
+                        continue;
+                    }
+                    let before = best.map(|b| b.1);
+                    consider(law, &mut best);
+                    if best.map(|b| b.1) != before {
+                        improved = true;
+                    }
+                }
+            }
+            if !improved {
+                step /= 2;
+            }
+        }
+        best
+    }
+}
+
+/// A valid law near the given integers (speeds clamped, knots shortened to
+/// fit, speeds of absent phases 0).
+fn canonical(ta: u16, te: u16, s0: i32, s1: i32) -> Law {
+    let ta = ta.min(LAW_KNOT_UNIT - 1);
+    let te = te.min(LAW_KNOT_UNIT - ta);
+    let clamp = |s: i32| s.clamp(0, i32::from(LAW_SPEED_UNIT)) as u16;
+    Law {
+        ta,
+        te,
+        s0: if ta > 0 { clamp(s0) } else { 0 },
+        s1: if te > 0 { clamp(s1) } else { 0 },
+    }
+}
+
+/// Cholesky factor of the leading `n × n` block in place (lower triangle).
+fn cholesky(g: &mut [[f64; MAX_COEFS]; MAX_COEFS], n: usize) -> bool {
+    for j in 0..n {
+        let mut d = g[j][j];
+        for k in 0..j {
+            d -= g[j][k] * g[j][k];
+        }
+        if d <= g[j][j].abs() * 1e-14 || d <= 0.0 {
+            return false;
+        }
+        let d = crate::math::sqrt(d);
+        g[j][j] = d;
+        for i in j + 1..n {
+            let mut s = g[i][j];
+            for k in 0..j {
+                s -= g[i][k] * g[j][k];
+            }
+            g[i][j] = s / d;
+        }
+    }
+    true
+}
+
+/// Solves `L Lᵀ x = h` with the factor of [`cholesky`].
+fn solve(l: &[[f64; MAX_COEFS]; MAX_COEFS], h: &mut [f64; MAX_COEFS], n: usize) {
+    for i in 0..n {
+        let mut s = h[i];
+        for k in 0..i {
+            s -= l[i][k] * h[k];
+        }
+        h[i] = s / l[i][i];
+    }
+    for i in (0..n).rev() {
+        let mut s = h[i];
+        for k in i + 1..n {
+            s -= l[k][i] * h[k];
+        }
+        h[i] = s / l[i][i];
+    }
+}
