@@ -110,6 +110,10 @@ enum Cmd {
         /// says so and blocks spend no bit on it).
         #[arg(long)]
         no_warps: bool,
+        /// No shared time laws (mdlg, full search; the start record then
+        /// says so and rows spend no bit on it).
+        #[arg(long)]
+        no_laws: bool,
         /// Learned atoms (from `mdlg learn`): sent first as setup frames and
         /// used where they pay; dropped if the stream plus the setup would
         /// not be shorter (mdlg).
@@ -261,6 +265,7 @@ fn main() -> Result<()> {
             lookahead,
             effort,
             no_warps,
+            no_laws,
             atoms,
             output,
             json,
@@ -299,6 +304,7 @@ fn main() -> Result<()> {
                     EffortArg::Fast => Effort::Fast,
                 },
                 warps: !no_warps,
+                laws: !no_laws,
                 ..Default::default()
             };
             let clock = std::time::Instant::now();

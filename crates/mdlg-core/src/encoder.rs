@@ -489,6 +489,19 @@ const FIRST_COLS: usize = 6;
 /// Bits a warped block must save over the unwarped one to be taken.
 const WARP_MARGIN: u32 = 3;
 
+/// Ends of law rows closer than this \[ticks\] count as one.
+const LAW_END_GAP: u64 = 8;
+
+/// Most switch points inside a law row's span.
+const LAW_MAX_SWITCHES: usize = 3;
+
+/// Trial-fit RMS residual (in tol) beyond which a move's law search stops.
+const LAW_GIVE_UP: f64 = 3.0;
+
+/// A law row is tried only where it would replace at least this many rows
+/// of the plain search's best span.
+const LAW_MIN_ROWS: u64 = 3;
+
 /// Shortest law row \[ticks\]: shorter moves are a row or two anyway.
 const MIN_LAW_TICKS: u64 = 24;
 
@@ -1363,10 +1376,12 @@ impl Session {
             let Some((rate, r, e)) = best else {
                 return Err(self.unencodable(fitter, (t, q)));
             };
+            let best_len =
+                u64::from(r.ticks[member_iter(r.members, self.cfg.joints).next().unwrap_or(0)]);
             row = r;
             ends = e;
             if let Some((lrate, lrow, lends, plan)) =
-                self.law_candidate(fitter, (t, q), max_len, win_hi, &shared_kinks)
+                self.law_candidate(fitter, (t, q), max_len, win_hi, &shared_kinks, best_len)
             {
                 if lrate < rate {
                     row = lrow;
@@ -1607,6 +1622,7 @@ impl Session {
         max_len: u64,
         win_hi: usize,
         kinks: &[u64],
+        best_len: u64,
     ) -> Option<(f64, Row, [State; MAX_JOINTS], Option<(u64, u64, Law)>)> {
         let tick = self.tick();
         let all = (1u16 << self.cfg.joints) - 1;
@@ -1631,13 +1647,26 @@ impl Session {
                 ends.push(tick + k);
             }
         }
-        ends.retain(|&e| e >= tick + MIN_LAW_TICKS && !self.law_tried.contains(&e));
+        // A law row must replace several plain rows to pay for its law.
+        let min_len = MIN_LAW_TICKS.max(LAW_MIN_ROWS * best_len);
+        ends.retain(|&e| e >= tick + min_len && !self.law_tried.contains(&e));
         ends.sort_unstable();
         ends.dedup();
+        // A cluster of neighbouring ends (a switch's ticks, a rest's first
+        // samples) is one move's end: its first.
+        let mut last = None;
+        ends.retain(|&e| {
+            let keep = last.is_none_or(|l| e > l + LAW_END_GAP);
+            last = Some(e);
+            keep
+        });
         let r = self.cfg.cont.order();
         let mut best: Option<(f64, Row, [State; MAX_JOINTS], Option<(u64, u64, Law)>)> = None;
         for &e in &ends {
             self.law_tried.push(e);
+            // The free-start laws of neighbouring lead-ins are alike: each
+            // starts from the last.
+            let mut prev_law = None;
             for k in LAW_LEAD_INS {
                 if tick + k + MIN_LAW_TICKS > e {
                     break;
@@ -1649,7 +1678,7 @@ impl Session {
                 let from_rest = k == 0
                     && member_iter(self.sched.members(), self.cfg.joints)
                         .all(|j| crate::math::abs(self.state[j].v) <= 1e-9);
-                let mut problem = crate::lawfit::LawProblem {
+                let problem = crate::lawfit::LawProblem {
                     r,
                     t: &t[lo..hi],
                     joints: member_iter(self.sched.members(), self.cfg.joints)
@@ -1659,9 +1688,35 @@ impl Session {
                     dur: kb - ka,
                     free_start: k > 0,
                 };
-                let Some((law, _sc)) = problem.solve(from_rest) else {
+                // Switches inside the row, one per cluster: a trapezoidal
+                // move has at most two (and its ends); more, and it is not
+                // one move.
+                let mut hints: Vec<f64> = Vec::new();
+                let mut last = None;
+                for &kk in kinks.iter().filter(|&&kk| tick + kk > at && tick + kk < e) {
+                    if last.is_none_or(|l| kk > l + LAW_END_GAP) {
+                        hints.push((tick + kk - at) as f64 / (e - at) as f64);
+                    }
+                    last = Some(kk);
+                }
+                if hints.len() > LAW_MAX_SWITCHES {
+                    break;
+                }
+                let Some((law, rms)) = problem.solve(from_rest, prev_law, &hints) else {
                     continue;
                 };
+                if k > 0 {
+                    prev_law = Some(law);
+                }
+                // The trial fits already miss: no block of this law passes;
+                // far off, no other lead-in will either (a move that is not
+                // trapezoidal).
+                if rms > self.p.tol {
+                    if k > 0 && rms > LAW_GIVE_UP * self.p.tol {
+                        break;
+                    }
+                    continue;
+                }
                 // A short row first: into the start state the law's fit asks for.
                 let (pre_bits, pre, start) = if k == 0 {
                     (0, None, self.state)
@@ -1681,14 +1736,6 @@ impl Session {
                     };
                     (b, Some(row), st)
                 };
-                problem.free_start = false;
-                for (js, j) in problem
-                    .joints
-                    .iter_mut()
-                    .zip(member_iter(self.sched.members(), self.cfg.joints))
-                {
-                    js.1 = start[j];
-                }
 
                 let Some((bits, row, ends)) =
                     self.try_law_row(fitter, (t, q), (at, &start), e - at, law)

@@ -14,7 +14,9 @@ use crate::poly::{basis_values, Law, Segment, State, LAW_KNOT_UNIT, LAW_SPEED_UN
 use alloc::vec::Vec;
 
 /// Most samples a trial law is scored on.
-pub(crate) const SUBSAMPLE: usize = 160;
+pub(crate) const SUBSAMPLE: usize = 100;
+/// Grid points a law search descends from.
+const LAW_STARTS: usize = 8;
 /// Bubbles of the trial fits (plus the end-point terms).
 const TRIAL_BUBBLES: usize = 10;
 
@@ -157,48 +159,14 @@ impl LawProblem<'_> {
             .collect()
     }
 
-    /// The best law found, with its score; `None` if none could be scored.
-    pub(crate) fn solve(&self, from_rest: bool) -> Option<(Law, f64)> {
-        let m = self.t.len();
-        if m < 3 * (self.lead() + self.r + 1 + TRIAL_BUBBLES) {
-            return None;
-        }
-        let idx = self.subsample();
-        let k = f64::from(LAW_KNOT_UNIT);
-        let v = f64::from(LAW_SPEED_UNIT);
-        let make = |ta: f64, td: f64, s0: f64, s1: f64| {
-            let ta = crate::math::round(ta * k) as u16;
-            let te = crate::math::round((1.0 - td) * k) as u16;
-            canonical(ta, te, (s0 * v) as i32, (s1 * v) as i32)
-        };
-        let s0s: &[f64] = if from_rest {
-            &[0.0]
-        } else {
-            &[0.005, 0.01, 0.02, 0.05, 0.1, 0.2, 0.5, 1.0]
-        };
-        let mut best: Option<(Law, f64)> = None;
-        let consider = |law: Law, best: &mut Option<(Law, f64)>| {
-            if let Some(s) = self.score(&law, &idx) {
-                if best.is_none_or(|b| s < b.1) {
-                    *best = Some((law, s));
-                }
-            }
-        };
-        for ta in [0.0, 0.1, 0.2, 0.3, 0.4] {
-            for td in [0.6, 0.7, 0.8, 0.9, 1.0] {
-                for &s0 in s0s {
-                    for s1 in [0.0, 0.005, 0.01, 0.02, 0.05, 0.1, 0.3] {
-                        consider(make(ta, td, s0, s1), &mut best);
-                    }
-                }
-            }
-        }
-        // Pattern search on the integers: every coordinate ± step, the step
-        // halved when nothing improves.
-        let mut step = 256i32;
+    /// Pattern search on the law's integers from `start`: every coordinate
+    /// ± step, the step halved when nothing improves.
+    fn descend(&self, start: (Law, f64), step0: i32, from_rest: bool, idx: &[usize]) -> (Law, f64) {
+        let mut best = start;
+        let mut step = step0;
         while step >= 1 {
             let mut improved = false;
-            let (cur, _) = best?;
+            let cur = best.0;
             for d in 0..4 {
                 for sgn in [-1, 1] {
                     let mut x = [
@@ -216,10 +184,11 @@ impl LawProblem<'_> {
                     if law == cur || !law.is_valid() {
                         continue;
                     }
-                    let before = best.map(|b| b.1);
-                    consider(law, &mut best);
-                    if best.map(|b| b.1) != before {
-                        improved = true;
+                    if let Some(s) = self.score(&law, idx) {
+                        if s < best.1 {
+                            best = (law, s);
+                            improved = true;
+                        }
                     }
                 }
             }
@@ -228,6 +197,78 @@ impl LawProblem<'_> {
             }
         }
         best
+    }
+
+    /// The best law found, with the RMS residual of its trial fits \[rad\];
+    /// `None` if none could be scored. From `init` (a law found for a
+    /// neighbouring problem) the grid is skipped and the pattern search
+    /// starts finer.
+    /// `hints`: likely knots (fractions of the segment, in (0, 1): the
+    /// switch points the encoder detected), tried instead of a coarse grid.
+    pub(crate) fn solve(
+        &self,
+        from_rest: bool,
+        init: Option<Law>,
+        hints: &[f64],
+    ) -> Option<(Law, f64)> {
+        let m = self.t.len();
+        if m < 3 * (self.lead() + self.r + 1 + TRIAL_BUBBLES) {
+            return None;
+        }
+        let idx = self.subsample();
+        let k = f64::from(LAW_KNOT_UNIT);
+        let v = f64::from(LAW_SPEED_UNIT);
+        let make = |ta: f64, td: f64, s0: f64, s1: f64| {
+            let ta = crate::math::round(ta * k) as u16;
+            let te = crate::math::round((1.0 - td) * k) as u16;
+            canonical(ta, te, (s0 * v) as i32, (s1 * v) as i32)
+        };
+        let s0s: &[f64] = if from_rest {
+            &[0.0]
+        } else {
+            &[0.01, 0.02, 0.05, 0.1, 0.3, 1.0]
+        };
+        let score = |law: &Law| self.score(law, &idx);
+        let mut starts: Vec<(Law, f64)> = Vec::new();
+        if let Some(l) = init {
+            starts.extend(score(&l).map(|s| (l, s)));
+        } else {
+            // Knots at the detected switches, else a coarse grid.
+            let (tas, tds): (Vec<f64>, Vec<f64>) = if hints.is_empty() {
+                (
+                    alloc::vec![0.0, 0.1, 0.2, 0.3, 0.4],
+                    alloc::vec![0.6, 0.7, 0.8, 0.9, 1.0],
+                )
+            } else {
+                (
+                    core::iter::once(0.0).chain(hints.iter().copied()).collect(),
+                    hints.iter().copied().chain(core::iter::once(1.0)).collect(),
+                )
+            };
+            for &ta in &tas {
+                for td in tds.iter().copied().filter(|&td| td >= ta) {
+                    for &s0 in s0s {
+                        for s1 in [0.0, 0.01, 0.02, 0.05, 0.1, 0.3] {
+                            let l = make(ta, td, s0, s1);
+                            starts.extend(score(&l).map(|s| (l, s)));
+                        }
+                    }
+                }
+            }
+            // The landscape has several valleys (a late knot with a slow
+            // end trades against an early one with a fast end): descend
+            // from the best few grid points.
+            starts.sort_by(|a, b| a.1.total_cmp(&b.1));
+            starts.dedup_by_key(|x| x.0);
+            starts.truncate(LAW_STARTS);
+        }
+        let step0 = if init.is_some() { 32 } else { 256 };
+        let best = starts
+            .into_iter()
+            .map(|s| self.descend(s, step0, from_rest, &idx))
+            .min_by(|a, b| a.1.total_cmp(&b.1));
+        let count = (self.joints.len() * idx.len()).max(1) as f64;
+        best.map(|(l, sc)| (l, crate::math::sqrt(sc / count)))
     }
 }
 

@@ -140,34 +140,103 @@ fn joins_are_continuous_to_the_requested_order() {
             },
         )
         .unwrap();
-        let mut dec = StreamDecoder::new(enc.t0);
-        dec.start(&enc.start);
-        let mut prev: [Option<Segment>; MAX_JOINTS] = [None; MAX_JOINTS];
-        let mut cur = [Segment::hold(0.0, 1.0, State::default(), cont); MAX_JOINTS];
-        for (i, r) in enc.rows.iter().enumerate() {
-            let m = dec.row(r, &mut cur).unwrap();
-            for j in member_iter(m, enc.start.config.joints) {
-                if let Some(p) = prev[j] {
-                    let (a, b) = (p.eval(p.t0 + p.dur), cur[j].eval(cur[j].t0));
+        assert_continuous(&enc, cont);
+    }
+}
+
+/// Consecutive segments of every joint meet without a gap, with equal
+/// positions and velocities (and accelerations under C2).
+fn assert_continuous(enc: &mdlg_core::encoder::Encoded, cont: Continuity) {
+    let mut dec = StreamDecoder::new(enc.t0);
+    dec.start(&enc.start);
+    let mut prev: [Option<Segment>; MAX_JOINTS] = [None; MAX_JOINTS];
+    let mut cur = [Segment::hold(0.0, 1.0, State::default(), cont); MAX_JOINTS];
+    for (i, r) in enc.rows.iter().enumerate() {
+        let m = dec.row(r, &mut cur).unwrap();
+        for j in member_iter(m, enc.start.config.joints) {
+            if let Some(p) = prev[j] {
+                let (a, b) = (p.eval(p.t0 + p.dur), cur[j].eval(cur[j].t0));
+                assert!(
+                    (p.t0 + p.dur - cur[j].t0).abs() < 1e-9,
+                    "joint {j}: gap at row {i}"
+                );
+                assert_eq!(a.p, b.p, "position jumps at row {i}");
+                assert!(
+                    (a.v - b.v).abs() <= 1e-9 * (1.0 + a.v.abs()),
+                    "velocity jumps at row {i}"
+                );
+                if cont == Continuity::C2 {
                     assert!(
-                        (p.t0 + p.dur - cur[j].t0).abs() < 1e-9,
-                        "joint {j}: gap at row {i}"
+                        (a.a - b.a).abs() <= 1e-7 * (1.0 + a.a.abs()),
+                        "acceleration jumps at row {i}"
                     );
-                    assert_eq!(a.p, b.p, "position jumps at row {i}");
-                    assert!(
-                        (a.v - b.v).abs() <= 1e-9 * (1.0 + a.v.abs()),
-                        "velocity jumps at row {i}"
-                    );
-                    if cont == Continuity::C2 {
-                        assert!(
-                            (a.a - b.a).abs() <= 1e-7 * (1.0 + a.a.abs()),
-                            "acceleration jumps at row {i}"
-                        );
-                    }
                 }
-                prev[j] = Some(cur[j]);
             }
+            prev[j] = Some(cur[j]);
         }
+    }
+}
+
+/// Joints that follow one smooth path under a trapezoidal time law (ramp,
+/// cruise, brake), sampled from shortly after the move began until shortly
+/// before it ends: the encoder finds the shared law, the stream carries it
+/// in a row (after a short lead-in row off rest), the bound holds through
+/// the bits, joins stay C1, and the stream is far shorter than without
+/// laws. Several laws and sample rates, none of them the paper's.
+#[test]
+fn a_shared_trapezoidal_time_law_is_found_and_keeps_the_bound() {
+    for (ta, tc, dt, lead) in [
+        (1.2, 3.0, 0.01, 0.03),
+        (0.8, 1.5, 0.004, 0.0),
+        (2.0, 1.0, 0.02, 0.05),
+    ] {
+        let total = 2.0 * ta + tc;
+        // Path parameter s(t) ∈ [0, 1], speed v = 1 / (ta + tc).
+        let v = 1.0 / (ta + tc);
+        let s = |t: f64| {
+            let t = t.clamp(0.0, total);
+            if t < ta {
+                0.5 * v / ta * t * t
+            } else if t < ta + tc {
+                0.5 * v * ta + v * (t - ta)
+            } else {
+                let w = total - t;
+                1.0 - 0.5 * v / ta * w * w
+            }
+        };
+        let n = ((total - 2.0 * lead) / dt) as usize;
+        let times: Vec<f64> = (0..=n).map(|k| k as f64 * dt).collect();
+        let shape = |j: usize, x: f64| {
+            let f = j as f64;
+            0.6 * (1.0 + 0.3 * f) * (2.1 * x + 0.4 * f).sin() + 0.2 * x * x - 0.1 * f * x
+        };
+        let q: Vec<Vec<f64>> = (0..4)
+            .map(|j| times.iter().map(|&t| shape(j, s(t + lead))).collect())
+            .collect();
+        let traj = Trajectory::new(times, q).unwrap();
+        let tol = 1e-4;
+        let p = EncoderParams {
+            tol,
+            ..Default::default()
+        };
+        let enc = encode(&traj, &p).unwrap();
+        assert!(
+            enc.rows.iter().any(|r| r.law.is_some()),
+            "ta {ta}: no law row in {} rows",
+            enc.rows.len()
+        );
+        assert!(enc.start.config.laws);
+        let e = max_err(&traj, &rebuild_from_bits(&enc, traj.times()));
+        assert!(e <= tol, "ta {ta}: max error {e:e} > tol");
+        assert_continuous(&enc, Continuity::C1);
+        let plain = encode(&traj, &EncoderParams { laws: false, ..p }).unwrap();
+        assert!(!plain.start.config.laws);
+        assert!(
+            enc.bits() * 4 < plain.bits() * 3,
+            "ta {ta}: {} bits with laws, {} without",
+            enc.bits(),
+            plain.bits()
+        );
     }
 }
 
