@@ -664,6 +664,125 @@ mod tests {
         }
     }
 
+    /// A time law maps 0 to 0 and 1 to 1 exactly, its speed is continuous
+    /// at the knots and positive between them, its derivatives are those
+    /// of its values; a segment on it keeps the inherited start position
+    /// and (under C1) velocity, and `pos_tau` is `eval_tau`'s position bit
+    /// for bit.
+    #[test]
+    fn time_laws_are_exact_at_the_ends_c1_at_the_knots_and_keep_the_start() {
+        let laws = [
+            Law {
+                ta: 900,
+                te: 1000,
+                s0: 40,
+                s1: 7,
+            },
+            Law {
+                ta: 0,
+                te: 2000,
+                s0: 0,
+                s1: 0,
+            },
+            Law {
+                ta: 4095,
+                te: 0,
+                s0: 1024,
+                s1: 0,
+            },
+            Law {
+                ta: 1,
+                te: 4095,
+                s0: 0,
+                s1: 512,
+            },
+            Law {
+                ta: 2048,
+                te: 2048,
+                s0: 3,
+                s1: 1024,
+            },
+            Law {
+                ta: 0,
+                te: 0,
+                s0: 0,
+                s1: 0,
+            },
+        ];
+        for law in laws {
+            assert!(law.is_valid(), "{law:?}");
+            assert_eq!(law.at(0.0).0, 0.0, "{law:?}");
+            assert_eq!(law.at(1.0).0, 1.0, "{law:?}");
+            let k = f64::from(LAW_KNOT_UNIT);
+            for knot in [f64::from(law.ta) / k, 1.0 - f64::from(law.te) / k] {
+                let (a, b) = (law.at(knot - 1e-9), law.at(knot + 1e-9));
+                // Over 2e-9 the speed changes by at most |u''|·2e-9.
+                let slope = a.2.abs().max(b.2.abs());
+                assert!(
+                    (a.0 - b.0).abs() < 1e-8 && (a.1 - b.1).abs() <= 1e-12 + 2.1e-9 * slope,
+                    "{law:?} at {knot}"
+                );
+            }
+            for i in 1..200 {
+                let tau = i as f64 / 200.0;
+                let (u, du, _) = law.at(tau);
+                assert!(du > 0.0 && (0.0..=1.0).contains(&u), "{law:?} τ {tau}");
+                let h = 1e-6;
+                let fd = (law.at(tau + h).0 - law.at(tau - h).0) / (2.0 * h);
+                assert!((du - fd).abs() <= 1e-5, "{law:?} τ {tau}: {du} vs {fd}");
+            }
+            for cont in [Continuity::C0, Continuity::C1] {
+                let start = State {
+                    p: 0.3,
+                    v: -0.7,
+                    a: 1.9,
+                };
+                let mut seg = Segment::hold(0.0, 2.0, start, cont);
+                seg.law = Some(law);
+                seg.n = cont.order() + 5;
+                for (i, c) in seg.c.iter_mut().enumerate().take(seg.n) {
+                    *c = 0.02 * (i as f64 + 1.0) * if i % 2 == 0 { 1.0 } else { -0.5 };
+                }
+                let s0 = seg.eval(0.0);
+                assert_eq!(s0.p, start.p);
+                let slow = law.ta > 0 && law.s0 == 0;
+                if cont == Continuity::C1 && !slow {
+                    assert!(
+                        (s0.v - start.v).abs() <= 1e-9,
+                        "{law:?}: v {} vs {}",
+                        s0.v,
+                        start.v
+                    );
+                }
+                for i in 0..=50 {
+                    let tau = i as f64 / 50.0;
+                    assert_eq!(seg.eval_tau(tau).0.to_bits(), seg.pos_tau(tau).to_bits());
+                }
+            }
+        }
+        assert!(!Law {
+            ta: 3000,
+            te: 2000,
+            s0: 0,
+            s1: 0
+        }
+        .is_valid());
+        assert!(!Law {
+            ta: 10,
+            te: 10,
+            s0: 1025,
+            s1: 0
+        }
+        .is_valid());
+        assert!(!Law {
+            ta: 0,
+            te: 10,
+            s0: 5,
+            s1: 0
+        }
+        .is_valid());
+    }
+
     #[test]
     fn pos_tau_is_eval_tau_position_bit_for_bit_and_basis_values_agree() {
         for r in 0..3 {

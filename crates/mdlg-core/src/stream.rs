@@ -1008,6 +1008,88 @@ mod tests {
         assert_eq!(seg.warp, 0.0);
     }
 
+    /// A row with a time law round-trips, costs what `bit_len` says (its
+    /// blocks spend no warp bit), and the decoder builds segments on the
+    /// law; a law out of range, or in a C2 stream, is a typed error.
+    #[test]
+    fn law_rows_round_trip_and_bad_laws_are_refused() {
+        let c = StreamConfig {
+            warps: true,
+            laws: true,
+            ..cfg(2)
+        };
+        let law = Law {
+            ta: 900,
+            te: 1000,
+            s0: 40,
+            s1: 7,
+        };
+        let mut row = Row {
+            members: 0b11,
+            law: Some(law),
+            ..Row::default()
+        };
+        row.ticks[..2].copy_from_slice(&[300, 300]);
+        row.blocks[0] = Block {
+            n: 4,
+            s: 1,
+            k: 3,
+            kb: 2,
+            ..Block::default()
+        };
+        row.blocks[0].z[..4].copy_from_slice(&[9, -4, 2, 1]);
+        let b = row.blocks[0];
+        assert_eq!(b.bit_len_in(&c, true) + 1, b.bit_len(&c));
+        assert_eq!(
+            row.bit_len(&c),
+            law_len(Some(&law)) + span_len(&c, 300, None) + 1 + b.bit_len_in(&c, true) + 1
+        );
+        let mut buf = [0u8; 64];
+        let mut w = BitWriter::new(&mut buf);
+        row.write(&c, &mut w).unwrap();
+        let bits = w.position();
+        assert_eq!(bits as u32, row.bit_len(&c));
+        let mut rd = BitReader::with_bits(&buf, bits);
+        assert_eq!(Row::read(&c, 0b11, &mut rd).unwrap(), row);
+        let mut dec = StreamDecoder::new(0.0);
+        dec.start(&StartRecord {
+            config: c,
+            p0: [0; MAX_JOINTS],
+        });
+        let mut segs = [Segment::hold(0.0, 1.0, State::default(), c.cont); MAX_JOINTS];
+        dec.row(&row, &mut segs).unwrap();
+        assert_eq!(segs[0].law, Some(law));
+        assert_eq!(segs[1].law, None, "a hold runs on no law");
+        // Out of range: ta + te > 4096, a speed above 1024, a law under C2.
+        for (ta, te, s0) in [(3000u64, 2000u64, 1u64), (100, 100, 1025)] {
+            let mut buf = [0u8; 16];
+            let mut w = BitWriter::new(&mut buf);
+            w.bit(true).unwrap();
+            w.bits(ta, 12).unwrap();
+            w.bits(te, 12).unwrap();
+            w.eg(s0, 4).unwrap();
+            w.eg(0, 4).unwrap();
+            let n = w.position();
+            let mut rd = BitReader::with_bits(&buf, n);
+            assert_eq!(read_law(&c, &mut rd), Err(StreamError::BadLaw));
+        }
+        let c2 = StreamConfig {
+            cont: Continuity::C2,
+            ..c
+        };
+        let mut buf = [0u8; 32];
+        let mut w = BitWriter::new(&mut buf);
+        StartRecord {
+            config: c2,
+            p0: [0; MAX_JOINTS],
+        }
+        .write(&mut w)
+        .unwrap();
+        let n = w.position();
+        let mut rd = BitReader::with_bits(&buf, n);
+        assert_eq!(StartRecord::read(&mut rd), Err(StreamError::BadLaw));
+    }
+
     /// Three joints with their own spans: rows carry exactly the joints
     /// whose segments end first, and a span equal to the previous member's
     /// costs one bit.
