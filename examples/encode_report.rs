@@ -65,19 +65,21 @@ fn main() -> anyhow::Result<()> {
             .map(|&j| {
                 let bl = &row.blocks[j];
                 format!(
-                    "j{j}:{}t/{}/{}b/w{}",
+                    "j{j}:{}t/{}/{}b/w{}{}",
                     row.ticks[j],
                     bl.n,
-                    bl.bit_len(&enc.start.config),
-                    bl.warp
+                    row.block_len(&enc.start.config, j),
+                    bl.warp,
+                    if bl.pred { "/pred" } else { "" }
                 )
             })
             .collect();
         println!(
-            "  at {:5}  bits {:4}  span/n/bits {}",
+            "  at {:5}  bits {:4}  span/n/bits {}{}",
             sched.start(),
             row.bit_len(&enc.start.config),
-            b.join(" ")
+            b.join(" "),
+            row.law.map_or(String::new(), |l| format!("  law {l:?}"))
         );
         if std::env::var_os("MDLG_DUMP").is_some() {
             for &j in &members {

@@ -41,6 +41,7 @@ pub mod session {
         warps: true,
         atoms: None,
         laws: true,
+        predict: true,
     };
 
     /// Schedule settings \[µs\].

@@ -59,6 +59,7 @@ fn arb_stream() -> impl Strategy<Value = (StartRecord, Vec<Row>)> {
                 atoms: None,
                 warps: true,
                 laws: false,
+                pred: Default::default(),
             };
             let mut p0 = [0i64; MAX_JOINTS];
             for (j, p) in p0.iter_mut().enumerate().take(usize::from(joints)) {
@@ -226,6 +227,7 @@ fn ramp_stream() -> (StartRecord, Vec<Row>) {
         atoms: None,
         warps: false,
         laws: false,
+        pred: Default::default(),
     };
     // Hermite C1 end-point terms: position change and end velocity (scaled).
     let q = cfg.unit();

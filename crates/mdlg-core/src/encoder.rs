@@ -41,8 +41,8 @@
 use crate::bits::seg_len;
 use crate::poly::{basis, Continuity, Law, Segment, State, MAX_BUBBLES, MAX_COEFS};
 use crate::stream::{
-    block_segment, member_iter, span_len, Block, LearnedAtoms, Row, Schedule, StartRecord,
-    StreamConfig, MAX_GOLOMB, MAX_JOINTS, MAX_STEP_EXP,
+    block_segment, member_iter, predict, span_len, Block, LearnedAtoms, Predictors, Row, Schedule,
+    StartRecord, StreamConfig, MAX_GOLOMB, MAX_JOINTS, MAX_STEP_EXP,
 };
 use crate::trajectory::Trajectory;
 use alloc::vec::Vec;
@@ -84,6 +84,9 @@ pub struct EncoderParams {
     /// where it saves bits (full search with shared spans and warps, C0
     /// and C1 only). Default true.
     pub laws: bool,
+    /// Predict joints that move as a ±1 sum of earlier joints
+    /// ([`Predictors`]; shared spans, offline only). Default true.
+    pub predict: bool,
 }
 
 /// Samples up to this fraction of a tick after a segment's end are checked
@@ -142,6 +145,7 @@ impl Default for EncoderParams {
             warps: true,
             atoms: None,
             laws: true,
+            predict: true,
         }
     }
 }
@@ -544,6 +548,9 @@ struct Fitter<'a> {
     /// Try warped blocks (in streams with warps); off while the per-joint
     /// look-ahead only estimates the rate of the segment that would follow.
     try_warps: bool,
+    /// The joint's prediction from earlier joints (coefficients, warp,
+    /// law; start state unused): blocks are residuals on it.
+    pred: Option<Segment>,
 }
 
 /// Buffers a fitter leaves to the next one (the encoder makes one per row).
@@ -559,6 +566,8 @@ struct Choice {
     block: Block,
     bits: u32,
     end: State,
+    /// The segment the joint plays.
+    seg: Segment,
 }
 
 impl<'a> Fitter<'a> {
@@ -579,6 +588,7 @@ impl<'a> Fitter<'a> {
             design_rows: 0,
             fast: p.effort == Effort::Fast,
             try_warps: true,
+            pred: None,
         }
     }
 
@@ -702,10 +712,18 @@ impl<'a> Fitter<'a> {
         let mut hold = Segment::hold(t0, dur, start, self.cfg.cont);
         hold.warp = f64::from(wk) / 8.0;
         hold.law = law;
-        let plain = wk == 0 && law.is_none();
+        let pred = self.pred;
+        if let Some(ps) = &pred {
+            hold.c = ps.c;
+            hold.n = ps.n;
+            hold.warp = ps.warp;
+            hold.law = ps.law;
+        }
+        let plain = wk == 0 && law.is_none() && pred.is_none();
         // A hold carries no warp or law: in a law row it is the plain
-        // extrapolation, which the unwarped search already tried.
-        let mut hold_ok = plain;
+        // extrapolation, which the unwarped search already tried. A
+        // predicted hold is the prediction alone.
+        let mut hold_ok = plain || pred.is_some();
         if plain {
             // `hold.pos_tau(τ)`, operation for operation.
             let (v0, a0) = (start.v * dur, start.a * dur * dur);
@@ -720,14 +738,22 @@ impl<'a> Fitter<'a> {
             // The inherited terms of a warped block (a warped hold is never
             // sent: holds carry no warp).
             for (&tau, &qk) in design.tau.iter().zip(&q[lo..hi]) {
-                sc.y.push(qk - hold.pos_tau(tau));
+                let y = qk - hold.pos_tau(tau);
+                sc.y.push(y);
+                if crate::math::abs(y) > self.tol {
+                    hold_ok = false;
+                }
             }
         }
         if hold_ok {
             return Some(Choice {
-                block: Block::default(),
-                bits: 1,
+                block: Block {
+                    pred: pred.is_some(),
+                    ..Block::default()
+                },
+                bits: 1 + u32::from(pred.is_some()),
                 end: hold.end_state(),
+                seg: hold,
             });
         }
         let nmax = r + 1 + self.max_bubbles;
@@ -823,7 +849,7 @@ impl<'a> Fitter<'a> {
                 &self.cfg,
                 self.tol,
                 self.atoms.as_ref(),
-                (&h, n, false, wk, law),
+                (&h, n, false, wk, law, pred.as_ref()),
                 (&design.tau, &q[lo..hi]),
                 (&design.basis, &sc.y),
                 (t0, dur, start),
@@ -845,6 +871,7 @@ impl<'a> Fitter<'a> {
             }
         }
         if let Some(at) = self.atoms.filter(|a| usize::from(a.r) == r && plain) {
+            // (Never with a prediction: `plain` excludes it.)
             // Atom blocks: the end-point terms plus the first `ma` atoms.
             let ka = usize::from(at.k).min(crate::stream::MAX_ATOMS);
             sc.abasis.clear();
@@ -893,7 +920,7 @@ impl<'a> Fitter<'a> {
                     &self.cfg,
                     self.tol,
                     Some(&at),
-                    (&h, n, true, 0, None),
+                    (&h, n, true, 0, None, None),
                     (&design.tau, &q[lo..hi]),
                     (&sc.abasis, &sc.y),
                     (t0, dur, start),
@@ -932,7 +959,14 @@ fn quantise_and_check(
     cfg: &StreamConfig,
     tol: f64,
     atoms: Option<&LearnedAtoms>,
-    (h, n, use_atoms, warp, law): (&[f64; MAX_COEFS], usize, bool, i8, Option<Law>),
+    (h, n, use_atoms, warp, law, pred): (
+        &[f64; MAX_COEFS],
+        usize,
+        bool,
+        i8,
+        Option<Law>,
+        Option<&Segment>,
+    ),
     (tau, q): (&[f64], &[f64]),
     (basis, y): (&[[f64; MAX_COEFS]], &[f64]),
     (t0, dur, start): (f64, f64, State),
@@ -950,7 +984,9 @@ fn quantise_and_check(
             kb: 0,
             z: [0; MAX_COEFS],
             atoms: use_atoms,
-            warp,
+            // A predicted block's warp is its predictors'.
+            warp: if pred.is_some() { 0 } else { warp },
+            pred: pred.is_some(),
         };
         let mut in_range = true;
         for i in 0..n {
@@ -976,7 +1012,10 @@ fn quantise_and_check(
             csum += crate::math::abs(c[i]);
         }
         let slack = 1e-12 * (1.0 + csum + qmax);
-        let seg = block_segment(cfg, &blk, atoms, law.as_ref(), (t0, dur), start);
+        let mut seg = block_segment(cfg, &blk, atoms, law.as_ref(), (t0, dur), start);
+        if let Some(ps) = pred {
+            add_prediction(&mut seg, ps);
+        }
         let ok = basis
             .iter()
             .zip(y)
@@ -993,11 +1032,25 @@ fn quantise_and_check(
         set_orders(&mut blk, r);
         return Some(Choice {
             block: blk,
-            bits: blk.bit_len_in(cfg, law.is_some()),
+            bits: blk.bit_len_in(cfg, law.is_some() || pred.is_some()) + u32::from(pred.is_some()),
             end: seg.end_state(),
+            seg,
         });
     }
     None
+}
+
+/// Adds a prediction's coefficients to a residual block's segment, which
+/// then runs on the prediction's warp or law (what
+/// [`crate::stream::predict`] does at the joint, for one predictor sum).
+fn add_prediction(seg: &mut Segment, ps: &Segment) {
+    seg.warp = ps.warp;
+    seg.law = ps.law;
+    let n = ps.n.min(MAX_COEFS);
+    for i in 0..n {
+        seg.c[i] += ps.c[i];
+    }
+    seg.n = seg.n.max(n);
 }
 
 /// Sets a block's Golomb orders to those that code its coefficients in
@@ -1075,8 +1128,80 @@ fn validate(traj: &Trajectory, p: &EncoderParams) -> Result<StreamConfig, Encode
         atoms: p.atoms.map(|a| a.tag),
         warps: p.warps && p.effort == Effort::Best,
         laws: p.laws && p.warps && p.effort == Effort::Best && p.continuity.order() <= 1,
+        pred: if p.predict && p.spans == Spans::Shared {
+            detect_predictors(traj, p.tol)
+        } else {
+            Predictors::default()
+        },
     })
 }
+
+/// Joints whose samples are, to within a few tol over the whole
+/// trajectory, a constant plus a ±1 sum of up to three earlier joints'
+/// (each predictor moving): the predictors the stream declares. The
+/// encoder still codes a block unpredicted wherever that is shorter.
+fn detect_predictors(traj: &Trajectory, tol: f64) -> Predictors {
+    let mut p = Predictors::default();
+    let n = traj.joints().min(MAX_JOINTS);
+    let range = |v: &mut dyn Iterator<Item = f64>| {
+        let (lo, hi) = v.fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), x| {
+            (a.min(x), b.max(x))
+        });
+        hi - lo
+    };
+    let moving: Vec<bool> = (0..n)
+        .map(|j| range(&mut traj.joint(j).iter().copied()) > PRED_MIN_RANGE * tol)
+        .collect();
+    for j in 1..n {
+        if !moving[j] {
+            continue;
+        }
+        let cands: Vec<usize> = (0..j).filter(|&m| moving[m]).collect();
+        let mut best: Option<(f64, u8, u8)> = None;
+        // Every assignment of −1, 0, +1 to the candidates with 1 ..= 3 nonzero.
+        let combos = 3usize.pow(cands.len().min(7) as u32);
+        for code in 1..combos {
+            let (mut plus, mut minus, mut c, mut nz) = (0u8, 0u8, code, 0);
+            for &m in &cands {
+                match c % 3 {
+                    1 => (plus, nz) = (plus | 1 << m, nz + 1),
+                    2 => (minus, nz) = (minus | 1 << m, nz + 1),
+                    _ => {}
+                }
+                c /= 3;
+            }
+            if nz > 3 {
+                continue;
+            }
+            let w = |m: usize| {
+                if plus & 1 << m != 0 {
+                    1.0
+                } else if minus & 1 << m != 0 {
+                    -1.0
+                } else {
+                    0.0
+                }
+            };
+            let mut resid = (0..traj.len()).map(|k| {
+                traj.joint(j)[k] - cands.iter().map(|&m| w(m) * traj.joint(m)[k]).sum::<f64>()
+            });
+            let r = range(&mut resid);
+            if r <= PRED_MAX_RESIDUAL * tol && best.is_none_or(|b| r < b.0) {
+                best = Some((r, plus, minus));
+            }
+        }
+        if let Some((_, plus, minus)) = best {
+            p.plus[j] = plus;
+            p.minus[j] = minus;
+        }
+    }
+    p
+}
+
+/// A predicted joint moves over more than this many tol.
+const PRED_MIN_RANGE: f64 = 100.0;
+/// Largest range of a prediction's residual over the trajectory \[tol\].
+const PRED_MAX_RESIDUAL: f64 = 4.0;
 
 /// Encodes `traj` with the guarantee and search described in the module docs.
 ///
@@ -1099,6 +1224,10 @@ pub fn encode(traj: &Trajectory, p: &EncoderParams) -> Result<Encoded, EncodeErr
         // same; each is a bit shorter).
         if !e.rows.iter().any(|r| r.law.is_some()) {
             e.start.config.laws = false;
+        }
+        // No block was predicted: no predictors (and no prediction bits).
+        if !e.rows.iter().any(|r| r.blocks.iter().any(|b| b.pred)) {
+            e.start.config.pred = Predictors::default();
         }
         Ok(e)
     };
@@ -1444,15 +1573,60 @@ impl Session {
             ..Row::default()
         };
         let mut ends = self.state;
+        let mut segs = [Segment::hold(ka, kb - ka, State::default(), self.cfg.cont); MAX_JOINTS];
         for j in member_iter(row.members, self.cfg.joints) {
-            let c = fitter.best_block(&q[j], lo, hi, ka, kb - ka, self.state[j])?;
             row.ticks[j] = len as u32;
+            let plain = fitter.best_block(&q[j], lo, hi, ka, kb - ka, self.state[j]);
+            let c = self.with_prediction(
+                fitter,
+                (&row, &segs, j),
+                plain,
+                (&q[j], lo, hi),
+                (ka, kb - ka, self.state[j]),
+            )?;
             row.blocks[j] = c.block;
             ends[j] = c.end;
+            segs[j] = c.seg;
         }
         // A row must fit one frame.
         let bits = row.bit_len(&self.cfg);
         (bits <= crate::stream::MAX_ROW_BITS).then_some((bits, row, ends))
+    }
+
+    /// Member `j`'s block in `row` (the members before `j` chosen, their
+    /// segments in `segs`): `plain`, or where `j` is predictable
+    /// ([`Row::predictable`]) the cheaper of `plain` plus its prediction
+    /// bit and a residual on the prediction.
+    fn with_prediction(
+        &self,
+        fitter: &mut Fitter<'_>,
+        (row, segs, j): (&Row, &[Segment; MAX_JOINTS], usize),
+        plain: Option<Choice>,
+        (qj, lo, hi): (&[f64], usize, usize),
+        (ka, dur, start): (f64, f64, State),
+    ) -> Option<Choice> {
+        if !row.predictable(&self.cfg, j) {
+            return plain;
+        }
+        let mut base = Segment::hold(ka, dur, start, self.cfg.cont);
+        predict(&mut base, &self.cfg.pred, j, segs);
+        let first = member_iter(self.cfg.pred.of(j), self.cfg.joints).next()?;
+        let wk = if row.law.is_some() {
+            0
+        } else {
+            row.blocks[first].warp
+        };
+        fitter.pred = Some(base);
+        let residual = fitter.best_block_warped(qj, lo, hi, ka, dur, start, wk, row.law);
+        fitter.pred = None;
+        let plain = plain.map(|mut c| {
+            c.bits += 1;
+            c
+        });
+        match (plain, residual) {
+            (Some(p), Some(r)) => Some(if r.bits < p.bits { r } else { p }),
+            (p, r) => p.or(r),
+        }
     }
 
     /// The row from `tick` (joint states `states`) of span `len` \[ticks\]
@@ -1479,19 +1653,33 @@ impl Session {
         };
         let mut ends = *states;
         let mut moving = false;
+        let mut segs = [Segment::hold(ka, dur, State::default(), self.cfg.cont); MAX_JOINTS];
         for j in member_iter(row.members, self.cfg.joints) {
             row.ticks[j] = len as u32;
             let hold = Segment::hold(ka, dur, states[j], self.cfg.cont);
             let holds = (lo..hi)
                 .all(|i| crate::math::abs(hold.pos_tau((t[i] - ka) / dur) - q[j][i]) <= self.p.tol);
-            if holds {
-                ends[j] = hold.end_state();
-                continue;
-            }
-            let c = fitter.best_block_warped(&q[j], lo, hi, ka, dur, states[j], 0, Some(law))?;
+            let plain = if holds {
+                Some(Choice {
+                    block: Block::default(),
+                    bits: 1,
+                    end: hold.end_state(),
+                    seg: hold,
+                })
+            } else {
+                fitter.best_block_warped(&q[j], lo, hi, ka, dur, states[j], 0, Some(law))
+            };
+            let c = self.with_prediction(
+                fitter,
+                (&row, &segs, j),
+                plain,
+                (&q[j], lo, hi),
+                (ka, dur, states[j]),
+            )?;
             row.blocks[j] = c.block;
             ends[j] = c.end;
-            moving = true;
+            segs[j] = c.seg;
+            moving |= c.block.n > 0 || c.block.pred;
         }
         let bits = row.bit_len(&self.cfg);
         (moving && bits <= crate::stream::MAX_ROW_BITS).then_some((bits, row, ends))
@@ -2020,7 +2208,12 @@ impl OnlineEncoder {
         Self {
             times: Vec::new(),
             q: alloc::vec![Vec::new(); joints],
-            p,
+            // Predictors are found from the whole trajectory, which an
+            // online encoder never has.
+            p: EncoderParams {
+                predict: false,
+                ..p
+            },
             session: None,
             emitted: 0,
         }

@@ -88,6 +88,9 @@ pub enum StreamError {
     /// acceleration jumps at its knots).
     #[error("time law out of range or not allowed")]
     BadLaw,
+    /// A malformed predictor table in the start record.
+    #[error("malformed joint predictors")]
+    BadPredictor,
 }
 
 /// Stream configuration, sent once in the start record.
@@ -114,6 +117,118 @@ pub struct StreamConfig {
     /// Rows may carry a shared time law ([`Row::law`]); `false`: no per-row
     /// law flag. Only under C0 and C1.
     pub laws: bool,
+    /// Which joints' blocks may be predicted from earlier joints' in the
+    /// same row ([`Predictors`]).
+    pub pred: Predictors,
+}
+
+/// Inter-joint prediction: a joint whose position is (nearly) a fixed sum
+/// or difference of earlier joints' (a parallelogram linkage, a wrist that
+/// keeps the tool's orientation: the paper's circle has q₅ = 90° − q₂ − q₃)
+/// may code only the difference. For joint `j`, bit `m` of `plus[j]`
+/// (`minus[j]`) means weight +1 (−1) on joint `m < j`. In a row where every
+/// predictor of `j` is a member with `j`'s span and a block with
+/// coefficients (all with one warp), `j`'s block carries one bit `p`; if 1,
+/// its coefficients are added to the weighted sum of the predictors'
+/// (decoded, in radians) and it runs on their warp or law.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct Predictors {
+    /// Joints with weight +1, per predicted joint.
+    pub plus: [u8; MAX_JOINTS],
+    /// Joints with weight −1, per predicted joint.
+    pub minus: [u8; MAX_JOINTS],
+}
+
+impl Predictors {
+    /// Whether any joint is predicted.
+    pub fn any(&self) -> bool {
+        self.plus.iter().chain(&self.minus).any(|&m| m != 0)
+    }
+
+    /// The predictors of joint `j` (bit `m`: joint `m`).
+    pub fn of(&self, j: usize) -> u8 {
+        self.plus[j] | self.minus[j]
+    }
+
+    /// Weight of predictor `m` for joint `j` (0, 1 or −1).
+    pub fn weight(&self, j: usize, m: usize) -> f64 {
+        if self.plus[j] & (1 << m) != 0 {
+            1.0
+        } else if self.minus[j] & (1 << m) != 0 {
+            -1.0
+        } else {
+            0.0
+        }
+    }
+
+    /// Whether only earlier joints predict, with one weight each.
+    pub fn is_valid(&self, joints: u8) -> bool {
+        (0..MAX_JOINTS).all(|j| {
+            let below = if j < usize::from(joints) {
+                (1u16 << j) as u8 - 1
+            } else {
+                0
+            };
+            self.plus[j] & self.minus[j] == 0 && self.of(j) & !below == 0
+        })
+    }
+
+    fn bit_len(&self, joints: u8) -> u32 {
+        1 + if self.any() {
+            (1..usize::from(joints))
+                .map(|j| 1 + if self.of(j) != 0 { 2 * j as u32 } else { 0 })
+                .sum::<u32>()
+        } else {
+            0
+        }
+    }
+
+    fn write(&self, joints: u8, w: &mut BitWriter<'_>) -> Result<(), BitError> {
+        w.bit(self.any())?;
+        if !self.any() {
+            return Ok(());
+        }
+        for j in 1..usize::from(joints) {
+            w.bit(self.of(j) != 0)?;
+            if self.of(j) != 0 {
+                for m in 0..j {
+                    let code = match self.weight(j, m) {
+                        w if w > 0.0 => 1,
+                        w if w < 0.0 => 2,
+                        _ => 0,
+                    };
+                    w.bits(code, 2)?;
+                }
+            }
+        }
+        Ok(())
+    }
+
+    fn read(joints: u8, r: &mut BitReader<'_>) -> Result<Self, StreamError> {
+        let mut p = Predictors::default();
+        if !r.bit()? {
+            return Ok(p);
+        }
+        for j in 1..usize::from(joints) {
+            if r.bit()? {
+                for m in 0..j {
+                    match r.bits(2)? {
+                        0 => {}
+                        1 => p.plus[j] |= 1 << m,
+                        2 => p.minus[j] |= 1 << m,
+                        _ => return Err(StreamError::BadPredictor),
+                    }
+                }
+                if p.of(j) == 0 {
+                    return Err(StreamError::BadPredictor);
+                }
+            }
+        }
+        if !p.any() {
+            return Err(StreamError::BadPredictor);
+        }
+        Ok(p)
+    }
 }
 
 /// Largest |warp step| of a block: warps are `k/8`, |k| ≤ 8.
@@ -277,6 +392,10 @@ pub struct Block {
     /// ([`crate::poly::warp`]). Only in streams with warps, only with
     /// coefficients.
     pub warp: i8,
+    /// The coefficients are a residual on the joint's prediction from
+    /// earlier joints ([`Predictors`]); then no warp field (the
+    /// predictors' warp or law applies), and `n` may be 0.
+    pub pred: bool,
 }
 
 /// One row: a span and a block for each member joint.
@@ -406,8 +525,8 @@ impl Block {
         self.bit_len_in(cfg, false)
     }
 
-    /// Bits this block takes, in a row with a time law if `law` (its blocks
-    /// carry no warp field).
+    /// Bits this block takes without a warp field if `law` (in a row with a
+    /// time law, or predicted), not counting a prediction bit.
     pub fn bit_len_in(&self, cfg: &StreamConfig, law: bool) -> u32 {
         let cont = cfg.cont;
         let r = cont.order();
@@ -598,17 +717,41 @@ fn read_law(cfg: &StreamConfig, r: &mut BitReader<'_>) -> Result<Option<Law>, St
 }
 
 impl Row {
+    /// Whether member `j`'s block carries a prediction bit: every predictor
+    /// of `j` is a member with `j`'s span and coefficients, all with one
+    /// warp (blocks of members before `j` decide it).
+    pub fn predictable(&self, cfg: &StreamConfig, j: usize) -> bool {
+        let preds = cfg.pred.of(j);
+        if preds == 0 || preds & !self.members != 0 {
+            return false;
+        }
+        let mut warp = None;
+        member_iter(preds, cfg.joints).all(|m| {
+            let b = &self.blocks[m];
+            let same = warp.is_none_or(|w| w == b.warp);
+            warp = Some(b.warp);
+            self.ticks[m] == self.ticks[j] && b.n > 0 && same
+        })
+    }
+
+    /// Bits of member `j`'s block in this row (with its prediction bit).
+    pub fn block_len(&self, cfg: &StreamConfig, j: usize) -> u32 {
+        let b = &self.blocks[j];
+        let pbit = self.predictable(cfg, j);
+        let law = cfg.laws && self.law.is_some();
+        u32::from(pbit) + b.bit_len_in(cfg, law || (pbit && b.pred))
+    }
+
     /// Bits this row takes.
     pub fn bit_len(&self, cfg: &StreamConfig) -> u32 {
         let mut prev = None;
-        let law = cfg.laws && self.law.is_some();
         let mut bits = if cfg.laws {
             law_len(self.law.as_ref())
         } else {
             0
         };
         for j in member_iter(self.members, cfg.joints) {
-            bits += span_len(cfg, self.ticks[j], prev) + self.blocks[j].bit_len_in(cfg, law);
+            bits += span_len(cfg, self.ticks[j], prev) + self.block_len(cfg, j);
             prev = Some(self.ticks[j]);
         }
         bits
@@ -631,7 +774,12 @@ impl Row {
                 }
                 None => w.eg(u64::from(t.saturating_sub(1)), u32::from(cfg.span_k))?,
             }
-            self.blocks[j].write(cfg, law, w)?;
+            let b = &self.blocks[j];
+            let pbit = self.predictable(cfg, j);
+            if pbit {
+                w.bit(b.pred)?;
+            }
+            b.write(cfg, law || (pbit && b.pred), w)?;
             prev = Some(t);
         }
         Ok(())
@@ -668,7 +816,9 @@ impl Row {
                 }
             };
             row.ticks[j] = t;
-            row.blocks[j] = Block::read(cfg, law, r)?;
+            let pred = row.predictable(cfg, j) && r.bit()?;
+            row.blocks[j] = Block::read(cfg, law || pred, r)?;
+            row.blocks[j].pred = pred;
             prev = Some(t);
         }
         Ok(row)
@@ -690,6 +840,7 @@ impl StartRecord {
             + 1
             + 1
             + 1
+            + c.pred.bit_len(c.joints)
             + if c.atoms.is_some() { 8 } else { 0 }
             + crate::bits::eg_len(u64::from(c.tick_us - 1), TICK_US_K)
             + self.p0[..usize::from(c.joints)]
@@ -712,6 +863,7 @@ impl StartRecord {
         }
         w.bit(c.warps)?;
         w.bit(c.laws)?;
+        c.pred.write(c.joints, w)?;
         for &z in &self.p0[..usize::from(c.joints)] {
             let k = Self::p0_k(z);
             w.bits(u64::from(k), 5)?;
@@ -741,6 +893,7 @@ impl StartRecord {
         if laws && cont.order() > 1 {
             return Err(StreamError::BadLaw);
         }
+        let pred = Predictors::read(joints, r)?;
         let config = StreamConfig {
             joints,
             cont,
@@ -750,6 +903,7 @@ impl StartRecord {
             atoms,
             warps,
             laws,
+            pred,
         };
         let mut p0 = [0i64; MAX_JOINTS];
         for z in &mut p0[..usize::from(joints)] {
@@ -808,6 +962,25 @@ pub fn block_segment(
         seg.c[i] = b.z[i] as f64 * step;
     }
     seg
+}
+
+/// Adds joint `j`'s prediction to its segment: the weighted coefficients
+/// of its predictors' segments `segs[m]` (this row's), on their warp or law.
+pub fn predict(seg: &mut Segment, pred: &Predictors, j: usize, segs: &[Segment]) {
+    let mut first = true;
+    for m in member_iter(pred.of(j), MAX_JOINTS as u8) {
+        let (w, sm) = (pred.weight(j, m), &segs[m]);
+        if first {
+            seg.warp = sm.warp;
+            seg.law = sm.law;
+            first = false;
+        }
+        let n = sm.n.min(MAX_COEFS);
+        for i in 0..n {
+            seg.c[i] += w * sm.c[i];
+        }
+        seg.n = seg.n.max(n);
+    }
 }
 
 /// The atoms a row of a stream with configuration `cfg` is decoded with:
@@ -931,7 +1104,7 @@ impl StreamDecoder {
         for j in member_iter(row.members, cfg.joints) {
             let a = self.sched.end(j);
             let (t0, t1) = (self.time(a), self.time(a + u64::from(row.ticks[j])));
-            let seg = block_segment(
+            let mut seg = block_segment(
                 &cfg,
                 &row.blocks[j],
                 atoms,
@@ -939,6 +1112,10 @@ impl StreamDecoder {
                 (t0, t1 - t0),
                 self.state[j],
             );
+            if row.blocks[j].pred && row.predictable(&cfg, j) {
+                // The predictors are earlier members: decoded just now.
+                predict(&mut seg, &cfg.pred, j, out);
+            }
             self.state[j] = seg.end_state();
             out[j] = seg;
         }
@@ -961,6 +1138,7 @@ mod tests {
             atoms: None,
             warps: false,
             laws: false,
+            pred: Predictors::default(),
         }
     }
 
@@ -1088,6 +1266,100 @@ mod tests {
         let n = w.position();
         let mut rd = BitReader::with_bits(&buf, n);
         assert_eq!(StartRecord::read(&mut rd), Err(StreamError::BadLaw));
+    }
+
+    /// Predictor tables round-trip through the start record and malformed
+    /// ones are refused; a predicted block carries its bit only where its
+    /// predictors are members with its span, and decodes to its residual
+    /// plus the predictors' weighted coefficients on their warp.
+    #[test]
+    fn predicted_blocks_round_trip_and_add_their_predictors() {
+        let mut pred = Predictors::default();
+        pred.minus[2] = 0b011;
+        assert!(pred.is_valid(3));
+        let c = StreamConfig {
+            warps: true,
+            pred,
+            ..cfg(3)
+        };
+        let st = StartRecord {
+            config: c,
+            p0: [5, -7, 9, 0, 0, 0, 0, 0],
+        };
+        let mut buf = [0u8; 64];
+        let mut w = BitWriter::new(&mut buf);
+        st.write(&mut w).unwrap();
+        let n = w.position();
+        assert_eq!(n as u32, st.bit_len());
+        let mut rd = BitReader::with_bits(&buf, n);
+        assert_eq!(StartRecord::read(&mut rd).unwrap(), st);
+        // Weight code 3 is reserved; a predicted joint needs a predictor.
+        for bad in [
+            [true, true, true, true, true],
+            [true, true, false, false, false],
+        ] {
+            let mut buf = [0u8; 4];
+            let mut w = BitWriter::new(&mut buf);
+            // Three joints: flag, joint 1 has predictors (2 bits), ...
+            for &bit in &bad {
+                w.bit(bit).unwrap();
+            }
+            w.bits(0, 8).unwrap();
+            let n = w.position();
+            let mut rd = BitReader::with_bits(&buf, n);
+            assert_eq!(Predictors::read(3, &mut rd), Err(StreamError::BadPredictor));
+        }
+        let mut row = Row {
+            members: 0b111,
+            ..Row::default()
+        };
+        row.ticks[..3].copy_from_slice(&[40, 40, 40]);
+        for (j, z) in [(0, [30i64, -2, 5]), (1, [-12, 4, 1])] {
+            row.blocks[j] = Block {
+                n: 3,
+                s: 0,
+                k: 3,
+                kb: 2,
+                warp: 3,
+                ..Block::default()
+            };
+            row.blocks[j].z[..3].copy_from_slice(&z);
+        }
+        row.blocks[2] = Block {
+            n: 2,
+            s: 2,
+            k: 1,
+            pred: true,
+            ..Block::default()
+        };
+        row.blocks[2].z[..2].copy_from_slice(&[1, -1]);
+        assert!(row.predictable(&c, 2));
+        let mut buf = [0u8; 64];
+        let mut w = BitWriter::new(&mut buf);
+        row.write(&c, &mut w).unwrap();
+        let n = w.position();
+        assert_eq!(n as u32, row.bit_len(&c));
+        let mut rd = BitReader::with_bits(&buf, n);
+        assert_eq!(Row::read(&c, 0b111, &mut rd).unwrap(), row);
+        let mut dec = StreamDecoder::new(0.0);
+        dec.start(&st);
+        let mut segs = [Segment::hold(0.0, 1.0, State::default(), c.cont); MAX_JOINTS];
+        dec.row(&row, &mut segs).unwrap();
+        let step = |s| c.step(s);
+        for i in 0..3 {
+            let own = if i < 2 {
+                row.blocks[2].z[i] as f64 * step(2)
+            } else {
+                0.0
+            };
+            let want = own - segs[0].c[i] - segs[1].c[i];
+            assert_eq!(segs[2].c[i], want, "coefficient {i}");
+        }
+        assert_eq!(segs[2].n, 3);
+        assert_eq!(segs[2].warp, 3.0 / 8.0);
+        // A predictor with another span: no prediction bit, no prediction.
+        row.ticks[1] = 41;
+        assert!(!row.predictable(&c, 2));
     }
 
     /// Three joints with their own spans: rows carry exactly the joints

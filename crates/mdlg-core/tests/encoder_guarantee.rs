@@ -240,6 +240,52 @@ fn a_shared_trapezoidal_time_law_is_found_and_keeps_the_bound() {
     }
 }
 
+/// A joint that moves as a constant minus two others (a wrist that keeps
+/// the tool's orientation) is declared predicted, its blocks are mostly
+/// residuals, the bound holds through the bits, and the stream is shorter
+/// than without prediction.
+#[test]
+fn a_dependent_joint_is_predicted_and_keeps_the_bound() {
+    let base = planner_like(&[0.8, -0.4, 1.2, 0.3], 4, 3000, 0.001);
+    let mut q: Vec<Vec<f64>> = base.columns().to_vec();
+    let dep: Vec<f64> = (0..base.len()).map(|k| 1.5 - q[1][k] - q[2][k]).collect();
+    q.insert(3, dep);
+    let traj = Trajectory::new(base.times().to_vec(), q).unwrap();
+    let tol = 1e-5;
+    let p = EncoderParams {
+        tol,
+        spans: Spans::Shared,
+        ..Default::default()
+    };
+    let enc = encode(&traj, &p).unwrap();
+    let pred = enc.start.config.pred;
+    assert_eq!((pred.plus[3], pred.minus[3]), (0, 0b110));
+    let predicted = enc.rows.iter().filter(|r| r.blocks[3].pred).count();
+    assert!(
+        predicted * 2 > enc.rows.len(),
+        "{predicted} of {} rows",
+        enc.rows.len()
+    );
+    let e = max_err(&traj, &rebuild_from_bits(&enc, traj.times()));
+    assert!(e <= tol, "max error {e:e}");
+    assert_continuous(&enc, Continuity::C1);
+    let plain = encode(
+        &traj,
+        &EncoderParams {
+            predict: false,
+            ..p
+        },
+    )
+    .unwrap();
+    assert!(!plain.start.config.pred.any());
+    assert!(
+        enc.bits() < plain.bits(),
+        "{} vs {} bits",
+        enc.bits(),
+        plain.bits()
+    );
+}
+
 #[test]
 fn online_encoder_emits_the_offline_rows_with_bounded_delay() {
     let traj = planner_like(&[0.5, 0.9], 2, 3000, 0.001);
