@@ -493,6 +493,11 @@ const FIRST_COLS: usize = 6;
 /// Bits a warped block must save over the unwarped one to be taken.
 const WARP_MARGIN: u32 = 3;
 
+/// Longest plain row the encoder emits (a law row may take up to
+/// [`crate::stream::MAX_ROW_BITS`]): longer plain rows were measured not to
+/// pay (see there), and the fast search's chains of rows are tuned to it.
+const PLAIN_ROW_BITS: u32 = 480;
+
 /// Ends of law rows closer than this \[ticks\] count as one.
 const LAW_END_GAP: u64 = 8;
 
@@ -514,11 +519,17 @@ const MIN_LAW_TICKS: u64 = 24;
 /// the joints from rest onto the path first, into the start state the law
 /// asks for. The law's start is the more sensitive to that state's velocity
 /// the slower it starts, so longer lead-ins are tried too.
-const LAW_LEAD_INS: [u64; 6] = [0, 2, 4, 8, 16, 32];
+const LAW_LEAD_INS: [u64; 11] = [0, 1, 2, 3, 4, 6, 8, 12, 16, 24, 32];
 
 /// Error of a law row's start slope in `u` (in tol) that a lead-in row may
-/// leave: the law row's bubbles absorb it except near its start.
-const LEAD_IN_SLOPE_TOL: f64 = 4.0;
+/// leave: the law row's terms all start with zero slope, so they absorb a
+/// slope error `δ` only as well as polynomials vanishing to second order
+/// approximate `δ·u` (about δ/n² for n terms), not exactly. Measured on
+/// PVT5 at 0.004° (`cargo run --release --example encode_report`): 4 →
+/// 852 stream bits (a 16-tick lead-in at step Q/64), 16 → 852, 32 → 815,
+/// 48 → 799, 64 → 759 (4 ticks), 128 → 758; the guarantee does not rest
+/// on it (every block is checked at every sample).
+const LEAD_IN_SLOPE_TOL: f64 = 64.0;
 
 /// Most bubbles of a lead-in row's blocks.
 const LEAD_IN_BUBBLES: usize = 6;
@@ -1519,7 +1530,7 @@ impl Session {
                 }
             }
         }
-        // Per joint. A row must fit `MAX_ROW_BITS`: each member leaves room
+        // Per joint. A row must fit `PLAIN_ROW_BITS`: each member leaves room
         // for the ones after it, more room on a retry.
         let mut reserve = 48u32;
         let n_members = member_iter(members, self.cfg.joints).count() as u32;
@@ -1537,10 +1548,7 @@ impl Session {
                     Ok(()) => break,
                     // No room left to give: the failing joint cannot be
                     // encoded even alone in the row.
-                    Err(e)
-                        if n_members <= 1
-                            || reserve * (n_members - 1) >= crate::stream::MAX_ROW_BITS =>
-                    {
+                    Err(e) if n_members <= 1 || reserve * (n_members - 1) >= PLAIN_ROW_BITS => {
                         return Err(e)
                     }
                     Err(_) => reserve *= 2,
@@ -1556,7 +1564,7 @@ impl Session {
     /// The row of span `len` \[ticks\] in which every member joint takes its
     /// cheapest passing block, with its bits and the joints' end states;
     /// `None` if a joint has no passing block or the row exceeds
-    /// [`crate::stream::MAX_ROW_BITS`].
+    /// [`PLAIN_ROW_BITS`].
     fn try_row(
         &self,
         fitter: &mut Fitter<'_>,
@@ -1590,7 +1598,7 @@ impl Session {
         }
         // A row must fit one frame.
         let bits = row.bit_len(&self.cfg);
-        (bits <= crate::stream::MAX_ROW_BITS).then_some((bits, row, ends))
+        (bits <= PLAIN_ROW_BITS).then_some((bits, row, ends))
     }
 
     /// Member `j`'s block in `row` (the members before `j` chosen, their
@@ -1794,7 +1802,7 @@ impl Session {
             ends[j] = end;
         }
         let bits = row.bit_len(&self.cfg);
-        (bits <= crate::stream::MAX_ROW_BITS).then_some((bits, row, ends))
+        (bits <= PLAIN_ROW_BITS).then_some((bits, row, ends))
     }
 
     /// The law row, or a short plain row and the law row after it (found
@@ -2064,7 +2072,7 @@ impl Session {
             cands.sort_unstable();
             cands.dedup();
             left -= 1;
-            let budget = crate::stream::MAX_ROW_BITS.saturating_sub(reserve * left);
+            let budget = PLAIN_ROW_BITS.saturating_sub(reserve * left);
             let mut passing: Vec<(f64, u32, u32, Choice)> = Vec::new();
             let mut fails = 0;
             for &len in &cands {
