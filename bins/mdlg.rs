@@ -18,7 +18,7 @@ use mdlg::core::stream::LearnedAtoms;
 use mdlg::core::stream::{Row, StartRecord};
 use mdlg::core::{read_csv_file, write_csv, Trajectory};
 use mdlg_wire::candump::{parse_line, write_line};
-use mdlg_wire::msg::{decode, pack_stream, Message, SegmentReader};
+use mdlg_wire::msg::{decode, pack_stream_with, Message, Packing, SegmentReader};
 use mdlg_wire::timing::{exact_bits, worst_bits};
 use mdlg_wire::FdFrame;
 use std::path::PathBuf;
@@ -57,6 +57,15 @@ enum EffortArg {
     Best,
     /// Shared spans by a local search from the previous row (two orders of magnitude faster).
     Fast,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+enum PackArg {
+    /// 64-byte segment frames, the last padded: the fewest frames.
+    Full,
+    /// The fewest payload bytes (the last frames as short as they can be;
+    /// more frames, possibly more wire bits).
+    MinPayload,
 }
 
 #[derive(Clone, Copy, PartialEq, ValueEnum)]
@@ -114,6 +123,9 @@ enum Cmd {
         /// says so and rows spend no bit on it).
         #[arg(long)]
         no_laws: bool,
+        /// How segment frames are sized (mdlg).
+        #[arg(long, value_enum, default_value = "full")]
+        pack: PackArg,
         /// Learned atoms (from `mdlg learn`): sent first as setup frames and
         /// used where they pay; dropped if the stream plus the setup would
         /// not be shorter (mdlg).
@@ -197,9 +209,9 @@ enum Cmd {
     },
 }
 
-fn frames_of(start: &StartRecord, rows: &[Row]) -> Result<Vec<FdFrame>> {
+fn frames_of(start: &StartRecord, rows: &[Row], packing: Packing) -> Result<Vec<FdFrame>> {
     let mut out = Vec::new();
-    pack_stream(start, rows, |f| out.push(f))?;
+    pack_stream_with(start, rows, packing, |f| out.push(f))?;
     Ok(out)
 }
 
@@ -266,6 +278,7 @@ fn main() -> Result<()> {
             effort,
             no_warps,
             no_laws,
+            pack,
             atoms,
             output,
             json,
@@ -317,7 +330,14 @@ fn main() -> Result<()> {
                 Some(a) => mdlg::atoms::atoms_frames(a)?,
                 None => Vec::new(),
             };
-            let frames = frames_of(&enc.start, &enc.rows)?;
+            let frames = frames_of(
+                &enc.start,
+                &enc.rows,
+                match pack {
+                    PackArg::Full => Packing::Full,
+                    PackArg::MinPayload => Packing::MinPayload,
+                },
+            )?;
             let mut log = String::new();
             for (i, f) in setup.iter().chain(&frames).enumerate() {
                 write_line(&mut log, i as u64 * 1000, "can0", f)?;

@@ -254,7 +254,7 @@ pub fn decode(f: &FdFrame) -> Result<Message<'_>, DecodeError> {
                     actual: d.len(),
                 });
             }
-            if d[2] & !3 != 0 || (d[2] & 2 != 0 && d.len() != 64) {
+            if d[2] & !3 != 0 {
                 return Err(DecodeError::Reserved);
             }
             Ok(Message::Segments(Segments {
@@ -371,6 +371,20 @@ pub fn pack_segments(
     Ok((f, n))
 }
 
+/// How [`pack_stream_with`] sizes segment frames.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Packing {
+    /// 64-byte frames, the last padded to the next valid length: the
+    /// fewest frames.
+    #[default]
+    Full,
+    /// The fewest payload bytes: 64-byte frames, then up to three frames
+    /// of whatever valid lengths carry the rest with the least padding.
+    /// More, shorter frames: each costs its header and arbitration, so the
+    /// wire bits may rise while the payload falls.
+    MinPayload,
+}
+
 /// Packs a whole stream (the start record, then every row) into segment
 /// frames numbered from 0, handing each to `emit`; returns the frame count.
 ///
@@ -380,9 +394,69 @@ pub fn pack_segments(
 pub fn pack_stream(
     start: &StartRecord,
     rows: &[Row],
+    emit: impl FnMut(FdFrame),
+) -> Result<u16, FrameError> {
+    pack_stream_with(start, rows, Packing::Full, emit)
+}
+
+/// Frame lengths of a [`Packing::MinPayload`] stream of `bits` bits whose
+/// start record takes `start_bits`: `(full, tail)`, `full` 64-byte frames
+/// then the non-zero lengths of `tail`, longest first.
+fn min_payload_plan(bits: usize, start_bits: usize) -> (usize, [usize; 3]) {
+    const LENS: [usize; 11] = [5, 6, 7, 8, 12, 16, 20, 24, 32, 48, 64];
+    let cap = |l: usize| (l - SEGMENT_HEADER) * 8;
+    let total = bits.max(1);
+    // Frames of 64 bytes carry the most per byte: all but the last three.
+    let full = (total.div_ceil(SEGMENT_BITS)).saturating_sub(3);
+    let rest = total - (full * SEGMENT_BITS).min(total);
+    let mut best: Option<(usize, usize, [usize; 3])> = None;
+    for a in LENS {
+        for b in core::iter::once(0).chain(LENS.into_iter().filter(|&b| b <= a)) {
+            for c in core::iter::once(0).chain(LENS.into_iter().filter(|&c| c <= b && b > 0)) {
+                let frames = 1 + usize::from(b > 0) + usize::from(c > 0);
+                let carry =
+                    cap(a) + if b > 0 { cap(b) } else { 0 } + if c > 0 { cap(c) } else { 0 };
+                // The start record must fit in frame 0.
+                let first = if full > 0 { SEGMENT_BITS } else { cap(a) };
+                if carry < rest || first < start_bits {
+                    continue;
+                }
+                let payload = a + b + c;
+                if best.is_none_or(|(p, f, _)| (payload, frames) < (p, f)) {
+                    best = Some((payload, frames, [a, b, c]));
+                }
+            }
+        }
+    }
+    (full, best.map_or([64, 64, 64], |b| b.2))
+}
+
+/// [`pack_stream`] with a choice of frame lengths.
+pub fn pack_stream_with(
+    start: &StartRecord,
+    rows: &[Row],
+    packing: Packing,
     mut emit: impl FnMut(FdFrame),
 ) -> Result<u16, FrameError> {
     let cfg = &start.config;
+    let (full, tail) = match packing {
+        Packing::Full => (usize::MAX, [64; 3]),
+        Packing::MinPayload => {
+            let bits = start.bit_len() as usize
+                + rows.iter().map(|r| r.bit_len(cfg) as usize).sum::<usize>();
+            min_payload_plan(bits, start.bit_len() as usize)
+        }
+    };
+    // Stream bits frame `seq` carries.
+    let cap_of = |seq: u16| {
+        let i = usize::from(seq);
+        let len = if i < full {
+            64
+        } else {
+            tail.get(i - full).copied().filter(|&l| l > 0).unwrap_or(64)
+        };
+        (len - SEGMENT_HEADER) * 8
+    };
     let mut seq = 0u16;
     let mut buf = [0u8; SEGMENT_BITS / 8];
     let mut w = BitWriter::new(&mut buf);
@@ -416,14 +490,15 @@ pub fn pack_stream(
             w = BitWriter::new(&mut buf);
         }
         let mut rr = BitReader::with_bits(&rb, len);
-        while rr.remaining() > SEGMENT_BITS - w.position() {
+        while rr.remaining() > cap_of(seq).saturating_sub(w.position()) {
             // As much of the row as fits here, the rest in the next frames.
-            let room = SEGMENT_BITS - w.position();
+            let cap = cap_of(seq);
+            let room = cap.saturating_sub(w.position());
             for _ in 0..room {
                 let b = rr.bit().map_err(|_| FrameError::BadLength(64))?;
                 w.bit(b).map_err(|_| FrameError::BadLength(64))?;
             }
-            flush(&buf, has_start, room > 0, ended, &mut seq)?;
+            flush(&buf[..cap / 8], has_start, room > 0, ended, &mut seq)?;
             has_start = false;
             ended = 0;
             buf = [0u8; SEGMENT_BITS / 8];

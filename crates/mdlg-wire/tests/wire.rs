@@ -209,3 +209,87 @@ proptest! {
         }
     }
 }
+
+/// Both packings carry the same rows, which a joint's reader takes back
+/// exactly; every frame has a valid CAN-FD length; the payload-saving
+/// packing never carries more payload bytes than 64-byte frames, and for
+/// some stream lengths fewer.
+#[test]
+fn both_packings_deliver_every_row_and_min_payload_pays_least() {
+    use mdlg_core::poly::Continuity;
+    use mdlg_core::stream::{Block, Row, Schedule, StartRecord, StreamConfig};
+    use mdlg_wire::msg::{pack_stream_with, Packing, SegmentReader};
+    let cfg = StreamConfig {
+        joints: 3,
+        cont: Continuity::C1,
+        exp: -14,
+        tick_us: 1000,
+        span_k: 8,
+        atoms: None,
+        warps: false,
+        laws: false,
+        pred: Default::default(),
+    };
+    let start = StartRecord {
+        config: cfg,
+        p0: [12_345, -678, 9, 0, 0, 0, 0, 0],
+    };
+    let mut saved = 0;
+    for n_rows in 0..60usize {
+        let rows: Vec<Row> = (0..n_rows)
+            .map(|i| {
+                let mut r = Row {
+                    members: 0b111,
+                    ..Row::default()
+                };
+                for j in 0..3 {
+                    r.ticks[j] = 10 + (i % 7) as u32;
+                    let n = ((i + j) % 5) as u8;
+                    if n > 0 {
+                        let mut b = Block {
+                            n: n + 1,
+                            s: 1,
+                            k: 3,
+                            // Coded only with bubbles (n > r + 1).
+                            kb: if n + 1 > 2 { 2 } else { 0 },
+                            ..Block::default()
+                        };
+                        for (c, z) in b.z.iter_mut().take(usize::from(n) + 1).enumerate() {
+                            *z = ((i * 31 + j * 7 + c * 13) % 97) as i64 - 48;
+                        }
+                        r.blocks[j] = b;
+                    }
+                }
+                r
+            })
+            .collect();
+        let mut payload = [0usize; 2];
+        for (pi, packing) in [Packing::Full, Packing::MinPayload].into_iter().enumerate() {
+            let mut frames = Vec::new();
+            pack_stream_with(&start, &rows, packing, |f| frames.push(f)).unwrap();
+            let mut reader = SegmentReader::new();
+            let mut got = Vec::new();
+            let mut st = None;
+            for f in &frames {
+                assert!(mdlg_wire::frame::DLC_LEN.contains(&(f.data().len() as u8)));
+                payload[pi] += f.data().len();
+                let Message::Segments(s) = decode(f).unwrap() else {
+                    panic!("not a segment frame")
+                };
+                reader
+                    .read(&s, |s| st = Some(*s), |r| got.push(*r))
+                    .unwrap_or_else(|e| panic!("{n_rows} rows, {packing:?}: {e}"));
+            }
+            assert_eq!(st, Some(start));
+            assert_eq!(got, rows, "{n_rows} rows, {packing:?}");
+            let mut sched = Schedule::new(3);
+            for r in &got {
+                sched.advance(r);
+            }
+            assert_eq!(reader.schedule(), &sched);
+        }
+        assert!(payload[1] <= payload[0], "{n_rows} rows: {payload:?}");
+        saved += payload[0] - payload[1];
+    }
+    assert!(saved > 0);
+}
