@@ -1719,87 +1719,109 @@ impl Session {
             (lo..hi)
                 .all(|i| crate::math::abs(seg.pos_tau((t[i] - ka) / dur) - q[j][i]) <= self.p.tol)
         };
+        let mut segs = [Segment::hold(ka, dur, State::default(), self.cfg.cont); MAX_JOINTS];
         for j in member_iter(row.members, self.cfg.joints) {
             row.ticks[j] = len as u32;
-            let hold = Segment::hold(ka, dur, self.state[j], self.cfg.cont);
-            let (hp, hdq, _) = hold.eval_tau(1.0);
-            // H₀(1) = 1, H₁'(1) = 27/4, every other end value 0.
-            let c = [target[j].p - hp, (target[j].v * dur - hdq) / 6.75];
-            let ne = (r + 1).min(2);
-            let taus: Vec<f64> = (lo..hi).map(|i| (t[i] - ka) / dur).collect();
-            let mut found: Option<(Block, State, u32)> = None;
-            for s in 0..=MAX_STEP_EXP {
-                let step = self.cfg.step(s);
-                let mut blk = Block {
-                    n: ne as u8,
-                    s,
-                    ..Block::default()
-                };
-                for (z, &v) in blk.z.iter_mut().zip(&c).take(ne) {
-                    let x = crate::math::round(v / step);
-                    if crate::math::abs(x) > crate::stream::MAX_COEF_MAGNITUDE as f64 {
-                        return None;
+            // Plain, and where the joint is predictable a residual on its
+            // prediction: whichever is shorter.
+            let mut base = Segment::hold(ka, dur, self.state[j], self.cfg.cont);
+            let pred = row.predictable(&self.cfg, j).then(|| {
+                predict(&mut base, &self.cfg.pred, j, &segs);
+                base
+            });
+            let mut found: Option<(Block, Segment, u32)> = None;
+            for p in core::iter::once(None).chain(pred.map(Some)) {
+                let seg_of = |b: &Block| {
+                    let mut seg = block_segment(&self.cfg, b, None, None, (ka, dur), self.state[j]);
+                    if let Some(ps) = &p {
+                        add_prediction(&mut seg, ps);
                     }
-                    *z = x as i64;
-                }
-                // Coarser steps end farther from the target.
-                let ends_near = {
-                    let e = block_segment(&self.cfg, &blk, None, None, (ka, dur), self.state[j])
-                        .end_state();
-                    crate::math::abs(e.p - target[j].p) <= 0.25 * self.p.tol
-                        && (r == 0 || crate::math::abs(e.v - target[j].v) <= vtol)
+                    seg
                 };
-                if !ends_near {
-                    continue;
-                }
-                // Bubbles (which leave the end state alone) for the samples
-                // in between, fewest first.
-                let base = block_segment(&self.cfg, &blk, None, None, (ka, dur), self.state[j]);
-                let y: Vec<f64> = (lo..hi)
-                    .zip(&taus)
-                    .map(|(i, &tk)| q[j][i] - base.pos_tau(tk))
-                    .collect();
-                for nb in 0..=LEAD_IN_BUBBLES.min(self.p.max_bubbles) {
-                    let mut b = blk;
-                    if nb > 0 {
-                        let n = ne + nb;
-                        let mut g = [[0.0; MAX_COEFS]; MAX_COEFS];
-                        let mut h = [0.0; MAX_COEFS];
-                        for (&tk, &yk) in taus.iter().zip(&y) {
-                            let mut v = [0.0; MAX_COEFS];
-                            crate::poly::basis_values(r, tk, &mut v[..n]);
-                            for a in ne..n {
-                                h[a - ne] += v[a] * yk;
-                                for cc in ne..=a {
-                                    g[a - ne][cc - ne] += v[a] * v[cc];
+                let hold = seg_of(&Block::default());
+                let (hp, hdq, _) = hold.eval_tau(1.0);
+                // H₀(1) = 1, H₁'(1) = 27/4, every other end value 0.
+                let c = [target[j].p - hp, (target[j].v * dur - hdq) / 6.75];
+                let ne = (r + 1).min(2);
+                let taus: Vec<f64> = (lo..hi).map(|i| (t[i] - ka) / dur).collect();
+                for s in 0..=MAX_STEP_EXP {
+                    let step = self.cfg.step(s);
+                    let mut blk = Block {
+                        n: ne as u8,
+                        s,
+                        pred: p.is_some(),
+                        ..Block::default()
+                    };
+                    for (z, &v) in blk.z.iter_mut().zip(&c).take(ne) {
+                        let x = crate::math::round(v / step);
+                        if crate::math::abs(x) > crate::stream::MAX_COEF_MAGNITUDE as f64 {
+                            return None;
+                        }
+                        *z = x as i64;
+                    }
+                    // Coarser steps end farther from the target.
+                    let base = seg_of(&blk);
+                    let e = base.end_state();
+                    // A predicted joint's state follows its predictors' (and
+                    // so does its prediction in the law row): no target.
+                    let ends_near = p.is_some()
+                        || crate::math::abs(e.p - target[j].p) <= 0.25 * self.p.tol
+                            && (r == 0 || crate::math::abs(e.v - target[j].v) <= vtol);
+                    if !ends_near {
+                        continue;
+                    }
+                    // Bubbles (which leave the end state alone) for the
+                    // samples in between, fewest first.
+                    let y: Vec<f64> = (lo..hi)
+                        .zip(&taus)
+                        .map(|(i, &tk)| q[j][i] - base.pos_tau(tk))
+                        .collect();
+                    for nb in 0..=LEAD_IN_BUBBLES.min(self.p.max_bubbles) {
+                        let mut b = blk;
+                        if nb > 0 {
+                            let n = ne + nb;
+                            let mut g = [[0.0; MAX_COEFS]; MAX_COEFS];
+                            let mut h = [0.0; MAX_COEFS];
+                            for (&tk, &yk) in taus.iter().zip(&y) {
+                                let mut v = [0.0; MAX_COEFS];
+                                crate::poly::basis_values(r, tk, &mut v[..n]);
+                                for a in ne..n {
+                                    h[a - ne] += v[a] * yk;
+                                    for cc in ne..=a {
+                                        g[a - ne][cc - ne] += v[a] * v[cc];
+                                    }
                                 }
                             }
+                            if taus.len() < nb || !cholesky_solve(&mut g, &mut h, nb) {
+                                break;
+                            }
+                            b.n = n as u8;
+                            for (z, &v) in b.z[ne..n].iter_mut().zip(&h[..nb]) {
+                                *z = crate::math::round(v / step) as i64;
+                            }
                         }
-                        if taus.len() < nb || !cholesky_solve(&mut g, &mut h, nb) {
+                        if b.z[..usize::from(b.n)].iter().all(|&z| z == 0) {
+                            b = Block {
+                                pred: p.is_some(),
+                                ..Block::default()
+                            };
+                        }
+                        set_orders(&mut b, r);
+                        let seg = seg_of(&b);
+                        if within(&seg, j) {
+                            let bits = b.bit_len_in(&self.cfg, p.is_some());
+                            if found.as_ref().is_none_or(|f| bits < f.2) {
+                                found = Some((b, seg, bits));
+                            }
                             break;
                         }
-                        b.n = n as u8;
-                        for (z, &v) in b.z[ne..n].iter_mut().zip(&h[..nb]) {
-                            *z = crate::math::round(v / step) as i64;
-                        }
-                    }
-                    if b.z[..usize::from(b.n)].iter().all(|&z| z == 0) {
-                        b = Block::default();
-                    }
-                    set_orders(&mut b, r);
-                    let seg = block_segment(&self.cfg, &b, None, None, (ka, dur), self.state[j]);
-                    if within(&seg, j) {
-                        let bits = b.bit_len(&self.cfg);
-                        if found.as_ref().is_none_or(|f| bits < f.2) {
-                            found = Some((b, seg.end_state(), bits));
-                        }
-                        break;
                     }
                 }
             }
-            let (blk, end, _) = found?;
+            let (blk, seg, _) = found?;
             row.blocks[j] = blk;
-            ends[j] = end;
+            ends[j] = seg.end_state();
+            segs[j] = seg;
         }
         let bits = row.bit_len(&self.cfg);
         (bits <= PLAIN_ROW_BITS).then_some((bits, row, ends))
