@@ -1219,7 +1219,8 @@ const PRED_MAX_RESIDUAL: f64 = 4.0;
 /// With [`Spans::Best`] (the default) the whole trajectory is encoded with
 /// shared and with per-joint spans, each with and without time warps
 /// ([`EncoderParams::warps`]), and the stream with fewer bits is kept: four
-/// searches ([`Effort::Fast`]: one). Measured, before warps, with `mdlg encode --json` on
+/// searches, and a fifth without time laws where the shared search with
+/// warps took a law row ([`Effort::Fast`]: one). Measured, before warps, with `mdlg encode --json` on
 /// `mdlg gen … --seed 1` (stream wire bits, shared / per joint): `ptp` at
 /// 1e-4 rad 17,657 / 20,640, at 1e-5 25,799 / 25,294; `path` 18,675 /
 /// 21,976 and 31,379 / 36,175; `demo` 25,253 / 22,926 and 43,000 / 38,729.
@@ -1227,8 +1228,16 @@ const PRED_MAX_RESIDUAL: f64 = 4.0;
 /// segment across a rest that shared knots would have cut; joints that move
 /// independently (the `demo` class) gain from their own knots.
 pub fn encode(traj: &Trajectory, p: &EncoderParams) -> Result<Encoded, EncodeError> {
-    let run = |spans: Spans, warps: bool| -> Result<Encoded, EncodeError> {
-        let mut enc = Session::new(traj, &EncoderParams { spans, warps, ..*p })?;
+    let run_with = |spans: Spans, warps: bool, laws: bool| -> Result<Encoded, EncodeError> {
+        let mut enc = Session::new(
+            traj,
+            &EncoderParams {
+                spans,
+                warps,
+                laws: laws && p.laws,
+                ..*p
+            },
+        )?;
         while enc.step(traj.times(), traj.columns())? {}
         let mut e = enc.finish();
         // No row took a law: drop the per-row law flag (the rows are the
@@ -1242,6 +1251,7 @@ pub fn encode(traj: &Trajectory, p: &EncoderParams) -> Result<Encoded, EncodeErr
         }
         Ok(e)
     };
+    let run = |spans: Spans, warps: bool| run_with(spans, warps, true);
     if p.effort == Effort::Fast {
         // The fast chain of rows can run into a state from which no row
         // passes (seen on sample times jittered by 9 % of the interval);
@@ -1272,13 +1282,24 @@ pub fn encode(traj: &Trajectory, p: &EncoderParams) -> Result<Encoded, EncodeErr
     let mut err = None;
     for &sp in spans {
         for &w in warps {
-            match run(sp, w) {
-                Ok(e) => {
-                    if best.as_ref().is_none_or(|b| e.bits() < b.bits()) {
-                        best = Some(e);
+            let first = run(sp, w);
+            // Law rows are chosen greedily too (by bits per tick): where one
+            // was taken, the same search without laws is run as well
+            // (`mdlg gen ptp --seed 1` at 1e-4: 15 907 wire bits with the
+            // laws it took, 15 814 without).
+            let again = match &first {
+                Ok(e) if e.rows.iter().any(|r| r.law.is_some()) => Some(run_with(sp, w, false)),
+                _ => None,
+            };
+            for res in core::iter::once(first).chain(again) {
+                match res {
+                    Ok(e) => {
+                        if best.as_ref().is_none_or(|b| e.bits() < b.bits()) {
+                            best = Some(e);
+                        }
                     }
+                    Err(e) => err = err.or(Some(e)),
                 }
-                Err(e) => err = err.or(Some(e)),
             }
         }
     }
