@@ -29,6 +29,10 @@
 //! that follows a smooth path under an accelerating (a < 0) or braking
 //! (a > 0) time law is a low-degree polynomial in `u`.
 //!
+//! Or it may run on a trapezoidal time law ([`Law`]) shared by every joint
+//! of a row: the polynomial is then evaluated at the law's `u(τ)` and
+//! inherits the start position and (under C1) velocity.
+//!
 //! Derivatives 0…r of consecutive segments therefore agree at the joint by
 //! construction: the next segment inherits the end state this code computes.
 //! Position continuity is exact in floating point (every term but the

@@ -11,6 +11,11 @@
 //! one bit for it: a member's span may be coded as "same as the previous
 //! member's". All integers are exp-Golomb coded (see [`crate::bits`]).
 //!
+//! A row may also carry a shared time law ([`Row::law`], streams with
+//! laws) that every member's polynomial runs on, and a joint declared as
+//! predicted ([`Predictors`]) may code its block as a residual on a ±1 sum
+//! of earlier members' blocks.
+//!
 //! Decoding is strict and allocation-free: every field is range-checked and
 //! an error names the field; nothing panics on any input.
 //! [`StreamDecoder`] turns rows into [`Segment`]s, carrying each joint's end
