@@ -284,6 +284,16 @@ fn cholesky_solve(
     h: &mut [f64; MAX_COEFS],
     n: usize,
 ) -> bool {
+    if !cholesky(g, n) {
+        return false;
+    }
+    cholesky_back(g, h, n);
+    true
+}
+
+/// Cholesky factor `L` of the leading `n × n` block of `g` in place (the
+/// lower triangle; only it is read). False if not positive definite.
+pub(crate) fn cholesky(g: &mut [[f64; MAX_COEFS]; MAX_COEFS], n: usize) -> bool {
     for j in 0..n {
         let mut d = g[j][j];
         for k in 0..j {
@@ -302,21 +312,25 @@ fn cholesky_solve(
             g[i][j] = s / d;
         }
     }
+    true
+}
+
+/// Solves `L Lᵀ x = h` in place with the factor of [`cholesky`].
+pub(crate) fn cholesky_back(l: &[[f64; MAX_COEFS]; MAX_COEFS], h: &mut [f64; MAX_COEFS], n: usize) {
     for i in 0..n {
         let mut s = h[i];
         for k in 0..i {
-            s -= g[i][k] * h[k];
+            s -= l[i][k] * h[k];
         }
-        h[i] = s / g[i][i];
+        h[i] = s / l[i][i];
     }
     for i in (0..n).rev() {
         let mut s = h[i];
         for k in i + 1..n {
-            s -= g[k][i] * h[k];
+            s -= l[k][i] * h[k];
         }
-        h[i] = s / g[i][i];
+        h[i] = s / l[i][i];
     }
-    true
 }
 
 /// Weight of the end-derivative pseudo-observations, relative to one sample
@@ -1421,6 +1435,16 @@ impl Session {
         self.t0 + tick as f64 * self.cfg.tick()
     }
 
+    /// The samples a row from `tick` of span `len` covers (`lo..hi`, late
+    /// samples included: see [`Self::late`]) and its start and end \[s\].
+    fn row_samples(&self, t: &[f64], tick: u64, len: u64) -> (usize, usize, f64, f64) {
+        let ka = self.knot(tick);
+        let lo = t.partition_point(|&x| x < ka - 1e-9);
+        let kb = self.knot(tick + len);
+        let hi = t.partition_point(|&x| x <= kb + self.late());
+        (lo, hi, ka, kb)
+    }
+
     /// How far past its end a segment is also checked \[s\]: samples that
     /// late belong to both it and the next segment. The next segment starts
     /// with this one's end state and can barely move a sample that close to
@@ -1593,10 +1617,7 @@ impl Session {
         len: u64,
     ) -> Option<(u32, Row, [State; MAX_JOINTS])> {
         let tick = self.tick();
-        let ka = self.knot(tick);
-        let lo = t.partition_point(|&x| x < ka - 1e-9);
-        let kb = self.knot(tick + len);
-        let hi = t.partition_point(|&x| x <= kb + self.late());
+        let (lo, hi, ka, kb) = self.row_samples(t, tick, len);
         let mut row = Row {
             members: self.sched.members(),
             ..Row::default()
@@ -1670,10 +1691,7 @@ impl Session {
         len: u64,
         law: Law,
     ) -> Option<(u32, Row, [State; MAX_JOINTS])> {
-        let ka = self.knot(tick);
-        let lo = t.partition_point(|&x| x < ka - 1e-9);
-        let kb = self.knot(tick + len);
-        let hi = t.partition_point(|&x| x <= kb + self.late());
+        let (lo, hi, ka, kb) = self.row_samples(t, tick, len);
         let dur = kb - ka;
         let mut row = Row {
             members: self.sched.members(),
@@ -1725,10 +1743,7 @@ impl Session {
         vtol: f64,
     ) -> Option<(u32, Row, [State; MAX_JOINTS])> {
         let tick = self.tick();
-        let ka = self.knot(tick);
-        let lo = t.partition_point(|&x| x < ka - 1e-9);
-        let kb = self.knot(tick + len);
-        let hi = t.partition_point(|&x| x <= kb + self.late());
+        let (lo, hi, ka, kb) = self.row_samples(t, tick, len);
         let dur = kb - ka;
         let r = self.cfg.cont.order();
         let mut row = Row {

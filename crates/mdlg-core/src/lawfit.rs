@@ -10,6 +10,7 @@
 //! pays, and the guarantee, are decided afterwards by the block fitter on
 //! every sample.
 
+use crate::encoder::{cholesky, cholesky_back as solve};
 use crate::poly::{basis_values, Law, Segment, State, LAW_KNOT_UNIT, LAW_SPEED_UNIT, MAX_COEFS};
 use alloc::vec::Vec;
 
@@ -283,46 +284,5 @@ fn canonical(ta: u16, te: u16, s0: i32, s1: i32) -> Law {
         te,
         s0: if ta > 0 { clamp(s0) } else { 0 },
         s1: if te > 0 { clamp(s1) } else { 0 },
-    }
-}
-
-/// Cholesky factor of the leading `n × n` block in place (lower triangle).
-fn cholesky(g: &mut [[f64; MAX_COEFS]; MAX_COEFS], n: usize) -> bool {
-    for j in 0..n {
-        let mut d = g[j][j];
-        for k in 0..j {
-            d -= g[j][k] * g[j][k];
-        }
-        if d <= g[j][j].abs() * 1e-14 || d <= 0.0 {
-            return false;
-        }
-        let d = crate::math::sqrt(d);
-        g[j][j] = d;
-        for i in j + 1..n {
-            let mut s = g[i][j];
-            for k in 0..j {
-                s -= g[i][k] * g[j][k];
-            }
-            g[i][j] = s / d;
-        }
-    }
-    true
-}
-
-/// Solves `L Lᵀ x = h` with the factor of [`cholesky`].
-fn solve(l: &[[f64; MAX_COEFS]; MAX_COEFS], h: &mut [f64; MAX_COEFS], n: usize) {
-    for i in 0..n {
-        let mut s = h[i];
-        for k in 0..i {
-            s -= l[i][k] * h[k];
-        }
-        h[i] = s / l[i][i];
-    }
-    for i in (0..n).rev() {
-        let mut s = h[i];
-        for k in i + 1..n {
-            s -= l[k][i] * h[k];
-        }
-        h[i] = s / l[i][i];
     }
 }
