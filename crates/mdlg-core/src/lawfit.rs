@@ -133,8 +133,8 @@ impl LawProblem<'_> {
     }
 
     /// With a free start: each joint's fitted start state under `law`
-    /// (position, and velocity \[rad/s\]), from the same samples as the
-    /// search.
+    /// (position, and velocity \[rad/s\]), fitted to every sample with as
+    /// many bubbles as a block may carry.
     pub(crate) fn start_states(&self, law: &Law) -> Option<Vec<State>> {
         // Every sample and the most bubbles a block may carry after the
         // lead terms: the start state is what the law row will inherit.
