@@ -16,6 +16,10 @@ use alloc::vec::Vec;
 
 /// Most samples a trial law is scored on.
 pub(crate) const SUBSAMPLE: usize = 100;
+/// Speed steps of the pattern search per knot step (the knots' scale is
+/// 1/4096 of the segment, the speeds' 1/16384 of the cruise speed).
+const SPEED_PER_KNOT: i32 = 1;
+
 /// Grid points a law search descends from.
 const LAW_STARTS: usize = 8;
 /// Bubbles of the trial fits (plus the end-point terms).
@@ -177,7 +181,12 @@ impl LawProblem<'_> {
                         i32::from(cur.s1),
                     ];
                     // Speeds move in quarter steps of the knots' scale.
-                    x[d] += sgn * if d < 2 { step } else { (step / 4).max(1) };
+                    x[d] += sgn
+                        * if d < 2 {
+                            step
+                        } else {
+                            (step * SPEED_PER_KNOT).max(1)
+                        };
                     if x[0] < 0 || x[1] < 0 || (from_rest && d == 2) {
                         continue;
                     }

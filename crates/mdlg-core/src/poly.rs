@@ -262,8 +262,12 @@ pub struct Segment {
 
 /// Units of a [`Law`]'s knots: fractions of the segment in 1/4096.
 pub const LAW_KNOT_UNIT: u16 = 4096;
-/// Units of a [`Law`]'s end speeds: fractions of the cruise speed in 1/1024.
-pub const LAW_SPEED_UNIT: u16 = 1024;
+/// Units of a [`Law`]'s end speeds: fractions of the cruise speed in
+/// 1/16384. 1/1024 was too coarse at 1e-5 rad: a speed off by half a unit
+/// moves u along the whole ramp, with a kink at the knot that no
+/// polynomial absorbs (a 6-joint 4 s move at 1 ms took no law at 1e-5;
+/// with 1/16384 its stream went from 2889 to 1691 wire bits).
+pub const LAW_SPEED_UNIT: u16 = 16384;
 
 /// A trapezoidal time law on one segment: `u(τ)` with a piecewise-linear
 /// speed du/dτ that rises linearly from `s0` (relative to the cruise speed)
@@ -284,7 +288,7 @@ pub struct Law {
     /// Length of the ramp-down (1 − start of braking), in 1/[`LAW_KNOT_UNIT`];
     /// `ta + te ≤ LAW_KNOT_UNIT`.
     pub te: u16,
-    /// Start speed in 1/[`LAW_SPEED_UNIT`] of the cruise speed, ≤ 1024;
+    /// Start speed in 1/[`LAW_SPEED_UNIT`] of the cruise speed, ≤ 16384;
     /// 0 when `ta` is 0 (no ramp-up: the segment starts at cruise speed).
     pub s0: u16,
     /// End speed, like `s0`; 0 when `te` is 0.
@@ -691,7 +695,7 @@ mod tests {
             Law {
                 ta: 4095,
                 te: 0,
-                s0: 1024,
+                s0: 16384,
                 s1: 0,
             },
             Law {
@@ -704,7 +708,7 @@ mod tests {
                 ta: 2048,
                 te: 2048,
                 s0: 3,
-                s1: 1024,
+                s1: 16384,
             },
             Law {
                 ta: 0,
@@ -774,7 +778,7 @@ mod tests {
         assert!(!Law {
             ta: 10,
             te: 10,
-            s0: 1025,
+            s0: LAW_SPEED_UNIT + 1,
             s1: 0
         }
         .is_valid());

@@ -660,7 +660,7 @@ pub fn span_len(cfg: &StreamConfig, ticks: u32, prev: Option<u32>) -> u32 {
 }
 
 /// Exp-Golomb order of a law's end speeds.
-const LAW_SPEED_K: u32 = 4;
+const LAW_SPEED_K: u32 = 6;
 /// Bits of a law's knot fields.
 const LAW_KNOT_BITS: u32 = 12;
 
@@ -1244,14 +1244,14 @@ mod tests {
         assert_eq!(segs[0].law, Some(law));
         assert_eq!(segs[1].law, None, "a hold runs on no law");
         // Out of range: ta + te > 4096, a speed above 1024, a law under C2.
-        for (ta, te, s0) in [(3000u64, 2000u64, 1u64), (100, 100, 1025)] {
+        for (ta, te, s0) in [(3000u64, 2000u64, 1u64), (100, 100, 16385)] {
             let mut buf = [0u8; 16];
             let mut w = BitWriter::new(&mut buf);
             w.bit(true).unwrap();
             w.bits(ta, 12).unwrap();
             w.bits(te, 12).unwrap();
-            w.eg(s0, 4).unwrap();
-            w.eg(0, 4).unwrap();
+            w.eg(s0, LAW_SPEED_K).unwrap();
+            w.eg(0, LAW_SPEED_K).unwrap();
             let n = w.position();
             let mut rd = BitReader::with_bits(&buf, n);
             assert_eq!(read_law(&c, &mut rd), Err(StreamError::BadLaw));
