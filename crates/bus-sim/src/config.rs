@@ -1,106 +1,6 @@
 //! Bus and node configuration. Every field states its default.
 
-use mdlg_wire::timing::{classic_exact_bits, exact_bits};
-use mdlg_wire::FdFrame;
-
-/// The physical layer: bit rates and frame format.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub enum Phy {
-    /// CAN FD with bit-rate switching: arbitration at `nominal_bps`, the data
-    /// phase (ESI … CRC) at `data_bps`.
-    Fd {
-        /// Nominal (arbitration) bit rate [bit/s].
-        nominal_bps: u32,
-        /// Data-phase bit rate [bit/s].
-        data_bps: u32,
-    },
-    /// Classical CAN (payloads of at most 8 bytes) at one bit rate.
-    Classic {
-        /// Bit rate [bit/s].
-        bps: u32,
-    },
-}
-
-impl Default for Phy {
-    /// CAN FD at 1 Mbit/s nominal, 5 Mbit/s data.
-    fn default() -> Self {
-        Phy::FD_1_5
-    }
-}
-
-impl Phy {
-    /// CAN FD 1 / 5 Mbit/s (the default).
-    pub const FD_1_5: Phy = Phy::Fd {
-        nominal_bps: 1_000_000,
-        data_bps: 5_000_000,
-    };
-    /// CAN FD 1 / 2 Mbit/s.
-    pub const FD_1_2: Phy = Phy::Fd {
-        nominal_bps: 1_000_000,
-        data_bps: 2_000_000,
-    };
-    /// CAN FD 1 / 8 Mbit/s.
-    pub const FD_1_8: Phy = Phy::Fd {
-        nominal_bps: 1_000_000,
-        data_bps: 8_000_000,
-    };
-    /// Classical CAN at 1 Mbit/s.
-    pub const CLASSIC_1M: Phy = Phy::Classic { bps: 1_000_000 };
-
-    /// The nominal (arbitration) bit rate [bit/s].
-    pub fn nominal_bps(&self) -> u32 {
-        match *self {
-            Phy::Fd { nominal_bps, .. } => nominal_bps,
-            Phy::Classic { bps } => bps,
-        }
-    }
-
-    /// Largest payload this physical layer carries \[bytes\].
-    pub fn max_payload(&self) -> usize {
-        match self {
-            Phy::Fd { .. } => 64,
-            Phy::Classic { .. } => 8,
-        }
-    }
-
-    /// Duration of `bits` nominal-rate bits \[ns\], rounded up.
-    pub fn nominal_ns(&self, bits: u64) -> u64 {
-        div_ceil(bits * 1_000_000_000, u64::from(self.nominal_bps()))
-    }
-
-    /// Bits of `f` on the wire (exact stuffing), `None` if it does not fit.
-    pub fn frame_bits(&self, f: &FdFrame) -> Option<u32> {
-        match self {
-            Phy::Fd { .. } => Some(exact_bits(f).total()),
-            Phy::Classic { .. } => classic_exact_bits(f.id(), f.data()),
-        }
-    }
-
-    /// Time on the bus of `f` \[ns\] (SOF to the end of intermission), from
-    /// the exact bit length with stuffing over its actual bits; `None` if
-    /// the payload does not fit this layer.
-    pub fn frame_ns(&self, f: &FdFrame) -> Option<u64> {
-        match *self {
-            Phy::Fd {
-                nominal_bps,
-                data_bps,
-            } => {
-                let b = exact_bits(f);
-                let (n, d) = (u128::from(nominal_bps), u128::from(data_bps));
-                let num = (u128::from(b.nominal) * d + u128::from(b.data) * n) * 1_000_000_000;
-                Some(num.div_ceil(n * d) as u64)
-            }
-            Phy::Classic { bps } => {
-                let bits = classic_exact_bits(f.id(), f.data())?;
-                Some(div_ceil(u64::from(bits) * 1_000_000_000, u64::from(bps)))
-            }
-        }
-    }
-}
-
-fn div_ceil(a: u64, b: u64) -> u64 {
-    a.div_ceil(b)
-}
+pub use mdlg_wire::timing::Phy;
 
 /// Bus-wide settings.
 #[derive(Debug, Clone, PartialEq)]
@@ -222,6 +122,8 @@ impl NodeConfig {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use mdlg_wire::timing::exact_bits;
+    use mdlg_wire::FdFrame;
 
     #[test]
     fn frame_time_uses_both_rates() {

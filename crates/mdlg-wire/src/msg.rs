@@ -438,81 +438,179 @@ pub fn pack_stream_with(
     packing: Packing,
     mut emit: impl FnMut(FdFrame),
 ) -> Result<u16, FrameError> {
-    let cfg = &start.config;
-    let (full, tail) = match packing {
-        Packing::Full => (usize::MAX, [64; 3]),
+    let caps = match packing {
+        Packing::Full => FrameCaps::FULL,
         Packing::MinPayload => {
+            let cfg = &start.config;
             let bits = start.bit_len() as usize
                 + rows.iter().map(|r| r.bit_len(cfg) as usize).sum::<usize>();
-            min_payload_plan(bits, start.bit_len() as usize)
+            let (full, tail) = min_payload_plan(bits, start.bit_len() as usize);
+            FrameCaps { full, tail }
         }
     };
-    // Stream bits frame `seq` carries.
-    let cap_of = |seq: u16| {
+    let mut p = SegmentPacker::with_caps(start, caps)?;
+    for r in rows {
+        p.push(r, &mut emit)?;
+    }
+    p.flush(&mut emit)?;
+    Ok(p.next_seq())
+}
+
+/// Payload lengths of the frames of a stream: `full` 64-byte frames, then
+/// the lengths in `tail` (0: 64 again).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+struct FrameCaps {
+    full: usize,
+    tail: [usize; 3],
+}
+
+impl FrameCaps {
+    const FULL: FrameCaps = FrameCaps {
+        full: usize::MAX,
+        tail: [64; 3],
+    };
+
+    /// Stream bits frame `seq` carries.
+    fn bits(&self, seq: u16) -> usize {
         let i = usize::from(seq);
-        let len = if i < full {
+        let len = if i < self.full {
             64
         } else {
-            tail.get(i - full).copied().filter(|&l| l > 0).unwrap_or(64)
+            self.tail
+                .get(i - self.full)
+                .copied()
+                .filter(|&l| l > 0)
+                .unwrap_or(64)
         };
         (len - SEGMENT_HEADER) * 8
-    };
-    let mut seq = 0u16;
-    let mut buf = [0u8; SEGMENT_BITS / 8];
-    let mut w = BitWriter::new(&mut buf);
-    start.write(&mut w).map_err(|_| FrameError::BadLength(64))?;
-    let mut has_start = true;
-    let mut ended = 0u8;
-    let mut flush = |bits: &[u8], has_start: bool, cont: bool, ended: u8, seq: &mut u16| {
+    }
+}
+
+/// Packs a stream into segment frames one row at a time, for a master that
+/// gets rows as an online encoder emits them.
+///
+/// The rows form one continuous bit stream, as in [`pack_stream`]: a row
+/// that does not fit in the rest of a frame starts there and ends in the
+/// next, so [`SegmentPacker::push`] emits a frame each time one fills. The
+/// frame being filled holds only whole rows (and the tail of a row begun in
+/// the frame before); [`SegmentPacker::flush`] sends it early, padded, when
+/// its rows are needed before it fills. Feeding every row then flushing
+/// once gives exactly the frames of [`pack_stream`].
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct SegmentPacker {
+    cfg: StreamConfig,
+    caps: FrameCaps,
+    seq: u16,
+    buf: [u8; SEGMENT_BITS / 8],
+    /// Bits in `buf`.
+    pos: usize,
+    has_start: bool,
+    /// Rows that end in the frame being filled.
+    ended: u8,
+}
+
+impl SegmentPacker {
+    /// A packer whose frame 0 begins with `start`.
+    pub fn new(start: &StartRecord) -> Result<Self, FrameError> {
+        Self::with_caps(start, FrameCaps::FULL)
+    }
+
+    fn with_caps(start: &StartRecord, caps: FrameCaps) -> Result<Self, FrameError> {
+        let mut buf = [0u8; SEGMENT_BITS / 8];
+        let pos = {
+            let mut w = BitWriter::new(&mut buf);
+            start.write(&mut w).map_err(|_| FrameError::BadLength(64))?;
+            w.position()
+        };
+        Ok(Self {
+            cfg: start.config,
+            caps,
+            seq: 0,
+            buf,
+            pos,
+            has_start: true,
+            ended: 0,
+        })
+    }
+
+    /// The sequence number of the next frame emitted.
+    pub fn next_seq(&self) -> u16 {
+        self.seq
+    }
+
+    /// Whether rows wait in the frame being filled (a flush would emit it).
+    pub fn pending(&self) -> bool {
+        self.ended > 0 || self.has_start
+    }
+
+    fn put(&mut self, b: bool) {
+        if b {
+            self.buf[self.pos / 8] |= 1 << (7 - self.pos % 8);
+        }
+        self.pos += 1;
+    }
+
+    fn emit_frame(
+        &mut self,
+        bytes: usize,
+        cont: bool,
+        emit: &mut impl FnMut(FdFrame),
+    ) -> Result<(), FrameError> {
         let f = encode(&Message::Segments(Segments {
-            seq: *seq,
-            has_start,
+            seq: self.seq,
+            has_start: self.has_start,
             cont,
-            rows: ended,
-            bits,
+            rows: self.ended,
+            bits: &self.buf[..bytes],
         }))?;
         emit(f);
-        *seq = seq.wrapping_add(1);
-        Ok::<(), FrameError>(())
-    };
-    for r in rows {
+        self.seq = self.seq.wrapping_add(1);
+        self.has_start = false;
+        self.ended = 0;
+        self.buf = [0u8; SEGMENT_BITS / 8];
+        self.pos = 0;
+        Ok(())
+    }
+
+    /// Appends one row, emitting every frame it fills.
+    pub fn push(&mut self, row: &Row, mut emit: impl FnMut(FdFrame)) -> Result<(), FrameError> {
         let mut rb = [0u8; CARRY_BYTES];
         let mut rw = BitWriter::new(&mut rb);
-        r.write(cfg, &mut rw)
+        row.write(&self.cfg, &mut rw)
             .map_err(|_| FrameError::BadLength(CARRY_BYTES))?;
         let len = rw.position();
-        if ended == u8::MAX {
-            let n = w.bytes();
-            flush(&buf[..n], has_start, false, ended, &mut seq)?;
-            has_start = false;
-            ended = 0;
-            buf = [0u8; SEGMENT_BITS / 8];
-            w = BitWriter::new(&mut buf);
+        if self.ended == u8::MAX {
+            // The row count is one byte: this frame is closed.
+            self.emit_frame(self.pos.div_ceil(8), false, &mut emit)?;
         }
         let mut rr = BitReader::with_bits(&rb, len);
-        while rr.remaining() > cap_of(seq).saturating_sub(w.position()) {
+        while rr.remaining() > self.caps.bits(self.seq).saturating_sub(self.pos) {
             // As much of the row as fits here, the rest in the next frames.
-            let cap = cap_of(seq);
-            let room = cap.saturating_sub(w.position());
+            let cap = self.caps.bits(self.seq);
+            let room = cap.saturating_sub(self.pos);
             for _ in 0..room {
                 let b = rr.bit().map_err(|_| FrameError::BadLength(64))?;
-                w.bit(b).map_err(|_| FrameError::BadLength(64))?;
+                self.put(b);
             }
-            flush(&buf[..cap / 8], has_start, room > 0, ended, &mut seq)?;
-            has_start = false;
-            ended = 0;
-            buf = [0u8; SEGMENT_BITS / 8];
-            w = BitWriter::new(&mut buf);
+            self.emit_frame(cap / 8, room > 0, &mut emit)?;
         }
         while rr.remaining() > 0 {
             let b = rr.bit().map_err(|_| FrameError::BadLength(64))?;
-            w.bit(b).map_err(|_| FrameError::BadLength(64))?;
+            self.put(b);
         }
-        ended += 1;
+        self.ended += 1;
+        Ok(())
     }
-    let n = w.bytes();
-    flush(&buf[..n], has_start, false, ended, &mut seq)?;
-    Ok(seq)
+
+    /// Emits the frame being filled, padded to the next valid length (the
+    /// frame that ends a stream, or one whose rows are needed now).
+    /// Nothing is emitted when it holds no row and no start record.
+    pub fn flush(&mut self, mut emit: impl FnMut(FdFrame)) -> Result<(), FrameError> {
+        if !self.pending() {
+            return Ok(());
+        }
+        self.emit_frame(self.pos.div_ceil(8), false, &mut emit)
+    }
 }
 
 /// Joint-side reader of segment frames: checks sequence numbers, parses the
