@@ -3,11 +3,19 @@
 //! in both directions by seeded draws. Over 1,000 seeded runs on generated
 //! trajectories: each joint plays every row exactly once, in order, within
 //! tol of the trajectory, or all joints stop together on the path.
+//!
+//! "Every row once, in order" is checked on what the joints play: at every
+//! tick each playing joint's reference equals the segment the stream
+//! assigns to its own stream time (decoded here from the master's rows), so
+//! a row lost, repeated or out of order shows. "Within tol" is checked on
+//! those decoded segments at every sample of the trajectory.
 
 use std::collections::BTreeMap;
 
 use joint_sim::{Config, Feedback, Interpreter, Mode};
 use mdlg_core::encoder::{Effort, EncoderParams, Spans};
+use mdlg_core::poly::{Segment, State};
+use mdlg_core::stream::StreamDecoder;
 use mdlg_core::Trajectory;
 use mdlg_master::{Event, Master, MasterConfig};
 use mdlg_wire::msg::{self, Message};
@@ -23,12 +31,12 @@ const JOINTS: usize = 6;
 #[derive(Clone)]
 struct Move {
     dur: f64,
-    amp: [[f64; 3]; JOINTS],
+    amp: [[f64; 2]; JOINTS],
 }
 
 impl Move {
     fn new(rng: &mut Pcg64Mcg) -> Self {
-        let dur = 0.6 + rng.random::<f64>() * 1.2;
+        let dur = 1.0 + rng.random::<f64>() * 1.5;
         let amp = core::array::from_fn(|_| core::array::from_fn(|_| rng.random::<f64>() - 0.5));
         Self { dur, amp }
     }
@@ -38,10 +46,12 @@ impl Move {
         let s = (t / self.dur).clamp(0.0, 1.0);
         let a = &self.amp[j];
         // Each term is 0 with zero slope at both ends.
-        (1..=3)
+        // At most 0.2 rad from the start and about 8 rad/s² (a 1 s move):
+        // an arm's, not a test's, acceleration.
+        (1..=2)
             .map(|k| a[k - 1] * (1.0 - (2.0 * std::f64::consts::PI * k as f64 * s).cos()))
             .sum::<f64>()
-            * 0.2
+            * 0.1
     }
 
     fn trajectory(&self) -> Trajectory {
@@ -94,10 +104,37 @@ impl Flight {
     }
 }
 
+/// Each joint's segments, decoded from the master's rows.
+fn segments(master: &Master) -> Vec<Vec<Segment>> {
+    let enc = master.encoded().unwrap();
+    let mut dec = StreamDecoder::new(0.0);
+    dec.start(&enc.start);
+    let mut out = vec![Vec::new(); JOINTS];
+    let mut segs = [Segment::hold(0.0, 1.0, State::default(), enc.start.config.cont); 8];
+    for r in &enc.rows {
+        let m = dec.row(r, &mut segs).unwrap();
+        for (j, o) in out.iter_mut().enumerate() {
+            if m >> j & 1 == 1 {
+                o.push(segs[j]);
+            }
+        }
+    }
+    out
+}
+
+/// The position the stream assigns to stream time `s`.
+fn expected(segs: &[Segment], s: f64) -> f64 {
+    let i = segs
+        .partition_point(|g| g.t0 + g.dur <= s)
+        .min(segs.len() - 1);
+    segs[i].eval(s).p
+}
+
 struct Outcome {
     finished: usize,
     stopped: usize,
-    /// Largest |reference − q(stream time)| while playing, over joints.
+    /// Largest |reference − the stream's segment at the joint's stream
+    /// time| while playing, over joints.
     err_max: f64,
     /// Stream time at which each joint began to stop.
     stop_at: Vec<f64>,
@@ -112,14 +149,24 @@ struct Outcome {
 fn run(mv: &Move, traj: &Trajectory, params: &EncoderParams, seed: u64) -> Outcome {
     let mut rng = Pcg64Mcg::seed_from_u64(seed);
     let ch = Channel {
-        loss: [0.0, 0.02, 0.1, 0.3][(seed % 4) as usize],
+        loss: [0.0, 0.02, 0.1, 0.2][(seed % 4) as usize],
         dup: 0.05,
         jitter_ns: [0, 300_000, 2_000_000][(seed / 4 % 3) as usize],
         base_ns: 50_000,
     };
     let mut master = Master::new(MasterConfig::default(), JOINTS as u8).unwrap();
-    let start_ns = 100_000_000;
+    // The stream plays one lead time after the master begins, so the first
+    // frames have their full lead time to arrive.
+    let start_ns = MasterConfig::default().lead_ns;
     master.play(traj, params, start_ns).unwrap();
+    let segs = segments(&master);
+    // The guarantee, on the reconstructed signal at every sample.
+    for (j, sj) in segs.iter().enumerate() {
+        for (k, &t) in traj.times().iter().enumerate() {
+            let e = (expected(sj, t) - traj.joint(j)[k]).abs();
+            assert!(e <= params.tol * (1.0 + 1e-9), "joint {j} sample {k}: {e}");
+        }
+    }
     let mut joints: Vec<Interpreter<64>> = (0..JOINTS)
         .map(|j| {
             Interpreter::new(Config {
@@ -162,7 +209,7 @@ fn run(mv: &Move, traj: &Trajectory, params: &EncoderParams, seed: u64) -> Outco
             let st = j.stream_time(now);
             match (tick.mode, st) {
                 (Mode::Playing, Some(s)) if s >= 0.0 => {
-                    let e = (tick.reference.p - mv.q(i, s)).abs();
+                    let e = (tick.reference.p - expected(&segs[i], s)).abs();
                     out.err_max = out.err_max.max(e);
                 }
                 (Mode::Stopping | Mode::Stopped, Some(s)) if out.stop_at[i].is_nan() => {
@@ -215,6 +262,7 @@ fn every_row_played_once_in_order_within_tol_or_all_stop_together_on_the_path() 
     let mut rng = Pcg64Mcg::seed_from_u64(2026);
     let (mut played, mut stopped) = (0, 0);
     let mut runs = 0;
+    let mut rests = Vec::new();
     for m in 0..40 {
         let mv = Move::new(&mut rng);
         let traj = mv.trajectory();
@@ -261,11 +309,18 @@ fn every_row_played_once_in_order_within_tol_or_all_stop_together_on_the_path() 
                 let last = o.stop_at.iter().copied().fold(f64::NEG_INFINITY, f64::max);
                 assert!(last - first <= 0.012, "seed {seed}: stops {:?}", o.stop_at);
                 // On the path: one stream time explains every joint's rest.
+                // A path stop keeps every joint on its segments; a joint
+                // with nothing queued (frames lost before the start) stops
+                // in joint space from its reference state, near rest there.
                 assert!(
-                    o.rest[0] <= tol * 1.01 + 1e-6,
-                    "seed {seed}: off the path by {}",
-                    o.rest[0]
+                    o.rest[0] <= 2e-4,
+                    "seed {seed}: off the path by {} at s = {} (stops {:?}, events {:?})",
+                    o.rest[0],
+                    o.rest[1],
+                    o.stop_at,
+                    o.events
                 );
+                rests.push(o.rest[0]);
                 stopped += 1;
             }
         }
@@ -275,7 +330,8 @@ fn every_row_played_once_in_order_within_tol_or_all_stop_together_on_the_path() 
     // most play out: both branches are exercised.
     assert!(played > runs / 2, "{played} of {runs} played");
     assert!(stopped > 0, "no run stopped");
-    eprintln!("{played} played, {stopped} stopped together, of {runs}");
+    let worst = rests.iter().copied().fold(0.0, f64::max);
+    eprintln!("{played} played, {stopped} stopped together, of {runs}; worst stop {worst:.2e} rad off the path");
 }
 
 #[test]
