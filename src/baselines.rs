@@ -95,10 +95,8 @@ impl Kind {
 
 /// First identifier of the paper method's per-joint frames (`0x1E0 + joint`).
 pub const ID_PAPER: u16 = 0x1E0;
-/// PVT position unit \[rad\].
-pub const PVT_P_UNIT: f64 = 1e-8;
-/// PVT velocity unit [rad/s].
-pub const PVT_V_UNIT: f64 = 1e-6;
+use crate::pvt::PvtRecord;
+pub use crate::pvt::{PVT_P_UNIT, PVT_V_UNIT};
 
 /// Why a baseline could not encode or decode.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -284,36 +282,6 @@ fn largest(lo: usize, hi: usize, ok: impl Fn(usize) -> bool) -> usize {
 }
 
 // ------------------------------------------------------------------ PVT
-
-#[derive(Debug, Clone, Copy, PartialEq)]
-struct PvtRecord {
-    p: i32,
-    v: i32,
-    dt_ms: u8,
-}
-
-impl PvtRecord {
-    fn bytes(&self) -> [u8; 8] {
-        let mut b = [0u8; 8];
-        b[..4].copy_from_slice(&self.p.to_le_bytes());
-        b[4..7].copy_from_slice(&self.v.to_le_bytes()[..3]);
-        b[7] = self.dt_ms;
-        b
-    }
-    /// A record, or None for padding (time 0 after the first record).
-    fn from_bytes(b: &[u8], first: bool) -> Option<Self> {
-        let dt_ms = b[7];
-        if dt_ms == 0 && !first {
-            return None;
-        }
-        let v = i32::from_le_bytes([b[4], b[5], b[6], 0]);
-        Some(Self {
-            p: i32::from_le_bytes([b[0], b[1], b[2], b[3]]),
-            v: (v << 8) >> 8,
-            dt_ms,
-        })
-    }
-}
 
 /// Knots (time \[s\], position, velocity) of a record list.
 fn pvt_knots(recs: &[PvtRecord]) -> Vec<(f64, f64, f64)> {

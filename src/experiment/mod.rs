@@ -4,29 +4,19 @@
 //! references and drive `joint-sim` motor models, and `arm-sim` moves the
 //! arm; the tool path is read from Rapier's link poses.
 //!
-//! Methods and their frames (identifiers outside MDLg's own set are the
-//! baselines' and are documented here, not in the wire format):
-//! - `mdlg`: the default encoder; `mdlg-wire` segment frames (0x100) sent
-//!   ahead of need (at most [`LEAD_S`] early, all of them before the start
-//!   if they fit), `Start`/`End` control (0x010), time sync every 100 ms
-//!   (0x020); joints run `joint-sim`'s interpreter.
-//! - `paper`: the published method (`mdlg_core::paper`); its grown atoms
-//!   travel first as setup frames (0x183, f32 samples), its α and β as f32
-//!   in 64-byte frames (0x182, 4-byte header + 15 numbers) ahead of need.
-//!   The joints play the encoder's in-memory result once the frames that
-//!   carry a segment have arrived (the frames are sized, sent and timed, not
-//!   parsed).
-//! - `csp-1khz`: six INT32 targets (10 nrad units) in one 24-byte broadcast
-//!   (0x180) per 1 ms cycle, three cycles ahead; the drive interpolates
-//!   with Catmull–Rom velocities.
-//! - `stream-25ms`: the same at 25 ms (what the paper's simulation fed).
-//! - `pvt`: 8-byte PVT records per joint (position i32 in 10 nrad, velocity
-//!   24-bit in µrad/s, time u8 in ms to the next knot), six per 48-byte
-//!   frame (0x181), knots chosen greedily (common to all joints) so that
-//!   Hermite interpolation meets `tol`.
+//! This module keeps the wiring (bus, drives, physics, metrics); each
+//! method's master and joint side is a file of its own in `methods/`:
+//! - `mdlg`: the default encoder through [`mdlg_master::Master`] (segment
+//!   frames 0x100, `Start`/`End` 0x010, time syncs 0x020); joints run
+//!   `joint-sim`'s interpreter.
+//! - `paper`: the published method; atoms as a setup transfer (0x080), α
+//!   and β in 64-byte frames (0x182).
+//! - `csp-1khz`, `stream-25ms`: set-points (0x180) every 1 ms / 25 ms.
+//! - `pvt`: PVT records (0x181), knots common to all joints.
 
 pub mod faults;
 mod knots;
+mod methods;
 pub mod output;
 
 use std::sync::Arc;
@@ -34,15 +24,16 @@ use std::sync::Arc;
 use arm_sim::{Arm, ArmConfig, Chain, Circle};
 use bus_sim::{Bus, BusConfig, NodeConfig, NodeId, Phy};
 use joint_sim::motor::{Axis, DriveParams, IRB4600_LOAD_INERTIA};
-use joint_sim::{Config as JointConfig, Feedback, Interpreter, Mode};
-use mdlg_core::encoder::{encode, EncoderParams};
-use mdlg_core::paper::{self, PaperEncoding, PaperParams};
-use mdlg_core::poly::{Continuity, State};
+use joint_sim::Feedback;
+use mdlg_core::poly::State;
 use mdlg_core::Trajectory;
-use mdlg_wire::msg::{self, Command, Fault, Message};
+use mdlg_master::{Master, TxKind};
+use mdlg_wire::msg::{self, Fault, Message};
 use mdlg_wire::timing::exact_bits;
 use mdlg_wire::FdFrame;
 use serde::Serialize;
+
+use methods::{q_at, Plan, Planned, Side, DT_NS, ID_PAPER, ID_PVT, ID_SETPOINT};
 
 pub use faults::{FaultSpec, FaultSpecError};
 pub use knots::{Knot, KnotPlayer};
@@ -51,7 +42,6 @@ pub use knots::{Knot, KnotPlayer};
 pub const LEAD_S: f64 = 0.3;
 /// Servo tick and physics step \[s\].
 pub const DT: f64 = 1e-3;
-const DT_NS: u64 = 1_000_000;
 /// Status period of every joint \[s\].
 pub const STATUS_PERIOD_S: f64 = 0.01;
 
@@ -212,639 +202,76 @@ pub struct MethodRun {
     pub start_ns: u64,
 }
 
-/// A frame the master sends.
-#[derive(Debug, Clone, Copy)]
-struct Planned {
-    at_ns: u64,
-    frame: FdFrame,
-    deadline_ns: Option<u64>,
-    setup: bool,
+/// Trajectory frames a master got onto the bus.
+#[derive(Debug, Default)]
+struct TrajStats {
+    frames: u64,
+    payload_bytes: u64,
+    wire_bits: u64,
+    setup_bytes: u64,
 }
 
-enum Side {
-    Mdlg(Box<Interpreter<64>>),
-    Knots {
-        player: KnotPlayer,
-        pvt: bool,
-        next_t: f64,
-        period: f64,
-        /// Stream start on the bus clock \[ns\]: a set-point's cycle is read
-        /// from its arrival, as a CSP drive reads it from the SYNC cycle.
-        start_ns: u64,
-    },
-    Paper {
-        enc: Arc<PaperEncoding>,
-        joint: usize,
-        /// Stream time up to which the frames have arrived \[s\].
-        covered: f64,
-        /// Frame coverage: (seq → stream time it makes playable).
-        coverage: Arc<Vec<f64>>,
-        setup_needed: u64,
-        setup_got: u64,
-        got: Vec<bool>,
-        last: State,
-        underruns: u64,
+impl TrajStats {
+    fn count(&mut self, f: &FdFrame) {
+        self.frames += 1;
+        self.payload_bytes += f.data().len() as u64;
+        self.wire_bits += u64::from(exact_bits(f).total());
+    }
+}
+
+/// The master side of a run: MDLg's library master, or a baseline's frames
+/// planned up front.
+enum Sender {
+    Master(Box<Master>),
+    Fixed {
+        frames: Vec<Planned>,
+        next: usize,
+        pending: std::collections::VecDeque<Planned>,
     },
 }
 
-/// Set-point unit \[rad\].
-const SP_UNIT: f64 = 1e-8;
-/// PVT velocity unit [rad/s].
-const PVT_V_UNIT: f64 = 1e-6;
-const ID_SETPOINT: u16 = 0x180;
-const ID_PVT: u16 = 0x181;
-const ID_PAPER: u16 = 0x182;
-
-fn q_at(traj: &Trajectory, k: usize) -> [f64; 6] {
-    core::array::from_fn(|j| {
-        if j < traj.joints() {
-            traj.joint(j)[k.min(traj.len() - 1)]
-        } else {
-            0.0
-        }
-    })
-}
-
-fn setpoint_frame(q: &[f64; 6]) -> FdFrame {
-    let mut d = [0u8; 24];
-    for j in 0..6 {
-        let z = (q[j] / SP_UNIT)
-            .round()
-            .clamp(i32::MIN as f64, i32::MAX as f64) as i32;
-        d[4 * j..4 * j + 4].copy_from_slice(&z.to_le_bytes());
-    }
-    FdFrame::new(ID_SETPOINT, &d).expect("24 bytes")
-}
-
-fn pvt_frame(q: &[f64; 6], v: &[f64; 6], dur_ms: u8) -> FdFrame {
-    let mut d = [0u8; 48];
-    for j in 0..6 {
-        let p = (q[j] / SP_UNIT)
-            .round()
-            .clamp(i32::MIN as f64, i32::MAX as f64) as i32;
-        let vv = (v[j] / PVT_V_UNIT)
-            .round()
-            .clamp(-(1 << 23) as f64, ((1 << 23) - 1) as f64) as i32;
-        d[8 * j..8 * j + 4].copy_from_slice(&p.to_le_bytes());
-        d[8 * j + 4..8 * j + 7].copy_from_slice(&vv.to_le_bytes()[..3]);
-        d[8 * j + 7] = dur_ms;
-    }
-    FdFrame::new(ID_PVT, &d).expect("48 bytes")
-}
-
-fn i24(b: &[u8]) -> i32 {
-    let x = i32::from_le_bytes([b[0], b[1], b[2], 0]);
-    (x << 8) >> 8
-}
-
-impl Side {
-    fn on_frame(&mut self, f: &FdFrame, now_ns: u64, joint: usize) -> bool {
+impl Sender {
+    /// Hands every frame due by `now` to the bus (a refused frame waits for
+    /// the next tick).
+    fn transmit(&mut self, bus: &mut Bus, node: NodeId, now: u64, stats: &mut TrajStats) {
         match self {
-            Side::Mdlg(ip) => ip.on_frame(f, now_ns).is_ok(),
-            Side::Knots {
-                player,
-                pvt,
-                next_t,
-                period,
-                start_ns,
+            Sender::Master(m) => {
+                while let Some(tx) = m.poll_transmit(now) {
+                    let at = tx.at_ns.max(bus.now_ns());
+                    if bus.send(node, tx.frame, at, tx.deadline_ns).is_err() {
+                        m.requeue(tx);
+                        break;
+                    }
+                    // Halts are the stop's, not the trajectory's, traffic.
+                    if !matches!(tx.kind, TxKind::Halt | TxKind::EmergencyStop) {
+                        stats.count(&tx.frame);
+                    }
+                }
+            }
+            Sender::Fixed {
+                frames,
+                next,
+                pending,
             } => {
-                let d = f.data();
-                match (f.id(), *pvt) {
-                    (ID_SETPOINT, false) if d.len() == 24 => {
-                        let z = i32::from_le_bytes(d[4 * joint..4 * joint + 4].try_into().unwrap());
-                        if now_ns >= *start_ns {
-                            // Sent three cycles ahead of its knot.
-                            let cycles = ((now_ns - *start_ns) as f64 * 1e-9 / *period).floor();
-                            *next_t = (cycles + 3.0) * *period;
-                        }
-                        player.push(Knot {
-                            t: *next_t,
-                            p: f64::from(z) * SP_UNIT,
-                            v: None,
-                        });
-                        *next_t += *period;
-                        true
-                    }
-                    (ID_PVT, true) if d.len() == 48 => {
-                        let r = &d[8 * joint..8 * joint + 8];
-                        let p = f64::from(i32::from_le_bytes(r[..4].try_into().unwrap())) * SP_UNIT;
-                        let v = f64::from(i24(&r[4..7])) * PVT_V_UNIT;
-                        player.push(Knot {
-                            t: *next_t,
-                            p,
-                            v: Some(v),
-                        });
-                        *next_t += f64::from(r[7]) * 1e-3;
-                        true
-                    }
-                    (msg::ID_CONTROL, _) => {
-                        if let Ok(Message::Control {
-                            cmd: Command::End, ..
-                        }) = msg::decode(f)
-                        {
-                            player.complete = true;
-                        }
-                        true
-                    }
-                    _ => false,
+                while *next < frames.len() && frames[*next].at_ns <= now {
+                    pending.push_back(frames[*next]);
+                    *next += 1;
                 }
-            }
-            Side::Paper {
-                covered,
-                coverage,
-                setup_got,
-                setup_needed,
-                got,
-                ..
-            } => {
-                match f.id() {
-                    mdlg_wire::setup::ID_SETUP => *setup_got += 1,
-                    ID_PAPER => {
-                        let seq = usize::from(u16::from_le_bytes([f.data()[0], f.data()[1]]));
-                        if seq < got.len() {
-                            got[seq] = true;
-                        }
-                        // Playable up to the first frame not yet received.
-                        let first_missing = got.iter().position(|g| !g).unwrap_or(got.len());
-                        *covered = coverage
-                            .get(first_missing)
-                            .copied()
-                            .unwrap_or(f64::INFINITY);
+                while let Some(p) = pending.front().copied() {
+                    let at = p.at_ns.max(bus.now_ns());
+                    if bus.send(node, p.frame, at, p.deadline_ns).is_err() {
+                        break;
                     }
-                    _ => return false,
+                    pending.pop_front();
+                    if p.setup {
+                        stats.setup_bytes += p.frame.data().len() as u64;
+                    } else {
+                        stats.count(&p.frame);
+                    }
                 }
-                let _ = setup_needed;
-                true
             }
         }
     }
-
-    /// Reference at stream time `ts` (local time `now_ns`).
-    fn tick(
-        &mut self,
-        now_ns: u64,
-        ts: f64,
-        fb: Feedback,
-        hold: &State,
-    ) -> (State, bool, u64, Option<FdFrame>) {
-        match self {
-            Side::Mdlg(ip) => {
-                let t = ip.tick(now_ns, Some(fb));
-                let stopped = matches!(t.mode, Mode::Stopping | Mode::Stopped);
-                (t.reference, stopped, 0, t.status)
-            }
-            Side::Knots { player, .. } => {
-                let s = player.eval(ts).unwrap_or(*hold);
-                (s, false, player.underruns, None)
-            }
-            Side::Paper {
-                enc,
-                joint,
-                covered,
-                setup_got,
-                setup_needed,
-                last,
-                underruns,
-                ..
-            } => {
-                let tt = ts.max(0.0);
-                if *setup_got >= *setup_needed && tt < *covered {
-                    let pj = &enc.joints[*joint];
-                    let p = |t: f64| pj.eval(enc.t0, t);
-                    let h = DT;
-                    let (pm, p0, pp) = (p(tt - h), p(tt), p(tt + h));
-                    *last = State {
-                        p: p0,
-                        v: (pp - pm) / (2.0 * h),
-                        a: (pp - 2.0 * p0 + pm) / (h * h),
-                    };
-                } else if ts >= 0.0 {
-                    *underruns += 1;
-                    last.v = 0.0;
-                    last.a = 0.0;
-                } else {
-                    *last = *hold;
-                }
-                (*last, false, *underruns, None)
-            }
-        }
-    }
-}
-
-/// Greedy PVT knots: from each knot, the farthest next knot (≤ 255 ms)
-/// such that Hermite interpolation with the exact knot velocities meets
-/// `tol` at every 1 ms sample of every joint.
-fn pvt_knots(traj: &Trajectory, tol: f64) -> Vec<usize> {
-    let n = traj.len();
-    let vel = |j: usize, k: usize| -> f64 {
-        let q = traj.joint(j);
-        if k == 0 || k + 1 >= n {
-            0.0
-        } else {
-            (q[k + 1] - q[k - 1]) / (2.0 * DT)
-        }
-    };
-    let fits = |a: usize, b: usize| -> bool {
-        for j in 0..traj.joints() {
-            let q = traj.joint(j);
-            let h = (b - a) as f64 * DT;
-            // What the drive will get: positions and velocities quantised.
-            let qp = |x: f64| (x / SP_UNIT).round() * SP_UNIT;
-            let qv = |x: f64| (x / PVT_V_UNIT).round() * PVT_V_UNIT;
-            let (v0, v1) = (qv(vel(j, a)) * h, qv(vel(j, b)) * h);
-            let (pa, pb) = (qp(q[a]), qp(q[b]));
-            for k in a + 1..b {
-                let s = (k - a) as f64 / (b - a) as f64;
-                let (p, _, _) = knots::hermite(pa, v0, pb, v1, s);
-                if (p - q[k]).abs() > tol {
-                    return false;
-                }
-            }
-        }
-        true
-    };
-    let mut out = vec![0];
-    let mut a = 0;
-    while a + 1 < n {
-        let mut best = a + 1;
-        let mut b = a + 1;
-        while b < n && b - a <= 255 {
-            if fits(a, b) {
-                best = b;
-            } else if b - a > 8 {
-                break;
-            }
-            b += 1;
-        }
-        out.push(best);
-        a = best;
-    }
-    out
-}
-
-struct Plan {
-    frames: Vec<Planned>,
-    numbers: u64,
-    start_ns: u64,
-}
-
-fn control(cmd: Command, at_us: u32) -> FdFrame {
-    msg::encode(&Message::Control { cmd, at_us }).expect("8 bytes")
-}
-
-fn plan(setup: &Setup, method: Method) -> anyhow::Result<(Plan, Vec<Side>)> {
-    let traj = &setup.traj;
-    let n = traj.len();
-    let duration = traj.duration();
-    let phy = setup.phy;
-    let frame_ns = |f: &FdFrame| phy.frame_ns(f).unwrap_or(200_000);
-    let mut frames = Vec::new();
-    let base_start = 100 * DT_NS;
-    let at = |start: u64, t: f64| start + (t * 1e9).round() as u64;
-    let lead_ns = (LEAD_S * 1e9) as u64;
-    let mut sides = Vec::new();
-    let (numbers, start_ns) = match method {
-        Method::Mdlg => {
-            let enc = encode(
-                traj,
-                &EncoderParams {
-                    tol: setup.tol,
-                    continuity: Continuity::C1,
-                    ..EncoderParams::default()
-                },
-            )?;
-            let start = base_start;
-            let tick = enc.start.config.tick();
-            let mut sched = mdlg_core::stream::Schedule::new(enc.start.config.joints);
-            let mut row_i = 0usize;
-            let mut k = 0u64;
-            let mut out = Vec::new();
-            let rows = enc.rows.clone();
-            msg::pack_stream(&enc.start, &rows, |f| out.push(f))?;
-            let mut slot = 0u64;
-            for f in out {
-                // Rows in this frame: read its header.
-                let nrows = usize::from(f.data()[3]);
-                // Needed when its first row starts: when the segments that
-                // row continues end.
-                let needed = at(start, sched.start() as f64 * tick);
-                let send = needed.saturating_sub(lead_ns).max(slot);
-                frames.push(Planned {
-                    at_ns: send,
-                    frame: f,
-                    deadline_ns: Some(needed),
-                    setup: false,
-                });
-                slot = send + frame_ns(&f);
-                for r in &rows[row_i..(row_i + nrows).min(rows.len())] {
-                    sched.advance(r);
-                }
-                row_i += nrows;
-                k += 1;
-            }
-            let _ = k;
-            // Control frames go out after the segment frames they follow,
-            // never at a time-sync instant (a sync queued behind them would
-            // arrive late).
-            let last = frames.last().map_or(0, |p| p.at_ns + frame_ns(&p.frame));
-            let after_first = frames.first().map_or(0, |p| p.at_ns + frame_ns(&p.frame));
-            frames.push(Planned {
-                at_ns: after_first,
-                frame: control(Command::Start, (start / 1000) as u32),
-                deadline_ns: Some(start),
-                setup: false,
-            });
-            frames.push(Planned {
-                at_ns: last,
-                frame: control(Command::End, (last / 1000) as u32),
-                deadline_ns: None,
-                setup: false,
-            });
-            // Two more copies of each, 20 and 40 ms later, against loss.
-            for d in [20 * DT_NS, 40 * DT_NS] {
-                frames.push(Planned {
-                    at_ns: after_first + d,
-                    frame: control(Command::Start, (start / 1000) as u32),
-                    deadline_ns: None,
-                    setup: false,
-                });
-                frames.push(Planned {
-                    at_ns: last + d,
-                    frame: control(Command::End, ((last + d) / 1000) as u32),
-                    deadline_ns: None,
-                    setup: false,
-                });
-            }
-            let numbers: u64 = rows
-                .iter()
-                .map(|r| r.blocks.iter().map(|b| u64::from(b.n)).sum::<u64>())
-                .sum();
-            for j in 0..6 {
-                sides.push(Side::Mdlg(Box::new(Interpreter::new(JointConfig {
-                    joint: j as u8,
-                    status_period_us: (STATUS_PERIOD_S * 1e6) as u32,
-                    ..JointConfig::default()
-                }))));
-            }
-            (numbers, start)
-        }
-        Method::Paper => {
-            let pe = Arc::new(paper::encode(traj, &PaperParams::default())?);
-            let cost = pe.cost_of(|_| true);
-            // Setup: the grown atoms as f32 samples in one setup transfer
-            // (descriptor with length and CRC-32, then 61-byte chunks).
-            let (setup, _) = crate::baselines::paper_frames(&pe)?;
-            let setup_frames = setup.len() as u64;
-            let mut t = 0u64;
-            for f in setup {
-                frames.push(Planned {
-                    at_ns: t,
-                    frame: f,
-                    deadline_ns: None,
-                    setup: true,
-                });
-                t += frame_ns(&f);
-            }
-            let start = base_start.max(t + 20 * DT_NS).div_ceil(DT_NS) * DT_NS;
-            // Realtime: each segment's α (and β) in start-time order.
-            let mut segs: Vec<(f64, usize)> = Vec::new();
-            for pj in &pe.joints {
-                let mut st = 0.0;
-                for s in &pj.segments {
-                    segs.push((st, s.alpha.len() + 1));
-                    st += s.beta * pj.t_s;
-                }
-            }
-            segs.sort_by(|a, b| a.0.total_cmp(&b.0));
-            let mut coverage = Vec::new();
-            let mut numbers_in = 0usize;
-            let mut frame_first: Option<f64> = None;
-            let mut seq = 0u16;
-            let mut slot = 0u64;
-            let mut flush = |first: f64, count: usize, seq: &mut u16, frames: &mut Vec<Planned>| {
-                let mut d = [0u8; 64];
-                d[..2].copy_from_slice(&seq.to_le_bytes());
-                d[2] = count as u8;
-                let f = FdFrame::padded(ID_PAPER, &d[..4 + 4 * count]).expect("≤ 64 bytes");
-                let needed = at(start, first);
-                let send = needed.saturating_sub(lead_ns).max(slot);
-                slot = send + frame_ns(&f);
-                frames.push(Planned {
-                    at_ns: send,
-                    frame: f,
-                    deadline_ns: Some(needed),
-                    setup: false,
-                });
-                *seq += 1;
-            };
-            for &(st, cnt) in &segs {
-                let mut left = cnt;
-                while left > 0 {
-                    let first = *frame_first.get_or_insert(st);
-                    let take = left.min(15 - numbers_in);
-                    numbers_in += take;
-                    left -= take;
-                    if numbers_in == 15 {
-                        coverage.push(first);
-                        flush(first, 15, &mut seq, &mut frames);
-                        numbers_in = 0;
-                        frame_first = None;
-                    }
-                }
-            }
-            if numbers_in > 0 {
-                coverage.push(frame_first.unwrap_or(0.0));
-                flush(
-                    frame_first.unwrap_or(0.0),
-                    numbers_in,
-                    &mut seq,
-                    &mut frames,
-                );
-            }
-            // Frame k makes the stream playable up to frame k+1's first segment.
-            let mut cov: Vec<f64> = coverage.iter().skip(1).copied().collect();
-            cov.push(f64::INFINITY);
-            // Playable up to cov[first missing - 1]; store shifted so that
-            // coverage[m] = playable-until when frames 0..m arrived.
-            let mut until = vec![0.0];
-            until.extend(cov);
-            let until = Arc::new(until);
-            let nframes = seq as usize;
-            for j in 0..6 {
-                sides.push(Side::Paper {
-                    enc: pe.clone(),
-                    joint: j.min(pe.joints.len() - 1),
-                    covered: 0.0,
-                    coverage: until.clone(),
-                    setup_needed: setup_frames,
-                    setup_got: 0,
-                    got: vec![false; nframes],
-                    last: State {
-                        p: traj.joint(j.min(traj.joints() - 1))[0],
-                        v: 0.0,
-                        a: 0.0,
-                    },
-                    underruns: 0,
-                });
-            }
-            (cost.coefficients_and_beta as u64, start)
-        }
-        Method::Csp1k | Method::Stream25 => {
-            let step = if method == Method::Csp1k { 1 } else { 25 };
-            let period = step as f64 * DT;
-            let start = base_start;
-            let mut k = 0usize;
-            let mut i = 0u64;
-            while k < n {
-                let f = setpoint_frame(&q_at(traj, k));
-                let t_k = k as f64 * DT;
-                // Needed when playback reaches knot k − 2 (Catmull–Rom).
-                let needed = at(start, (t_k - 2.0 * period).max(0.0));
-                let send = at(start, t_k - 3.0 * period).min(needed);
-                let send = if t_k < 3.0 * period {
-                    i * frame_ns(&f)
-                } else {
-                    send
-                };
-                frames.push(Planned {
-                    at_ns: send,
-                    frame: f,
-                    deadline_ns: Some(needed),
-                    setup: false,
-                });
-                i += 1;
-                if k + 1 == n {
-                    break;
-                }
-                k = (k + step).min(n - 1);
-            }
-            let last = frames.last().map_or(0, |p| p.at_ns);
-            frames.push(Planned {
-                at_ns: last,
-                frame: control(Command::End, (last / 1000) as u32),
-                deadline_ns: None,
-                setup: false,
-            });
-            for _ in 0..6 {
-                sides.push(Side::Knots {
-                    player: KnotPlayer::default(),
-                    pvt: false,
-                    next_t: 0.0,
-                    period,
-                    start_ns: start,
-                });
-            }
-            (6 * i, start)
-        }
-        Method::Pvt => {
-            let ks = pvt_knots(traj, setup.tol);
-            let start = base_start;
-            let vel = |j: usize, k: usize| -> f64 {
-                if j >= traj.joints() || k == 0 || k + 1 >= n {
-                    0.0
-                } else {
-                    (traj.joint(j)[k + 1] - traj.joint(j)[k - 1]) / (2.0 * DT)
-                }
-            };
-            let mut slot = 0u64;
-            for (i, &k) in ks.iter().enumerate() {
-                let dur = ks.get(i + 1).map_or(0, |&b| (b - k) as u8);
-                let v: [f64; 6] = core::array::from_fn(|j| vel(j, k));
-                let f = pvt_frame(&q_at(traj, k), &v, dur);
-                // Knot i is needed when playback enters the interval before it.
-                let prev = if i == 0 { 0 } else { ks[i - 1] };
-                let needed = at(start, prev as f64 * DT);
-                let send = needed.saturating_sub(20 * DT_NS).max(slot);
-                slot = send + frame_ns(&f);
-                frames.push(Planned {
-                    at_ns: send,
-                    frame: f,
-                    deadline_ns: Some(needed),
-                    setup: false,
-                });
-            }
-            let last = frames.last().map_or(0, |p| p.at_ns);
-            frames.push(Planned {
-                at_ns: last,
-                frame: control(Command::End, (last / 1000) as u32),
-                deadline_ns: None,
-                setup: false,
-            });
-            for _ in 0..6 {
-                sides.push(Side::Knots {
-                    player: KnotPlayer::default(),
-                    pvt: true,
-                    next_t: 0.0,
-                    period: 0.0,
-                    start_ns: start,
-                });
-            }
-            (3 * 6 * ks.len() as u64, start)
-        }
-    };
-    let last_segment_ns = frames
-        .iter()
-        .filter(|p| p.frame.id() == msg::ID_SEGMENTS)
-        .map(|p| p.at_ns)
-        .max()
-        .unwrap_or(0);
-    if method == Method::Mdlg {
-        // Time sync every 100 ms until the end, stamped with the expected
-        // delivery instant (controller delay + frame + processing).
-        let end = start_ns + (duration * 1e9) as u64 + 300 * DT_NS;
-        let mut t = 0u64;
-        let mut seq = 0u8;
-        let node = NodeConfig::new("");
-        while t <= end {
-            // The stamp changes the frame's stuffing, hence its length:
-            // iterate to the fixed point (two or three rounds).
-            let mut f = msg::encode(&Message::TimeSync { seq, time_ns: t }).expect("8 bytes");
-            for _ in 0..4 {
-                let lat = node.tx_delay_ns + frame_ns(&f) - phy.nominal_ns(3) + node.rx_delay_ns;
-                f = msg::encode(&Message::TimeSync {
-                    seq,
-                    time_ns: t + lat,
-                })
-                .expect("8 bytes");
-            }
-            frames.push(Planned {
-                at_ns: t,
-                frame: f,
-                deadline_ns: None,
-                setup: false,
-            });
-            // Start and End again every second, 0.5 ms after a sync (never
-            // at a sync instant): a joint that lost them learns them late
-            // rather than never (both are idempotent).
-            if t > 0 && t % (1000 * DT_NS) == 0 {
-                frames.push(Planned {
-                    at_ns: t + DT_NS / 2,
-                    frame: control(Command::Start, (start_ns / 1000) as u32),
-                    deadline_ns: None,
-                    setup: false,
-                });
-                if t > last_segment_ns {
-                    frames.push(Planned {
-                        at_ns: t + DT_NS / 2,
-                        frame: control(Command::End, (t / 1000) as u32),
-                        deadline_ns: None,
-                        setup: false,
-                    });
-                }
-            }
-            seq = seq.wrapping_add(1);
-            t += 100 * DT_NS;
-        }
-    }
-    frames.sort_by_key(|p| p.at_ns);
-    Ok((
-        Plan {
-            frames,
-            numbers,
-            start_ns,
-        },
-        sides,
-    ))
 }
 
 fn path_error(setup: &Setup, ts: f64, p: &nalgebra::Vector3<f64>) -> f64 {
@@ -863,16 +290,45 @@ fn path_error(setup: &Setup, ts: f64, p: &nalgebra::Vector3<f64>) -> f64 {
 
 /// Runs one method through bus, joints and arm.
 pub fn run(setup: &Setup, method: Method) -> anyhow::Result<MethodRun> {
-    let (plan, mut sides) = plan(setup, method)?;
-    let max = setup.phy.max_payload();
-    if let Some(p) = plan.frames.iter().find(|p| p.frame.data().len() > max) {
-        anyhow::bail!(
-            "method {}: its {}-byte frames do not fit this bus ({} bytes at most)",
-            method.name(),
-            p.frame.data().len(),
-            max
-        );
-    }
+    let (mut sender, numbers, start_ns, mut sides) = match method {
+        Method::Mdlg => {
+            let (m, numbers, sides) = methods::mdlg::plan(setup)?;
+            (
+                Sender::Master(Box::new(m)),
+                numbers,
+                methods::BASE_START_NS,
+                sides,
+            )
+        }
+        _ => {
+            let p = match method {
+                Method::Paper => methods::paper::plan(setup)?,
+                Method::Pvt => methods::pvt::plan(setup)?,
+                _ => methods::csp::plan(setup, method)?,
+            };
+            let max = setup.phy.max_payload();
+            if let Some(f) = p.frames.iter().find(|f| f.frame.data().len() > max) {
+                anyhow::bail!(
+                    "method {}: its {}-byte frames do not fit this bus ({} bytes at most)",
+                    method.name(),
+                    f.frame.data().len(),
+                    max
+                );
+            }
+            let Plan {
+                frames,
+                numbers,
+                start_ns,
+                sides,
+            } = p;
+            let s = Sender::Fixed {
+                frames,
+                next: 0,
+                pending: Default::default(),
+            };
+            (s, numbers, start_ns, sides)
+        }
+    };
     let traj = &setup.traj;
     let duration = traj.duration();
     let mut bus = Bus::new(BusConfig {
@@ -890,7 +346,7 @@ pub fn run(setup: &Setup, method: Method) -> anyhow::Result<MethodRun> {
             extra_ns: (d * 1e9) as u64,
         }),
         bus_off_at: match (j, fs.busoff) {
-            (Some(j), Some((b, t))) if b == j => vec![plan.start_ns + (t * 1e9) as u64],
+            (Some(j), Some((b, t))) if b == j => vec![start_ns + (t * 1e9) as u64],
             _ => vec![],
         },
         ..bus_sim::NodeFaults::default()
@@ -922,11 +378,8 @@ pub fn run(setup: &Setup, method: Method) -> anyhow::Result<MethodRun> {
             ..ArmConfig::default()
         },
     );
-    let start_ns = plan.start_ns;
     let end_ns = start_ns + (duration * 1e9).round() as u64 + 300 * DT_NS;
     let steps = end_ns / DT_NS;
-    let mut next = 0usize;
-    let mut pending: std::collections::VecDeque<Planned> = Default::default();
     let mut series = Series::default();
     let (mut err_max, mut err_sq, mut err_n) = (0.0f64, 0.0f64, 0u64);
     let (mut tcp_max, mut tcp_sq, mut tcp_n) = (0.0f64, 0.0f64, 0u64);
@@ -938,27 +391,19 @@ pub fn run(setup: &Setup, method: Method) -> anyhow::Result<MethodRun> {
                                    // Trajectory-bearing frames each joint accepted.
     let mut accepted = [0u64; 6];
     let carries = |id: u16| matches!(id, msg::ID_SEGMENTS | ID_SETPOINT | ID_PVT | ID_PAPER);
-    let planned_traj = plan.frames.iter().filter(|p| carries(p.frame.id())).count() as u64;
+    let planned_traj = match &sender {
+        Sender::Master(m) => m.segment_frames().len() as u64,
+        Sender::Fixed { frames, .. } => {
+            frames.iter().filter(|p| carries(p.frame.id())).count() as u64
+        }
+    };
     let mut holds: [State; 6] = core::array::from_fn(|j| State {
         p: q0[j],
         v: 0.0,
         a: 0.0,
     });
     let status_every = (STATUS_PERIOD_S / DT).round() as u64;
-    let mut traj_stats = (0u64, 0u64, 0u64, 0u64); // frames, payload, bits, setup bytes
-                                                   // Master side of the segment protocol: every segment frame by sequence
-                                                   // number, when it last went out, and each joint's acknowledgement.
-    let seg_frames: Vec<FdFrame> = plan
-        .frames
-        .iter()
-        .filter(|p| p.frame.id() == msg::ID_SEGMENTS)
-        .map(|p| p.frame)
-        .collect();
-    let mut seg_sent_at: Vec<Option<u64>> = vec![None; seg_frames.len()];
-    let mut acked = [0u16; 6];
-    let mut retransmissions = 0u64;
-    let mut halt_sent: Option<u64> = None;
-    let mut halt_at_us = 0u32;
+    let mut stats = TrajStats::default();
     let mut stop_start: [Option<f64>; 6] = [None; 6];
     let silent_ns = fs.master_silent.map(|t| start_ns + (t * 1e9) as u64);
     // Local clocks: joint j runs at 1 + drift_j.
@@ -970,37 +415,9 @@ pub fn run(setup: &Setup, method: Method) -> anyhow::Result<MethodRun> {
     for k in 0..=steps {
         let now = k * DT_NS;
         let master_up = silent_ns.is_none_or(|s| now < s);
-        if !master_up {
-            pending.clear();
-            next = plan.frames.len();
-        }
         // Master: due frames, in order; a full queue retries next tick.
-        while next < plan.frames.len() && plan.frames[next].at_ns <= now {
-            pending.push_back(plan.frames[next]);
-            next += 1;
-        }
-        while let Some(p) = pending.front().copied() {
-            let at = p.at_ns.max(bus.now_ns());
-            match bus.send(master, p.frame, at, p.deadline_ns) {
-                Ok(()) => {
-                    pending.pop_front();
-                    if p.frame.id() == msg::ID_SEGMENTS {
-                        let seq =
-                            usize::from(u16::from_le_bytes([p.frame.data()[0], p.frame.data()[1]]));
-                        if let Some(s) = seg_sent_at.get_mut(seq) {
-                            *s = Some(at);
-                        }
-                    }
-                    if p.setup {
-                        traj_stats.3 += p.frame.data().len() as u64;
-                    } else {
-                        traj_stats.0 += 1;
-                        traj_stats.1 += p.frame.data().len() as u64;
-                        traj_stats.2 += u64::from(exact_bits(&p.frame).total());
-                    }
-                }
-                Err(_) => break,
-            }
+        if master_up {
+            sender.transmit(&mut bus, master, now, &mut stats);
         }
         bus.poll(now);
         for (j, &node) in joints.iter().enumerate() {
@@ -1022,59 +439,16 @@ pub fn run(setup: &Setup, method: Method) -> anyhow::Result<MethodRun> {
                 accepted[j] = u64::from(ip.next_seq());
             }
         }
-        // Master: status frames carry each joint's acknowledgement and fault.
+        // Master: status frames carry each joint's acknowledgement and
+        // fault; then its timers (halt, go-back-N) and what they made due.
         while let Some(d) = bus.recv(master, now) {
-            if let Ok(Message::Status(s)) = msg::decode(&d.frame) {
-                let j = usize::from(s.joint).min(5);
-                // The full sequence number nearest to what was sent.
-                let sent = seg_sent_at.iter().filter(|s| s.is_some()).count() as u16;
-                let mut full = (sent & !0xFF) | u16::from(s.next_seq);
-                if full > sent {
-                    full = full.wrapping_sub(0x100);
-                }
-                acked[j] = acked[j].max(full.min(sent));
-                if s.fault != Fault::None && halt_sent.is_none() && master_up {
-                    // The joint reported at once: its fault is one frame
-                    // (≈ 0.1 ms) before this delivery.
-                    halt_sent = Some(now);
-                    halt_at_us = (d.at_ns.saturating_sub(100_000) / 1000) as u32;
-                }
+            if let (true, Sender::Master(m)) = (master_up, &mut sender) {
+                let _ = m.on_frame(d.at_ns, &d.frame);
             }
         }
-        if master_up && method == Method::Mdlg {
-            // Halt everyone as soon as one joint reports a fault (three
-            // times, 1 ms apart, against loss).
-            if let Some(h) = halt_sent {
-                if now - h <= 2 * DT_NS {
-                    let f = control(Command::Halt, halt_at_us.max(1));
-                    let _ = bus.send(master, f, now.max(bus.now_ns()), None);
-                }
-            }
-            // After a halt the stream is abandoned: nothing more to send.
-            if halt_sent.is_some() {
-                pending.retain(|p| p.frame.id() != msg::ID_SEGMENTS);
-            }
-            // Go-back-N: a joint whose acknowledgement lags a frame sent
-            // more than 20 ms ago gets that frame and the next three again.
-            let min_ack = usize::from(*acked.iter().min().unwrap_or(&0));
-            if let (None, Some(Some(at))) = (halt_sent, seg_sent_at.get(min_ack)) {
-                if now > at + 20 * DT_NS {
-                    let upto = (min_ack + 4).min(seg_frames.len());
-                    for seq in min_ack..upto {
-                        if seg_sent_at[seq].is_some()
-                            && bus
-                                .send(master, seg_frames[seq], now.max(bus.now_ns()), None)
-                                .is_ok()
-                        {
-                            seg_sent_at[seq] = Some(now);
-                            retransmissions += 1;
-                            traj_stats.0 += 1;
-                            traj_stats.1 += seg_frames[seq].data().len() as u64;
-                            traj_stats.2 += u64::from(exact_bits(&seg_frames[seq]).total());
-                        }
-                    }
-                }
-            }
+        if let (true, Sender::Master(m)) = (master_up, &mut sender) {
+            m.handle_timeout(now);
+            sender.transmit(&mut bus, master, now, &mut stats);
         }
         let st = arm.state();
         let ts = (now as f64 - start_ns as f64) * 1e-9;
@@ -1173,12 +547,12 @@ pub fn run(setup: &Setup, method: Method) -> anyhow::Result<MethodRun> {
             .min(planned_traj);
     let report = MethodReport {
         name: method.name().into(),
-        numbers: plan.numbers,
-        payload_bytes: traj_stats.1,
-        frames: traj_stats.0,
-        wire_bits: traj_stats.2,
+        numbers,
+        payload_bytes: stats.payload_bytes,
+        frames: stats.frames,
+        wire_bits: stats.wire_bits,
         bus_load_pct: m.mean_load_pct(end_ns),
-        setup_bytes: traj_stats.3,
+        setup_bytes: stats.setup_bytes,
         ref_err_max_rad: err_max,
         ref_err_rms_rad: (err_sq / err_n.max(1) as f64).sqrt(),
         tcp_err_max_mm: tcp_max * 1e3,
@@ -1188,7 +562,10 @@ pub fn run(setup: &Setup, method: Method) -> anyhow::Result<MethodRun> {
         segments_lost: lost,
         underrun_ticks: underruns.iter().max().copied().unwrap_or(0),
         clock_err_max_us: clock_err,
-        retransmissions,
+        retransmissions: match &sender {
+            Sender::Master(m) => m.stats().retransmissions,
+            Sender::Fixed { .. } => 0,
+        },
         stop_time_s: stop_start.iter().flatten().copied().reduce(f64::min),
         stop_spread_ms: {
             let v: Vec<f64> = stop_start.iter().flatten().copied().collect();

@@ -1,0 +1,59 @@
+//! MDLg: the default encoder's stream through [`mdlg_master::Master`], the
+//! library a controller embeds; the joints run `joint-sim`'s interpreter.
+//! The master sends the segment frames (0x100) ahead of need (at most
+//! [`crate::experiment::LEAD_S`] early, all of them before the start if
+//! they fit), `Start`/`End` (0x010) and a time sync every 100 ms (0x020);
+//! it resends from the joints' acknowledgements and halts them all when one
+//! faults. Every protocol parameter is `MasterConfig`'s default.
+
+use bus_sim::NodeConfig;
+use joint_sim::{Config as JointConfig, Interpreter};
+use mdlg_core::encoder::EncoderParams;
+use mdlg_core::poly::Continuity;
+use mdlg_master::{Link, Master, MasterConfig, MasterError};
+
+use super::{Side, BASE_START_NS};
+use crate::experiment::{Setup, STATUS_PERIOD_S};
+
+/// The MDLg master with the stream loaded, the numbers it carries, and the
+/// joints.
+pub(crate) fn plan(setup: &Setup) -> anyhow::Result<(Master, u64, Vec<Side>)> {
+    let traj = &setup.traj;
+    let node = NodeConfig::new("master");
+    let cfg = MasterConfig {
+        link: Link {
+            phy: setup.phy,
+            tx_delay_ns: node.tx_delay_ns,
+            rx_delay_ns: node.rx_delay_ns,
+        },
+        ..MasterConfig::default()
+    };
+    let mut master = Master::new(cfg, traj.joints() as u8)?;
+    let params = EncoderParams {
+        tol: setup.tol,
+        continuity: Continuity::C1,
+        ..EncoderParams::default()
+    };
+    let enc = match master.play(traj, &params, BASE_START_NS) {
+        Ok(enc) => enc,
+        Err(MasterError::FrameTooLong { len, max }) => anyhow::bail!(
+            "method mdlg: its {len}-byte frames do not fit this bus ({max} bytes at most)"
+        ),
+        Err(e) => return Err(e.into()),
+    };
+    let numbers: u64 = enc
+        .rows
+        .iter()
+        .map(|r| r.blocks.iter().map(|b| u64::from(b.n)).sum::<u64>())
+        .sum();
+    let sides = (0..6)
+        .map(|j| {
+            Side::Mdlg(Box::new(Interpreter::new(JointConfig {
+                joint: j as u8,
+                status_period_us: (STATUS_PERIOD_S * 1e6) as u32,
+                ..JointConfig::default()
+            })))
+        })
+        .collect();
+    Ok((master, numbers, sides))
+}
