@@ -9,6 +9,7 @@ pub mod atoms;
 pub mod baselines;
 pub mod experiment;
 pub mod gen;
+pub mod play;
 pub mod pvt;
 
 /// Path of a file under the repository's `assets/` folder.

@@ -79,9 +79,13 @@ pub enum Event {
         /// Stream time (position along the path) where it stands \[s\].
         stream_time_s: f64,
     },
-    /// A segment frame is not acknowledged by every joint although its rows
-    /// are needed within a path stop: the joints are braking or about to
-    /// (the master keeps resending; a joint that gets it in time goes on).
+    /// A segment frame is not acknowledged by every joint when a joint
+    /// lacking it brakes: its first row is less than a path stop (plus
+    /// [`MasterConfig::underrun_margin_ns`]) ahead of playback, or playback
+    /// starts, and one acknowledgement timeout has passed since it first
+    /// went out. The master keeps resending; a joint that gets it before
+    /// braking plays on, one that does not stops along the path and reports
+    /// `Underrun`, which halts the others.
     UnderrunForeseen {
         /// The frame.
         seq: u16,
@@ -255,6 +259,8 @@ struct Stream {
     frames: Vec<FdFrame>,
     deadlines: Vec<u64>,
     sent_at: Vec<Option<u64>>,
+    /// When each frame first went out.
+    first_sent: Vec<Option<u64>>,
     /// Frames sent at least once (they go out in order).
     sent: u16,
     acked: [u16; MAX_JOINTS],
@@ -392,6 +398,7 @@ impl Master {
             frames: Vec::new(),
             deadlines: Vec::new(),
             sent_at: Vec::new(),
+            first_sent: Vec::new(),
             sent: 0,
             acked: [0; MAX_JOINTS],
             slot_ns: 0,
@@ -500,6 +507,7 @@ impl Master {
         s.frames.push(f);
         s.deadlines.push(needed);
         s.sent_at.push(None);
+        s.first_sent.push(None);
         s.last_segment_ns = s.last_segment_ns.max(send);
         self.schedule(send, f, Some(needed), TxKind::Segment(seq));
     }
@@ -818,6 +826,7 @@ impl Master {
                         tx.prev_sent = *slot;
                         if slot.is_none() {
                             s.sent += 1;
+                            s.first_sent[usize::from(seq)] = Some(tx.at_ns);
                         }
                         *slot = Some(tx.at_ns);
                     }
@@ -847,6 +856,7 @@ impl Master {
                     if let Some(slot) = s.sent_at.get_mut(usize::from(seq)) {
                         if tx.prev_sent.is_none() && slot.is_some() {
                             s.sent -= 1;
+                            s.first_sent[usize::from(seq)] = None;
                         }
                         *slot = tx.prev_sent;
                     }
@@ -1073,8 +1083,9 @@ impl Master {
                 }
             }
         }
-        if let Some(&d) = s.deadlines.get(lo) {
-            if now_ns + brake >= d && s.warned.is_none_or(|w| w < min_ack) {
+        if let Some(warn) = Self::underrun_ns(s, lo, brake, timeout) {
+            let d = s.deadlines[lo];
+            if now_ns >= warn && s.warned.is_none_or(|w| w < min_ack) {
                 s.warned = Some(min_ack);
                 self.events.push_back(Event::UnderrunForeseen {
                     seq: min_ack,
@@ -1090,6 +1101,17 @@ impl Master {
                 self.events.push_back(Event::AllPlayed { at_ns: end });
             }
         }
+    }
+
+    /// When the lowest unacknowledged frame `lo` counts as an underrun
+    /// foreseen: the joints brake when the stream ahead covers less than a
+    /// path stop (`brake`), from the start on; the master allows its
+    /// acknowledgement one timeout after the frame first went out.
+    fn underrun_ns(s: &Stream, lo: usize, brake: u64, timeout: u64) -> Option<u64> {
+        let d = *s.deadlines.get(lo)?;
+        let brakes_at = d.saturating_sub(brake).max(s.start_ns);
+        let acked_by = s.first_sent[lo].map_or(0, |t| t + timeout);
+        Some(brakes_at.max(acked_by))
     }
 
     /// The next event the controller hands out, if any.
@@ -1129,6 +1151,15 @@ impl Master {
                 .unwrap_or(0);
             if let Some(Some(at)) = s.sent_at.get(usize::from(lo)) {
                 t = t.min(at + self.cfg.ack_timeout_ns + 1);
+            }
+            let brake =
+                (self.cfg.path_stop.distance_s() * 1e9) as u64 + self.cfg.underrun_margin_ns;
+            let warned = s.warned.is_some_and(|w| w >= lo);
+            if let (false, Some(w)) = (
+                warned,
+                Self::underrun_ns(s, usize::from(lo), brake, self.cfg.ack_timeout_ns),
+            ) {
+                t = t.min(w);
             }
             if let (Some(e), false) = (s.end_ns, s.played) {
                 t = t.min(e);

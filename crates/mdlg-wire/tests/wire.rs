@@ -210,15 +210,10 @@ proptest! {
     }
 }
 
-/// Both packings carry the same rows, which a joint's reader takes back
-/// exactly; every frame has a valid CAN-FD length; the payload-saving
-/// packing never carries more payload bytes than 64-byte frames, and for
-/// some stream lengths fewer.
-#[test]
-fn both_packings_deliver_every_row_and_min_payload_pays_least() {
+/// A start record and `n_rows` rows of varied lengths (3 joints).
+fn stream_of(n_rows: usize) -> (mdlg_core::stream::StartRecord, Vec<mdlg_core::stream::Row>) {
     use mdlg_core::poly::Continuity;
-    use mdlg_core::stream::{Block, Row, Schedule, StartRecord, StreamConfig};
-    use mdlg_wire::msg::{pack_stream_with, Packing, SegmentReader};
+    use mdlg_core::stream::{Block, Row, StartRecord, StreamConfig};
     let cfg = StreamConfig {
         joints: 3,
         cont: Continuity::C1,
@@ -234,35 +229,47 @@ fn both_packings_deliver_every_row_and_min_payload_pays_least() {
         config: cfg,
         p0: [12_345, -678, 9, 0, 0, 0, 0, 0],
     };
+    let rows: Vec<Row> = (0..n_rows)
+        .map(|i| {
+            let mut r = Row {
+                members: 0b111,
+                ..Row::default()
+            };
+            for j in 0..3 {
+                r.ticks[j] = 10 + (i % 7) as u32;
+                let n = ((i + j) % 5) as u8;
+                if n > 0 {
+                    let mut b = Block {
+                        n: n + 1,
+                        s: 1,
+                        k: 3,
+                        // Coded only with bubbles (n > r + 1).
+                        kb: if n + 1 > 2 { 2 } else { 0 },
+                        ..Block::default()
+                    };
+                    for (c, z) in b.z.iter_mut().take(usize::from(n) + 1).enumerate() {
+                        *z = ((i * 31 + j * 7 + c * 13) % 97) as i64 - 48;
+                    }
+                    r.blocks[j] = b;
+                }
+            }
+            r
+        })
+        .collect();
+    (start, rows)
+}
+
+/// Both packings carry the same rows, which a joint's reader takes back
+/// exactly; every frame has a valid CAN-FD length; the payload-saving
+/// packing never carries more payload bytes than 64-byte frames, and for
+/// some stream lengths fewer.
+#[test]
+fn both_packings_deliver_every_row_and_min_payload_pays_least() {
+    use mdlg_core::stream::Schedule;
+    use mdlg_wire::msg::{pack_stream_with, Packing, SegmentReader};
     let mut saved = 0;
     for n_rows in 0..60usize {
-        let rows: Vec<Row> = (0..n_rows)
-            .map(|i| {
-                let mut r = Row {
-                    members: 0b111,
-                    ..Row::default()
-                };
-                for j in 0..3 {
-                    r.ticks[j] = 10 + (i % 7) as u32;
-                    let n = ((i + j) % 5) as u8;
-                    if n > 0 {
-                        let mut b = Block {
-                            n: n + 1,
-                            s: 1,
-                            k: 3,
-                            // Coded only with bubbles (n > r + 1).
-                            kb: if n + 1 > 2 { 2 } else { 0 },
-                            ..Block::default()
-                        };
-                        for (c, z) in b.z.iter_mut().take(usize::from(n) + 1).enumerate() {
-                            *z = ((i * 31 + j * 7 + c * 13) % 97) as i64 - 48;
-                        }
-                        r.blocks[j] = b;
-                    }
-                }
-                r
-            })
-            .collect();
+        let (start, rows) = stream_of(n_rows);
         let mut payload = [0usize; 2];
         for (pi, packing) in [Packing::Full, Packing::MinPayload].into_iter().enumerate() {
             let mut frames = Vec::new();
@@ -292,4 +299,43 @@ fn both_packings_deliver_every_row_and_min_payload_pays_least() {
         saved += payload[0] - payload[1];
     }
     assert!(saved > 0);
+}
+
+/// Rows packed one at a time, with early flushes where a master needs them
+/// sent before a frame fills: the reader gets every row once, in order; with
+/// no flush the frames are exactly `pack_stream`'s.
+#[test]
+fn the_segment_packer_delivers_every_row_with_or_without_early_flushes() {
+    use mdlg_wire::msg::{pack_stream, SegmentPacker, SegmentReader};
+    for n_rows in [0usize, 1, 7, 40] {
+        let (start, rows) = stream_of(n_rows);
+        for flush_every in [0usize, 1, 3, 5] {
+            let mut p = SegmentPacker::new(&start).unwrap();
+            let mut frames = Vec::new();
+            for (i, r) in rows.iter().enumerate() {
+                p.push(r, |f| frames.push(f)).unwrap();
+                if flush_every > 0 && i % flush_every == 0 {
+                    p.flush(|f| frames.push(f)).unwrap();
+                }
+            }
+            p.flush(|f| frames.push(f)).unwrap();
+            assert_eq!(p.next_seq() as usize, frames.len());
+            if flush_every == 0 {
+                let mut whole = Vec::new();
+                pack_stream(&start, &rows, |f| whole.push(f)).unwrap();
+                assert_eq!(frames, whole);
+            }
+            let mut reader = SegmentReader::new();
+            let mut got = Vec::new();
+            for f in &frames {
+                let Message::Segments(s) = decode(f).unwrap() else {
+                    panic!("not a segment frame")
+                };
+                reader
+                    .read(&s, |_| {}, |r| got.push(*r))
+                    .unwrap_or_else(|e| panic!("{n_rows} rows, flush {flush_every}: {e}"));
+            }
+            assert_eq!(got, rows, "{n_rows} rows, flush every {flush_every}");
+        }
+    }
 }
