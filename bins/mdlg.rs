@@ -327,7 +327,7 @@ fn play(path: &std::path::Path, tol: f64, iface: Option<&str>, start_ms: u64) ->
                 "joint {}: fault {:?}, acknowledged frame {}, {} segments queued, at {:+.6} rad, following error {} nrad",
                 j + 1,
                 s.fault,
-                s.next_seq,
+                out.acked.get(j).copied().unwrap_or(0),
                 s.buffer,
                 f64::from(s.position_urad) * 1e-6,
                 s.following_error_nrad

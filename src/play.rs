@@ -32,6 +32,8 @@ pub struct PlayOutcome {
     pub events: Vec<(u64, Event)>,
     /// The master's counters.
     pub stats: Stats,
+    /// Each joint's acknowledgement (full sequence number) at the end.
+    pub acked: Vec<u16>,
     /// Frames the master refused (not a status, bad bytes, …).
     pub refused: u64,
     /// Whether the run ended by itself (all played, or stopped) rather
@@ -87,6 +89,7 @@ pub fn play(
         }
     }
     out.stats = *master.stats();
+    out.acked = master.acknowledged().to_vec();
     out
 }
 

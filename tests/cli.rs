@@ -191,3 +191,45 @@ fn learn_then_encode_with_atoms_round_trips() {
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("not a learned-atoms file"));
 }
+
+/// `mdlg play` streams a generated move through the master library to six
+/// emulated joints: the move plays out, every joint acknowledges every
+/// segment frame with no fault; a missing file is a clear error.
+#[test]
+fn play_streams_a_move_through_the_master_to_emulated_joints() {
+    let dir = std::env::temp_dir().join(format!("mdlg-play-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let traj = dir.join("ptp.csv");
+    let p = traj.to_str().unwrap();
+    let out = mdlg(&["gen", "ptp", "--seed", "2", "--duration", "3", "-o", p]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let out = mdlg(&["play", p, "--tol", "1e-4"]);
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{text}{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(text.contains("AllPlayed"), "{text}");
+    let frames: u32 = text
+        .lines()
+        .next()
+        .and_then(|l| l.split(", ").last())
+        .and_then(|w| w.split(' ').next())
+        .and_then(|n| n.parse().ok())
+        .unwrap_or_else(|| panic!("no frame count in {text}"));
+    let joints: Vec<&str> = text.lines().filter(|l| l.starts_with("joint ")).collect();
+    assert_eq!(joints.len(), 6, "{text}");
+    for l in joints {
+        assert!(l.contains("fault None"), "{l}");
+        assert!(l.contains(&format!("acknowledged frame {frames},")), "{l}");
+    }
+    let out = mdlg(&["play", "/nonexistent.csv"]);
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("nonexistent.csv"));
+    let _ = std::fs::remove_dir_all(&dir);
+}

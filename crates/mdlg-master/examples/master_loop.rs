@@ -4,7 +4,7 @@
 //! no loss: no bus emulator), at a 1 kHz servo tick. Swap the queue for
 //! your CAN driver and the interpreters for your drives.
 //!
-//! `cargo run --release --example master_loop`
+//! `cargo run --release --example master_loop` (from the workspace root)
 
 use std::collections::VecDeque;
 
@@ -42,7 +42,7 @@ impl Wire {
     }
 }
 
-fn main() -> anyhow::Result<()> {
+fn main() -> Result<(), Box<dyn std::error::Error>> {
     // A 2 s point-to-point move of six joints (cosine blend), 1 ms samples.
     let goal = [0.8, -0.5, 0.6, 1.2, -0.9, 0.4];
     let t: Vec<f64> = (0..=2000).map(|k| k as f64 * 1e-3).collect();
@@ -141,13 +141,11 @@ fn main() -> anyhow::Result<()> {
         "played within {err_max:.2e} rad of the trajectory (tol {tol:e}); master sent {} frames: {} segment, {} resent, {} syncs, {} control",
         s.frames_sent, s.segment_frames, s.retransmissions, s.time_syncs, s.controls
     );
-    anyhow::ensure!(
-        joints.iter().all(|j| j.mode() == Mode::Finished),
-        "a joint did not finish"
-    );
-    anyhow::ensure!(
-        err_max <= tol * 1.001,
-        "reference error {err_max} above tol"
-    );
+    if !joints.iter().all(|j| j.mode() == Mode::Finished) {
+        return Err("a joint did not finish".into());
+    }
+    if err_max > tol * 1.001 {
+        return Err(format!("reference error {err_max} above tol").into());
+    }
     Ok(())
 }
