@@ -232,14 +232,15 @@ pub fn play(start: &StartRecord, rows: &[Row], t0: f64, times: &[f64]) -> Vec<Ve
     play_with(start, rows, None, t0, times)
 }
 
-/// [`play`] for a stream that may use learned atoms.
-pub fn play_with(
+/// Each joint's segments, in order, as a joint decodes them from a start
+/// record and rows (rows the decoder refuses are skipped): what
+/// [`play_with`] samples, for a caller that evaluates them itself.
+pub fn segments(
     start: &StartRecord,
     rows: &[Row],
     atoms: Option<&LearnedAtoms>,
     t0: f64,
-    times: &[f64],
-) -> Vec<Vec<f64>> {
+) -> Vec<Vec<Segment>> {
     let n = usize::from(start.config.joints);
     let mut dec = crate::stream::StreamDecoder::new(t0);
     dec.start(start);
@@ -253,6 +254,19 @@ pub fn play_with(
             }
         }
     }
+    per
+}
+
+/// [`play`] for a stream that may use learned atoms.
+pub fn play_with(
+    start: &StartRecord,
+    rows: &[Row],
+    atoms: Option<&LearnedAtoms>,
+    t0: f64,
+    times: &[f64],
+) -> Vec<Vec<f64>> {
+    let n = usize::from(start.config.joints);
+    let mut per = segments(start, rows, atoms, t0);
     let mut fresh = crate::stream::StreamDecoder::new(t0);
     fresh.start(start);
     let mut out = alloc::vec![Vec::with_capacity(times.len()); n];

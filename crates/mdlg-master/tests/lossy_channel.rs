@@ -12,10 +12,12 @@
 
 use std::collections::BTreeMap;
 
-use joint_sim::{Config, Feedback, Interpreter, Mode};
+mod common;
+
+use common::Drives;
+use joint_sim::Mode;
 use mdlg_core::encoder::{Effort, EncoderParams, Spans};
-use mdlg_core::poly::{Segment, State};
-use mdlg_core::stream::StreamDecoder;
+use mdlg_core::poly::Segment;
 use mdlg_core::Trajectory;
 use mdlg_master::{Event, Master, MasterConfig};
 use mdlg_wire::msg::{self, Message};
@@ -107,19 +109,7 @@ impl Flight {
 /// Each joint's segments, decoded from the master's rows.
 fn segments(master: &Master) -> Vec<Vec<Segment>> {
     let enc = master.encoded().unwrap();
-    let mut dec = StreamDecoder::new(0.0);
-    dec.start(&enc.start);
-    let mut out = vec![Vec::new(); JOINTS];
-    let mut segs = [Segment::hold(0.0, 1.0, State::default(), enc.start.config.cont); 8];
-    for r in &enc.rows {
-        let m = dec.row(r, &mut segs).unwrap();
-        for (j, o) in out.iter_mut().enumerate() {
-            if m >> j & 1 == 1 {
-                o.push(segs[j]);
-            }
-        }
-    }
-    out
+    mdlg_core::encoder::segments(&enc.start, &enc.rows, None, 0.0)
 }
 
 /// The position the stream assigns to stream time `s`.
@@ -167,14 +157,7 @@ fn run(mv: &Move, traj: &Trajectory, params: &EncoderParams, seed: u64) -> Outco
             assert!(e <= params.tol * (1.0 + 1e-9), "joint {j} sample {k}: {e}");
         }
     }
-    let mut joints: Vec<Interpreter<64>> = (0..JOINTS)
-        .map(|j| {
-            Interpreter::new(Config {
-                joint: j as u8,
-                ..Config::default()
-            })
-        })
-        .collect();
+    let mut drives = Drives::new(JOINTS);
     let (mut down, mut up) = (Flight::default(), Flight::default());
     let mut out = Outcome {
         finished: 0,
@@ -193,30 +176,20 @@ fn run(mv: &Move, traj: &Trajectory, params: &EncoderParams, seed: u64) -> Outco
             down.send(&mut rng, &ch, tx.at_ns, tx.frame);
         }
         while let Some((at, f)) = down.recv(now) {
-            for j in &mut joints {
-                let _ = j.on_frame(&f, at);
-            }
+            drives.deliver(at, &f);
         }
-        for (i, j) in joints.iter_mut().enumerate() {
-            let fb = Feedback {
-                position: j.reference().p,
-                ..Feedback::default()
-            };
-            let tick = j.tick(now, Some(fb));
-            if let Some(s) = tick.status {
-                up.send(&mut rng, &ch, now, s);
+        let status = drives.tick(now, |i, j, tick| match (tick.mode, j.stream_time(now)) {
+            (Mode::Playing, Some(s)) if s >= 0.0 => {
+                let e = (tick.reference.p - expected(&segs[i], s)).abs();
+                out.err_max = out.err_max.max(e);
             }
-            let st = j.stream_time(now);
-            match (tick.mode, st) {
-                (Mode::Playing, Some(s)) if s >= 0.0 => {
-                    let e = (tick.reference.p - expected(&segs[i], s)).abs();
-                    out.err_max = out.err_max.max(e);
-                }
-                (Mode::Stopping | Mode::Stopped, Some(s)) if out.stop_at[i].is_nan() => {
-                    out.stop_at[i] = s;
-                }
-                _ => {}
+            (Mode::Stopping | Mode::Stopped, Some(s)) if out.stop_at[i].is_nan() => {
+                out.stop_at[i] = s;
             }
+            _ => {}
+        });
+        for f in status {
+            up.send(&mut rng, &ch, now, f);
         }
         while let Some((at, f)) = up.recv(now) {
             let _ = master.on_frame(at, &f);
@@ -229,7 +202,7 @@ fn run(mv: &Move, traj: &Trajectory, params: &EncoderParams, seed: u64) -> Outco
             out.events.push(e);
         }
     }
-    for j in &joints {
+    for j in &drives.0 {
         match j.mode() {
             Mode::Finished => out.finished += 1,
             Mode::Stopped => out.stopped += 1,
@@ -241,7 +214,7 @@ fn run(mv: &Move, traj: &Trajectory, params: &EncoderParams, seed: u64) -> Outco
     // Where on the path the stopped joints stand: the stream time s at
     // which q(s) is nearest to every joint's reference at once.
     if out.stopped > 0 {
-        let refs: Vec<f64> = joints.iter().map(|j| j.reference().p).collect();
+        let refs: Vec<f64> = drives.0.iter().map(|j| j.reference().p).collect();
         let best = (0..=(mv.dur * 1e4) as usize)
             .map(|k| k as f64 * 1e-4)
             .map(|s| {

@@ -6,10 +6,12 @@
 
 use std::collections::VecDeque;
 
-use joint_sim::{Config, Feedback, Interpreter, Mode};
+mod common;
+
+use common::Drives;
+use joint_sim::Mode;
 use mdlg_core::encoder::EncoderParams;
-use mdlg_core::poly::{Segment, State};
-use mdlg_core::stream::StreamDecoder;
+use mdlg_core::poly::Segment;
 use mdlg_master::{Event, Master, MasterConfig};
 use mdlg_wire::FdFrame;
 
@@ -33,14 +35,7 @@ fn an_online_stream_plays_to_the_end_within_tol() {
     let start_ns = 1_000_000_000u64;
     let mut master = Master::new(cfg, JOINTS as u8).unwrap();
     master.begin_online(&params, start_ns).unwrap();
-    let mut joints: Vec<Interpreter<64>> = (0..JOINTS)
-        .map(|j| {
-            Interpreter::new(Config {
-                joint: j as u8,
-                ..Config::default()
-            })
-        })
-        .collect();
+    let mut drives = Drives::new(JOINTS);
     let n = 3000usize;
     let mut pushed = 0usize;
     let (mut down, mut up): (VecDeque<(u64, FdFrame)>, VecDeque<FdFrame>) = Default::default();
@@ -64,16 +59,9 @@ fn an_online_stream_plays_to_the_end_within_tol() {
         }
         while down.front().is_some_and(|(at, _)| *at <= now) {
             let (at, f) = down.pop_front().unwrap();
-            for j in &mut joints {
-                let _ = j.on_frame(&f, at);
-            }
+            drives.deliver(at, &f);
         }
-        for (i, j) in joints.iter_mut().enumerate() {
-            let fb = Feedback {
-                position: j.reference().p,
-                ..Feedback::default()
-            };
-            let tick = j.tick(now, Some(fb));
+        let status = drives.tick(now, |i, j, tick| {
             if let (Mode::Playing, Some(s)) = (tick.mode, j.stream_time(now)) {
                 if s >= 0.0 {
                     plays.push((i, s, tick.reference.p));
@@ -83,10 +71,8 @@ fn an_online_stream_plays_to_the_end_within_tol() {
                 !matches!(tick.mode, Mode::Stopping | Mode::Stopped),
                 "joint {i} stopped at {now}"
             );
-            if let Some(s) = tick.status {
-                up.push_back(s);
-            }
-        }
+        });
+        up.extend(status);
         while let Some(f) = up.pop_front() {
             let _ = master.on_frame(now, &f);
         }
@@ -103,23 +89,12 @@ fn an_online_stream_plays_to_the_end_within_tol() {
         }
     }
     assert!(played, "no AllPlayed event");
-    assert!(joints.iter().all(|j| j.mode() == Mode::Finished));
+    assert!(drives.0.iter().all(|j| j.mode() == Mode::Finished));
     let frames = master.segment_frames().len() as u16;
-    assert!(joints.iter().all(|j| j.next_seq() == frames));
+    assert!(drives.0.iter().all(|j| j.next_seq() == frames));
     // The stream's segments meet tol at every sample, and the joints played them.
     let enc = master.encoded().unwrap();
-    let mut dec = StreamDecoder::new(0.0);
-    dec.start(&enc.start);
-    let mut segs = vec![Vec::new(); JOINTS];
-    let mut buf = [Segment::hold(0.0, 1.0, State::default(), enc.start.config.cont); 8];
-    for r in &enc.rows {
-        let m = dec.row(r, &mut buf).unwrap();
-        for (j, s) in segs.iter_mut().enumerate() {
-            if m >> j & 1 == 1 {
-                s.push(buf[j]);
-            }
-        }
-    }
+    let segs = mdlg_core::encoder::segments(&enc.start, &enc.rows, None, 0.0);
     let at = |j: usize, t: f64| {
         let s: &Vec<Segment> = &segs[j];
         let i = s.partition_point(|g| g.t0 + g.dur <= t).min(s.len() - 1);
@@ -134,6 +109,11 @@ fn an_online_stream_plays_to_the_end_within_tol() {
             );
         }
     }
+    eprintln!(
+        "{} rows in {frames} frames, {} ticks played",
+        enc.rows.len(),
+        plays.len()
+    );
     assert!(plays.len() > 2900 * JOINTS);
     for &(j, s, p) in &plays {
         assert!(

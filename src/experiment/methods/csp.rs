@@ -4,9 +4,8 @@
 //! synchronous position), `stream-25ms` every 25 ms (what the paper's
 //! simulation fed its joints).
 
-use super::{at, control, frame_ns, q_at, setpoint_frame, Plan, Planned, Side, BASE_START_NS};
-use crate::experiment::{KnotPlayer, Method, Setup, DT};
-use mdlg_wire::msg::Command;
+use super::{at, frame_ns, knot_tail, q_at, setpoint_frame, Plan, Planned, BASE_START_NS};
+use crate::experiment::{Method, Setup, DT};
 
 /// Plans the set-point frames of `method` (`Csp1k` or `Stream25`) and its joints.
 pub(crate) fn plan(setup: &Setup, method: Method) -> anyhow::Result<Plan> {
@@ -44,22 +43,7 @@ pub(crate) fn plan(setup: &Setup, method: Method) -> anyhow::Result<Plan> {
             }
             k = (k + step).min(n - 1);
         }
-        let last = frames.last().map_or(0, |p| p.at_ns);
-        frames.push(Planned {
-            at_ns: last,
-            frame: control(Command::End, (last / 1000) as u32),
-            deadline_ns: None,
-            setup: false,
-        });
-        for _ in 0..6 {
-            sides.push(Side::Knots {
-                player: KnotPlayer::default(),
-                pvt: false,
-                next_t: 0.0,
-                period,
-                start_ns: start,
-            });
-        }
+        knot_tail(&mut frames, &mut sides, false, period, start);
         (6 * i, start)
     };
     Ok(Plan::sorted(frames, numbers, start_ns, sides))

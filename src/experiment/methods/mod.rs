@@ -76,6 +76,53 @@ pub(crate) fn frame_ns(phy: Phy, f: &FdFrame) -> u64 {
     phy.frame_ns(f).unwrap_or(200_000)
 }
 
+/// Plans `f`, needed at `needed`, `early` ns ahead of need at the soonest
+/// and after the frame before it (`slot`: when the bus is free of it).
+pub(crate) fn push_ahead(
+    frames: &mut Vec<Planned>,
+    slot: &mut u64,
+    phy: Phy,
+    f: FdFrame,
+    needed: u64,
+    early: u64,
+) {
+    let send = needed.saturating_sub(early).max(*slot);
+    *slot = send + frame_ns(phy, &f);
+    frames.push(Planned {
+        at_ns: send,
+        frame: f,
+        deadline_ns: Some(needed),
+        setup: false,
+    });
+}
+
+/// `End` right after the last planned frame, and six knot-playing joints:
+/// the tail of a knot method's plan.
+pub(crate) fn knot_tail(
+    frames: &mut Vec<Planned>,
+    sides: &mut Vec<Side>,
+    pvt: bool,
+    period: f64,
+    start_ns: u64,
+) {
+    let last = frames.last().map_or(0, |p| p.at_ns);
+    frames.push(Planned {
+        at_ns: last,
+        frame: control(Command::End, (last / 1000) as u32),
+        deadline_ns: None,
+        setup: false,
+    });
+    for _ in 0..6 {
+        sides.push(Side::Knots {
+            player: KnotPlayer::default(),
+            pvt,
+            next_t: 0.0,
+            period,
+            start_ns,
+        });
+    }
+}
+
 pub(crate) fn control(cmd: Command, at_us: u32) -> FdFrame {
     msg::encode(&Message::Control { cmd, at_us }).expect("8 bytes")
 }

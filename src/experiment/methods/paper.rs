@@ -16,7 +16,9 @@ use mdlg_core::paper::{self, PaperParams};
 use mdlg_core::poly::State;
 use mdlg_wire::FdFrame;
 
-use super::{at, frame_ns, Plan, Planned, Side, BASE_START_NS, DT_NS, ID_PAPER, LEAD_NS};
+use super::{
+    at, frame_ns, push_ahead, Plan, Planned, Side, BASE_START_NS, DT_NS, ID_PAPER, LEAD_NS,
+};
 use crate::experiment::Setup;
 
 /// Plans the paper method's frames and its joints.
@@ -64,14 +66,7 @@ pub(crate) fn plan(setup: &Setup) -> anyhow::Result<Plan> {
             d[2] = count as u8;
             let f = FdFrame::padded(ID_PAPER, &d[..4 + 4 * count]).expect("≤ 64 bytes");
             let needed = at(start, first);
-            let send = needed.saturating_sub(LEAD_NS).max(slot);
-            slot = send + frame_ns(phy, &f);
-            frames.push(Planned {
-                at_ns: send,
-                frame: f,
-                deadline_ns: Some(needed),
-                setup: false,
-            });
+            push_ahead(frames, &mut slot, phy, f, needed, LEAD_NS);
             *seq += 1;
         };
         for &(st, cnt) in &segs {

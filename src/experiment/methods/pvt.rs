@@ -4,11 +4,10 @@
 //! the exact knot velocities meets `tol` at every 1 ms sample.
 
 use mdlg_core::Trajectory;
-use mdlg_wire::msg::Command;
 
-use super::{at, control, frame_ns, pvt_frame, q_at, Plan, Planned, Side, BASE_START_NS, DT_NS};
+use super::{at, knot_tail, push_ahead, pvt_frame, q_at, Plan, BASE_START_NS, DT_NS};
 use crate::experiment::knots;
-use crate::experiment::{KnotPlayer, Setup, DT};
+use crate::experiment::{Setup, DT};
 use crate::pvt::{PVT_P_UNIT, PVT_V_UNIT};
 
 /// Greedy PVT knots: from each knot, the farthest next knot (≤ 255 ms)
@@ -87,31 +86,9 @@ pub(crate) fn plan(setup: &Setup) -> anyhow::Result<Plan> {
             // Knot i is needed when playback enters the interval before it.
             let prev = if i == 0 { 0 } else { ks[i - 1] };
             let needed = at(start, prev as f64 * DT);
-            let send = needed.saturating_sub(20 * DT_NS).max(slot);
-            slot = send + frame_ns(phy, &f);
-            frames.push(Planned {
-                at_ns: send,
-                frame: f,
-                deadline_ns: Some(needed),
-                setup: false,
-            });
+            push_ahead(&mut frames, &mut slot, phy, f, needed, 20 * DT_NS);
         }
-        let last = frames.last().map_or(0, |p| p.at_ns);
-        frames.push(Planned {
-            at_ns: last,
-            frame: control(Command::End, (last / 1000) as u32),
-            deadline_ns: None,
-            setup: false,
-        });
-        for _ in 0..6 {
-            sides.push(Side::Knots {
-                player: KnotPlayer::default(),
-                pvt: true,
-                next_t: 0.0,
-                period: 0.0,
-                start_ns: start,
-            });
-        }
+        knot_tail(&mut frames, &mut sides, true, 0.0, start);
         (3 * 6 * ks.len() as u64, start)
     };
     Ok(Plan::sorted(frames, numbers, start_ns, sides))
