@@ -243,7 +243,10 @@ impl Sender {
                         break;
                     }
                     // Halts are the stop's, not the trajectory's, traffic.
-                    if !matches!(tx.kind, TxKind::Halt | TxKind::EmergencyStop) {
+                    if !matches!(
+                        tx.kind,
+                        TxKind::Halt | TxKind::EmergencyStop | TxKind::Resume
+                    ) {
                         stats.count(&tx.frame);
                     }
                 }

@@ -30,6 +30,8 @@ pub enum TxKind {
     Halt,
     /// An emergency stop.
     EmergencyStop,
+    /// `Resume`: stopped joints clear and wait for a new stream.
+    Resume,
 }
 
 /// A frame to put on the bus.
@@ -231,7 +233,8 @@ struct Halt {
 
 /// Rows still to be packed from an online encoder.
 struct Online {
-    enc: OnlineEncoder,
+    /// Taken by [`Master::finish_online`].
+    enc: Option<OnlineEncoder>,
     packer: Option<SegmentPacker>,
     /// Rows the encoder emitted, not yet given to the packer.
     rows: Vec<Row>,
@@ -590,7 +593,7 @@ impl Master {
         self.reset_for_stream();
         self.stream = None;
         self.online = Some(Online {
-            enc: OnlineEncoder::new(usize::from(self.joints), *params),
+            enc: Some(OnlineEncoder::new(usize::from(self.joints), *params)),
             packer: None,
             rows: Vec::new(),
             start_ns,
@@ -608,26 +611,31 @@ impl Master {
         let Some(on) = self.online.as_mut() else {
             return Err(MasterError::NotOnline);
         };
-        let mut rows = core::mem::take(&mut on.rows);
-        let r = on.enc.push(t, q, &mut rows);
-        self.online.as_mut().expect("online").rows = rows;
-        self.take_online_rows(now_ns)?;
+        let Some(enc) = on.enc.as_mut() else {
+            return Err(MasterError::NotOnline);
+        };
+        let r = enc.push(t, q, &mut on.rows);
+        self.take_online_rows(now_ns, None)?;
         r.map_err(MasterError::Encode)
     }
 
     /// Ends the online stream: the remaining rows are encoded, packed and
-    /// planned, then `End`.
+    /// planned, then `End`. If the encoder fails here, what was planned
+    /// still goes out but `End` does not: the joints brake along the path
+    /// where the rows end (an underrun, which halts them all) rather than
+    /// hold a state the stream never reached at rest.
     pub fn finish_online(&mut self, now_ns: u64) -> Result<(), MasterError> {
-        let Some(mut on) = self.online.take() else {
+        let Some(enc) = self.online.as_mut().and_then(|o| o.enc.take()) else {
             return Err(MasterError::NotOnline);
         };
-        let enc = on.enc;
-        on.enc = OnlineEncoder::new(usize::from(self.joints), EncoderParams::default());
-        let mut rows = core::mem::take(&mut on.rows);
-        let res = enc.finish(&mut rows);
-        on.rows = rows;
-        self.online = Some(on);
-        self.take_online_rows(now_ns)?;
+        let res = {
+            let on = self.online.as_mut().expect("online");
+            enc.finish(&mut on.rows)
+        };
+        // A stream of fewer samples than the online encoder needs to start
+        // gets its start record from the whole encoding.
+        let start = res.as_ref().ok().map(|e| e.start);
+        self.take_online_rows(now_ns, start)?;
         let mut on = self.online.take().expect("online");
         let encoded = res?;
         if let Some(mut p) = on.packer.take() {
@@ -656,12 +664,16 @@ impl Master {
 
     /// Gives the encoder's new rows to the packer, planning every frame
     /// they fill.
-    fn take_online_rows(&mut self, now_ns: u64) -> Result<(), MasterError> {
+    fn take_online_rows(
+        &mut self,
+        now_ns: u64,
+        start: Option<StartRecord>,
+    ) -> Result<(), MasterError> {
         let Some(on) = self.online.as_mut() else {
             return Ok(());
         };
         if on.packer.is_none() {
-            let Some(start) = on.enc.start() else {
+            let Some(start) = start.or_else(|| on.enc.as_ref().and_then(|e| e.start())) else {
                 return Ok(());
             };
             on.packer = Some(SegmentPacker::new(&start)?);
@@ -838,7 +850,7 @@ impl Master {
                 }
             }
             TxKind::TimeSync => self.stats.time_syncs += 1,
-            TxKind::Start | TxKind::End | TxKind::Halt | TxKind::EmergencyStop => {
+            TxKind::Start | TxKind::End | TxKind::Halt | TxKind::EmergencyStop | TxKind::Resume => {
                 self.stats.controls += 1
             }
         }
@@ -977,6 +989,31 @@ impl Master {
     /// emergency profile, off the path). Sent like `Halt`.
     pub fn estop(&mut self, now_ns: u64) {
         self.begin_halt(now_ns, true);
+    }
+
+    /// After a halt or emergency stop: `Resume` goes out
+    /// [`MasterConfig::halt_repeats`] times, the stopped joints clear their
+    /// fault and wait for a new stream, and the master takes one
+    /// ([`Self::play`], [`Self::begin_online`]). Nothing happens when no
+    /// stop was begun.
+    pub fn resume(&mut self, now_ns: u64) {
+        if self.halt.take().is_none() {
+            return;
+        }
+        for _ in 0..self.cfg.halt_repeats {
+            self.urgent.push_back(Transmit {
+                frame: control(Command::Resume, (now_ns / 1000) as u32),
+                at_ns: now_ns,
+                deadline_ns: None,
+                kind: TxKind::Resume,
+                key: URGENT,
+                prev_sent: None,
+            });
+        }
+        self.stream = None;
+        self.online = None;
+        self.faults = [Fault::None; MAX_JOINTS];
+        self.plan.retain(|_, p| p.kind == TxKind::TimeSync);
     }
 
     fn begin_halt(&mut self, from_ns: u64, estop: bool) {
@@ -1121,8 +1158,9 @@ impl Master {
 
     /// When the master next needs [`Self::handle_timeout`] or
     /// [`Self::poll_transmit`] \[ns\]: the earliest planned frame, sync,
-    /// halt copy, resend timer or online flush. A caller may sleep until
-    /// then or until a frame arrives.
+    /// halt copy, resend timer, online flush or event; 0 when a frame waits
+    /// to go out now. A caller may sleep until then or until a frame
+    /// arrives.
     pub fn next_event_ns(&self) -> u64 {
         let mut t = self.next_sync_ns;
         if !self.urgent.is_empty() {
