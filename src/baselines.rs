@@ -781,6 +781,66 @@ pub fn paper_frames(
     Ok((setup, realtime))
 }
 
+/// Identifier of the paper method's real-time frames in the `circle`
+/// experiment (all joints' segments in one scheduled stream).
+pub const ID_PAPER_REALTIME: u16 = 0x182;
+/// Numbers per real-time frame (4-byte header + 15 f32 = 64 bytes).
+pub const PAPER_REALTIME_NUMBERS: usize = 15;
+
+/// The paper's method framed for real-time transport (the `circle`
+/// experiment): every joint's segments in start-time order, each as β then
+/// its α as f32, up to 15 numbers per frame on [`ID_PAPER_REALTIME`] behind
+/// a 4-byte header (sequence number u16, count u8, 0), so a joint can tell
+/// which frames it lacks. Returns each frame with the stream time \[s\] of
+/// the segment its first number belongs to (when the frame is needed).
+/// [`paper_frames`] is the same numbers framed for a bulk transfer, joint
+/// by joint, with no header (`mdlg encode --method paper`).
+pub fn paper_realtime_frames(
+    pe: &mdlg_core::paper::PaperEncoding,
+) -> Result<Vec<(FdFrame, f64)>, mdlg_wire::FrameError> {
+    let mut segs: Vec<(f64, Vec<f32>)> = Vec::new();
+    for pj in &pe.joints {
+        let mut st = 0.0;
+        for s in &pj.segments {
+            let vals = core::iter::once(s.beta as f32)
+                .chain(s.alpha.iter().map(|&a| a as f32))
+                .collect();
+            segs.push((st, vals));
+            st += s.beta * pj.t_s;
+        }
+    }
+    segs.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let mut out = Vec::new();
+    let mut buf: Vec<f32> = Vec::with_capacity(PAPER_REALTIME_NUMBERS);
+    let mut first: Option<f64> = None;
+    let flush = |buf: &mut Vec<f32>, first: f64, out: &mut Vec<(FdFrame, f64)>| {
+        let mut d = [0u8; 64];
+        d[..2].copy_from_slice(&(out.len() as u16).to_le_bytes());
+        d[2] = buf.len() as u8;
+        for (i, v) in buf.iter().enumerate() {
+            d[4 + 4 * i..8 + 4 * i].copy_from_slice(&v.to_le_bytes());
+        }
+        let f = FdFrame::padded(ID_PAPER_REALTIME, &d[..4 + 4 * buf.len()])?;
+        out.push((f, first));
+        buf.clear();
+        Ok::<(), mdlg_wire::FrameError>(())
+    };
+    for (st, vals) in &segs {
+        for &v in vals {
+            let f0 = *first.get_or_insert(*st);
+            buf.push(v);
+            if buf.len() == PAPER_REALTIME_NUMBERS {
+                flush(&mut buf, f0, &mut out)?;
+                first = None;
+            }
+        }
+    }
+    if !buf.is_empty() {
+        flush(&mut buf, first.unwrap_or(0.0), &mut out)?;
+    }
+    Ok(out)
+}
+
 // ------------------------------------------------------------------ comparison
 
 /// One method's figures on one trajectory, measured on its decoded frames.
@@ -902,6 +962,34 @@ mod tests {
             t.iter().map(|x| 0.2 * x * x - 0.1).collect(),
         ];
         Trajectory::new(t, q).unwrap()
+    }
+
+    #[test]
+    fn paper_realtime_frames_carry_every_number_in_start_time_order() {
+        let pe = mdlg_core::paper::encode(&wave(3000), &Default::default()).unwrap();
+        let frames = paper_realtime_frames(&pe).unwrap();
+        let mut got = Vec::new();
+        for (i, (f, _)) in frames.iter().enumerate() {
+            let d = f.data();
+            assert_eq!(f.id(), ID_PAPER_REALTIME);
+            assert_eq!(u16::from_le_bytes([d[0], d[1]]) as usize, i);
+            let n = usize::from(d[2]);
+            assert!(n <= PAPER_REALTIME_NUMBERS && 4 + 4 * n <= d.len());
+            got.extend(
+                (0..n).map(|k| f32::from_le_bytes(d[4 + 4 * k..8 + 4 * k].try_into().unwrap())),
+            );
+        }
+        assert_eq!(got.len(), pe.cost_of(|_| true).coefficients_and_beta);
+        // The first frame starts at stream time 0 and frames come in order of need.
+        assert_eq!(frames[0].1, 0.0);
+        assert!(frames.windows(2).all(|w| w[0].1 <= w[1].1));
+        // Joint 0's first segment leads: its β, then its α.
+        let s0 = &pe.joints[0].segments[0];
+        assert_eq!(got[0], s0.beta as f32);
+        assert_eq!(
+            &got[1..1 + s0.alpha.len()],
+            &s0.alpha.iter().map(|&a| a as f32).collect::<Vec<_>>()[..]
+        );
     }
 
     #[test]

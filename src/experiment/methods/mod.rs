@@ -33,7 +33,7 @@ pub(crate) const LEAD_NS: u64 = (LEAD_S * 1e9) as u64;
 const SP_UNIT: f64 = PVT_P_UNIT;
 pub(crate) const ID_SETPOINT: u16 = 0x180;
 pub(crate) const ID_PVT: u16 = 0x181;
-pub(crate) const ID_PAPER: u16 = 0x182;
+pub(crate) use crate::baselines::ID_PAPER_REALTIME as ID_PAPER;
 
 /// A frame a baseline's master sends.
 #[derive(Debug, Clone, Copy)]
