@@ -291,6 +291,142 @@ fn path_error(setup: &Setup, ts: f64, p: &nalgebra::Vector3<f64>) -> f64 {
     }
 }
 
+/// Largest and root-mean-square of a series of errors.
+#[derive(Debug, Default)]
+struct ErrorStats {
+    max: f64,
+    sq: f64,
+    n: u64,
+}
+
+impl ErrorStats {
+    fn add(&mut self, e: f64) {
+        self.max = self.max.max(e);
+        self.sq += e * e;
+        self.n += 1;
+    }
+
+    fn rms(&self) -> f64 {
+        (self.sq / self.n.max(1) as f64).sqrt()
+    }
+}
+
+/// What a run measures at each tick of the motion.
+#[derive(Debug, Default)]
+struct Motion {
+    ref_err: ErrorStats,
+    tcp_err: ErrorStats,
+    /// Largest jump of a reference against its state a tick before,
+    /// carried forward \[rad\].
+    max_step: f64,
+    prev_ref: Option<[State; 6]>,
+    series: Series,
+}
+
+impl Motion {
+    /// One tick at stream time `ts`: the joints' references (positions
+    /// `qref`, states `refs`), the arm's joints `q` and link poses.
+    fn record(
+        &mut self,
+        setup: &Setup,
+        ts: f64,
+        qref: &[f64; 6],
+        refs: &[State; 6],
+        q: &[f64; 6],
+        poses: &[nalgebra::Isometry3<f64>; 7],
+    ) {
+        let traj = &setup.traj;
+        let ki = ((ts / DT).round() as usize).min(traj.len() - 1);
+        let ideal = q_at(traj, ki);
+        for j in 0..traj.joints().min(6) {
+            self.ref_err.add((qref[j] - ideal[j]).abs());
+        }
+        if let Some(pr) = self.prev_ref {
+            for j in 0..traj.joints().min(6) {
+                let p: State = pr[j];
+                let carried = p.p + p.v * DT + 0.5 * p.a * DT * DT;
+                self.max_step = self.max_step.max((refs[j].p - carried).abs());
+            }
+        }
+        self.prev_ref = Some(*refs);
+        let tool = (poses[6] * setup.chain.flange).translation.vector;
+        let pe = path_error(setup, ts, &tool);
+        self.tcp_err.add(pe);
+        let series = &mut self.series;
+        series.t.push(ts);
+        series.q_ref.push(*qref);
+        series.q.push(*q);
+        series.tool.push([tool.x, tool.y, tool.z]);
+        series.path_err.push(pe);
+        if ki % 10 == 0 {
+            series.links.push((ts, *poses));
+        }
+    }
+}
+
+/// Time between the first and the last of the instants given \[ms\] (0
+/// for none).
+fn spread_ms(at_s: &[Option<f64>]) -> f64 {
+    let v: Vec<f64> = at_s.iter().flatten().copied().collect();
+    if v.is_empty() {
+        0.0
+    } else {
+        (v.iter().copied().fold(f64::MIN, f64::max) - v.iter().copied().fold(f64::MAX, f64::min))
+            * 1e3
+    }
+}
+
+/// A baseline drive's status frame (its bus traffic; nobody reads it).
+fn baseline_status(j: usize, pos: f64, reference: f64) -> anyhow::Result<FdFrame> {
+    let s = msg::Status {
+        joint: j as u8,
+        fault: Fault::None,
+        buffer: 0,
+        next_seq: 0,
+        position_urad: (pos * 1e6) as i32,
+        following_error_nrad: ((reference - pos) * 1e9).clamp(-2e9, 2e9) as i32,
+    };
+    Ok(msg::encode(&Message::Status(s))?)
+}
+
+/// The bus of a run: the master and six joints, with the run's faults.
+fn build_bus(setup: &Setup, start_ns: u64) -> (Bus, NodeId, Vec<NodeId>) {
+    let mut bus = Bus::new(BusConfig {
+        phy: setup.phy,
+        seed: setup.seed,
+        record: setup.record,
+        ..BusConfig::default()
+    });
+    let fs = &setup.faults;
+    let node_faults = |j: Option<usize>| bus_sim::NodeFaults {
+        rx_loss: fs.loss,
+        bit_error_rate: fs.biterr,
+        spike: fs.spike.map(|(d, p)| bus_sim::Spike {
+            probability: p,
+            extra_ns: (d * 1e9) as u64,
+        }),
+        bus_off_at: match (j, fs.busoff) {
+            (Some(j), Some((b, t))) if b == j => vec![start_ns + (t * 1e9) as u64],
+            _ => vec![],
+        },
+        ..bus_sim::NodeFaults::default()
+    };
+    let mut mc = NodeConfig::new("master");
+    mc.tx_depth = 1024;
+    mc.rx_depth = 1024;
+    mc.faults = node_faults(None);
+    let master = bus.add_node(mc);
+    let joints: Vec<NodeId> = (0..6)
+        .map(|j| {
+            let mut c = NodeConfig::new(format!("joint {}", j + 1));
+            c.rx_depth = 256;
+            c.faults = node_faults(Some(j));
+            bus.add_node(c)
+        })
+        .collect();
+    (bus, master, joints)
+}
+
 /// Runs one method through bus, joints and arm.
 pub fn run(setup: &Setup, method: Method) -> anyhow::Result<MethodRun> {
     let (mut sender, numbers, start_ns, mut sides) = match method {
@@ -334,39 +470,8 @@ pub fn run(setup: &Setup, method: Method) -> anyhow::Result<MethodRun> {
     };
     let traj = &setup.traj;
     let duration = traj.duration();
-    let mut bus = Bus::new(BusConfig {
-        phy: setup.phy,
-        seed: setup.seed,
-        record: setup.record,
-        ..BusConfig::default()
-    });
     let fs = &setup.faults;
-    let node_faults = |j: Option<usize>| bus_sim::NodeFaults {
-        rx_loss: fs.loss,
-        bit_error_rate: fs.biterr,
-        spike: fs.spike.map(|(d, p)| bus_sim::Spike {
-            probability: p,
-            extra_ns: (d * 1e9) as u64,
-        }),
-        bus_off_at: match (j, fs.busoff) {
-            (Some(j), Some((b, t))) if b == j => vec![start_ns + (t * 1e9) as u64],
-            _ => vec![],
-        },
-        ..bus_sim::NodeFaults::default()
-    };
-    let mut mc = NodeConfig::new("master");
-    mc.tx_depth = 1024;
-    mc.rx_depth = 1024;
-    mc.faults = node_faults(None);
-    let master = bus.add_node(mc);
-    let joints: Vec<NodeId> = (0..6)
-        .map(|j| {
-            let mut c = NodeConfig::new(format!("joint {}", j + 1));
-            c.rx_depth = 256;
-            c.faults = node_faults(Some(j));
-            bus.add_node(c)
-        })
-        .collect();
+    let (mut bus, master, joints) = build_bus(setup, start_ns);
     let params: [DriveParams; 6] =
         core::array::from_fn(|j| DriveParams::irb4600(j, IRB4600_LOAD_INERTIA[j]));
     let mut axes: [Axis; 6] =
@@ -383,12 +488,8 @@ pub fn run(setup: &Setup, method: Method) -> anyhow::Result<MethodRun> {
     );
     let end_ns = start_ns + (duration * 1e9).round() as u64 + 300 * DT_NS;
     let steps = end_ns / DT_NS;
-    let mut series = Series::default();
-    let (mut err_max, mut err_sq, mut err_n) = (0.0f64, 0.0f64, 0u64);
-    let (mut tcp_max, mut tcp_sq, mut tcp_n) = (0.0f64, 0.0f64, 0u64);
-    let mut max_step = 0.0f64;
+    let mut motion = Motion::default();
     let mut clock_err = 0.0f64;
-    let mut prev_ref: Option<[State; 6]> = None;
     let mut stopped = [false; 6];
     let mut underruns = [0u64; 6]; // baseline ticks that found a knot missing
                                    // Trajectory-bearing frames each joint accepted.
@@ -495,49 +596,12 @@ pub fn run(setup: &Setup, method: Method) -> anyhow::Result<MethodRun> {
             let o = axes[j].control(r, st.q[j], g[j], DT);
             tau[j] = o.torque + axes[j].friction(st.v[j]);
             if k % status_every == (j as u64 % status_every) && !matches!(sides[j], Side::Mdlg(_)) {
-                let s = msg::Status {
-                    joint: j as u8,
-                    fault: Fault::None,
-                    buffer: 0,
-                    next_seq: 0,
-                    position_urad: (pos * 1e6) as i32,
-                    following_error_nrad: ((r.p - pos) * 1e9).clamp(-2e9, 2e9) as i32,
-                };
-                let _ = bus.send(joints[j], msg::encode(&Message::Status(s))?, now, None);
+                let _ = bus.send(joints[j], baseline_status(j, pos, r.p)?, now, None);
             }
         }
         let st = arm.step(&tau);
         if (0.0..=duration + 1e-9).contains(&ts) {
-            let ki = ((ts / DT).round() as usize).min(traj.len() - 1);
-            let ideal = q_at(traj, ki);
-            for j in 0..traj.joints().min(6) {
-                let e = (qref[j] - ideal[j]).abs();
-                err_max = err_max.max(e);
-                err_sq += e * e;
-                err_n += 1;
-            }
-            if let Some(pr) = prev_ref {
-                for j in 0..traj.joints().min(6) {
-                    let p: State = pr[j];
-                    let carried = p.p + p.v * DT + 0.5 * p.a * DT * DT;
-                    max_step = max_step.max((holds[j].p - carried).abs());
-                }
-            }
-            prev_ref = Some(holds);
-            let poses = arm.link_poses();
-            let tool = (poses[6] * setup.chain.flange).translation.vector;
-            let pe = path_error(setup, ts, &tool);
-            tcp_max = tcp_max.max(pe);
-            tcp_sq += pe * pe;
-            tcp_n += 1;
-            series.t.push(ts);
-            series.q_ref.push(qref);
-            series.q.push(st.q);
-            series.tool.push([tool.x, tool.y, tool.z]);
-            series.path_err.push(pe);
-            if ki % 10 == 0 {
-                series.links.push((ts, poses));
-            }
+            motion.record(setup, ts, &qref, &holds, &st.q, &arm.link_poses());
         }
     }
     let m = bus.metrics();
@@ -556,10 +620,10 @@ pub fn run(setup: &Setup, method: Method) -> anyhow::Result<MethodRun> {
         wire_bits: stats.wire_bits,
         bus_load_pct: m.mean_load_pct(end_ns),
         setup_bytes: stats.setup_bytes,
-        ref_err_max_rad: err_max,
-        ref_err_rms_rad: (err_sq / err_n.max(1) as f64).sqrt(),
-        tcp_err_max_mm: tcp_max * 1e3,
-        tcp_err_rms_mm: (tcp_sq / tcp_n.max(1) as f64).sqrt() * 1e3,
+        ref_err_max_rad: motion.ref_err.max,
+        ref_err_rms_rad: motion.ref_err.rms(),
+        tcp_err_max_mm: motion.tcp_err.max * 1e3,
+        tcp_err_rms_mm: motion.tcp_err.rms() * 1e3,
         deadline_misses: m.deadline_misses(),
         stops: stopped.iter().filter(|&&s| s).count() as u64,
         segments_lost: lost,
@@ -570,21 +634,12 @@ pub fn run(setup: &Setup, method: Method) -> anyhow::Result<MethodRun> {
             Sender::Fixed { .. } => 0,
         },
         stop_time_s: stop_start.iter().flatten().copied().reduce(f64::min),
-        stop_spread_ms: {
-            let v: Vec<f64> = stop_start.iter().flatten().copied().collect();
-            if v.is_empty() {
-                0.0
-            } else {
-                (v.iter().copied().fold(f64::MIN, f64::max)
-                    - v.iter().copied().fold(f64::MAX, f64::min))
-                    * 1e3
-            }
-        },
-        max_ref_step_rad: max_step,
+        stop_spread_ms: spread_ms(&stop_start),
+        max_ref_step_rad: motion.max_step,
     };
     Ok(MethodRun {
         report,
-        series,
+        series: motion.series,
         bus,
         start_ns,
     })
