@@ -129,7 +129,9 @@ pub struct Stats {
     pub undecodable: u64,
     /// Frames rejected: a status from a joint the stream does not have.
     pub unknown_joint: u64,
-    /// Frames rejected: an acknowledgement of a frame never sent.
+    /// Status frames whose acknowledgement names a frame never sent (a
+    /// joint still on the previous stream, before the new stream's first
+    /// frame reaches it): the acknowledgement is ignored, the fault is not.
     pub ack_unsent: u64,
     /// Frames rejected: a message a master does not take (another master's
     /// segment, control or sync frames on the bus, setup frames).
@@ -151,16 +153,6 @@ pub enum RxError {
         joint: u8,
         /// Joints configured.
         joints: u8,
-    },
-    /// An acknowledgement of a segment frame never sent.
-    #[error("joint {joint} acknowledges frame {acked}; {sent} sent")]
-    AckUnsent {
-        /// The joint.
-        joint: u8,
-        /// The sequence number it names (low byte unwrapped).
-        acked: u32,
-        /// Frames sent.
-        sent: u16,
     },
     /// A message the master does not take (identifier given).
     #[error("identifier {0:#05x} is not for the master")]
@@ -935,27 +927,18 @@ impl Master {
             if full > sent {
                 full = full.wrapping_sub(0x100);
             }
+            // A fault is never dropped: an acknowledgement the master
+            // cannot use is ignored and counted, the rest of the frame is
+            // taken.
             if full > sent {
                 self.stats.ack_unsent += 1;
-                return Err(RxError::AckUnsent {
-                    joint: st.joint,
-                    acked: full,
-                    sent: s.sent,
-                });
-            }
-            let full = full as u16;
-            if full < s.acked[j] {
+            } else if (full as u16) < s.acked[j] {
                 self.stats.acks_backwards += 1;
             } else {
-                s.acked[j] = full;
+                s.acked[j] = full as u16;
             }
         } else if st.next_seq != 0 {
             self.stats.ack_unsent += 1;
-            return Err(RxError::AckUnsent {
-                joint: st.joint,
-                acked: u32::from(st.next_seq),
-                sent: 0,
-            });
         }
         self.stats.status_frames += 1;
         if st.fault != self.faults[j] {

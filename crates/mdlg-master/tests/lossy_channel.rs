@@ -327,11 +327,12 @@ fn frames_a_master_never_takes_are_refused_without_effect() {
         }))
         .unwrap()
     };
-    // Its own segment frame echoed, a status of joint 7 of 6, an
-    // acknowledgement of frames never sent, bytes that do not decode.
+    // Its own segment frame echoed, a status of joint 7 of 6, bytes that
+    // do not decode: refused. A status acknowledging frames never sent (a
+    // joint still on an earlier stream): taken, its acknowledgement ignored.
     assert!(master.on_frame(0, &seg).is_err());
     assert!(master.on_frame(0, &status(7, 0)).is_err());
-    assert!(master.on_frame(0, &status(2, 9)).is_err());
+    assert!(master.on_frame(0, &status(2, 9)).is_ok());
     assert!(master
         .on_frame(0, &FdFrame::new(0x203, &[3, 99, 0, 0]).unwrap())
         .is_err());
@@ -345,6 +346,13 @@ fn frames_a_master_never_takes_are_refused_without_effect() {
         ),
         (1, 1, 1, 1)
     );
-    assert_eq!(s.status_frames, 0);
+    assert_eq!(s.status_frames, 1);
     assert!(master.acknowledged().iter().all(|&a| a == 0));
+    // Its fault is taken all the same.
+    let mut faulty = status(2, 9);
+    let mut d = faulty.data().to_vec();
+    d[1] = msg::Fault::FollowingError as u8;
+    faulty = FdFrame::new(faulty.id(), &d).unwrap();
+    master.on_frame(0, &faulty).unwrap();
+    assert!(master.halted());
 }
