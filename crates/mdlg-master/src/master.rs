@@ -185,9 +185,13 @@ pub enum MasterError {
         /// Joints in the trajectory.
         found: usize,
     },
-    /// A stream is loaded and not finished (or halted): one at a time.
+    /// A stream is loaded and not played out yet: one at a time.
     #[error("a stream is already loaded")]
     Busy,
+    /// The joints were halted or emergency-stopped: [`Master::resume`]
+    /// first.
+    #[error("halted: resume before a new stream")]
+    Halted,
     /// No online stream to push samples to or finish.
     #[error("no online stream")]
     NotOnline,
@@ -375,11 +379,15 @@ impl Master {
     }
 
     fn check_free(&self) -> Result<(), MasterError> {
-        if self.online.is_some() && self.halt.is_none() {
+        if self.halt.is_some() {
+            // The joints stand stopped and refuse a stream until `Resume`.
+            return Err(MasterError::Halted);
+        }
+        if self.online.is_some() {
             return Err(MasterError::Busy);
         }
         match &self.stream {
-            Some(s) if !s.played && self.halt.is_none() => Err(MasterError::Busy),
+            Some(s) if !s.played => Err(MasterError::Busy),
             _ => Ok(()),
         }
     }

@@ -102,6 +102,11 @@ fn halt_stops_on_the_path_and_resume_takes_a_new_stream() {
             ip.reference().p
         );
     }
+    // A halted master takes no stream before `resume`.
+    assert_eq!(
+        m.play(&a, &p, 2_500_000_000).unwrap_err(),
+        mdlg_master::MasterError::Halted
+    );
     // Resume, then a second stream from where the arm stands.
     m.resume(2_000_000_000);
     assert!(!m.halted());
