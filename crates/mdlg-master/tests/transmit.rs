@@ -98,3 +98,40 @@ fn frames_go_out_in_order_and_a_refused_frame_goes_again_first() {
         );
     }
 }
+
+/// A caller that sleeps until `next_event_ns` and wakes only then misses
+/// nothing: it hands out exactly the planned frames of a 1 ms loop, each at
+/// its own instant, never later (resends too go out at the instant their
+/// timer runs out; no joint acknowledges here).
+#[test]
+fn an_event_driven_caller_wakes_exactly_when_frames_are_due() {
+    let mut ticked = Vec::new();
+    let mut m = master();
+    for now in (0..4_000_000_000u64).step_by(1_000_000) {
+        while let Some(tx) = m.poll_transmit(now) {
+            if !matches!(tx.kind, TxKind::Resend(_)) {
+                ticked.push((tx.at_ns, format!("{:?}", tx.frame)));
+            }
+        }
+    }
+    let mut woke = Vec::new();
+    let mut m = master();
+    let mut now = 0u64;
+    let mut wakes = 0;
+    while now < 4_000_000_000 {
+        m.handle_timeout(now);
+        while let Some(tx) = m.poll_transmit(now) {
+            assert_eq!(tx.at_ns, now, "{:?} handed out late", tx.kind);
+            if !matches!(tx.kind, TxKind::Resend(_)) {
+                woke.push((tx.at_ns, format!("{:?}", tx.frame)));
+            }
+        }
+        let next = m.next_event_ns();
+        assert!(next > now, "next event {next} not after {now}");
+        now = next;
+        wakes += 1;
+    }
+    assert_eq!(woke, ticked);
+    // Far fewer wake-ups than ticks.
+    assert!(wakes < 1000, "{wakes} wake-ups");
+}
