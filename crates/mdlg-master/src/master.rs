@@ -1085,7 +1085,7 @@ impl Master {
         }
         let window = self.cfg.window;
         let timeout = self.cfg.ack_timeout_ns;
-        let brake = (self.cfg.path_stop.distance_s() * 1e9) as u64 + self.cfg.underrun_margin_ns;
+        let brake = self.brake_ns();
         let joints = usize::from(self.joints);
         let Some(s) = self.stream.as_mut() else {
             return;
@@ -1129,6 +1129,12 @@ impl Master {
                 self.events.push_back(Event::AllPlayed { at_ns: end });
             }
         }
+    }
+
+    /// How far ahead of playback the stream must reach for a joint not to
+    /// brake: a path stop plus the margin \[ns\].
+    fn brake_ns(&self) -> u64 {
+        (self.cfg.path_stop.distance_s() * 1e9) as u64 + self.cfg.underrun_margin_ns
     }
 
     /// When the lowest unacknowledged frame `lo` counts as an underrun
@@ -1181,8 +1187,7 @@ impl Master {
             if let Some(Some(at)) = s.sent_at.get(usize::from(lo)) {
                 t = t.min(at + self.cfg.ack_timeout_ns + 1);
             }
-            let brake =
-                (self.cfg.path_stop.distance_s() * 1e9) as u64 + self.cfg.underrun_margin_ns;
+            let brake = self.brake_ns();
             let warned = s.warned.is_some_and(|w| w >= lo);
             if let (false, Some(w)) = (
                 warned,
