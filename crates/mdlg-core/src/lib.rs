@@ -18,7 +18,7 @@ pub mod csv_io;
 #[cfg(feature = "alloc")]
 pub mod encoder;
 #[cfg(feature = "alloc")]
-mod lawfit;
+mod linalg;
 #[cfg(feature = "alloc")]
 pub mod paper;
 #[cfg(feature = "alloc")]

@@ -10,7 +10,7 @@
 //! pays, and the guarantee, are decided afterwards by the block fitter on
 //! every sample.
 
-use crate::encoder::{cholesky, cholesky_back as solve};
+use crate::linalg::{cholesky, cholesky_back as solve};
 use crate::poly::{basis_values, Law, Segment, State, LAW_KNOT_UNIT, LAW_SPEED_UNIT, MAX_COEFS};
 use alloc::vec::Vec;
 

@@ -1,0 +1,272 @@
+//! The default MDLg encoder: a guaranteed maximum error, continuity at
+//! every join, and segment boundaries, degrees and precisions chosen to
+//! minimise bits.
+//!
+//! **Guarantee.** For every joint `j` and every input sample `k`,
+//! `|q̂ⱼ(tₖ) − qⱼ(tₖ)| ≤ tol`, where `q̂` is what [`StreamDecoder`](crate::stream::StreamDecoder) rebuilds
+//! from the quantised rows, i.e. what a joint plays. The encoder does not
+//! trust its own fit: every candidate block is quantised, turned into the
+//! joint's [`Segment`] by the same code the joint runs, and checked at every
+//! sample it covers: with the fit's basis values where the error lies more
+//! than a rounding margin (10⁻¹² of the magnitudes involved) from `tol`, by
+//! evaluating the segment exactly as the joint does where it lies closer.
+//! A block that misses `tol` is rejected. A one-tick row
+//! passes whenever its coefficients fit the coded range (its end-point
+//! coefficient pins the next sample to within half a step ≤ tol/2); if not
+//! even that holds (motion far too fast for the sampling at this `tol`),
+//! encoding stops with [`EncodeError::Unencodable`]. No row that misses
+//! `tol` is ever emitted.
+//!
+//! **Search.** Each joint has its own chain of segments; a row carries a
+//! segment for every joint whose chain ends earliest (see
+//! [`crate::stream`]). With shared spans ([`Spans::Shared`]) every row
+//! carries all joints with one length: from the current knot, rows of
+//! growing length are tried (×1.15 per try, plus lengths ending on likely
+//! switch points); for each, every joint takes the cheapest passing block
+//! over degree (number of bubble terms) and step; the row with the fewest
+//! bits per tick wins. With per-joint spans ([`Spans::PerJoint`]) each
+//! member joint runs the same search alone, in joint order, and a span equal
+//! to the previous member's costs one bit. Bits, not coefficients, are the
+//! cost; [`encode`] keeps the better of the two. [`Effort::Fast`] replaces
+//! the candidate scan by a local search from the previous row's span
+//! (shared spans only): three to five row fits per row instead of
+//! sixty-odd, for more bits (figures in the README). Every joint fitted
+//! over the same interval shares its basis values and Gram matrix.
+//!
+//! **Delay.** A segment never spans more than `max_ticks` ticks, and the
+//! search at a knot looks at no sample beyond it: [`OnlineEncoder`] emits each
+//! row at most `max_ticks` ticks of input after the row's start, and produces
+//! the same rows as [`encode`] with the same [`Spans`] choice.
+//!
+//! **Where things are.** [`params`](EncoderParams): the parameters, their
+//! checks and the errors; `design`: what every joint's fit over one
+//! interval shares (basis values, Gram matrix, end pull); `fit`: one
+//! joint's cheapest passing block over one interval (solve, quantise,
+//! check); `predictors`: joints that move as sums of others; `session`:
+//! the state between rows and the shared-knot row search; `search/`: the
+//! other searches (per-joint spans, fast, time laws with lead-ins);
+//! `lawfit`: the law a row's joints share; `online`: the bounded-delay
+//! driver. Every search ends in `fit`, so every emitted block has passed
+//! the same check.
+
+mod design;
+mod fit;
+mod lawfit;
+mod online;
+mod params;
+mod predictors;
+mod search;
+mod session;
+
+pub use online::OnlineEncoder;
+pub use params::{Effort, EncodeError, EncoderParams, Spans, DEFAULT_LOOKAHEAD, END_PULL_SQRT};
+
+use crate::poly::{Segment, State};
+use crate::stream::{
+    member_iter, LearnedAtoms, Predictors, Row, Schedule, StartRecord, MAX_JOINTS,
+};
+use crate::trajectory::Trajectory;
+use alloc::vec::Vec;
+use session::Session;
+
+/// An encoded trajectory: the start record and the rows.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Encoded {
+    /// Configuration and start positions.
+    pub start: StartRecord,
+    /// The rows, in order.
+    pub rows: Vec<Row>,
+    /// Time of the first sample \[s\]; the stream's t = 0.
+    pub t0: f64,
+    /// The learned atoms the stream's blocks may use (setup traffic).
+    pub atoms: Option<LearnedAtoms>,
+}
+
+impl Encoded {
+    /// Total bits of the start record and rows (before framing).
+    pub fn bits(&self) -> u64 {
+        u64::from(self.start.bit_len())
+            + self
+                .rows
+                .iter()
+                .map(|r| u64::from(r.bit_len(&self.start.config)))
+                .sum::<u64>()
+    }
+
+    /// The stream's length \[ticks\]: where every joint's last segment ends.
+    pub fn ticks(&self) -> u64 {
+        let mut s = Schedule::new(self.start.config.joints);
+        for r in &self.rows {
+            s.advance(r);
+        }
+        s.horizon()
+    }
+
+    /// Rebuilds every joint at `times` \[s\] through [`StreamDecoder`](crate::stream::StreamDecoder), as a joint would.
+    pub fn reconstruct(&self, times: &[f64]) -> Vec<Vec<f64>> {
+        play_with(&self.start, &self.rows, self.atoms.as_ref(), self.t0, times)
+    }
+}
+
+/// Plays a start record and rows through [`StreamDecoder`](crate::stream::StreamDecoder) (the joint-side
+/// code) and samples every joint at `times` \[s\], which must be sorted. The
+/// stream starts at `t0`; after its last segment each joint holds its end
+/// state. Rows the decoder refuses (another stream's) are skipped.
+pub fn play(start: &StartRecord, rows: &[Row], t0: f64, times: &[f64]) -> Vec<Vec<f64>> {
+    play_with(start, rows, None, t0, times)
+}
+
+/// Each joint's segments, in order, as a joint decodes them from a start
+/// record and rows (rows the decoder refuses are skipped): what
+/// [`play_with`] samples, for a caller that evaluates them itself.
+pub fn segments(
+    start: &StartRecord,
+    rows: &[Row],
+    atoms: Option<&LearnedAtoms>,
+    t0: f64,
+) -> Vec<Vec<Segment>> {
+    let n = usize::from(start.config.joints);
+    let mut dec = crate::stream::StreamDecoder::new(t0);
+    dec.start(start);
+    let mut per: Vec<Vec<Segment>> = alloc::vec![Vec::new(); n];
+    let mut segs =
+        [Segment::hold(t0, start.config.tick(), State::default(), start.config.cont); MAX_JOINTS];
+    for r in rows {
+        if let Ok(m) = dec.row_with(r, atoms, &mut segs) {
+            for j in member_iter(m, start.config.joints) {
+                per[j].push(segs[j]);
+            }
+        }
+    }
+    per
+}
+
+/// [`play`] for a stream that may use learned atoms.
+pub fn play_with(
+    start: &StartRecord,
+    rows: &[Row],
+    atoms: Option<&LearnedAtoms>,
+    t0: f64,
+    times: &[f64],
+) -> Vec<Vec<f64>> {
+    let n = usize::from(start.config.joints);
+    let mut per = segments(start, rows, atoms, t0);
+    let mut fresh = crate::stream::StreamDecoder::new(t0);
+    fresh.start(start);
+    let mut out = alloc::vec![Vec::with_capacity(times.len()); n];
+    for j in 0..n {
+        if per[j].is_empty() {
+            let hold = Segment::hold(
+                t0,
+                start.config.tick(),
+                fresh.states()[j],
+                start.config.cont,
+            );
+            per[j].push(hold);
+        }
+        let mut i = 0;
+        for &t in times {
+            while i + 1 < per[j].len() && t > per[j][i].t0 + per[j][i].dur + 1e-9 {
+                i += 1;
+            }
+            out[j].push(per[j][i].eval(t).p);
+        }
+    }
+    out
+}
+
+/// Encodes `traj` with the guarantee and search described in the module docs.
+///
+/// With [`Spans::Best`] (the default) the whole trajectory is encoded with
+/// shared and with per-joint spans, each with and without time warps
+/// ([`EncoderParams::warps`]), and the stream with fewer bits is kept: four
+/// searches, and a fifth without time laws where the shared search with
+/// warps took a law row ([`Effort::Fast`]: one). Measured, before warps, with `mdlg encode --json` on
+/// `mdlg gen … --seed 1` (stream wire bits, shared / per joint): `ptp` at
+/// 1e-4 rad 17,657 / 20,640, at 1e-5 25,799 / 25,294; `path` 18,675 /
+/// 21,976 and 31,379 / 36,175; `demo` 25,253 / 22,926 and 43,000 / 38,729.
+/// The greedy per-joint search lets an easy joint run one long high-degree
+/// segment across a rest that shared knots would have cut; joints that move
+/// independently (the `demo` class) gain from their own knots.
+pub fn encode(traj: &Trajectory, p: &EncoderParams) -> Result<Encoded, EncodeError> {
+    let run_with = |spans: Spans, warps: bool, laws: bool| -> Result<Encoded, EncodeError> {
+        let mut enc = Session::new(
+            traj,
+            &EncoderParams {
+                spans,
+                warps,
+                laws: laws && p.laws,
+                ..*p
+            },
+        )?;
+        while enc.step(traj.times(), traj.columns())? {}
+        let mut e = enc.finish();
+        // No row took a law: drop the per-row law flag (the rows are the
+        // same; each is a bit shorter).
+        if !e.rows.iter().any(|r| r.law.is_some()) {
+            e.start.config.laws = false;
+        }
+        // No block was predicted: no predictors (and no prediction bits).
+        if !e.rows.iter().any(|r| r.blocks.iter().any(|b| b.pred)) {
+            e.start.config.pred = Predictors::default();
+        }
+        Ok(e)
+    };
+    let run = |spans: Spans, warps: bool| run_with(spans, warps, true);
+    if p.effort == Effort::Fast {
+        // The fast chain of rows can run into a state from which no row
+        // passes (seen on sample times jittered by 9 % of the interval);
+        // the full search, with its four variants, then encodes it.
+        return run(p.spans, false).or_else(|_| {
+            encode(
+                traj,
+                &EncoderParams {
+                    effort: Effort::Best,
+                    ..*p
+                },
+            )
+        });
+    }
+    let spans: &[Spans] = match p.spans {
+        Spans::Best => &[Spans::Shared, Spans::PerJoint],
+        Spans::Shared => &[Spans::Shared],
+        Spans::PerJoint => &[Spans::PerJoint],
+    };
+    // Warped blocks are chosen greedily, by their own bits; their end
+    // states can make later segments dearer (up to 5 % more bits on some
+    // generated files), so a stream without warps is encoded too.
+    let warps: &[bool] = if p.warps { &[true, false] } else { &[false] };
+    // Any search can fail where another passes (a chain of segments that
+    // runs into a state no segment recovers from): keep the shortest that
+    // passes.
+    let mut best: Option<Encoded> = None;
+    let mut err = None;
+    for &sp in spans {
+        for &w in warps {
+            let first = run(sp, w);
+            // Law rows are chosen greedily too (by bits per tick): where one
+            // was taken, the same search without laws is run as well
+            // (`mdlg gen ptp --seed 1` at 1e-4: 15 907 wire bits with the
+            // laws it took, 15 814 without).
+            let again = match &first {
+                Ok(e) if e.rows.iter().any(|r| r.law.is_some()) => Some(run_with(sp, w, false)),
+                _ => None,
+            };
+            for res in core::iter::once(first).chain(again) {
+                match res {
+                    Ok(e) => {
+                        if best.as_ref().is_none_or(|b| e.bits() < b.bits()) {
+                            best = Some(e);
+                        }
+                    }
+                    Err(e) => err = err.or(Some(e)),
+                }
+            }
+        }
+    }
+    match (best, err) {
+        (Some(b), _) => Ok(b),
+        (None, Some(e)) => Err(e),
+        (None, None) => Err(EncodeError::BadParameter("spans")),
+    }
+}

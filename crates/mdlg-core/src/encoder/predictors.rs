@@ -1,0 +1,76 @@
+//! Joints that move as a constant plus a ±1 sum of earlier joints (a
+//! parallelogram linkage, a coupled wrist): found once from the whole
+//! trajectory and declared in the stream's configuration, so that such a
+//! joint's blocks can be residuals on its predictors' segments.
+
+use crate::stream::{Predictors, MAX_JOINTS};
+use crate::trajectory::Trajectory;
+use alloc::vec::Vec;
+
+/// Joints whose samples are, to within a few tol over the whole
+/// trajectory, a constant plus a ±1 sum of up to three earlier joints'
+/// (each predictor moving): the predictors the stream declares. The
+/// encoder still codes a block unpredicted wherever that is shorter.
+pub(super) fn detect_predictors(traj: &Trajectory, tol: f64) -> Predictors {
+    let mut p = Predictors::default();
+    let n = traj.joints().min(MAX_JOINTS);
+    let range = |v: &mut dyn Iterator<Item = f64>| {
+        let (lo, hi) = v.fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), x| {
+            (a.min(x), b.max(x))
+        });
+        hi - lo
+    };
+    let moving: Vec<bool> = (0..n)
+        .map(|j| range(&mut traj.joint(j).iter().copied()) > PRED_MIN_RANGE * tol)
+        .collect();
+    for j in 1..n {
+        if !moving[j] {
+            continue;
+        }
+        let cands: Vec<usize> = (0..j).filter(|&m| moving[m]).collect();
+        let mut best: Option<(f64, u8, u8)> = None;
+        // Every assignment of −1, 0, +1 to the candidates with 1 ..= 3 nonzero.
+        let combos = 3usize.pow(cands.len().min(7) as u32);
+        for code in 1..combos {
+            let (mut plus, mut minus, mut c, mut nz) = (0u8, 0u8, code, 0);
+            for &m in &cands {
+                match c % 3 {
+                    1 => (plus, nz) = (plus | 1 << m, nz + 1),
+                    2 => (minus, nz) = (minus | 1 << m, nz + 1),
+                    _ => {}
+                }
+                c /= 3;
+            }
+            if nz > 3 {
+                continue;
+            }
+            let w = |m: usize| {
+                if plus & 1 << m != 0 {
+                    1.0
+                } else if minus & 1 << m != 0 {
+                    -1.0
+                } else {
+                    0.0
+                }
+            };
+            let mut resid = (0..traj.len()).map(|k| {
+                traj.joint(j)[k] - cands.iter().map(|&m| w(m) * traj.joint(m)[k]).sum::<f64>()
+            });
+            let r = range(&mut resid);
+            if r <= PRED_MAX_RESIDUAL * tol && best.is_none_or(|b| r < b.0) {
+                best = Some((r, plus, minus));
+            }
+        }
+        if let Some((_, plus, minus)) = best {
+            p.plus[j] = plus;
+            p.minus[j] = minus;
+        }
+    }
+    p
+}
+
+/// A predicted joint moves over more than this many tol.
+const PRED_MIN_RANGE: f64 = 100.0;
+
+/// Largest range of a prediction's residual over the trajectory \[tol\].
+const PRED_MAX_RESIDUAL: f64 = 4.0;

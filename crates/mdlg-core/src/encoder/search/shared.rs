@@ -1,0 +1,130 @@
+//! Shared knots ([`Spans::Shared`](crate::encoder::Spans::Shared)): every
+//! member joint's segment gets the same span. Rows of growing length are
+//! tried (geometric steps and lengths ending on likely switch points); in
+//! each, every member takes its cheapest passing block ([`Fitter`]), and
+//! the row with the fewest bits per tick wins, unless a row on a time law
+//! ([`super::law`]) covers the move for fewer.
+
+use super::super::fit::{Choice, Fitter, Shape};
+use super::super::params::EncodeError;
+use super::super::session::{Lengths, RowChoice, Samples, Session, MAX_FAILS};
+use super::PLAIN_ROW_BITS;
+use crate::poly::{Segment, State};
+use crate::stream::{member_iter, predict, Row, MAX_JOINTS};
+use alloc::vec::Vec;
+
+impl Session {
+    /// The shared-knot row at the current tick and the joints' end states.
+    pub(in crate::encoder) fn shared_row(
+        &mut self,
+        fitter: &mut Fitter<'_>,
+        s: Samples<'_>,
+        lens: &Lengths,
+        max_len: u64,
+        win_hi: usize,
+    ) -> Result<(Row, [State; MAX_JOINTS]), EncodeError> {
+        let mut cands: Vec<u64> = Vec::new();
+        cands.extend_from_slice(&lens.geo);
+        cands.extend_from_slice(&lens.kinks);
+        cands.sort_unstable();
+        cands.dedup();
+        let mut best: Option<(f64, RowChoice)> = None;
+        let mut fails = 0;
+        for &len in &cands {
+            if let Some(c) = self.try_row(fitter, s, len) {
+                fails = 0;
+                let rate = f64::from(c.bits) / len as f64;
+                if best.as_ref().is_none_or(|b| rate <= b.0) {
+                    best = Some((rate, c));
+                }
+            } else {
+                fails += 1;
+                if fails >= MAX_FAILS {
+                    break;
+                }
+            }
+        }
+        let Some((rate, plain)) = best else {
+            return Err(self.unencodable(fitter, s));
+        };
+        let best_len = u64::from(plain.row.ticks[self.first_member(&plain.row)]);
+        let law = self.law_candidate(fitter, s, (max_len, win_hi), &lens.kinks, best_len);
+        match law {
+            Some(l) if l.rate < rate => {
+                self.law_plan = l.plan;
+                Ok((l.row, l.ends))
+            }
+            _ => Ok((plain.row, plain.ends)),
+        }
+    }
+
+    /// The row of span `len` \[ticks\] in which every member joint takes its
+    /// cheapest passing block, with its bits and the joints' end states;
+    /// `None` if a joint has no passing block or the row exceeds
+    /// [`PLAIN_ROW_BITS`].
+    pub(in crate::encoder) fn try_row(
+        &self,
+        fitter: &mut Fitter<'_>,
+        s: Samples<'_>,
+        len: u64,
+    ) -> Option<RowChoice> {
+        let span = self.row_samples(s.t, self.tick(), len);
+        let mut row = Row {
+            members: self.sched.members(),
+            ..Row::default()
+        };
+        let mut ends = self.state;
+        let hold = Segment::hold(span.ka, span.kb - span.ka, State::default(), self.cfg.cont);
+        let mut segs = [hold; MAX_JOINTS];
+        for j in member_iter(row.members, self.cfg.joints) {
+            row.ticks[j] = len as u32;
+            let iv = span.from(self.state[j]);
+            let plain = fitter.best_block(&s.q[j], iv);
+            let c = self.with_prediction(fitter, (&row, &segs, j), plain, &s.q[j], iv)?;
+            row.blocks[j] = c.block;
+            ends[j] = c.end;
+            segs[j] = c.seg;
+        }
+        // A row must fit one frame.
+        let bits = row.bit_len(&self.cfg);
+        (bits <= PLAIN_ROW_BITS).then_some(RowChoice { bits, row, ends })
+    }
+
+    /// Member `j`'s block in `row` (the members before `j` chosen, their
+    /// segments in `segs`): `plain`, or where `j` is predictable
+    /// ([`Row::predictable`]) the cheaper of `plain` plus its prediction
+    /// bit and a residual on the prediction.
+    pub(in crate::encoder) fn with_prediction(
+        &self,
+        fitter: &mut Fitter<'_>,
+        (row, segs, j): (&Row, &[Segment; MAX_JOINTS], usize),
+        plain: Option<Choice>,
+        qj: &[f64],
+        iv: super::super::fit::Interval,
+    ) -> Option<Choice> {
+        if !row.predictable(&self.cfg, j) {
+            return plain;
+        }
+        let mut base = Segment::hold(iv.t0, iv.dur, iv.start, self.cfg.cont);
+        predict(&mut base, &self.cfg.pred, j, segs);
+        let first = member_iter(self.cfg.pred.of(j), self.cfg.joints).next()?;
+        let shape = match row.law {
+            Some(law) => Shape::law(law),
+            None => Shape {
+                warp: row.blocks[first].warp,
+                law: None,
+            },
+        };
+        fitter.pred = Some(base);
+        let residual = fitter.best_block_in(qj, iv, shape);
+        fitter.pred = None;
+        let plain = plain.map(|mut c| {
+            c.bits += 1;
+            c
+        });
+        match (plain, residual) {
+            (Some(p), Some(r)) => Some(if r.bits < p.bits { r } else { p }),
+            (p, r) => p.or(r),
+        }
+    }
+}
