@@ -2,10 +2,10 @@
 //! the filter word and `--bench throughput` select the same set.
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
-use mdlg::core::{paper, read_csv_file, Atom, BasisFn};
+use mdlg_core::{paper, read_csv_file, Atom, BasisFn};
 use std::hint::black_box;
 
-fn pvt5() -> mdlg::core::Trajectory {
+fn pvt5() -> mdlg_core::Trajectory {
     read_csv_file(mdlg::asset("paper/PVT5.csv")).expect("assets/paper/PVT5.csv")
 }
 
@@ -39,7 +39,7 @@ fn paper_eval(c: &mut Criterion) {
             b.iter(|| {
                 let mut acc = 0.0;
                 for k in 0..N {
-                    acc += mdlg::core::eval_merged(atoms, &alpha, black_box(k as f64 / N as f64));
+                    acc += mdlg_core::eval_merged(atoms, &alpha, black_box(k as f64 / N as f64));
                 }
                 acc
             })
@@ -56,22 +56,22 @@ fn encode(c: &mut Criterion) {
     for tol in [1e-4, 6.98e-5, 1e-5] {
         g.bench_with_input(BenchmarkId::new("mdlg-c1/pvt5", tol), &tol, |b, &tol| {
             b.iter(|| {
-                let p = mdlg::core::encoder::EncoderParams {
+                let p = mdlg_core::encoder::EncoderParams {
                     tol,
                     ..Default::default()
                 };
-                mdlg::core::encoder::encode(black_box(&traj), &p).unwrap()
+                mdlg_core::encoder::encode(black_box(&traj), &p).unwrap()
             })
         });
     }
     g.bench_function("mdlg-c1-fast/pvt5/0.0001", |b| {
         b.iter(|| {
-            let p = mdlg::core::encoder::EncoderParams {
+            let p = mdlg_core::encoder::EncoderParams {
                 tol: 1e-4,
-                effort: mdlg::core::encoder::Effort::Fast,
+                effort: mdlg_core::encoder::Effort::Fast,
                 ..Default::default()
             };
-            mdlg::core::encoder::encode(black_box(&traj), &p).unwrap()
+            mdlg_core::encoder::encode(black_box(&traj), &p).unwrap()
         })
     });
     g.finish();
@@ -88,23 +88,23 @@ fn encode(c: &mut Criterion) {
     g.throughput(Throughput::Elements((ptp.len() * ptp.joints()) as u64));
     g.bench_function("mdlg-c1/ptp-5s/0.0001", |b| {
         b.iter(|| {
-            let p = mdlg::core::encoder::EncoderParams {
+            let p = mdlg_core::encoder::EncoderParams {
                 tol: 1e-4,
                 ..Default::default()
             };
-            mdlg::core::encoder::encode(black_box(&ptp), &p).unwrap()
+            mdlg_core::encoder::encode(black_box(&ptp), &p).unwrap()
         })
     });
     // Shared spans only, with and without warps (`OnlineEncoder` runs the
     // warped search alone).
     g.bench_function("mdlg-c1-shared/ptp-5s/0.0001", |b| {
         b.iter(|| {
-            let p = mdlg::core::encoder::EncoderParams {
+            let p = mdlg_core::encoder::EncoderParams {
                 tol: 1e-4,
-                spans: mdlg::core::encoder::Spans::Shared,
+                spans: mdlg_core::encoder::Spans::Shared,
                 ..Default::default()
             };
-            mdlg::core::encoder::encode(black_box(&ptp), &p).unwrap()
+            mdlg_core::encoder::encode(black_box(&ptp), &p).unwrap()
         })
     });
     // The fast search (`Effort::Fast`, `mdlg encode --effort fast`).
@@ -114,12 +114,12 @@ fn encode(c: &mut Criterion) {
             &tol,
             |b, &tol| {
                 b.iter(|| {
-                    let p = mdlg::core::encoder::EncoderParams {
+                    let p = mdlg_core::encoder::EncoderParams {
                         tol,
-                        effort: mdlg::core::encoder::Effort::Fast,
+                        effort: mdlg_core::encoder::Effort::Fast,
                         ..Default::default()
                     };
-                    mdlg::core::encoder::encode(black_box(&ptp), &p).unwrap()
+                    mdlg_core::encoder::encode(black_box(&ptp), &p).unwrap()
                 })
             },
         );

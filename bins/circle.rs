@@ -88,7 +88,7 @@ fn main() -> Result<()> {
     let (traj, ideal) = match &cli.reference {
         Some(p) => {
             let t =
-                mdlg::core::read_csv_file(p).with_context(|| format!("reading {}", p.display()))?;
+                mdlg_core::read_csv_file(p).with_context(|| format!("reading {}", p.display()))?;
             (experiment::resample(&t)?, Ideal::Reference)
         }
         None => {

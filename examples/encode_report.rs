@@ -3,9 +3,9 @@
 //!
 //! `cargo run --release --example encode_report [-- <traj.csv> [tol_rad] [c0|c1|c2]]`
 
-use mdlg::core::encoder::{encode, EncoderParams};
-use mdlg::core::poly::Continuity;
-use mdlg::core::read_csv_file;
+use mdlg_core::encoder::{encode, EncoderParams};
+use mdlg_core::poly::Continuity;
+use mdlg_core::read_csv_file;
 
 fn main() -> anyhow::Result<()> {
     let args: Vec<String> = std::env::args().skip(1).collect();

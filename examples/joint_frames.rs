@@ -7,13 +7,13 @@
 //!
 //! `cargo run --release --example joint_frames`
 
-use mdlg::core::encoder::encode;
-use mdlg::core::read_csv_file;
+use mdlg_core::encoder::encode;
+use mdlg_core::read_csv_file;
 
 fn main() -> anyhow::Result<()> {
     let tr = read_csv_file(mdlg::asset("paper/PVT5.csv"))?;
-    let enc = encode(&tr, &mdlg::session::PVT5_PARAMS)?;
-    let log = mdlg::session::log(&enc, &Default::default())?;
+    let enc = encode(&tr, &mdlg::recording::PVT5_PARAMS)?;
+    let log = mdlg::recording::log(&enc, &Default::default())?;
     let path = mdlg::asset("frames/pvt5.log");
     std::fs::write(&path, &log)?;
     println!("{} lines -> {}", log.lines().count(), path.display());

@@ -7,7 +7,7 @@
 //! error of the reconstruction at the input samples; then totals over the
 //! moving joints (the paper's experiment moves axes 1, 2, 3 and 5).
 
-use mdlg::core::{paper, read_csv_file};
+use mdlg_core::{paper, read_csv_file};
 
 /// A joint is "moving" if it leaves its start by more than this \[rad\].
 const STILL: f64 = 1e-6;

@@ -4,7 +4,7 @@
 
 use arm_sim::{Arm, ArmConfig, Chain};
 use joint_sim::motor::{Axis, DriveParams, IRB4600_LOAD_INERTIA};
-use mdlg::core::poly::State;
+use mdlg_core::poly::State;
 
 /// Runs `secs` of the home pose with drives, returns the largest joint
 /// deviation \[rad\] after the first 0.1 s.

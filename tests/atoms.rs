@@ -2,14 +2,14 @@
 //! the encoder only where they take fewer bits, and the bound holds on what
 //! the joint-side decoder rebuilds with them.
 
-use mdlg::atoms::{atoms_frames, encode_with_atoms, learn, SETUP_LEARNED_ATOMS};
-use mdlg::core::encoder::{encode, play_with, EncoderParams};
-use mdlg::core::poly::Continuity;
-use mdlg::core::stream::{member_iter, LearnedAtoms, MAX_ATOMS};
 use mdlg::gen::{generate, GenParams, Kind};
+use mdlg::learn::{atoms_frames, encode_with_atoms, learn, SETUP_LEARNED_ATOMS};
+use mdlg_core::encoder::{encode, play_with, EncoderParams};
+use mdlg_core::poly::Continuity;
+use mdlg_core::stream::{member_iter, LearnedAtoms, MAX_ATOMS};
 use mdlg_wire::timing::exact_bits;
 
-fn wire(e: &mdlg::core::encoder::Encoded) -> u64 {
+fn wire(e: &mdlg_core::encoder::Encoded) -> u64 {
     let mut f = Vec::new();
     mdlg_wire::msg::pack_stream(&e.start, &e.rows, |x| f.push(x)).unwrap();
     f.iter().map(|x| u64::from(exact_bits(x).total())).sum()
@@ -110,10 +110,10 @@ fn learned_atoms_travel_in_setup_frames_and_keep_the_bound() {
         wire(&forced)
     );
     if used > 0 {
-        let mut dec = mdlg::core::stream::StreamDecoder::new(0.0);
+        let mut dec = mdlg_core::stream::StreamDecoder::new(0.0);
         dec.start(&forced.start);
         let mut segs =
-            [mdlg::core::poly::Segment::hold(0.0, 1.0, Default::default(), Continuity::C1); 8];
+            [mdlg_core::poly::Segment::hold(0.0, 1.0, Default::default(), Continuity::C1); 8];
         let refused = forced.rows.iter().any(|r| dec.row(r, &mut segs).is_err());
         assert!(refused, "atom blocks need the atoms");
     }
@@ -125,8 +125,8 @@ fn learned_atoms_travel_in_setup_frames_and_keep_the_bound() {
 
 #[test]
 fn malformed_atoms_are_refused() {
-    let mut coef = [[0.0; mdlg::core::poly::MAX_BUBBLES]; MAX_ATOMS];
-    coef[0] = [0.5; mdlg::core::poly::MAX_BUBBLES];
+    let mut coef = [[0.0; mdlg_core::poly::MAX_BUBBLES]; MAX_ATOMS];
+    coef[0] = [0.5; mdlg_core::poly::MAX_BUBBLES];
     let ok = LearnedAtoms {
         tag: 1,
         r: 1,
@@ -214,8 +214,8 @@ fn the_joint_interpreter_takes_the_setup_transfer_and_plays_atom_blocks() {
         .filter(|b| b.atoms)
         .count();
     assert!(used > 0, "the forced encoding uses atom blocks");
-    let sched = mdlg::session::Schedule::default();
-    let frames = mdlg::session::frames(&enc, &sched).unwrap();
+    let sched = mdlg::recording::FrameTiming::default();
+    let frames = mdlg::recording::frames(&enc, &sched).unwrap();
     let of = |id: u16| -> Vec<(u64, mdlg_wire::FdFrame)> {
         frames
             .iter()
@@ -277,7 +277,7 @@ fn the_joint_interpreter_takes_the_setup_transfer_and_plays_atom_blocks() {
             errs.iter().any(|e| matches!(
                 e,
                 joint_sim::RxError::Decode(mdlg_wire::msg::DecodeError::Stream(
-                    mdlg::core::stream::StreamError::NoAtoms(Some(7))
+                    mdlg_core::stream::StreamError::NoAtoms(Some(7))
                 ))
             )),
             "joint {j}: a frame with atom blocks before the transfer is refused: {errs:?}"

@@ -12,8 +12,8 @@ fn mdlg(args: &[&str]) -> std::process::Output {
 }
 
 fn max_diff(a: &Path, b: &Path) -> f64 {
-    let ta = mdlg::core::read_csv_file(a).unwrap();
-    let tb = mdlg::core::read_csv_file(b).unwrap();
+    let ta = mdlg_core::read_csv_file(a).unwrap();
+    let tb = mdlg_core::read_csv_file(b).unwrap();
     assert_eq!(ta.len(), tb.len());
     assert_eq!(ta.joints(), tb.joints());
     (0..ta.joints())

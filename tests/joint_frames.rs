@@ -4,9 +4,9 @@
 
 #[test]
 fn recorded_frames_are_current() {
-    let tr = mdlg::core::read_csv_file(mdlg::asset("paper/PVT5.csv")).unwrap();
-    let enc = mdlg::core::encoder::encode(&tr, &mdlg::session::PVT5_PARAMS).unwrap();
-    let log = mdlg::session::log(&enc, &Default::default()).unwrap();
+    let tr = mdlg_core::read_csv_file(mdlg::asset("paper/PVT5.csv")).unwrap();
+    let enc = mdlg_core::encoder::encode(&tr, &mdlg::recording::PVT5_PARAMS).unwrap();
+    let log = mdlg::recording::log(&enc, &Default::default()).unwrap();
     let committed = std::fs::read_to_string(mdlg::asset("frames/pvt5.log")).unwrap();
     assert!(
         log == committed,

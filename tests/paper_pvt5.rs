@@ -1,7 +1,7 @@
 //! The published method on the paper's own data (`assets/paper/PVT5.csv`):
 //! pins what `cargo run --release --example paper_pvt5` reports.
 
-use mdlg::core::{paper, read_csv_file};
+use mdlg_core::{paper, read_csv_file};
 
 #[test]
 fn paper_method_on_pvt5_keeps_its_reported_figures() {

@@ -4,7 +4,7 @@
 use std::path::PathBuf;
 
 use anyhow::{Context, Result};
-use mdlg::core::read_csv_file;
+use mdlg_core::read_csv_file;
 
 /// Options of `mdlg compare`.
 #[derive(clap::Args)]

@@ -5,8 +5,8 @@
 use std::path::PathBuf;
 
 use anyhow::{bail, Context, Result};
-use mdlg::core::encoder::play_with;
-use mdlg::core::{read_csv_file, write_csv, Trajectory};
+use mdlg_core::encoder::play_with;
+use mdlg_core::{read_csv_file, write_csv, Trajectory};
 use mdlg_wire::FdFrame;
 
 use crate::log::{read_log, stream_of};

@@ -5,9 +5,9 @@ use std::path::PathBuf;
 
 use anyhow::{Context, Result};
 use clap::ValueEnum;
-use mdlg::core::encoder::{encode, play_with, Effort, EncoderParams, Spans};
-use mdlg::core::stream::{LearnedAtoms, Row, StartRecord};
-use mdlg::core::{read_csv_file, Trajectory};
+use mdlg_core::encoder::{encode, play_with, Effort, EncoderParams, Spans};
+use mdlg_core::stream::{LearnedAtoms, Row, StartRecord};
+use mdlg_core::{read_csv_file, Trajectory};
 use mdlg_wire::candump::write_line;
 use mdlg_wire::msg::{pack_stream_with, Packing};
 use mdlg_wire::timing::{exact_bits, worst_bits};
@@ -74,7 +74,7 @@ pub(crate) struct Args {
     spans: SpansArg,
     /// Per-joint search: candidates judged with the segment that would
     /// follow each (1 = plain greedy; more costs time).
-    #[arg(long, default_value_t = mdlg::core::encoder::DEFAULT_LOOKAHEAD)]
+    #[arg(long, default_value_t = mdlg_core::encoder::DEFAULT_LOOKAHEAD)]
     lookahead: usize,
     /// Search effort (mdlg): `fast` uses shared spans whatever `--spans` says.
     #[arg(long, value_enum, default_value = "best")]
@@ -154,12 +154,12 @@ pub(crate) fn run(a: Args) -> Result<()> {
     };
     let clock = std::time::Instant::now();
     let enc = match &atoms {
-        Some(a) => mdlg::atoms::encode_with_atoms(&tr, &params, a)?,
+        Some(a) => mdlg::learn::encode_with_atoms(&tr, &params, a)?,
         None => encode(&tr, &params)?,
     };
     let secs = clock.elapsed().as_secs_f64();
     let setup = match &enc.atoms {
-        Some(a) => mdlg::atoms::atoms_frames(a)?,
+        Some(a) => mdlg::learn::atoms_frames(a)?,
         None => Vec::new(),
     };
     let frames = frames_of(
@@ -193,7 +193,7 @@ pub(crate) fn run(a: Args) -> Result<()> {
     let atom_blocks: usize = rows
         .iter()
         .map(|r| {
-            mdlg::core::stream::member_iter(r.members, start.config.joints)
+            mdlg_core::stream::member_iter(r.members, start.config.joints)
                 .filter(|&j| r.blocks[j].atoms)
                 .count()
         })
@@ -257,7 +257,7 @@ fn encode_baseline(
     let rel: Vec<f64> = tr.times().iter().map(|t| t - t0).collect();
     let (setup, frames, recon, segments, numbers) = match method {
         EncMethod::Paper => {
-            let pe = mdlg::core::paper::encode(tr, &mdlg::core::paper::PaperParams::default())?;
+            let pe = mdlg_core::paper::encode(tr, &mdlg_core::paper::PaperParams::default())?;
             let (setup, frames) = paper_frames(&pe)?;
             let segs: usize = pe.joints.iter().map(|j| j.segments.len()).sum();
             let numbers = pe.cost_of(|_| true).coefficients_and_beta;

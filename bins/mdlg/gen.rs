@@ -4,7 +4,7 @@ use std::path::PathBuf;
 
 use anyhow::{bail, Context, Result};
 use clap::ValueEnum;
-use mdlg::core::write_csv;
+use mdlg_core::write_csv;
 
 #[derive(Clone, Copy, ValueEnum)]
 pub(crate) enum GenKind {

@@ -4,7 +4,7 @@
 use std::path::PathBuf;
 
 use anyhow::{Context, Result};
-use mdlg::core::read_csv_file;
+use mdlg_core::read_csv_file;
 
 use crate::Cont;
 
@@ -46,8 +46,8 @@ pub(crate) fn run(a: Args) -> Result<()> {
         .map(|p| read_csv_file(p).with_context(|| format!("reading {}", p.display())))
         .collect::<Result<Vec<_>>>()?;
     let cont = continuity.continuity();
-    let (a, sv) = mdlg::atoms::learn(&trs, tol, cont, atoms, tag)?;
-    let bytes = mdlg::atoms::atoms_bytes(&a);
+    let (a, sv) = mdlg::learn::learn(&trs, tol, cont, atoms, tag)?;
+    let bytes = mdlg::learn::atoms_bytes(&a);
     std::fs::write(&output, &bytes).with_context(|| format!("writing {}", output.display()))?;
     let total: f64 = sv.iter().map(|s| s * s).sum();
     let kept: f64 = sv.iter().take(atoms).map(|s| s * s).sum();

@@ -4,7 +4,7 @@
 use std::path::PathBuf;
 
 use anyhow::{bail, Context, Result};
-use mdlg::core::stream::{LearnedAtoms, Row, StartRecord};
+use mdlg_core::stream::{LearnedAtoms, Row, StartRecord};
 use mdlg_wire::candump::parse_line;
 use mdlg_wire::msg::{decode, Message, SegmentReader};
 use mdlg_wire::FdFrame;
@@ -33,7 +33,7 @@ pub(crate) fn stream_of(
     let mut start = None;
     let mut rows = Vec::new();
     let mut buf =
-        vec![0u8; mdlg::core::stream::LearnedAtoms::byte_len(mdlg::core::stream::MAX_ATOMS)];
+        vec![0u8; mdlg_core::stream::LearnedAtoms::byte_len(mdlg_core::stream::MAX_ATOMS)];
     let mut setup = mdlg_wire::setup::SetupReader::new(&mut buf);
     let mut atoms = None;
     for (i, (_, f)) in frames.iter().enumerate() {
@@ -46,7 +46,7 @@ pub(crate) fn stream_of(
                 setup
                     .on_frame(f)
                     .map_err(|e| anyhow::anyhow!("frame {}: {e}", i + 1))?;
-                if let Some((_, mdlg::atoms::SETUP_LEARNED_ATOMS, data)) = setup.data() {
+                if let Some((_, mdlg::learn::SETUP_LEARNED_ATOMS, data)) = setup.data() {
                     atoms = Some(
                         LearnedAtoms::from_bytes(data)
                             .with_context(|| format!("frame {}: learned atoms", i + 1))?,

@@ -24,7 +24,7 @@ mod play;
 
 use anyhow::Result;
 use clap::{Parser, Subcommand, ValueEnum};
-use mdlg::core::poly::Continuity;
+use mdlg_core::poly::Continuity;
 
 #[derive(Parser)]
 #[command(

@@ -5,8 +5,8 @@
 use std::path::PathBuf;
 
 use anyhow::{bail, Context, Result};
-use mdlg::core::encoder::EncoderParams;
-use mdlg::core::read_csv_file;
+use mdlg_core::encoder::EncoderParams;
+use mdlg_core::read_csv_file;
 
 /// Options of `mdlg play`.
 #[derive(clap::Args)]

@@ -423,8 +423,60 @@ impl Bus {
         }
     }
 
+    /// One bus event at `t`: arbitration among the nodes that can start,
+    /// then the winner's frame, either destroyed by an error frame or
+    /// delivered. The random draws happen in a fixed order (error, its
+    /// detector, its place in the frame; then per receiver loss and spike),
+    /// so a seed gives one run.
     fn transmit_at(&mut self, t: u64) {
-        // Bus-off recovery completes at the first arbitration after it.
+        self.recover_and_stage(t);
+        let Some((s, is_babble)) = self.arbitrate(t) else {
+            // Nothing could start after all (a window opened and closed).
+            self.free_ns = t + 1;
+            return;
+        };
+        let pending = self.offered(s, is_babble, t);
+        let phy = self.cfg.phy;
+        let dur = phy
+            .frame_ns(&pending.frame)
+            .expect("payload checked at send");
+        // Receivers: connected nodes other than the sender.
+        let mut receivers = core::mem::take(&mut self.scratch);
+        receivers.clear();
+        receivers.extend((0..self.nodes.len()).filter(|&i| {
+            i != s
+                && self.nodes[i].state != ErrorState::BusOff
+                && self.nodes[i].offline_at(t).is_none()
+        }));
+        let bits = f64::from(
+            phy.frame_bits(&pending.frame)
+                .expect("payload checked at send"),
+        );
+        let error = self.draw_error(s, &receivers, bits, dur);
+        let ack_error = receivers.is_empty();
+        let destroyed = match error {
+            Some(e) => e.detector == s || self.nodes[e.detector].state == ErrorState::Active,
+            None => false,
+        };
+        let tx = Transmission {
+            t,
+            sender: s,
+            dur,
+            pending,
+            babble: is_babble,
+        };
+        if ack_error || destroyed {
+            self.error_frame(&tx, &receivers, error, ack_error);
+        } else {
+            // Success (possibly with one error-passive receiver that missed it).
+            self.deliver(&tx, &receivers, error.map(|e| e.detector));
+        }
+        self.scratch = receivers;
+    }
+
+    /// Bus-off recovery completes at the first arbitration after it; frames
+    /// whose transmit delay has passed join their node's ready queue.
+    fn recover_and_stage(&mut self, t: u64) {
         for n in &mut self.nodes {
             if n.state == ErrorState::BusOff && n.off_until.is_some_and(|u| u <= t) {
                 n.state = ErrorState::Active;
@@ -437,11 +489,15 @@ impl Bus {
                 n.ready.push(Reverse(p));
             }
         }
-        // Arbitration: every node able to start at t offers its
-        // highest-priority frame; the lowest identifier wins bit by bit.
-        // Two nodes sending one identifier is a configuration error on a
-        // real bus; here the lower node index wins.
-        let mut winner: Option<(u16, usize, bool)> = None; // (id, node, babble)
+    }
+
+    /// Arbitration: every node able to start at `t` offers its
+    /// highest-priority frame (or its babbling idiot's); the lowest
+    /// identifier wins bit by bit. Two nodes sending one identifier is a
+    /// configuration error on a real bus; here the lower node index wins.
+    /// The winner and whether it babbles.
+    fn arbitrate(&self, t: u64) -> Option<(usize, bool)> {
+        let mut winner: Option<(u16, usize, bool)> = None;
         for (i, n) in self.nodes.iter().enumerate() {
             if n.earliest_start(t) != Some(t) {
                 continue;
@@ -461,12 +517,13 @@ impl Bus {
                 winner = Some((id, i, is_babble));
             }
         }
-        let Some((_, s, is_babble)) = winner else {
-            // Nothing could start after all (a window opened and closed).
-            self.free_ns = t + 1;
-            return;
-        };
-        let pending = if is_babble {
+        winner.map(|(_, i, b)| (i, b))
+    }
+
+    /// The frame node `s` puts on the bus at `t`: its queue's head, or a
+    /// babbling idiot's frame.
+    fn offered(&self, s: usize, is_babble: bool, t: u64) -> Pending {
+        if is_babble {
             let (_, id, len) = self.nodes[s].babble_at(t).expect("babble checked");
             let len =
                 mdlg_wire::frame::round_up_len(len.min(self.cfg.phy.max_payload())).unwrap_or(8);
@@ -480,21 +537,20 @@ impl Bus {
         } else {
             let Reverse(p) = *self.nodes[s].ready.peek().expect("winner has a frame");
             p
-        };
-        let frame = pending.frame;
-        let phy = self.cfg.phy;
-        let dur = phy.frame_ns(&frame).expect("payload checked at send");
-        // Receivers: connected nodes other than the sender.
-        let mut receivers = core::mem::take(&mut self.scratch);
-        receivers.clear();
-        receivers.extend((0..self.nodes.len()).filter(|&i| {
-            i != s
-                && self.nodes[i].state != ErrorState::BusOff
-                && self.nodes[i].offline_at(t).is_none()
-        }));
-        // Bit errors: each participant's transceiver sees each bit wrong
-        // with its own rate; the first detector is drawn in proportion.
-        let bits = f64::from(phy.frame_bits(&frame).expect("payload checked at send"));
+        }
+    }
+
+    /// Bit errors: each participant's transceiver sees each of the frame's
+    /// `bits` wrong with its own rate; the first detector is drawn in
+    /// proportion, and where in the frame (`dur` long) it sees the error,
+    /// uniformly.
+    fn draw_error(
+        &mut self,
+        s: usize,
+        receivers: &[usize],
+        bits: f64,
+        dur: u64,
+    ) -> Option<BitErrorDraw> {
         let mut p_ok = 1.0;
         let mut weights = 0.0;
         for &i in receivers.iter().chain(core::iter::once(&s)) {
@@ -504,76 +560,79 @@ impl Bus {
                 weights += ber;
             }
         }
-        let error = if weights > 0.0 && self.rng.random::<f64>() >= p_ok {
-            let mut pick = self.rng.random::<f64>() * weights;
-            let mut det = s;
-            for &i in receivers.iter().chain(core::iter::once(&s)) {
-                let ber = self.nodes[i].cfg.faults.bit_error_rate;
-                if ber > 0.0 {
-                    det = i;
-                    if pick < ber {
-                        break;
-                    }
-                    pick -= ber;
-                }
-            }
-            // Where in the frame the error is seen, uniformly.
-            let at = (self.rng.random::<f64>() * dur as f64) as u64;
-            Some((det, at))
-        } else {
-            None
-        };
-        let ack_error = receivers.is_empty();
-        let destroyed = match error {
-            Some((det, _)) => det == s || self.nodes[det].state == ErrorState::Active,
-            None => false,
-        };
-        if ack_error || destroyed {
-            // An error frame: the sender keeps the frame and retries.
-            let upto = if ack_error {
-                dur - phy.nominal_ns(TAIL_BITS) + phy.nominal_ns(1)
-            } else {
-                error.map_or(dur, |(_, at)| at)
-            };
-            let end = t + upto + phy.nominal_ns(ERROR_FRAME_BITS);
-            self.metrics.busy(t, end);
-            self.metrics.error_frame(s, frame.id());
-            let passive_ack = ack_error && self.nodes[s].state == ErrorState::Passive;
-            if !passive_ack {
-                // ISO 11898-1: an error-passive sender seeing only an ACK
-                // error does not count it (the lone-node rule).
-                self.nodes[s].tec += 8;
-            }
-            if let Some((det, _)) = error {
-                for &r in &receivers {
-                    let inc = if r == det { 1 + 8 } else { 1 };
-                    self.nodes[r].rec = self.nodes[r].rec.saturating_add(inc).min(255);
-                }
-            }
-            for &r in &receivers {
-                self.update_state(r, end);
-            }
-            self.update_state(s, end);
-            if self.nodes[s].state == ErrorState::Passive {
-                self.nodes[s].suspend_until = end + phy.nominal_ns(SUSPEND_BITS);
-            }
-            if self.cfg.record {
-                self.records.push(Record {
-                    start_ns: t,
-                    end_ns: end,
-                    from: NodeId(s),
-                    frame,
-                    ok: false,
-                });
-            }
-            self.free_ns = end;
-            self.scratch = receivers;
-            return;
+        if !(weights > 0.0 && self.rng.random::<f64>() >= p_ok) {
+            return None;
         }
-        // Success (possibly with one error-passive receiver that missed it).
-        let end = t + dur;
+        let mut pick = self.rng.random::<f64>() * weights;
+        let mut det = s;
+        for &i in receivers.iter().chain(core::iter::once(&s)) {
+            let ber = self.nodes[i].cfg.faults.bit_error_rate;
+            if ber > 0.0 {
+                det = i;
+                if pick < ber {
+                    break;
+                }
+                pick -= ber;
+            }
+        }
+        let at = (self.rng.random::<f64>() * dur as f64) as u64;
+        Some(BitErrorDraw {
+            detector: det,
+            at_ns: at,
+        })
+    }
+
+    /// An error frame: the sender keeps the frame and retries; the error
+    /// counters move as ISO 11898-1 says.
+    fn error_frame(
+        &mut self,
+        tx: &Transmission,
+        receivers: &[usize],
+        error: Option<BitErrorDraw>,
+        ack_error: bool,
+    ) {
+        let (t, s, dur, frame) = (tx.t, tx.sender, tx.dur, tx.pending.frame);
+        let phy = self.cfg.phy;
+        let upto = if ack_error {
+            dur - phy.nominal_ns(TAIL_BITS) + phy.nominal_ns(1)
+        } else {
+            error.map_or(dur, |e| e.at_ns)
+        };
+        let end = t + upto + phy.nominal_ns(ERROR_FRAME_BITS);
+        self.metrics.busy(t, end);
+        self.metrics.error_frame(s, frame.id());
+        let passive_ack = ack_error && self.nodes[s].state == ErrorState::Passive;
+        if !passive_ack {
+            // ISO 11898-1: an error-passive sender seeing only an ACK
+            // error does not count it (the lone-node rule).
+            self.nodes[s].tec += 8;
+        }
+        if let Some(e) = error {
+            for &r in receivers {
+                let inc = if r == e.detector { 1 + 8 } else { 1 };
+                self.nodes[r].rec = self.nodes[r].rec.saturating_add(inc).min(255);
+            }
+        }
+        for &r in receivers {
+            self.update_state(r, end);
+        }
+        self.update_state(s, end);
+        if self.nodes[s].state == ErrorState::Passive {
+            self.nodes[s].suspend_until = end + phy.nominal_ns(SUSPEND_BITS);
+        }
+        self.record(tx, end, false);
+        self.free_ns = end;
+    }
+
+    /// A frame that went through: the sender's queue and counters, then
+    /// each receiver's delivery (unless it is the one error-passive
+    /// receiver that `missed` it, filters it out, loses it, or overruns).
+    fn deliver(&mut self, tx: &Transmission, receivers: &[usize], missed: Option<usize>) {
+        let (t, s, frame) = (tx.t, tx.sender, tx.pending.frame);
+        let phy = self.cfg.phy;
+        let end = t + tx.dur;
         let eof = end - phy.nominal_ns(3);
-        if !is_babble {
+        if !tx.babble {
             self.nodes[s].ready.pop();
         }
         let n = &mut self.nodes[s];
@@ -582,8 +641,7 @@ impl Bus {
             n.suspend_until = end + phy.nominal_ns(SUSPEND_BITS);
         }
         self.update_state(s, end);
-        let missed = error.map(|(d, _)| d);
-        for &r in &receivers {
+        for &r in receivers {
             let node = &mut self.nodes[r];
             if Some(r) == missed {
                 node.rec = node.rec.saturating_add(1);
@@ -620,36 +678,58 @@ impl Bus {
                     at_ns: at,
                     from: NodeId(s),
                     frame,
-                    sent_ns: pending.sent_ns,
+                    sent_ns: tx.pending.sent_ns,
                 }),
             )));
         }
-        for &r in &receivers {
+        for &r in receivers {
             self.update_state(r, end);
         }
         self.metrics.busy(t, end);
         self.metrics.delivered(
             s,
             frame.id(),
-            eof - pending.sent_ns,
-            pending.deadline_ns.is_some_and(|d| eof > d),
-            is_babble,
+            eof - tx.pending.sent_ns,
+            tx.pending.deadline_ns.is_some_and(|d| eof > d),
+            tx.babble,
         );
+        self.record(tx, end, true);
+        self.free_ns = end;
+    }
+
+    /// Appends the transmission to the record, if recording.
+    fn record(&mut self, tx: &Transmission, end_ns: u64, ok: bool) {
         if self.cfg.record {
             self.records.push(Record {
-                start_ns: t,
-                end_ns: end,
-                from: NodeId(s),
-                frame,
-                ok: true,
+                start_ns: tx.t,
+                end_ns,
+                from: NodeId(tx.sender),
+                frame: tx.pending.frame,
+                ok,
             });
         }
-        self.free_ns = end;
-        self.scratch = receivers;
     }
 
     /// The physical layer.
     pub fn phy(&self) -> Phy {
         self.cfg.phy
     }
+}
+
+/// One frame on the bus: its start, sender, duration and the frame as
+/// queued (or babbled).
+struct Transmission {
+    t: u64,
+    sender: usize,
+    dur: u64,
+    pending: Pending,
+    babble: bool,
+}
+
+/// A bit error drawn for one transmission: the node that detects it first
+/// and when, from the frame's start \[ns\].
+#[derive(Clone, Copy)]
+struct BitErrorDraw {
+    detector: usize,
+    at_ns: u64,
 }

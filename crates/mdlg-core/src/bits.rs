@@ -96,7 +96,7 @@ impl<'a> BitReader<'a> {
     }
 
     /// Signed (zig-zag) exp-Golomb code of order `k`.
-    pub fn seg(&mut self, k: u32) -> Result<i64, BitError> {
+    pub fn signed_eg(&mut self, k: u32) -> Result<i64, BitError> {
         Ok(unzigzag(self.eg(k)?))
     }
 }
@@ -157,8 +157,95 @@ impl<'a> BitWriter<'a> {
     }
 
     /// Signed (zig-zag) exp-Golomb code of order `k`.
-    pub fn seg(&mut self, v: i64, k: u32) -> Result<(), BitError> {
+    pub fn signed_eg(&mut self, v: i64, k: u32) -> Result<(), BitError> {
         self.eg(zigzag(v), k)
+    }
+}
+
+/// Where coded bits go: a [`BitWriter`] into a caller's buffer, or a
+/// [`BitCounter`] that only counts them. Every record of
+/// [`crate::stream`] has one `write` generic over the sink, and its
+/// `bit_len` is that `write` run on a counter, so the size a record
+/// reports and the bits it writes cannot drift apart (the pattern of
+/// postcard's `Flavor` and `serialized_size`).
+pub trait BitSink {
+    /// One bit.
+    fn bit(&mut self, b: bool) -> Result<(), BitError>;
+    /// The low `n ≤ 64` bits of `v`, MSB first.
+    fn bits(&mut self, v: u64, n: u32) -> Result<(), BitError>;
+    /// Unsigned exp-Golomb code of order `k`.
+    fn eg(&mut self, v: u64, k: u32) -> Result<(), BitError>;
+    /// Signed (zig-zag) exp-Golomb code of order `k`.
+    fn signed_eg(&mut self, v: i64, k: u32) -> Result<(), BitError> {
+        self.eg(zigzag(v), k)
+    }
+    /// `n` one-bits (a unary code's body).
+    fn ones(&mut self, n: u32) -> Result<(), BitError> {
+        for _ in 0..n {
+            self.bit(true)?;
+        }
+        Ok(())
+    }
+}
+
+impl BitSink for BitWriter<'_> {
+    #[inline]
+    fn bit(&mut self, b: bool) -> Result<(), BitError> {
+        BitWriter::bit(self, b)
+    }
+    #[inline]
+    fn bits(&mut self, v: u64, n: u32) -> Result<(), BitError> {
+        BitWriter::bits(self, v, n)
+    }
+    #[inline]
+    fn eg(&mut self, v: u64, k: u32) -> Result<(), BitError> {
+        BitWriter::eg(self, v, k)
+    }
+}
+
+/// A [`BitSink`] that counts the bits written to it and never refuses.
+#[derive(Debug, Default, Clone, Copy)]
+pub struct BitCounter {
+    n: u32,
+}
+
+impl BitCounter {
+    /// Bits counted.
+    pub fn bits(&self) -> u32 {
+        self.n
+    }
+
+    /// The bits `write` puts out (a write that only fails when its sink
+    /// refuses, which a counter never does).
+    #[inline]
+    pub fn count(write: impl FnOnce(&mut Self) -> Result<(), BitError>) -> u32 {
+        let mut c = Self::default();
+        // A counter never refuses, so the write cannot fail.
+        let _ = write(&mut c);
+        c.n
+    }
+}
+
+impl BitSink for BitCounter {
+    #[inline]
+    fn bit(&mut self, _: bool) -> Result<(), BitError> {
+        self.n += 1;
+        Ok(())
+    }
+    #[inline]
+    fn bits(&mut self, _: u64, n: u32) -> Result<(), BitError> {
+        self.n += n;
+        Ok(())
+    }
+    #[inline]
+    fn eg(&mut self, v: u64, k: u32) -> Result<(), BitError> {
+        self.n += eg_len(v, k);
+        Ok(())
+    }
+    #[inline]
+    fn ones(&mut self, n: u32) -> Result<(), BitError> {
+        self.n += n;
+        Ok(())
     }
 }
 
@@ -184,6 +271,6 @@ pub fn eg_len(v: u64, k: u32) -> u32 {
 
 /// Length in bits of the signed exp-Golomb code of order `k` for `v`.
 #[inline]
-pub fn seg_len(v: i64, k: u32) -> u32 {
+pub fn signed_eg_len(v: i64, k: u32) -> u32 {
     eg_len(zigzag(v), k)
 }

@@ -163,7 +163,7 @@ pub struct Segments<'a> {
     pub has_start: bool,
     /// Whether the bits after the last complete row begin a row that ends in
     /// the next frame (the frame is then full: 64 bytes, no padding).
-    pub cont: bool,
+    pub continues: bool,
     /// Rows that end in this frame (a row begun in the previous frame counts here).
     pub rows: u8,
     /// The bit stream (start record, rows, zero padding).
@@ -260,7 +260,7 @@ pub fn decode(f: &FdFrame) -> Result<Message<'_>, DecodeError> {
             Ok(Message::Segments(Segments {
                 seq: u16::from_le_bytes([d[0], d[1]]),
                 has_start: d[2] & 1 == 1,
-                cont: d[2] & 2 == 2,
+                continues: d[2] & 2 == 2,
                 rows: d[3],
                 bits: &d[SEGMENT_HEADER..],
             }))
@@ -314,7 +314,7 @@ pub fn encode(m: &Message<'_>) -> Result<FdFrame, FrameError> {
         Message::Segments(s) => {
             let mut d = [0u8; 64];
             d[..2].copy_from_slice(&s.seq.to_le_bytes());
-            d[2] = u8::from(s.has_start) | u8::from(s.cont) << 1;
+            d[2] = u8::from(s.has_start) | u8::from(s.continues) << 1;
             d[3] = s.rows;
             let n = s.bits.len().min(60);
             d[4..4 + n].copy_from_slice(&s.bits[..n]);
@@ -364,7 +364,7 @@ pub fn pack_segments(
     let f = encode(&Message::Segments(Segments {
         seq,
         has_start: start.is_some(),
-        cont: false,
+        continues: false,
         rows: n as u8,
         bits: &bits[..bytes],
     }))?;
@@ -389,7 +389,7 @@ pub enum Packing {
 /// frames numbered from 0, handing each to `emit`; returns the frame count.
 ///
 /// The rows form one continuous bit stream: a row that does not fit in the
-/// rest of a frame starts there and ends in the next (`cont`), so every
+/// rest of a frame starts there and ends in the next (`continues`), so every
 /// frame but the last is full and no bits are spent on padding.
 pub fn pack_stream(
     start: &StartRecord,
@@ -553,13 +553,13 @@ impl SegmentPacker {
     fn emit_frame(
         &mut self,
         bytes: usize,
-        cont: bool,
+        continues: bool,
         emit: &mut impl FnMut(FdFrame),
     ) -> Result<(), FrameError> {
         let f = encode(&Message::Segments(Segments {
             seq: self.seq,
             has_start: self.has_start,
-            cont,
+            continues,
             rows: self.ended,
             bits: &self.buf[..bytes],
         }))?;
@@ -647,7 +647,7 @@ struct Parsed {
     /// The schedule before the frame's first row.
     sched: Schedule,
     rows: u8,
-    cont: bool,
+    continues: bool,
 }
 
 impl Parsed {
@@ -746,7 +746,7 @@ impl SegmentReader {
             sched.advance(&row);
         }
         let tail = r.position();
-        if s.cont {
+        if s.continues {
             // The rest begins the next row: at least one bit, at most a row.
             let left = total - tail;
             if left == 0 || left > mdlg_core::stream::MAX_ROW_BITS as usize {
@@ -766,7 +766,7 @@ impl SegmentReader {
             cfg,
             sched: sched0,
             rows: s.rows,
-            cont: s.cont,
+            continues: s.continues,
         })
     }
 
@@ -792,7 +792,7 @@ impl SegmentReader {
         let (sched, pos) = p.deliver(on_start, on_row);
         let mut carry = [0u8; CARRY_BYTES];
         let mut carry_bits = 0u16;
-        if p.cont {
+        if p.continues {
             let mut r = BitReader::with_bits(&p.buf, p.total);
             let mut w = BitWriter::new(&mut carry);
             for _ in 0..pos {

@@ -8,7 +8,7 @@
 
 use super::design::{dot4, Design, Scratch, DESIGN_ROWS};
 use super::params::{Effort, EncoderParams};
-use crate::bits::seg_len;
+use crate::bits::signed_eg_len;
 use crate::linalg::cholesky_solve;
 use crate::poly::{Law, Segment, State, MAX_BUBBLES, MAX_COEFS};
 use crate::stream::{
@@ -755,7 +755,7 @@ pub(super) fn set_orders(blk: &mut Block, r: usize) {
             .map(|k| {
                 let b: u32 = blk.z[range.clone()]
                     .iter()
-                    .map(|&z| seg_len(z, u32::from(k)))
+                    .map(|&z| signed_eg_len(z, u32::from(k)))
                     .sum();
                 (k, b)
             })
@@ -770,4 +770,136 @@ pub(super) fn set_orders(blk: &mut Block, r: usize) {
     };
     blk.k = k;
     blk.kb = kb;
+}
+
+#[cfg(test)]
+mod tests {
+    use super::super::params::validate;
+    use super::super::test_util::{move_, sampled};
+    use super::*;
+
+    /// The block's segment, rebuilt from the block alone as a joint does,
+    /// evaluated at the interval's samples: the largest error.
+    fn rebuilt_error(cfg: &StreamConfig, c: &Choice, t: &[f64], q: &[f64], iv: Interval) -> f64 {
+        let seg = block_segment(cfg, &c.block, None, None, (iv.t0, iv.dur), iv.start);
+        (iv.lo..iv.hi)
+            .map(|k| crate::math::abs(seg.eval(t[k]).p - q[k]))
+            .fold(0.0, f64::max)
+    }
+
+    fn interval(t: &[f64], lo: usize, hi: usize, start: State) -> Interval {
+        Interval {
+            lo,
+            hi,
+            t0: t[lo],
+            dur: t[hi - 1] - t[lo],
+            start,
+        }
+    }
+
+    #[test]
+    fn a_smooth_stretch_gets_a_block_within_tol_as_the_joint_rebuilds_it() {
+        let traj = sampled(401, 1, |_, t| move_(t, 0.4, 0.8));
+        for tol in [1e-4, 1e-5, 1e-6] {
+            let p = EncoderParams {
+                tol,
+                warps: false,
+                ..EncoderParams::DEFAULT
+            };
+            let cfg = validate(&traj, &p).unwrap();
+            let (t, q) = (traj.times(), traj.joint(0));
+            let mut f = Fitter::new(cfg, &p, t, Pool::default());
+            f.window_hi = t.len();
+            let iv = interval(t, 0, 201, State::default());
+            let c = f.best_block(q, iv).expect("a block passes");
+            assert!(c.block.n > 0, "the move is no hold");
+            let e = rebuilt_error(&cfg, &c, t, q, iv);
+            assert!(e <= tol, "tol {tol}: rebuilt error {e}");
+            assert_eq!(c.bits, c.block.bit_len(&cfg), "bits as coded");
+            // The segment handed back is the one the joint rebuilds.
+            let seg = block_segment(&cfg, &c.block, None, None, (iv.t0, iv.dur), iv.start);
+            assert_eq!(seg, c.seg);
+        }
+    }
+
+    #[test]
+    fn a_tighter_tolerance_never_costs_fewer_bits() {
+        let traj = sampled(301, 1, |_, t| move_(t, 0.3, 0.5));
+        let bits = |tol: f64| {
+            let p = EncoderParams {
+                tol,
+                warps: false,
+                ..EncoderParams::DEFAULT
+            };
+            let cfg = validate(&traj, &p).unwrap();
+            let mut f = Fitter::new(cfg, &p, traj.times(), Pool::default());
+            f.window_hi = traj.len();
+            let iv = interval(traj.times(), 0, 301, State::default());
+            f.best_block(traj.joint(0), iv).unwrap().bits
+        };
+        assert!(bits(1e-6) > bits(1e-3));
+    }
+
+    #[test]
+    fn data_that_stay_at_the_start_state_are_a_one_bit_hold() {
+        let traj = sampled(100, 1, |_, _| 0.25);
+        let p = EncoderParams::DEFAULT;
+        let cfg = validate(&traj, &p).unwrap();
+        let mut f = Fitter::new(cfg, &p, traj.times(), Pool::default());
+        f.window_hi = traj.len();
+        let start = State {
+            p: 0.25,
+            ..State::default()
+        };
+        let c = f
+            .best_block(traj.joint(0), interval(traj.times(), 0, 100, start))
+            .unwrap();
+        assert_eq!((c.block.n, c.bits), (0, 1));
+    }
+
+    #[test]
+    fn motion_too_fast_for_any_block_is_refused_not_approximated() {
+        // A jump of 10¹⁴ tol within one tick: no coefficient in range fits.
+        let traj = sampled(3, 1, |_, t| if t > 0.0015 { 1e8 } else { 0.0 });
+        let p = EncoderParams {
+            tol: 1e-6,
+            ..EncoderParams::DEFAULT
+        };
+        let cfg = validate(&traj, &p).unwrap();
+        let mut f = Fitter::new(cfg, &p, traj.times(), Pool::default());
+        f.window_hi = traj.len();
+        let iv = interval(traj.times(), 0, 3, State::default());
+        assert!(f.best_block(traj.joint(0), iv).is_none());
+    }
+
+    #[test]
+    fn golomb_orders_are_the_shortest() {
+        let cfg = StreamConfig {
+            joints: 1,
+            cont: crate::poly::Continuity::C1,
+            exp: -14,
+            tick_us: 1000,
+            span_k: 8,
+            atoms: None,
+            warps: false,
+            laws: false,
+            pred: crate::stream::Predictors::default(),
+        };
+        let mut z = [0i64; MAX_COEFS];
+        z[..6].copy_from_slice(&[900, -1200, 30, -7, 2, 1]);
+        let mut blk = Block {
+            n: 6,
+            s: 2,
+            z,
+            ..Block::default()
+        };
+        set_orders(&mut blk, 1);
+        let best = blk.bit_len(&cfg);
+        for k in 0..=15 {
+            for kb in 0..=MAX_GOLOMB {
+                let other = Block { k, kb, ..blk };
+                assert!(other.bit_len(&cfg) >= best, "k {k} kb {kb}");
+            }
+        }
+    }
 }

@@ -270,3 +270,64 @@ pub fn encode(traj: &Trajectory, p: &EncoderParams) -> Result<Encoded, EncodeErr
         (None, None) => Err(EncodeError::BadParameter("spans")),
     }
 }
+
+#[cfg(test)]
+mod test_util {
+    //! Trajectories and checks shared by the encoder's unit tests.
+
+    use super::session::{Samples, Session};
+    use super::EncoderParams;
+    use crate::stream::Row;
+    use crate::trajectory::Trajectory;
+    use alloc::vec::Vec;
+
+    /// `n` samples 1 ms apart of the joints `f(t)`.
+    pub fn sampled(n: usize, joints: usize, f: impl Fn(usize, f64) -> f64) -> Trajectory {
+        let t: Vec<f64> = (0..n).map(|k| k as f64 * 1e-3).collect();
+        let q = (0..joints)
+            .map(|j| t.iter().map(|&x| f(j, x)).collect())
+            .collect();
+        Trajectory::new(t, q).expect("valid trajectory")
+    }
+
+    /// A rest-to-rest move over `dur` seconds with a smooth (cosine) speed
+    /// profile, scaled by `amp`.
+    pub fn move_(t: f64, dur: f64, amp: f64) -> f64 {
+        let s = (t / dur).clamp(0.0, 1.0);
+        amp * (s - crate::math::sin(2.0 * core::f64::consts::PI * s)
+            / (2.0 * core::f64::consts::PI))
+    }
+
+    /// A session over `traj` with `p`, and its samples.
+    pub(super) fn session<'a>(traj: &'a Trajectory, p: &EncoderParams) -> (Session, Samples<'a>) {
+        let s = Session::new(traj, p).expect("valid parameters");
+        let samples = Samples {
+            t: traj.times(),
+            q: traj.columns(),
+        };
+        (s, samples)
+    }
+
+    /// The largest error, over every sample the rows cover, between the
+    /// samples and what a joint decodes from the session's start record
+    /// and `rows` (not the encoder's own estimate).
+    pub(super) fn decoded_error(traj: &Trajectory, s: &Session, rows: &[Row]) -> f64 {
+        let segs = super::segments(&s.start, rows, None, s.t0);
+        let mut worst = 0.0f64;
+        for (j, js) in segs.iter().enumerate() {
+            let Some(last) = js.last() else { continue };
+            let end = last.t0 + last.dur;
+            for (k, &t) in traj.times().iter().enumerate() {
+                if t > end + 1e-9 {
+                    break;
+                }
+                let seg = js
+                    .iter()
+                    .find(|sg| t <= sg.t0 + sg.dur + 1e-9)
+                    .expect("a segment covers t");
+                worst = worst.max(crate::math::abs(seg.eval(t).p - traj.joint(j)[k]));
+            }
+        }
+        worst
+    }
+}

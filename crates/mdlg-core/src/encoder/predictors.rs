@@ -74,3 +74,35 @@ const PRED_MIN_RANGE: f64 = 100.0;
 
 /// Largest range of a prediction's residual over the trajectory \[tol\].
 const PRED_MAX_RESIDUAL: f64 = 4.0;
+
+#[cfg(test)]
+mod tests {
+    use super::super::test_util::{move_, sampled};
+    use super::*;
+
+    #[test]
+    fn a_joint_that_is_a_sum_of_earlier_ones_is_declared_predicted() {
+        // Joint 2 = joint 0 − joint 1 + 0.3 (a parallelogram linkage);
+        // joint 3 moves on its own.
+        let traj = sampled(500, 4, |j, t| {
+            let a = move_(t, 0.4, 0.7);
+            let b = move_(t - 0.05, 0.4, -0.4);
+            match j {
+                0 => a,
+                1 => b,
+                2 => a - b + 0.3,
+                _ => crate::math::sin(7.0 * t) * 0.2,
+            }
+        });
+        let p = detect_predictors(&traj, 1e-5);
+        assert_eq!((p.plus[2], p.minus[2]), (0b01, 0b10));
+        assert_eq!(p.of(3), 0);
+        assert_eq!(p.of(1), 0, "independent joints are not predicted");
+    }
+
+    #[test]
+    fn a_joint_that_stands_is_not_predicted() {
+        let traj = sampled(300, 2, |j, t| if j == 0 { move_(t, 0.3, 0.5) } else { 0.1 });
+        assert!(!detect_predictors(&traj, 1e-4).any());
+    }
+}

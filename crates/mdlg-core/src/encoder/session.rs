@@ -345,3 +345,54 @@ impl Session {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::super::test_util::sampled;
+    use super::*;
+
+    #[test]
+    fn geometric_lengths_grow_and_end_on_the_limit() {
+        assert_eq!(geometric_lengths(1), [1]);
+        for max in [2, 7, 100, 4096] {
+            let l = geometric_lengths(max);
+            assert_eq!((l[0], *l.last().unwrap()), (1, max));
+            assert!(l.windows(2).all(|w| w[1] > w[0]));
+            // Never more than ×1.15 + 1 per step.
+            assert!(l
+                .windows(2)
+                .all(|w| w[1] as f64 <= (w[0] as f64 * LEN_GROWTH).max(w[0] as f64 + 1.0)));
+        }
+    }
+
+    #[test]
+    fn kink_ticks_find_an_acceleration_jump() {
+        // Constant acceleration, then cruising from t = 0.25 s (tick 250).
+        let traj = sampled(600, 2, |j, t| {
+            let a = 1.0 + j as f64;
+            if t < 0.25 {
+                0.5 * a * t * t
+            } else {
+                0.5 * a * 0.0625 + a * 0.25 * (t - 0.25)
+            }
+        });
+        let cols: Vec<&[f64]> = traj.columns().iter().map(|c| &c[..]).collect();
+        let k = kink_ticks(traj.times(), &cols, 0.0, 1e-3);
+        assert!(k.contains(&250), "{k:?}");
+        assert!(!k.iter().any(|&x| (20..240).contains(&x)), "{k:?}");
+        // Smooth motion has none.
+        let smooth = sampled(600, 1, |_, t| crate::math::sin(3.0 * t));
+        let cols: Vec<&[f64]> = smooth.columns().iter().map(|c| &c[..]).collect();
+        assert!(kink_ticks(smooth.times(), &cols, 0.0, 1e-3).is_empty());
+    }
+
+    #[test]
+    fn a_row_covers_the_samples_of_its_span_and_the_late_ones() {
+        let traj = sampled(50, 1, |_, t| t);
+        let s = Session::new(&traj, &EncoderParams::DEFAULT).unwrap();
+        let span = s.row_samples(traj.times(), 10, 5);
+        assert_eq!((span.lo, span.hi), (10, 16));
+        assert!(crate::math::abs(span.kb - span.ka - 5e-3) < 1e-12);
+        assert_eq!(s.end_tick, 49);
+    }
+}

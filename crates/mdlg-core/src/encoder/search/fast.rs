@@ -73,3 +73,33 @@ impl Session {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::super::super::test_util::{decoded_error, move_, sampled, session};
+    use super::super::super::{Effort, EncoderParams};
+
+    #[test]
+    fn fast_rows_chain_to_the_end_within_tol() {
+        let traj = sampled(1200, 3, |j, t| move_(t, 1.1, 0.3 + 0.3 * j as f64));
+        let p = EncoderParams {
+            tol: 1e-5,
+            effort: Effort::Fast,
+            ..EncoderParams::DEFAULT
+        };
+        let (mut sess, s) = session(&traj, &p);
+        let mut rows = 0;
+        while sess.step(s.t, s.q).unwrap() {
+            rows += 1;
+            assert!(rows < 1200, "every row advances");
+        }
+        assert!(sess
+            .rows
+            .iter()
+            .all(|r| r.law.is_none() && r.bit_len(&sess.cfg) <= 480));
+        let e = decoded_error(&traj, &sess, &sess.rows);
+        assert!(e <= p.tol, "decoded error {e}");
+        // A local search: a handful of rows for one smooth move.
+        assert!(rows <= 40, "{rows} rows");
+    }
+}

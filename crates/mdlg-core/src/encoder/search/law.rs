@@ -487,3 +487,47 @@ fn bubble_fit(r: usize, ne: usize, nb: usize, taus: &[f64], y: &[f64]) -> Option
     }
     Some(h)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::super::super::test_util::{decoded_error, sampled, session};
+    use super::super::super::{EncoderParams, Spans};
+    use super::*;
+
+    /// A trapezoidal velocity profile from rest to rest over `dur`:
+    /// accelerate for `acc`, cruise, brake for `acc`; position in 0 ..= 1.
+    fn trapezoid(t: f64, dur: f64, acc: f64) -> f64 {
+        let t = t.clamp(0.0, dur);
+        let v = 1.0 / (dur - acc);
+        let a = v / acc;
+        if t < acc {
+            0.5 * a * t * t
+        } else if t < dur - acc {
+            0.5 * a * acc * acc + v * (t - acc)
+        } else {
+            let r = dur - t;
+            1.0 - 0.5 * a * r * r
+        }
+    }
+
+    #[test]
+    fn a_planned_move_is_one_law_row_within_tol() {
+        // Every joint a multiple of one trapezoidal path parameter.
+        let amp = [0.8, -0.5, 0.3];
+        let traj = sampled(1001, 3, |j, t| amp[j] * trapezoid(t, 1.0, 0.25));
+        let p = EncoderParams {
+            tol: 1e-5,
+            spans: Spans::Shared,
+            ..EncoderParams::DEFAULT
+        };
+        let (mut sess, s) = session(&traj, &p);
+        while sess.step(s.t, s.q).unwrap() {}
+        let law_rows: Vec<&Row> = sess.rows.iter().filter(|r| r.law.is_some()).collect();
+        assert!(!law_rows.is_empty(), "a law row is taken");
+        // The law row covers most of the move.
+        let longest = law_rows.iter().map(|r| r.ticks[0]).max().unwrap();
+        assert!(longest >= 800, "law row of {longest} ticks");
+        let e = decoded_error(&traj, &sess, &sess.rows);
+        assert!(e <= p.tol, "decoded error {e}");
+    }
+}

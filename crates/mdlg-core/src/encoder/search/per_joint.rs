@@ -218,3 +218,41 @@ impl Session {
         best.map(|(_, b, l)| (b, l))
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::super::super::session::geometric_lengths;
+    use super::super::super::test_util::{decoded_error, move_, sampled, session};
+    use super::super::super::{EncoderParams, Spans};
+    use super::*;
+
+    #[test]
+    fn joints_that_move_apart_take_spans_of_their_own_within_tol() {
+        // Joint 0 moves for 0.2 s then rests; joint 1 moves for 0.7 s.
+        let traj = sampled(900, 2, |j, t| {
+            if j == 0 {
+                move_(t, 0.2, 0.5)
+            } else {
+                move_(t, 0.7, -0.9)
+            }
+        });
+        let p = EncoderParams {
+            tol: 1e-5,
+            spans: Spans::PerJoint,
+            ..EncoderParams::DEFAULT
+        };
+        let (sess, s) = session(&traj, &p);
+        let mut f = Fitter::new(sess.cfg, &p, s.t, Default::default());
+        let max_len = sess.max_len();
+        f.window_hi = sess.end_sample(s.t, max_len);
+        let lens = Lengths {
+            geo: geometric_lengths(max_len),
+            kinks: Vec::new(),
+        };
+        let (row, _) = sess.per_joint_row(&mut f, s, &lens).unwrap();
+        assert_ne!(row.ticks[0], row.ticks[1], "{:?}", &row.ticks[..2]);
+        assert!(row.bit_len(&sess.cfg) <= PLAIN_ROW_BITS);
+        let e = decoded_error(&traj, &sess, &[row]);
+        assert!(e <= p.tol, "decoded error {e}");
+    }
+}

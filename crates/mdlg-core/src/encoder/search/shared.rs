@@ -128,3 +128,77 @@ impl Session {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::super::super::test_util::{decoded_error, move_, sampled, session};
+    use super::super::super::{EncoderParams, Spans};
+    use super::*;
+
+    #[test]
+    fn every_candidate_row_meets_tol_where_a_joint_decodes_it() {
+        let traj = sampled(800, 3, |j, t| {
+            move_(t - 0.05 * j as f64, 0.6, 0.4 + 0.2 * j as f64)
+        });
+        let p = EncoderParams {
+            tol: 1e-5,
+            spans: Spans::Shared,
+            ..EncoderParams::DEFAULT
+        };
+        let (sess, s) = session(&traj, &p);
+        let mut f = Fitter::new(sess.cfg, &p, s.t, Default::default());
+        f.window_hi = s.t.len();
+        let mut passed = 0;
+        for len in [1, 10, 50, 200, 400] {
+            let Some(c) = sess.try_row(&mut f, s, len) else {
+                continue;
+            };
+            passed += 1;
+            assert_eq!(c.bits, c.row.bit_len(&sess.cfg));
+            assert!(c.bits <= PLAIN_ROW_BITS);
+            assert!(member_iter(c.row.members, 3).all(|j| c.row.ticks[j] == len as u32));
+            let e = decoded_error(&traj, &sess, &[c.row]);
+            assert!(e <= p.tol, "len {len}: decoded error {e}");
+        }
+        assert!(passed >= 3, "short rows of a smooth move pass");
+    }
+
+    #[test]
+    fn the_shared_search_picks_the_lowest_rate_it_tried() {
+        let traj = sampled(500, 2, |j, t| move_(t, 0.45, 0.3 * (1 + j) as f64));
+        let p = EncoderParams {
+            tol: 1e-4,
+            spans: Spans::Shared,
+            laws: false,
+            ..EncoderParams::DEFAULT
+        };
+        let (mut sess, s) = session(&traj, &p);
+        let mut f = Fitter::new(sess.cfg, &p, s.t, Default::default());
+        let max_len = sess.max_len();
+        let win_hi = sess.end_sample(s.t, max_len);
+        f.window_hi = win_hi;
+        let lens = Lengths {
+            geo: super::super::super::session::geometric_lengths(max_len),
+            kinks: Vec::new(),
+        };
+        let (row, _) = sess.shared_row(&mut f, s, &lens, max_len, win_hi).unwrap();
+        let len = row.ticks[0];
+        let rate = f64::from(row.bit_len(&sess.cfg)) / f64::from(len);
+        // Every length the scan tries (up to three failures in a row).
+        let mut fails = 0;
+        for &other in &lens.geo {
+            match sess.try_row(&mut f, s, other) {
+                Some(c) => {
+                    fails = 0;
+                    assert!(rate <= f64::from(c.bits) / other as f64, "{other}");
+                }
+                None => {
+                    fails += 1;
+                    if fails >= MAX_FAILS {
+                        break;
+                    }
+                }
+            }
+        }
+    }
+}

@@ -1,0 +1,181 @@
+//! One joint's block in a row: shape, step, Golomb orders, flags and the
+//! quantised coefficients ([`Block`]).
+
+use super::{StreamConfig, StreamError, MAX_ATOMS, MAX_COEF_MAGNITUDE, MAX_STEP_EXP};
+use crate::bits::{BitCounter, BitError, BitReader, BitSink};
+use crate::poly::{Continuity, MAX_BUBBLES, MAX_COEFS};
+
+/// Largest |warp step| of a block: warps are `k/8`, |k| ≤ 8.
+pub const MAX_WARP: i8 = 8;
+
+/// One joint's coefficients in a row.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct Block {
+    /// Coefficients: 0 (the inherited extrapolation alone), or
+    /// `r + 1 + bubbles` with bubbles ≤ [`MAX_BUBBLES`].
+    pub n: u8,
+    /// Step exponent: step = `Q·2^−s`, 0 ..= [`MAX_STEP_EXP`].
+    pub s: u8,
+    /// Exp-Golomb order of the end-point coefficients, 0 ..= 15.
+    pub k: u8,
+    /// Exp-Golomb order of the bubble coefficients, 0 ..= [`MAX_GOLOMB`].
+    pub kb: u8,
+    /// Coefficients in steps.
+    pub z: [i64; MAX_COEFS],
+    /// The terms after the end-point ones are learned atoms (one per atom,
+    /// in alphabet order) instead of bubbles. Only in streams with atoms.
+    pub atoms: bool,
+    /// Time warp in eighths, −[`MAX_WARP`] ..= [`MAX_WARP`]: the segment's
+    /// polynomial runs on `u = τ + (warp/8)·τ(1 − τ)`
+    /// ([`crate::poly::warp`]). Only in streams with warps, only with
+    /// coefficients.
+    pub warp: i8,
+    /// The coefficients are a residual on the joint's prediction from
+    /// earlier joints ([`Predictors`]); then no warp field (the
+    /// predictors' warp or law applies), and `n` may be 0.
+    pub pred: bool,
+}
+
+impl Block {
+    /// Order of the exp-Golomb code of coefficient `i` for continuity `r`.
+    #[inline]
+    pub fn order(&self, r: usize, i: usize) -> u32 {
+        u32::from(if i <= r { self.k } else { self.kb })
+    }
+
+    fn shape_code(&self, cont: Continuity) -> u8 {
+        if self.n == 0 {
+            0
+        } else {
+            self.n - cont.order() as u8
+        }
+    }
+
+    /// Bits of everything but the coefficients.
+    pub fn header_len(&self, cont: Continuity) -> u32 {
+        let code = self.shape_code(cont);
+        let mut bits = u32::from(code) + u32::from(code < 1 + MAX_BUBBLES as u8);
+        if self.n > 0 {
+            bits += u32::from(self.s) + u32::from(self.s < MAX_STEP_EXP) + 4;
+            if usize::from(self.n) > cont.order() + 1 {
+                bits += 3;
+            }
+        }
+        bits
+    }
+
+    /// Bits this block takes in a stream configured by `cfg`, in a row
+    /// without a time law.
+    pub fn bit_len(&self, cfg: &StreamConfig) -> u32 {
+        self.bit_len_in(cfg, false)
+    }
+
+    /// Bits this block takes without a warp field if `law` (in a row with a
+    /// time law, or predicted), not counting a prediction bit.
+    pub fn bit_len_in(&self, cfg: &StreamConfig, law: bool) -> u32 {
+        BitCounter::count(|c| self.write(cfg, law, c))
+    }
+
+    /// Appends the block to `w`; `law`: as in [`Self::bit_len_in`].
+    pub(super) fn write(
+        &self,
+        cfg: &StreamConfig,
+        law: bool,
+        w: &mut impl BitSink,
+    ) -> Result<(), BitError> {
+        let cont = cfg.cont;
+        let r = cont.order();
+        let code = self.shape_code(cont);
+        w.ones(u32::from(code))?;
+        if code < 1 + MAX_BUBBLES as u8 {
+            w.bit(false)?;
+        }
+        if self.n > 0 && cfg.atoms.is_some() {
+            w.bit(self.atoms)?;
+        }
+        if self.n > 0 && cfg.warps && !law {
+            w.bit(self.warp != 0)?;
+            if self.warp != 0 {
+                w.bits(u64::from(warp_code(self.warp)), 4)?;
+            }
+        }
+        if self.n > 0 {
+            w.ones(u32::from(self.s))?;
+            if self.s < MAX_STEP_EXP {
+                w.bit(false)?;
+            }
+            w.bits(u64::from(self.k), 4)?;
+            if usize::from(self.n) > r + 1 {
+                w.bits(u64::from(self.kb), 3)?;
+            }
+            for (i, &z) in self.z[..usize::from(self.n)].iter().enumerate() {
+                w.signed_eg(z, self.order(r, i))?;
+            }
+        }
+        Ok(())
+    }
+
+    pub(super) fn read(
+        cfg: &StreamConfig,
+        law: bool,
+        rd: &mut BitReader<'_>,
+    ) -> Result<Self, StreamError> {
+        let cont = cfg.cont;
+        let r = cont.order();
+        let mut code = 0u8;
+        while code < 1 + MAX_BUBBLES as u8 && rd.bit()? {
+            code += 1;
+        }
+        let mut b = Block::default();
+        if code > 0 {
+            b.n = code + r as u8;
+            if cfg.atoms.is_some() {
+                b.atoms = rd.bit()?;
+                if b.atoms && usize::from(code) > 1 + MAX_ATOMS {
+                    return Err(StreamError::NoAtoms(cfg.atoms));
+                }
+            }
+            if cfg.warps && !law && rd.bit()? {
+                let c = rd.bits(4)? as u8;
+                // Every 4-bit code is a warp.
+                b.warp = warp_from_code(c).unwrap_or(0);
+            }
+            while b.s < MAX_STEP_EXP && rd.bit()? {
+                b.s += 1;
+            }
+            b.k = rd.bits(4)? as u8;
+            if usize::from(b.n) > r + 1 {
+                b.kb = rd.bits(3)? as u8;
+            }
+            for i in 0..usize::from(b.n) {
+                let z = rd.signed_eg(b.order(r, i))?;
+                if z.unsigned_abs() > MAX_COEF_MAGNITUDE as u64 {
+                    return Err(StreamError::CoefficientRange);
+                }
+                b.z[i] = z;
+            }
+        }
+        Ok(b)
+    }
+}
+
+/// The 4-bit code of warp `k` (±1 ..= ±8): 0..=6 for −7..=−1, 7..=13 for
+/// 1..=7, 14 for −8, 15 for 8.
+pub(super) fn warp_code(k: i8) -> u8 {
+    match k.clamp(-MAX_WARP, MAX_WARP) {
+        -8 => 14,
+        8 => 15,
+        k if k < 0 => (k + 7) as u8,
+        k => (k + 6) as u8,
+    }
+}
+
+pub(super) fn warp_from_code(c: u8) -> Option<i8> {
+    match c {
+        0..=6 => Some(c as i8 - 7),
+        7..=13 => Some(c as i8 - 6),
+        14 => Some(-8),
+        15 => Some(8),
+        _ => None,
+    }
+}

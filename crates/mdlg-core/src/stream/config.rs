@@ -1,0 +1,177 @@
+//! The stream's configuration ([`StreamConfig`], carried by the start
+//! record) and the predictor declaration ([`Predictors`]).
+
+use super::{StreamError, MAX_JOINTS};
+use crate::bits::{BitError, BitReader, BitSink};
+use crate::poly::Continuity;
+
+/// Stream configuration, sent once in the start record.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct StreamConfig {
+    /// Joints, 1 ..= [`MAX_JOINTS`].
+    pub joints: u8,
+    /// Continuity at joins.
+    pub cont: Continuity,
+    /// Quantisation unit `Q = 2^exp` \[rad\], −64 ..= 63.
+    pub exp: i8,
+    /// Knot tick \[µs\], 1 ..= 1,000,000: segment spans are whole ticks.
+    pub tick_us: u32,
+    /// Exp-Golomb order of segment spans, 0 ..= 15 ([`span_order`] picks it
+    /// from the tick).
+    pub span_k: u8,
+    /// The tag of the learned atoms ([`LearnedAtoms`]) the stream's blocks
+    /// may use, sent beforehand as setup traffic; `None`: bubbles only (and
+    /// no per-block atom flag).
+    pub atoms: Option<u8>,
+    /// Blocks may carry a time warp ([`Block::warp`]); `false`: no per-block
+    /// warp flag.
+    pub warps: bool,
+    /// Rows may carry a shared time law ([`Row::law`]); `false`: no per-row
+    /// law flag. Only under C0 and C1.
+    pub laws: bool,
+    /// Which joints' blocks may be predicted from earlier joints' in the
+    /// same row ([`Predictors`]).
+    pub pred: Predictors,
+}
+
+/// Inter-joint prediction: a joint whose position is (nearly) a fixed sum
+/// or difference of earlier joints' (a parallelogram linkage, a wrist that
+/// keeps the tool's orientation: the paper's circle has q₅ = 90° − q₂ − q₃)
+/// may code only the difference. For joint `j`, bit `m` of `plus[j]`
+/// (`minus[j]`) means weight +1 (−1) on joint `m < j`. In a row where every
+/// predictor of `j` is a member with `j`'s span and a block with
+/// coefficients (all with one warp), `j`'s block carries one bit `p`; if 1,
+/// its coefficients are added to the weighted sum of the predictors'
+/// (decoded, in radians) and it runs on their warp or law.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct Predictors {
+    /// Joints with weight +1, per predicted joint.
+    pub plus: [u8; MAX_JOINTS],
+    /// Joints with weight −1, per predicted joint.
+    pub minus: [u8; MAX_JOINTS],
+}
+
+impl Predictors {
+    /// Whether any joint is predicted.
+    pub fn any(&self) -> bool {
+        self.plus.iter().chain(&self.minus).any(|&m| m != 0)
+    }
+
+    /// The predictors of joint `j` (bit `m`: joint `m`).
+    pub fn of(&self, j: usize) -> u8 {
+        self.plus[j] | self.minus[j]
+    }
+
+    /// Weight of predictor `m` for joint `j` (0, 1 or −1).
+    pub fn weight(&self, j: usize, m: usize) -> f64 {
+        if self.plus[j] & (1 << m) != 0 {
+            1.0
+        } else if self.minus[j] & (1 << m) != 0 {
+            -1.0
+        } else {
+            0.0
+        }
+    }
+
+    /// Whether only earlier joints predict, with one weight each.
+    pub fn is_valid(&self, joints: u8) -> bool {
+        (0..MAX_JOINTS).all(|j| {
+            let below = if j < usize::from(joints) {
+                (1u16 << j) as u8 - 1
+            } else {
+                0
+            };
+            self.plus[j] & self.minus[j] == 0 && self.of(j) & !below == 0
+        })
+    }
+
+    pub(super) fn write(&self, joints: u8, w: &mut impl BitSink) -> Result<(), BitError> {
+        w.bit(self.any())?;
+        if !self.any() {
+            return Ok(());
+        }
+        for j in 1..usize::from(joints) {
+            w.bit(self.of(j) != 0)?;
+            if self.of(j) != 0 {
+                for m in 0..j {
+                    let code = match self.weight(j, m) {
+                        w if w > 0.0 => 1,
+                        w if w < 0.0 => 2,
+                        _ => 0,
+                    };
+                    w.bits(code, 2)?;
+                }
+            }
+        }
+        Ok(())
+    }
+
+    pub(super) fn read(joints: u8, r: &mut BitReader<'_>) -> Result<Self, StreamError> {
+        let mut p = Predictors::default();
+        if !r.bit()? {
+            return Ok(p);
+        }
+        for j in 1..usize::from(joints) {
+            if r.bit()? {
+                for m in 0..j {
+                    match r.bits(2)? {
+                        0 => {}
+                        1 => p.plus[j] |= 1 << m,
+                        2 => p.minus[j] |= 1 << m,
+                        _ => return Err(StreamError::BadPredictor),
+                    }
+                }
+                if p.of(j) == 0 {
+                    return Err(StreamError::BadPredictor);
+                }
+            }
+        }
+        if !p.any() {
+            return Err(StreamError::BadPredictor);
+        }
+        Ok(p)
+    }
+}
+
+/// The span order for a tick of `tick_us`: spans up to about 256 ms cost
+/// the order + 1 bits. Measured on `mdlg gen` trajectories at 1 ms with
+/// `mdlg encode --json`, fixed orders 3/5/7/8/9: 8 gave the fewest wire bits
+/// on 7 of 8 cases (for example `demo` at 1e-5 rad: 38,729 / 38,923 / 37,541
+/// / 36,899 / 36,678).
+pub fn span_order(tick_us: u32) -> u8 {
+    let mut k = 0u8;
+    while k < 15 && (u64::from(tick_us) << (k + 1)) <= 256_000 * 3 / 2 {
+        k += 1;
+    }
+    k
+}
+
+impl StreamConfig {
+    /// `Q` \[rad\].
+    pub fn unit(&self) -> f64 {
+        pow2(i32::from(self.exp))
+    }
+    /// The tick \[s\].
+    pub fn tick(&self) -> f64 {
+        f64::from(self.tick_us) * 1e-6
+    }
+    /// Step for exponent `s` \[rad\]: `Q·2^−s`.
+    pub fn step(&self, s: u8) -> f64 {
+        pow2(i32::from(self.exp) - i32::from(s))
+    }
+}
+
+/// `2^e` exactly.
+pub fn pow2(e: i32) -> f64 {
+    let mut v = 1.0;
+    if e >= 0 {
+        for _ in 0..e {
+            v *= 2.0;
+        }
+    } else {
+        for _ in 0..(-e) {
+            v *= 0.5;
+        }
+    }
+    v
+}

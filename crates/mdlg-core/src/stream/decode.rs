@@ -1,0 +1,216 @@
+//! From blocks to segments: [`block_segment`] (one block from a joint's
+//! state), [`predict`] (a predicted joint's base), and [`StreamDecoder`],
+//! which carries each joint's end state into its next segment.
+
+use super::{
+    member_iter, Block, LearnedAtoms, Predictors, Row, Schedule, StartRecord, StreamConfig,
+    StreamError, MAX_JOINTS, MAX_WARP,
+};
+use crate::poly::{Law, Segment, State, MAX_BUBBLES, MAX_COEFS};
+
+/// Builds the segment a block describes, from the joint's current state.
+/// An atom block's terms are expanded into bubble coefficients with
+/// `atoms` (the caller checks that it holds the stream's atoms; without
+/// them an atom block's terms count as zero). `law` is the row's time law
+/// (ignored in streams without laws).
+pub fn block_segment(
+    cfg: &StreamConfig,
+    b: &Block,
+    atoms: Option<&LearnedAtoms>,
+    law: Option<&Law>,
+    (t0, dur): (f64, f64),
+    start: State,
+) -> Segment {
+    let mut seg = Segment::hold(t0, dur, start, cfg.cont);
+    let law = law.filter(|_| cfg.laws && b.n > 0);
+    if let Some(l) = law {
+        seg.law = Some(*l);
+    } else if b.n > 0 && cfg.warps {
+        seg.warp = f64::from(b.warp.clamp(-MAX_WARP, MAX_WARP)) / 8.0;
+    }
+    let step = cfg.step(b.s);
+    let n = usize::from(b.n).min(MAX_COEFS);
+    let r = cfg.cont.order();
+    if b.atoms && n > r + 1 {
+        for i in 0..=r {
+            seg.c[i] = b.z[i] as f64 * step;
+        }
+        seg.n = r + 1;
+        if let Some(a) = atoms {
+            let m = (n - r - 1).min(usize::from(a.k));
+            for (ai, &z) in a.coef[..m].iter().zip(&b.z[r + 1..]) {
+                let zq = z as f64 * step;
+                for (i, &v) in ai.iter().enumerate() {
+                    seg.c[r + 1 + i] += zq * v;
+                }
+            }
+            seg.n = r + 1 + MAX_BUBBLES;
+        }
+        return seg;
+    }
+    seg.n = n;
+    for i in 0..seg.n {
+        seg.c[i] = b.z[i] as f64 * step;
+    }
+    seg
+}
+
+/// Adds joint `j`'s prediction to its segment: the weighted coefficients
+/// of its predictors' segments `segs[m]` (this row's), on their warp or law.
+pub fn predict(seg: &mut Segment, pred: &Predictors, j: usize, segs: &[Segment]) {
+    let mut first = true;
+    for m in member_iter(pred.of(j), MAX_JOINTS as u8) {
+        let (w, sm) = (pred.weight(j, m), &segs[m]);
+        if first {
+            seg.warp = sm.warp;
+            seg.law = sm.law;
+            first = false;
+        }
+        let n = sm.n.min(MAX_COEFS);
+        for i in 0..n {
+            seg.c[i] += w * sm.c[i];
+        }
+        seg.n = seg.n.max(n);
+    }
+}
+
+/// The atoms a row of a stream with configuration `cfg` is decoded with:
+/// `atoms` if they are the stream's (its tag and continuity), else none;
+/// an error if a block of the row needs atoms that are not there
+/// ([`StreamError::NoAtoms`]). A joint checks a whole frame's rows with it
+/// before it accepts any of them.
+pub fn usable_atoms<'a>(
+    cfg: &StreamConfig,
+    row: &Row,
+    atoms: Option<&'a LearnedAtoms>,
+) -> Result<Option<&'a LearnedAtoms>, StreamError> {
+    let atoms = atoms.filter(|a| Some(a.tag) == cfg.atoms && usize::from(a.r) == cfg.cont.order());
+    let r = cfg.cont.order();
+    for j in member_iter(row.members, cfg.joints) {
+        let b = &row.blocks[j];
+        if b.atoms && atoms.is_none_or(|a| usize::from(b.n) > r + 1 + usize::from(a.k)) {
+            return Err(StreamError::NoAtoms(cfg.atoms));
+        }
+    }
+    Ok(atoms)
+}
+
+/// Turns a start record and rows into each joint's segments, carrying end
+/// states from segment to segment. Allocation-free.
+#[derive(Debug, Clone)]
+pub struct StreamDecoder {
+    cfg: Option<StreamConfig>,
+    state: [State; MAX_JOINTS],
+    sched: Schedule,
+    t0: f64,
+}
+
+impl StreamDecoder {
+    /// A decoder whose stream starts at time `t0` \[s\].
+    pub fn new(t0: f64) -> Self {
+        Self {
+            cfg: None,
+            state: [State::default(); MAX_JOINTS],
+            sched: Schedule::default(),
+            t0,
+        }
+    }
+
+    /// The configuration, once started.
+    pub fn config(&self) -> Option<&StreamConfig> {
+        self.cfg.as_ref()
+    }
+
+    /// Applies the start record.
+    pub fn start(&mut self, s: &StartRecord) {
+        self.cfg = Some(s.config);
+        let q = s.config.unit();
+        for (st, &z) in self.state.iter_mut().zip(&s.p0) {
+            *st = State {
+                p: z as f64 * q,
+                v: 0.0,
+                a: 0.0,
+            };
+        }
+        self.sched = Schedule::new(s.config.joints);
+    }
+
+    /// Which joint's segment ends when.
+    pub fn schedule(&self) -> &Schedule {
+        &self.sched
+    }
+
+    /// Time at which the next row starts \[s\].
+    pub fn next_start(&self) -> f64 {
+        self.time(self.sched.start())
+    }
+
+    /// Stream time of `tick` \[s\].
+    pub fn time(&self, tick: u64) -> f64 {
+        match self.cfg {
+            Some(c) => self.t0 + tick as f64 * c.tick(),
+            None => self.t0,
+        }
+    }
+
+    /// Each joint's current state (the end of its last segment).
+    pub fn states(&self) -> &[State] {
+        let n = self.cfg.map_or(0, |c| usize::from(c.joints));
+        &self.state[..n]
+    }
+
+    /// Applies a row: writes each member joint's segment into `out[j]`
+    /// (other entries are left alone) and advances those joints to their
+    /// segments' end states. Returns the row's members. A row with atom
+    /// blocks is refused ([`StreamError::NoAtoms`]): see [`Self::row_with`].
+    pub fn row(&mut self, row: &Row, out: &mut [Segment]) -> Result<u8, StreamError> {
+        self.row_with(row, None, out)
+    }
+
+    /// [`Self::row`] for a stream that may use learned atoms: `atoms` are the
+    /// ones the joint received (caller-owned; they must carry the tag the
+    /// start record names and the stream's continuity).
+    pub fn row_with(
+        &mut self,
+        row: &Row,
+        atoms: Option<&LearnedAtoms>,
+        out: &mut [Segment],
+    ) -> Result<u8, StreamError> {
+        let cfg = self.cfg.ok_or(StreamError::NotStarted)?;
+        let n = usize::from(cfg.joints);
+        if out.len() < n {
+            return Err(StreamError::JointCount {
+                expected: out.len(),
+                found: n,
+            });
+        }
+        let expected = self.sched.members();
+        if row.members != expected {
+            return Err(StreamError::Members {
+                expected,
+                found: row.members,
+            });
+        }
+        let atoms = usable_atoms(&cfg, row, atoms)?;
+        for j in member_iter(row.members, cfg.joints) {
+            let a = self.sched.end(j);
+            let (t0, t1) = (self.time(a), self.time(a + u64::from(row.ticks[j])));
+            let mut seg = block_segment(
+                &cfg,
+                &row.blocks[j],
+                atoms,
+                row.law.as_ref(),
+                (t0, t1 - t0),
+                self.state[j],
+            );
+            if row.blocks[j].pred && row.predictable(&cfg, j) {
+                // The predictors are earlier members: decoded just now.
+                predict(&mut seg, &cfg.pred, j, out);
+            }
+            self.state[j] = seg.end_state();
+            out[j] = seg;
+        }
+        self.sched.advance(row);
+        Ok(row.members)
+    }
+}

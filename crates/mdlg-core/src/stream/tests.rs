@@ -1,0 +1,328 @@
+//! Round trips and refusals of the stream records.
+
+use super::block::{warp_code, warp_from_code};
+use super::law::{read_law, LAW_SPEED_K};
+use super::*;
+use crate::bits::{BitReader, BitWriter};
+use crate::poly::{Continuity, Law, Segment, State};
+
+fn cfg(joints: u8) -> StreamConfig {
+    StreamConfig {
+        joints,
+        cont: Continuity::C1,
+        exp: -16,
+        tick_us: 1000,
+        span_k: 8,
+        atoms: None,
+        warps: false,
+        laws: false,
+        pred: Predictors::default(),
+    }
+}
+
+/// Every warp round-trips through its 4-bit code; a stream without
+/// warps spends no bit on them, one with warps one bit per block with
+/// coefficients plus four for a warp; the decoder builds the warped
+/// segment.
+#[test]
+fn warps_round_trip_and_cost_what_bit_len_says() {
+    for k in -MAX_WARP..=MAX_WARP {
+        if k != 0 {
+            assert_eq!(warp_from_code(warp_code(k)), Some(k));
+        }
+    }
+    let plain = cfg(1);
+    let warped = StreamConfig {
+        warps: true,
+        ..plain
+    };
+    let mut b = Block {
+        n: 4,
+        s: 0,
+        k: 3,
+        kb: 1,
+        warp: -8,
+        ..Block::default()
+    };
+    b.z[..4].copy_from_slice(&[9, -4, 2, 1]);
+    let unwarped = Block { warp: 0, ..b };
+    assert_eq!(b.bit_len(&warped), unwarped.bit_len(&plain) + 5);
+    assert_eq!(unwarped.bit_len(&warped), unwarped.bit_len(&plain) + 1);
+    for blk in [b, unwarped, Block { warp: 8, ..b }, Block { warp: 3, ..b }] {
+        let mut buf = [0u8; 32];
+        let mut w = BitWriter::new(&mut buf);
+        blk.write(&warped, false, &mut w).unwrap();
+        let bits = w.position();
+        assert_eq!(bits as u32, blk.bit_len(&warped));
+        let mut rd = BitReader::with_bits(&buf, bits);
+        assert_eq!(Block::read(&warped, false, &mut rd).unwrap(), blk);
+        let seg = block_segment(&warped, &blk, None, None, (0.0, 1.0), State::default());
+        assert_eq!(seg.warp, f64::from(blk.warp) / 8.0);
+    }
+    // In a stream without warps a block's warp is not coded (and not applied).
+    let seg = block_segment(&plain, &b, None, None, (0.0, 1.0), State::default());
+    assert_eq!(seg.warp, 0.0);
+}
+
+/// A row with a time law round-trips, costs what `bit_len` says (its
+/// blocks spend no warp bit), and the decoder builds segments on the
+/// law; a law out of range, or in a C2 stream, is a typed error.
+#[test]
+fn law_rows_round_trip_and_bad_laws_are_refused() {
+    let c = StreamConfig {
+        warps: true,
+        laws: true,
+        ..cfg(2)
+    };
+    let law = Law {
+        ta: 900,
+        te: 1000,
+        s0: 40,
+        s1: 7,
+    };
+    let mut row = Row {
+        members: 0b11,
+        law: Some(law),
+        ..Row::default()
+    };
+    row.ticks[..2].copy_from_slice(&[300, 300]);
+    row.blocks[0] = Block {
+        n: 4,
+        s: 1,
+        k: 3,
+        kb: 2,
+        ..Block::default()
+    };
+    row.blocks[0].z[..4].copy_from_slice(&[9, -4, 2, 1]);
+    let b = row.blocks[0];
+    assert_eq!(b.bit_len_in(&c, true) + 1, b.bit_len(&c));
+    assert_eq!(
+        row.bit_len(&c),
+        law_len(Some(&law)) + span_len(&c, 300, None) + 1 + b.bit_len_in(&c, true) + 1
+    );
+    let mut buf = [0u8; 64];
+    let mut w = BitWriter::new(&mut buf);
+    row.write(&c, &mut w).unwrap();
+    let bits = w.position();
+    assert_eq!(bits as u32, row.bit_len(&c));
+    let mut rd = BitReader::with_bits(&buf, bits);
+    assert_eq!(Row::read(&c, 0b11, &mut rd).unwrap(), row);
+    let mut dec = StreamDecoder::new(0.0);
+    dec.start(&StartRecord {
+        config: c,
+        p0: [0; MAX_JOINTS],
+    });
+    let mut segs = [Segment::hold(0.0, 1.0, State::default(), c.cont); MAX_JOINTS];
+    dec.row(&row, &mut segs).unwrap();
+    assert_eq!(segs[0].law, Some(law));
+    assert_eq!(segs[1].law, None, "a hold runs on no law");
+    // Out of range: ta + te > 4096, a speed above 1024, a law under C2.
+    for (ta, te, s0) in [(3000u64, 2000u64, 1u64), (100, 100, 16385)] {
+        let mut buf = [0u8; 16];
+        let mut w = BitWriter::new(&mut buf);
+        w.bit(true).unwrap();
+        w.bits(ta, 12).unwrap();
+        w.bits(te, 12).unwrap();
+        w.eg(s0, LAW_SPEED_K).unwrap();
+        w.eg(0, LAW_SPEED_K).unwrap();
+        let n = w.position();
+        let mut rd = BitReader::with_bits(&buf, n);
+        assert_eq!(read_law(&c, &mut rd), Err(StreamError::BadLaw));
+    }
+    let c2 = StreamConfig {
+        cont: Continuity::C2,
+        ..c
+    };
+    let mut buf = [0u8; 32];
+    let mut w = BitWriter::new(&mut buf);
+    StartRecord {
+        config: c2,
+        p0: [0; MAX_JOINTS],
+    }
+    .write(&mut w)
+    .unwrap();
+    let n = w.position();
+    let mut rd = BitReader::with_bits(&buf, n);
+    assert_eq!(StartRecord::read(&mut rd), Err(StreamError::BadLaw));
+}
+
+/// Predictor tables round-trip through the start record and malformed
+/// ones are refused; a predicted block carries its bit only where its
+/// predictors are members with its span, and decodes to its residual
+/// plus the predictors' weighted coefficients on their warp.
+#[test]
+fn predicted_blocks_round_trip_and_add_their_predictors() {
+    let mut pred = Predictors::default();
+    pred.minus[2] = 0b011;
+    assert!(pred.is_valid(3));
+    let c = StreamConfig {
+        warps: true,
+        pred,
+        ..cfg(3)
+    };
+    let st = StartRecord {
+        config: c,
+        p0: [5, -7, 9, 0, 0, 0, 0, 0],
+    };
+    let mut buf = [0u8; 64];
+    let mut w = BitWriter::new(&mut buf);
+    st.write(&mut w).unwrap();
+    let n = w.position();
+    assert_eq!(n as u32, st.bit_len());
+    let mut rd = BitReader::with_bits(&buf, n);
+    assert_eq!(StartRecord::read(&mut rd).unwrap(), st);
+    // Weight code 3 is reserved; a predicted joint needs a predictor.
+    for bad in [
+        [true, true, true, true, true],
+        [true, true, false, false, false],
+    ] {
+        let mut buf = [0u8; 4];
+        let mut w = BitWriter::new(&mut buf);
+        // Three joints: flag, joint 1 has predictors (2 bits), ...
+        for &bit in &bad {
+            w.bit(bit).unwrap();
+        }
+        w.bits(0, 8).unwrap();
+        let n = w.position();
+        let mut rd = BitReader::with_bits(&buf, n);
+        assert_eq!(Predictors::read(3, &mut rd), Err(StreamError::BadPredictor));
+    }
+    let mut row = Row {
+        members: 0b111,
+        ..Row::default()
+    };
+    row.ticks[..3].copy_from_slice(&[40, 40, 40]);
+    for (j, z) in [(0, [30i64, -2, 5]), (1, [-12, 4, 1])] {
+        row.blocks[j] = Block {
+            n: 3,
+            s: 0,
+            k: 3,
+            kb: 2,
+            warp: 3,
+            ..Block::default()
+        };
+        row.blocks[j].z[..3].copy_from_slice(&z);
+    }
+    row.blocks[2] = Block {
+        n: 2,
+        s: 2,
+        k: 1,
+        pred: true,
+        ..Block::default()
+    };
+    row.blocks[2].z[..2].copy_from_slice(&[1, -1]);
+    assert!(row.predictable(&c, 2));
+    let mut buf = [0u8; 64];
+    let mut w = BitWriter::new(&mut buf);
+    row.write(&c, &mut w).unwrap();
+    let n = w.position();
+    assert_eq!(n as u32, row.bit_len(&c));
+    let mut rd = BitReader::with_bits(&buf, n);
+    assert_eq!(Row::read(&c, 0b111, &mut rd).unwrap(), row);
+    let mut dec = StreamDecoder::new(0.0);
+    dec.start(&st);
+    let mut segs = [Segment::hold(0.0, 1.0, State::default(), c.cont); MAX_JOINTS];
+    dec.row(&row, &mut segs).unwrap();
+    let step = |s| c.step(s);
+    for i in 0..3 {
+        let own = if i < 2 {
+            row.blocks[2].z[i] as f64 * step(2)
+        } else {
+            0.0
+        };
+        let want = own - segs[0].c[i] - segs[1].c[i];
+        assert_eq!(segs[2].c[i], want, "coefficient {i}");
+    }
+    assert_eq!(segs[2].n, 3);
+    assert_eq!(segs[2].warp, 3.0 / 8.0);
+    // A predictor with another span: no prediction bit, no prediction.
+    row.ticks[1] = 41;
+    assert!(!row.predictable(&c, 2));
+}
+
+/// Three joints with their own spans: rows carry exactly the joints
+/// whose segments end first, and a span equal to the previous member's
+/// costs one bit.
+#[test]
+fn per_joint_spans_round_trip_and_schedule_members() {
+    let c = cfg(3);
+    let mut sched = Schedule::new(3);
+    assert_eq!(sched.members(), 0b111);
+    let mut rows = alloc::vec::Vec::new();
+    // Row 0: spans 10, 10, 4 → the third costs flag + code.
+    let mut r0 = Row {
+        members: sched.members(),
+        ..Row::default()
+    };
+    r0.ticks[..3].copy_from_slice(&[10, 10, 4]);
+    r0.blocks[1] = Block {
+        n: 2,
+        s: 1,
+        k: 2,
+        ..Block::default()
+    };
+    r0.blocks[1].z[..2].copy_from_slice(&[3, -5]);
+    assert_eq!(
+        r0.bit_len(&c),
+        span_len(&c, 10, None)
+            + 1
+            + span_len(&c, 4, Some(10))
+            + r0.blocks.iter().take(3).map(|b| b.bit_len(&c)).sum::<u32>()
+    );
+    sched.advance(&r0);
+    rows.push(r0);
+    // Now only joint 2 ends first (tick 4).
+    assert_eq!(sched.start(), 4);
+    assert_eq!(sched.members(), 0b100);
+    let mut r1 = Row {
+        members: sched.members(),
+        ..Row::default()
+    };
+    r1.ticks[2] = 6;
+    sched.advance(&r1);
+    rows.push(r1);
+    assert_eq!(sched.members(), 0b111);
+    assert_eq!(sched.horizon(), 10);
+    let mut buf = [0u8; 64];
+    let mut w = BitWriter::new(&mut buf);
+    for r in &rows {
+        r.write(&c, &mut w).unwrap();
+    }
+    let bits = w.position();
+    assert_eq!(bits as u32, rows.iter().map(|r| r.bit_len(&c)).sum::<u32>());
+    let mut rd = BitReader::with_bits(&buf, bits);
+    let mut s2 = Schedule::new(3);
+    for r in &rows {
+        let got = Row::read(&c, s2.members(), &mut rd).unwrap();
+        assert_eq!(&got, r);
+        s2.advance(&got);
+    }
+    assert_eq!(rd.remaining(), 0);
+}
+
+#[test]
+fn decoder_refuses_a_row_with_other_members() {
+    let c = cfg(2);
+    let mut dec = StreamDecoder::new(0.0);
+    dec.start(&StartRecord {
+        config: c,
+        p0: [0; MAX_JOINTS],
+    });
+    let mut segs = [Segment::hold(0.0, 1.0, State::default(), c.cont); MAX_JOINTS];
+    let mut r = Row {
+        members: 0b11,
+        ..Row::default()
+    };
+    r.ticks[1] = 3;
+    assert_eq!(dec.row(&r, &mut segs), Ok(0b11));
+    // Joint 0 ends at tick 1, joint 1 at tick 3: only joint 0 is due.
+    let wrong = Row::default();
+    assert_eq!(
+        dec.row(&wrong, &mut segs),
+        Err(StreamError::Members {
+            expected: 0b01,
+            found: 0xFF
+        })
+    );
+    assert_eq!(dec.next_start(), 1e-3);
+}
