@@ -427,140 +427,184 @@ fn build_bus(setup: &Setup, start_ns: u64) -> (Bus, NodeId, Vec<NodeId>) {
     (bus, master, joints)
 }
 
-/// Runs one method through bus, joints and arm.
-pub fn run(setup: &Setup, method: Method) -> anyhow::Result<MethodRun> {
-    let (mut sender, numbers, start_ns, mut sides) = match method {
-        Method::Mdlg => {
-            let (m, numbers, sides) = methods::mdlg::plan(setup)?;
-            (
-                Sender::Master(Box::new(m)),
-                numbers,
-                methods::BASE_START_NS,
-                sides,
-            )
-        }
-        _ => {
-            let p = match method {
-                Method::Paper => methods::paper::plan(setup)?,
-                Method::Pvt => methods::pvt::plan(setup)?,
-                _ => methods::csp::plan(setup, method)?,
-            };
-            let max = setup.phy.max_payload();
-            if let Some(f) = p.frames.iter().find(|f| f.frame.data().len() > max) {
-                anyhow::bail!(
-                    "method {}: its {}-byte frames do not fit this bus ({} bytes at most)",
-                    method.name(),
-                    f.frame.data().len(),
-                    max
-                );
-            }
-            let Plan {
-                frames,
-                numbers,
-                start_ns,
-                sides,
-            } = p;
-            let s = Sender::Fixed {
-                frames,
-                next: 0,
-                pending: Default::default(),
-            };
-            (s, numbers, start_ns, sides)
-        }
+/// A method ready to run: its master side, what it sends per joint
+/// (numbers), the stream's start on the bus clock and the joints' sides.
+struct Launch {
+    sender: Sender,
+    numbers: u64,
+    start_ns: u64,
+    sides: Vec<Side>,
+}
+
+/// Plans `method`: MDLg's library master, or a baseline's frames (which
+/// must fit the bus).
+fn launch(setup: &Setup, method: Method) -> anyhow::Result<Launch> {
+    if method == Method::Mdlg {
+        let (m, numbers, sides) = methods::mdlg::plan(setup)?;
+        return Ok(Launch {
+            sender: Sender::Master(Box::new(m)),
+            numbers,
+            start_ns: methods::BASE_START_NS,
+            sides,
+        });
+    }
+    let p = match method {
+        Method::Paper => methods::paper::plan(setup)?,
+        Method::Pvt => methods::pvt::plan(setup)?,
+        _ => methods::csp::plan(setup, method)?,
     };
-    let traj = &setup.traj;
-    let duration = traj.duration();
-    let fs = &setup.faults;
-    let (mut bus, master, joints) = build_bus(setup, start_ns);
-    let params: [DriveParams; 6] =
-        core::array::from_fn(|j| DriveParams::irb4600(j, IRB4600_LOAD_INERTIA[j]));
-    let mut axes: [Axis; 6] =
-        core::array::from_fn(|j| Axis::new(params[j], IRB4600_LOAD_INERTIA[j]));
-    let q0 = q_at(traj, 0);
-    let mut arm = Arm::new(
-        &setup.chain,
-        &q0,
-        ArmConfig {
-            dt: DT,
-            armature: core::array::from_fn(|j| params[j].reflected_inertia()),
-            ..ArmConfig::default()
+    let max = setup.phy.max_payload();
+    if let Some(f) = p.frames.iter().find(|f| f.frame.data().len() > max) {
+        anyhow::bail!(
+            "method {}: its {}-byte frames do not fit this bus ({} bytes at most)",
+            method.name(),
+            f.frame.data().len(),
+            max
+        );
+    }
+    let Plan {
+        frames,
+        numbers,
+        start_ns,
+        sides,
+    } = p;
+    Ok(Launch {
+        sender: Sender::Fixed {
+            frames,
+            next: 0,
+            pending: Default::default(),
         },
-    );
-    let end_ns = start_ns + (duration * 1e9).round() as u64 + 300 * DT_NS;
-    let steps = end_ns / DT_NS;
-    let mut motion = Motion::default();
-    let mut clock_err = 0.0f64;
-    let mut stopped = [false; 6];
-    let mut underruns = [0u64; 6]; // baseline ticks that found a knot missing
-                                   // Trajectory-bearing frames each joint accepted.
-    let mut accepted = [0u64; 6];
-    let carries = |id: u16| matches!(id, msg::ID_SEGMENTS | ID_SETPOINT | ID_PVT | ID_PAPER);
-    let planned_traj = match &sender {
-        Sender::Master(m) => m.segment_frames().len() as u64,
-        Sender::Fixed { frames, .. } => {
-            frames.iter().filter(|p| carries(p.frame.id())).count() as u64
-        }
-    };
-    let mut holds: [State; 6] = core::array::from_fn(|j| State {
-        p: q0[j],
-        v: 0.0,
-        a: 0.0,
-    });
-    let status_every = (STATUS_PERIOD_S / DT).round() as u64;
-    let mut stats = TrajStats::default();
-    let mut stop_start: [Option<f64>; 6] = [None; 6];
-    let silent_ns = fs.master_silent.map(|t| start_ns + (t * 1e9) as u64);
-    // Local clocks: joint j runs at 1 + drift_j.
-    let local = |j: usize, t: u64| -> u64 {
-        let d = fs.drift_of(j) * 1e-6;
+        numbers,
+        start_ns,
+        sides,
+    })
+}
+
+/// Frames that carry trajectory (not control, sync or status).
+fn carries(id: u16) -> bool {
+    matches!(id, msg::ID_SEGMENTS | ID_SETPOINT | ID_PVT | ID_PAPER)
+}
+
+/// The joints' local clocks: joint `j` runs at `1 + drift_j`. Only MDLg
+/// joints run on their own (drifting) clocks; the baselines' drives are
+/// slaved to the bus cycle, as CSP drives are to the SYNC frame.
+struct Clocks<'a> {
+    faults: &'a FaultSpec,
+}
+
+impl Clocks<'_> {
+    fn local(&self, j: usize, t: u64) -> u64 {
+        let d = self.faults.drift_of(j) * 1e-6;
         (t as f64 * (1.0 + d)).round() as u64
-    };
-    let ferr = fs.ferr.map(|(j, t)| (j, start_ns + (t * 1e9) as u64));
-    for k in 0..=steps {
-        let now = k * DT_NS;
-        let master_up = silent_ns.is_none_or(|s| now < s);
-        // Master: due frames, in order; a full queue retries next tick.
-        if master_up {
-            sender.transmit(&mut bus, master, now, &mut stats);
+    }
+
+    /// The time joint `j` (on `side`) sees at bus time `t`.
+    fn seen(&self, side: &Side, j: usize, t: u64) -> u64 {
+        if matches!(side, Side::Mdlg(_)) {
+            self.local(j, t)
+        } else {
+            t
         }
-        bus.poll(now);
-        for (j, &node) in joints.iter().enumerate() {
-            while let Some(d) = bus.recv(node, now) {
-                // Only MDLg joints run on their own (drifting) clocks; the
-                // baselines' drives are slaved to the bus cycle, as CSP
-                // drives are to the SYNC frame.
-                let t_rx = if matches!(sides[j], Side::Mdlg(_)) {
-                    local(j, d.at_ns)
-                } else {
-                    d.at_ns
-                };
+    }
+}
+
+/// The drives and the arm: six axes on the Rapier multibody, with the
+/// reference each joint last played.
+struct Plant {
+    axes: [Axis; 6],
+    arm: Arm,
+    holds: [State; 6],
+}
+
+impl Plant {
+    fn new(setup: &Setup) -> Self {
+        let params: [DriveParams; 6] =
+            core::array::from_fn(|j| DriveParams::irb4600(j, IRB4600_LOAD_INERTIA[j]));
+        let q0 = q_at(&setup.traj, 0);
+        let arm = Arm::new(
+            &setup.chain,
+            &q0,
+            ArmConfig {
+                dt: DT,
+                armature: core::array::from_fn(|j| params[j].reflected_inertia()),
+                ..ArmConfig::default()
+            },
+        );
+        Self {
+            axes: core::array::from_fn(|j| Axis::new(params[j], IRB4600_LOAD_INERTIA[j])),
+            arm,
+            holds: core::array::from_fn(|j| State {
+                p: q0[j],
+                v: 0.0,
+                a: 0.0,
+            }),
+        }
+    }
+}
+
+/// What a run counts as it goes.
+#[derive(Default)]
+struct Tally {
+    motion: Motion,
+    stats: TrajStats,
+    clock_err_us: f64,
+    stopped: [bool; 6],
+    /// Baseline ticks that found a knot missing.
+    underruns: [u64; 6],
+    /// Trajectory-bearing frames each joint accepted.
+    accepted: [u64; 6],
+    stop_start: [Option<f64>; 6],
+}
+
+/// One run's fixed parts: the bus, its nodes, the clocks and faults.
+struct Rig<'a> {
+    setup: &'a Setup,
+    bus: Bus,
+    joints: Vec<NodeId>,
+    clocks: Clocks<'a>,
+    start_ns: u64,
+}
+
+impl Rig<'_> {
+    /// Every delivery due at `now` to the joints' sides.
+    fn deliver(&mut self, sides: &mut [Side], tally: &mut Tally, now: u64) {
+        for (j, &node) in self.joints.iter().enumerate() {
+            while let Some(d) = self.bus.recv(node, now) {
+                let t_rx = self.clocks.seen(&sides[j], j, d.at_ns);
                 let ok = sides[j].on_frame(&d.frame, t_rx, j);
                 if ok && carries(d.frame.id()) && !matches!(sides[j], Side::Mdlg(_)) {
-                    accepted[j] += 1;
+                    tally.accepted[j] += 1;
                 }
             }
             if let Side::Mdlg(ip) = &sides[j] {
-                accepted[j] = u64::from(ip.next_seq());
+                tally.accepted[j] = u64::from(ip.next_seq());
             }
         }
-        // Master: status frames carry each joint's acknowledgement and
-        // fault; then its timers (halt, go-back-N) and what they made due.
-        while let Some(d) = bus.recv(master, now) {
-            if let (true, Sender::Master(m)) = (master_up, &mut sender) {
-                let _ = m.on_frame(d.at_ns, &d.frame);
-            }
-        }
-        if let (true, Sender::Master(m)) = (master_up, &mut sender) {
-            m.handle_timeout(now);
-            sender.transmit(&mut bus, master, now, &mut stats);
-        }
-        let st = arm.state();
-        let ts = (now as f64 - start_ns as f64) * 1e-9;
+    }
+
+    /// One 1 ms tick of the joints, drives and arm at bus time `now`
+    /// (tick `k`).
+    fn step_plant(
+        &mut self,
+        (sides, plant): (&mut [Side], &mut Plant),
+        tally: &mut Tally,
+        (k, now): (u64, u64),
+    ) -> anyhow::Result<()> {
+        let setup = self.setup;
+        let duration = setup.traj.duration();
+        let status_every = (STATUS_PERIOD_S / DT).round() as u64;
+        let ferr = setup
+            .faults
+            .ferr
+            .map(|(j, t)| (j, self.start_ns + (t * 1e9) as u64));
+        let st = plant.arm.state();
+        let ts = (now as f64 - self.start_ns as f64) * 1e-9;
         let g = setup.chain.gravity_torques(&st.q, 0.0);
         let mut tau = [0.0; 6];
         let mut qref = [0.0; 6];
         for j in 0..6 {
-            let pos = axes[j].encoder(st.q[j]);
+            let axis = &mut plant.axes[j];
+            let pos = axis.encoder(st.q[j]);
             // A failed position sensor on one joint: its predicate sees a
             // reading 0.1 rad off (the drive itself is unaffected).
             let sensed = match ferr {
@@ -572,77 +616,150 @@ pub fn run(setup: &Setup, method: Method) -> anyhow::Result<MethodRun> {
                 velocity: st.v[j],
                 torque: 0.0,
             };
-            let t_local = if matches!(sides[j], Side::Mdlg(_)) {
-                local(j, now)
-            } else {
-                now
-            };
-            let (r, stop, u, status) = sides[j].tick(t_local, ts, fb, &holds[j]);
-            if stop && stop_start[j].is_none() {
-                stop_start[j] = Some(ts);
+            let t_local = self.clocks.seen(&sides[j], j, now);
+            let out = sides[j].tick(t_local, ts, fb, &plant.holds[j]);
+            if out.stopping && tally.stop_start[j].is_none() {
+                tally.stop_start[j] = Some(ts);
             }
             if let (Side::Mdlg(ip), true) = (&sides[j], (0.0..=duration).contains(&ts)) {
-                if let Some(tj) = ip.stream_time(local(j, now)) {
-                    clock_err = clock_err.max((tj - ts).abs() * 1e6);
+                if let Some(tj) = ip.stream_time(self.clocks.local(j, now)) {
+                    tally.clock_err_us = tally.clock_err_us.max((tj - ts).abs() * 1e6);
                 }
             }
-            if let Some(f) = status {
-                let _ = bus.send(joints[j], f, now, None);
+            if let Some(f) = out.status {
+                let _ = self.bus.send(self.joints[j], f, now, None);
             }
-            holds[j] = r;
-            stopped[j] |= stop;
-            underruns[j] = u;
+            let r = out.reference;
+            plant.holds[j] = r;
+            tally.stopped[j] |= out.stopping;
+            tally.underruns[j] = out.underruns;
             qref[j] = r.p;
-            let o = axes[j].control(r, st.q[j], g[j], DT);
-            tau[j] = o.torque + axes[j].friction(st.v[j]);
+            let o = axis.control(r, st.q[j], g[j], DT);
+            tau[j] = o.torque + axis.friction(st.v[j]);
             if k % status_every == (j as u64 % status_every) && !matches!(sides[j], Side::Mdlg(_)) {
-                let _ = bus.send(joints[j], baseline_status(j, pos, r.p)?, now, None);
+                let _ = self
+                    .bus
+                    .send(self.joints[j], baseline_status(j, pos, r.p)?, now, None);
             }
         }
-        let st = arm.step(&tau);
+        let st = plant.arm.step(&tau);
         if (0.0..=duration + 1e-9).contains(&ts) {
-            motion.record(setup, ts, &qref, &holds, &st.q, &arm.link_poses());
+            let poses = plant.arm.link_poses();
+            tally
+                .motion
+                .record(setup, ts, &qref, &plant.holds, &st.q, &poses);
         }
+        Ok(())
     }
-    let m = bus.metrics();
-    let lost = planned_traj
-        - accepted
-            .iter()
-            .min()
-            .copied()
-            .unwrap_or(0)
-            .min(planned_traj);
-    let report = MethodReport {
-        name: method.name().into(),
+}
+
+/// Runs one method through bus, joints and arm.
+pub fn run(setup: &Setup, method: Method) -> anyhow::Result<MethodRun> {
+    let Launch {
+        mut sender,
         numbers,
-        payload_bytes: stats.payload_bytes,
-        frames: stats.frames,
-        wire_bits: stats.wire_bits,
-        bus_load_pct: m.mean_load_pct(end_ns),
-        setup_bytes: stats.setup_bytes,
-        ref_err_max_rad: motion.ref_err.max,
-        ref_err_rms_rad: motion.ref_err.rms(),
-        tcp_err_max_mm: motion.tcp_err.max * 1e3,
-        tcp_err_rms_mm: motion.tcp_err.rms() * 1e3,
-        deadline_misses: m.deadline_misses(),
-        stops: stopped.iter().filter(|&&s| s).count() as u64,
-        segments_lost: lost,
-        underrun_ticks: underruns.iter().max().copied().unwrap_or(0),
-        clock_err_max_us: clock_err,
-        retransmissions: match &sender {
-            Sender::Master(m) => m.stats().retransmissions,
-            Sender::Fixed { .. } => 0,
+        start_ns,
+        mut sides,
+    } = launch(setup, method)?;
+    let (bus, master, joints) = build_bus(setup, start_ns);
+    let mut rig = Rig {
+        setup,
+        bus,
+        joints,
+        clocks: Clocks {
+            faults: &setup.faults,
         },
-        stop_time_s: stop_start.iter().flatten().copied().reduce(f64::min),
-        stop_spread_ms: spread_ms(&stop_start),
-        max_ref_step_rad: motion.max_step,
+        start_ns,
     };
+    let mut plant = Plant::new(setup);
+    let mut tally = Tally::default();
+    let end_ns = start_ns + (setup.traj.duration() * 1e9).round() as u64 + 300 * DT_NS;
+    let planned_traj = match &sender {
+        Sender::Master(m) => m.segment_frames().len() as u64,
+        Sender::Fixed { frames, .. } => {
+            frames.iter().filter(|p| carries(p.frame.id())).count() as u64
+        }
+    };
+    let silent_ns = setup
+        .faults
+        .master_silent
+        .map(|t| start_ns + (t * 1e9) as u64);
+    for k in 0..=end_ns / DT_NS {
+        let now = k * DT_NS;
+        let master_up = silent_ns.is_none_or(|s| now < s);
+        // Master: due frames, in order; a full queue retries next tick.
+        if master_up {
+            sender.transmit(&mut rig.bus, master, now, &mut tally.stats);
+        }
+        rig.bus.poll(now);
+        rig.deliver(&mut sides, &mut tally, now);
+        // Master: status frames carry each joint's acknowledgement and
+        // fault; then its timers (halt, go-back-N) and what they made due.
+        while let Some(d) = rig.bus.recv(master, now) {
+            if let (true, Sender::Master(m)) = (master_up, &mut sender) {
+                let _ = m.on_frame(d.at_ns, &d.frame);
+            }
+        }
+        if let (true, Sender::Master(m)) = (master_up, &mut sender) {
+            m.handle_timeout(now);
+            sender.transmit(&mut rig.bus, master, now, &mut tally.stats);
+        }
+        rig.step_plant((&mut sides, &mut plant), &mut tally, (k, now))?;
+    }
+    let retransmissions = match &sender {
+        Sender::Master(m) => m.stats().retransmissions,
+        Sender::Fixed { .. } => 0,
+    };
+    let report = tally.report(
+        method,
+        (numbers, planned_traj, retransmissions),
+        &rig.bus,
+        end_ns,
+    );
     Ok(MethodRun {
         report,
-        series: motion.series,
-        bus,
+        series: tally.motion.series,
+        bus: rig.bus,
         start_ns,
     })
+}
+
+impl Tally {
+    /// The report row: `counts` are the numbers per joint, the trajectory
+    /// frames planned and the master's retransmissions.
+    fn report(
+        &self,
+        method: Method,
+        (numbers, planned_traj, retransmissions): (u64, u64, u64),
+        bus: &Bus,
+        end_ns: u64,
+    ) -> MethodReport {
+        let m = bus.metrics();
+        let accepted = self.accepted.iter().min().copied().unwrap_or(0);
+        let lost = planned_traj - accepted.min(planned_traj);
+        MethodReport {
+            name: method.name().into(),
+            numbers,
+            payload_bytes: self.stats.payload_bytes,
+            frames: self.stats.frames,
+            wire_bits: self.stats.wire_bits,
+            bus_load_pct: m.mean_load_pct(end_ns),
+            setup_bytes: self.stats.setup_bytes,
+            ref_err_max_rad: self.motion.ref_err.max,
+            ref_err_rms_rad: self.motion.ref_err.rms(),
+            tcp_err_max_mm: self.motion.tcp_err.max * 1e3,
+            tcp_err_rms_mm: self.motion.tcp_err.rms() * 1e3,
+            deadline_misses: m.deadline_misses(),
+            stops: self.stopped.iter().filter(|&&s| s).count() as u64,
+            segments_lost: lost,
+            underrun_ticks: self.underruns.iter().max().copied().unwrap_or(0),
+            clock_err_max_us: self.clock_err_us,
+            retransmissions,
+            stop_time_s: self.stop_start.iter().flatten().copied().reduce(f64::min),
+            stop_spread_ms: spread_ms(&self.stop_start),
+            max_ref_step_rad: self.motion.max_step,
+        }
+    }
 }
 
 /// The circle trajectory of `circle` for `chain`, at [`DT`].

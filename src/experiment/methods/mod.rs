@@ -268,23 +268,23 @@ impl Side {
     }
 
     /// Reference at stream time `ts` (local time `now_ns`).
-    pub(crate) fn tick(
-        &mut self,
-        now_ns: u64,
-        ts: f64,
-        fb: Feedback,
-        hold: &State,
-    ) -> (State, bool, u64, Option<FdFrame>) {
+    pub(super) fn tick(&mut self, now_ns: u64, ts: f64, fb: Feedback, hold: &State) -> SideTick {
         match self {
             Side::Mdlg(ip) => {
                 let t = ip.tick(now_ns, Some(fb));
-                let stopped = matches!(t.mode, Mode::Stopping | Mode::Stopped);
-                (t.reference, stopped, 0, t.status)
+                SideTick {
+                    reference: t.reference,
+                    stopping: matches!(t.mode, Mode::Stopping | Mode::Stopped),
+                    underruns: 0,
+                    status: t.status,
+                }
             }
-            Side::Knots { player, .. } => {
-                let s = player.eval(ts).unwrap_or(*hold);
-                (s, false, player.underruns, None)
-            }
+            Side::Knots { player, .. } => SideTick {
+                reference: player.eval(ts).unwrap_or(*hold),
+                stopping: false,
+                underruns: player.underruns,
+                status: None,
+            },
             Side::Paper {
                 enc,
                 joint,
@@ -313,8 +313,25 @@ impl Side {
                 } else {
                     *last = *hold;
                 }
-                (*last, false, *underruns, None)
+                SideTick {
+                    reference: *last,
+                    stopping: false,
+                    underruns: *underruns,
+                    status: None,
+                }
             }
         }
     }
+}
+
+/// What a joint's side hands back each tick.
+pub(super) struct SideTick {
+    /// The reference the drive follows.
+    pub reference: State,
+    /// The joint is stopping or stopped (MDLg's path stop).
+    pub stopping: bool,
+    /// Ticks so far that found a knot missing (baselines).
+    pub underruns: u64,
+    /// A status frame to send.
+    pub status: Option<FdFrame>,
 }
