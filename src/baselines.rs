@@ -868,28 +868,15 @@ fn figures(method: &str, frames: &[FdFrame], numbers: u64, err: f64) -> Figures 
         method: method.to_string(),
         numbers,
         frames: frames.len() as u64,
-        payload_bytes: frames.iter().map(|f| f.data().len() as u64).sum(),
-        wire_bits: frames
-            .iter()
-            .map(|f| u64::from(mdlg_wire::timing::exact_bits(f).total()))
-            .sum(),
+        payload_bytes: crate::tally::FrameTally::of(frames).payload_bytes,
+        wire_bits: crate::tally::FrameTally::of(frames).wire_bits_exact,
         max_err_rad: err,
         error: None,
     }
 }
 
 fn err_of(traj: &Trajectory, rec: &[Vec<f64>]) -> f64 {
-    (0..traj.joints())
-        .flat_map(|j| {
-            traj.joint(j)
-                .iter()
-                .zip(&rec[j])
-                .map(|(a, b)| (a - b).abs())
-        })
-        .fold(
-            0.0,
-            |m: f64, e| if e.is_nan() { f64::INFINITY } else { m.max(e) },
-        )
+    crate::tally::ErrorStats::between(traj, rec).max()
 }
 
 /// MDLg (default encoder, C1; then its fast search, `mdlg-fast`) and every

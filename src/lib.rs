@@ -14,6 +14,7 @@ pub mod learn;
 pub mod play;
 pub mod pvt;
 pub mod recording;
+pub mod tally;
 
 /// Path of a file under the repository's `assets/` folder.
 pub fn asset(rel: &str) -> std::path::PathBuf {

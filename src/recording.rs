@@ -3,7 +3,6 @@
 //! the recorded frame sequence the firmware plays (`assets/frames/`).
 
 use mdlg_core::encoder::{Encoded, EncoderParams};
-use mdlg_wire::candump::write_line;
 use mdlg_wire::msg::{encode, pack_stream, Command, Message};
 use mdlg_wire::FdFrame;
 
@@ -90,10 +89,9 @@ pub fn frames(enc: &Encoded, s: &FrameTiming) -> anyhow::Result<Vec<(u64, FdFram
 
 /// [`frames`] as a candump log on `can0`.
 pub fn log(enc: &Encoded, s: &FrameTiming) -> anyhow::Result<String> {
-    let mut text = String::new();
-    for (t, f) in frames(enc, s)? {
-        write_line(&mut text, t, "can0", &f)?;
-        text.push('\n');
-    }
-    Ok(text)
+    let frames = frames(enc, s)?;
+    Ok(crate::tally::candump_timed(
+        frames.iter().map(|(t, f)| (*t, f)),
+        "can0",
+    )?)
 }

@@ -1,16 +1,15 @@
 //! `mdlg encode`: a trajectory CSV into a candump log of CAN-FD frames, with
 //! a JSON summary measured on the frames as a joint decodes them.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
 use clap::ValueEnum;
+use mdlg::tally::{candump_log, ErrorStats, FrameTally};
 use mdlg_core::encoder::{encode, play_with, Effort, EncoderParams, Spans};
 use mdlg_core::stream::{LearnedAtoms, Row, StartRecord};
 use mdlg_core::{read_csv_file, Trajectory};
-use mdlg_wire::candump::write_line;
 use mdlg_wire::msg::{pack_stream_with, Packing};
-use mdlg_wire::timing::{exact_bits, worst_bits};
 use mdlg_wire::FdFrame;
 
 use crate::log::stream_of;
@@ -105,27 +104,11 @@ pub(crate) struct Args {
 
 /// Runs `mdlg encode`.
 pub(crate) fn run(a: Args) -> Result<()> {
-    let Args {
-        traj,
-        tol,
-        method,
-        continuity,
-        spans,
-        lookahead,
-        effort,
-        no_warps,
-        no_laws,
-        pack,
-        atoms,
-        output,
-        json,
-    } = a;
-    let tr = read_csv_file(&traj).with_context(|| format!("reading {}", traj.display()))?;
-    if method != EncMethod::Mdlg {
-        return encode_baseline(&tr, tol, method, &output, json);
+    let tr = read_csv_file(&a.traj).with_context(|| format!("reading {}", a.traj.display()))?;
+    if a.method != EncMethod::Mdlg {
+        return encode_baseline(&tr, a.tol, a.method, &a.output, a.json);
     }
-    let continuity = continuity.continuity();
-    let atoms = match &atoms {
+    let atoms = match &a.atoms {
         Some(p) => {
             let b = std::fs::read(p).with_context(|| format!("reading {}", p.display()))?;
             Some(
@@ -135,61 +118,28 @@ pub(crate) fn run(a: Args) -> Result<()> {
         }
         None => None,
     };
-    let params = EncoderParams {
-        tol,
-        continuity,
-        spans: match spans {
-            SpansArg::Shared => Spans::Shared,
-            SpansArg::PerJoint => Spans::PerJoint,
-            SpansArg::Best => Spans::Best,
-        },
-        lookahead,
-        effort: match effort {
-            EffortArg::Best => Effort::Best,
-            EffortArg::Fast => Effort::Fast,
-        },
-        warps: !no_warps,
-        laws: !no_laws,
-        ..Default::default()
-    };
+    let params = params_of(&a);
     let clock = std::time::Instant::now();
     let enc = match &atoms {
-        Some(a) => mdlg::learn::encode_with_atoms(&tr, &params, a)?,
+        Some(at) => mdlg::learn::encode_with_atoms(&tr, &params, at)?,
         None => encode(&tr, &params)?,
     };
     let secs = clock.elapsed().as_secs_f64();
     let setup = match &enc.atoms {
-        Some(a) => mdlg::learn::atoms_frames(a)?,
+        Some(at) => mdlg::learn::atoms_frames(at)?,
         None => Vec::new(),
     };
-    let frames = frames_of(
-        &enc.start,
-        &enc.rows,
-        match pack {
-            PackArg::Full => Packing::Full,
-            PackArg::MinPayload => Packing::MinPayload,
-        },
-    )?;
-    let mut log = String::new();
-    for (i, f) in setup.iter().chain(&frames).enumerate() {
-        write_line(&mut log, i as u64 * 1000, "can0", f)?;
-        log.push('\n');
-    }
-    std::fs::write(&output, log).with_context(|| format!("writing {}", output.display()))?;
+    let packing = match a.pack {
+        PackArg::Full => Packing::Full,
+        PackArg::MinPayload => Packing::MinPayload,
+    };
+    let frames = frames_of(&enc.start, &enc.rows, packing)?;
+    write_log(&a.output, setup.iter().chain(&frames))?;
     // Measured on the frames, as a joint decodes them.
     let all: Vec<(u64, FdFrame)> = setup.iter().chain(&frames).map(|f| (0, *f)).collect();
     let (start, rows, got_atoms) = stream_of(&all)?;
     let r = play_with(&start, &rows, got_atoms.as_ref(), tr.times()[0], tr.times());
-    let (mut max, mut sq, mut cnt) = (0.0f64, 0.0f64, 0usize);
-    for j in 0..tr.joints() {
-        for (a, b) in tr.joint(j).iter().zip(&r[j]) {
-            max = max.max((a - b).abs());
-            sq += (a - b) * (a - b);
-            cnt += 1;
-        }
-    }
-    let setup_payload: usize = setup.iter().map(|f| f.data().len()).sum();
-    let setup_exact: u32 = setup.iter().map(|f| exact_bits(f).total()).sum();
+    let err = ErrorStats::between(&tr, &r);
     let atom_blocks: usize = rows
         .iter()
         .map(|r| {
@@ -198,46 +148,85 @@ pub(crate) fn run(a: Args) -> Result<()> {
                 .count()
         })
         .sum();
-    let payload: usize = frames.iter().map(|f| f.data().len()).sum();
-    let exact: u32 = frames.iter().map(|f| exact_bits(f).total()).sum();
-    let worst: u32 = frames
-        .iter()
-        .map(|f| worst_bits(f.data().len()).total())
-        .sum();
+    let rt = FrameTally::of(&frames);
+    let st = FrameTally::of(&setup);
     let summary = serde_json::json!({
         "joints": tr.joints(),
         "samples": tr.len(),
         "duration_s": tr.duration(),
         "segments": enc.rows.iter().map(|r| r.members.count_ones() as usize).sum::<usize>(),
         "rows": enc.rows.len(),
-        "realtime": {"frames": frames.len(), "payload_bytes": payload, "wire_bits_exact": exact, "wire_bits_worst": worst},
-        "setup": {"frames": setup.len(), "payload_bytes": setup_payload, "wire_bits_exact": setup_exact},
+        "realtime": rt,
+        "setup": setup_json(&st),
         "atoms": {"offered": atoms.is_some(), "used": enc.atoms.is_some(), "atom_blocks": atom_blocks},
         "stream_bits": enc.bits(),
-        "max_abs_err_rad": max,
-        "rms_err_rad": (sq / cnt as f64).sqrt(),
+        "max_abs_err_rad": err.max(),
+        "rms_err_rad": err.rms(),
         "encode_seconds": secs,
     });
-    if json {
+    if a.json {
         println!("{summary}");
     } else {
         eprintln!(
             "{} rows, {} frames, {} payload bytes, {} wire bits (worst {}), max error {:.3e} rad",
             enc.rows.len(),
-            frames.len(),
-            payload,
-            exact,
-            worst,
-            max
+            rt.frames,
+            rt.payload_bytes,
+            rt.wire_bits_exact,
+            rt.wire_bits_worst,
+            err.max()
         );
     }
     Ok(())
+}
+
+/// The encoder parameters the options ask for.
+fn params_of(a: &Args) -> EncoderParams {
+    EncoderParams {
+        tol: a.tol,
+        continuity: a.continuity.continuity(),
+        spans: match a.spans {
+            SpansArg::Shared => Spans::Shared,
+            SpansArg::PerJoint => Spans::PerJoint,
+            SpansArg::Best => Spans::Best,
+        },
+        lookahead: a.lookahead,
+        effort: match a.effort {
+            EffortArg::Best => Effort::Best,
+            EffortArg::Fast => Effort::Fast,
+        },
+        warps: !a.no_warps,
+        laws: !a.no_laws,
+        ..EncoderParams::DEFAULT
+    }
+}
+
+/// Setup traffic's figures (it has no worst case: its frames are sent
+/// once, before the motion).
+fn setup_json(t: &FrameTally) -> serde_json::Value {
+    serde_json::json!({"frames": t.frames, "payload_bytes": t.payload_bytes, "wire_bits_exact": t.wire_bits_exact})
+}
+
+/// Writes `frames` to `output` as a candump log, 1 ms apart.
+fn write_log<'a>(output: &Path, frames: impl IntoIterator<Item = &'a FdFrame>) -> Result<()> {
+    let log = candump_log(frames, "can0", 1000)?;
+    std::fs::write(output, log).with_context(|| format!("writing {}", output.display()))
 }
 
 fn frames_of(start: &StartRecord, rows: &[Row], packing: Packing) -> Result<Vec<FdFrame>> {
     let mut out = Vec::new();
     pack_stream_with(start, rows, packing, |f| out.push(f))?;
     Ok(out)
+}
+
+/// A baseline's frames (setup and real-time), its reconstruction at the
+/// samples, and its segments and numbers.
+struct BaselineRun {
+    setup: Vec<FdFrame>,
+    frames: Vec<FdFrame>,
+    recon: Vec<Vec<f64>>,
+    segments: usize,
+    numbers: usize,
 }
 
 /// `encode --method paper|stream|pvt`: the baseline's frames to a log and the
@@ -248,100 +237,31 @@ fn encode_baseline(
     tr: &Trajectory,
     tol: f64,
     method: EncMethod,
-    output: &PathBuf,
+    output: &Path,
     json: bool,
 ) -> Result<()> {
-    use mdlg::baselines::{decode as bdecode, encode as bencode, paper_frames, Kind};
     let clock = std::time::Instant::now();
-    let t0 = tr.times()[0];
-    let rel: Vec<f64> = tr.times().iter().map(|t| t - t0).collect();
-    let (setup, frames, recon, segments, numbers) = match method {
-        EncMethod::Paper => {
-            let pe = mdlg_core::paper::encode(tr, &mdlg_core::paper::PaperParams::default())?;
-            let (setup, frames) = paper_frames(&pe)?;
-            let segs: usize = pe.joints.iter().map(|j| j.segments.len()).sum();
-            let numbers = pe.cost_of(|_| true).coefficients_and_beta;
-            (setup, frames, pe.reconstruct(tr.times()), segs, numbers)
-        }
-        _ => {
-            let kinds: &[Kind] = if method == EncMethod::Pvt {
-                &[Kind::Pvt]
-            } else {
-                &[Kind::DecimatedLinear, Kind::DecimatedCubic]
-            };
-            let mut best: Option<(Kind, mdlg::baselines::Encoded)> = None;
-            let mut last_err = None;
-            for &k in kinds {
-                let e = match bencode(k, tr, tol) {
-                    Ok(e) => e,
-                    Err(e) => {
-                        last_err = Some(e);
-                        continue;
-                    }
-                };
-                let bits = |e: &mdlg::baselines::Encoded| -> u32 {
-                    e.frames.iter().map(|f| exact_bits(f).total()).sum()
-                };
-                if best.as_ref().is_none_or(|b| bits(&e) < bits(&b.1)) {
-                    best = Some((k, e));
-                }
-            }
-            let Some((k, e)) = best else {
-                return Err(last_err.map_or_else(|| anyhow::anyhow!("no baseline"), Into::into));
-            };
-            let recon = bdecode(k, &e.frames, tr.joints(), &rel)?;
-            let n = e.numbers as usize;
-            let joints = tr.joints();
-            // Segments between knots (PVT: 3 numbers per record) or
-            // set-points (stream: one period value per joint).
-            let segs = if k == Kind::Pvt {
-                (n / 3).saturating_sub(joints)
-            } else {
-                n.saturating_sub(2 * joints)
-            };
-            (Vec::new(), e.frames, recon, segs, n)
-        }
+    let b = if method == EncMethod::Paper {
+        paper_baseline(tr)?
+    } else {
+        fixed_baseline(tr, tol, method)?
     };
     let secs = clock.elapsed().as_secs_f64();
-    let mut log = String::new();
-    for (i, f) in setup.iter().chain(&frames).enumerate() {
-        write_line(&mut log, i as u64 * 1000, "can0", f)?;
-        log.push('\n');
-    }
-    std::fs::write(output, log).with_context(|| format!("writing {}", output.display()))?;
-    let (mut max, mut sq, mut cnt) = (0.0f64, 0.0f64, 0usize);
-    for j in 0..tr.joints() {
-        for (a, b) in tr.joint(j).iter().zip(&recon[j]) {
-            let e = (a - b).abs();
-            max = if e.is_nan() {
-                f64::INFINITY
-            } else {
-                max.max(e)
-            };
-            sq += e * e;
-            cnt += 1;
-        }
-    }
-    let sum = |fs: &[FdFrame]| -> (usize, u32, u32) {
-        (
-            fs.iter().map(|f| f.data().len()).sum(),
-            fs.iter().map(|f| exact_bits(f).total()).sum(),
-            fs.iter().map(|f| worst_bits(f.data().len()).total()).sum(),
-        )
-    };
-    let (pay, exact, worst) = sum(&frames);
-    let (spay, sexact, _) = sum(&setup);
+    write_log(output, b.setup.iter().chain(&b.frames))?;
+    let err = ErrorStats::between(tr, &b.recon);
+    let rt = FrameTally::of(&b.frames);
+    let st = FrameTally::of(&b.setup);
     let summary = serde_json::json!({
         "method": match method { EncMethod::Paper => "paper", EncMethod::Stream => "stream", EncMethod::Pvt => "pvt", EncMethod::Mdlg => "mdlg" },
         "joints": tr.joints(),
         "samples": tr.len(),
         "duration_s": tr.duration(),
-        "segments": segments,
-        "numbers": numbers,
-        "realtime": {"frames": frames.len(), "payload_bytes": pay, "wire_bits_exact": exact, "wire_bits_worst": worst},
-        "setup": {"frames": setup.len(), "payload_bytes": spay, "wire_bits_exact": sexact},
-        "max_abs_err_rad": max,
-        "rms_err_rad": (sq / cnt.max(1) as f64).sqrt(),
+        "segments": b.segments,
+        "numbers": b.numbers,
+        "realtime": rt,
+        "setup": setup_json(&st),
+        "max_abs_err_rad": err.max(),
+        "rms_err_rad": err.rms(),
         "encode_seconds": secs,
     });
     if json {
@@ -349,13 +269,74 @@ fn encode_baseline(
     } else {
         eprintln!(
             "{} frames, {} payload bytes, {} wire bits (worst {}), setup {} bytes, max error {:.3e} rad",
-            frames.len(),
-            pay,
-            exact,
-            worst,
-            spay,
-            max
+            rt.frames,
+            rt.payload_bytes,
+            rt.wire_bits_exact,
+            rt.wire_bits_worst,
+            st.payload_bytes,
+            err.max()
         );
     }
     Ok(())
+}
+
+/// The paper's method: its frames and its in-memory reconstruction.
+fn paper_baseline(tr: &Trajectory) -> Result<BaselineRun> {
+    let pe = mdlg_core::paper::encode(tr, &mdlg_core::paper::PaperParams::default())?;
+    let (setup, frames) = mdlg::baselines::paper_frames(&pe)?;
+    Ok(BaselineRun {
+        setup,
+        frames,
+        recon: pe.reconstruct(tr.times()),
+        segments: pe.joints.iter().map(|j| j.segments.len()).sum(),
+        numbers: pe.cost_of(|_| true).coefficients_and_beta,
+    })
+}
+
+/// PVT, or the shorter of the decimated set-point streams, decoded back
+/// from its frames.
+fn fixed_baseline(tr: &Trajectory, tol: f64, method: EncMethod) -> Result<BaselineRun> {
+    use mdlg::baselines::{decode as bdecode, encode as bencode, Kind};
+    let kinds: &[Kind] = if method == EncMethod::Pvt {
+        &[Kind::Pvt]
+    } else {
+        &[Kind::DecimatedLinear, Kind::DecimatedCubic]
+    };
+    let mut best: Option<(Kind, mdlg::baselines::Encoded)> = None;
+    let mut last_err = None;
+    for &k in kinds {
+        let e = match bencode(k, tr, tol) {
+            Ok(e) => e,
+            Err(e) => {
+                last_err = Some(e);
+                continue;
+            }
+        };
+        let bits = |e: &mdlg::baselines::Encoded| FrameTally::of(&e.frames).wire_bits_exact;
+        if best.as_ref().is_none_or(|b| bits(&e) < bits(&b.1)) {
+            best = Some((k, e));
+        }
+    }
+    let Some((k, e)) = best else {
+        return Err(last_err.map_or_else(|| anyhow::anyhow!("no baseline"), Into::into));
+    };
+    let t0 = tr.times()[0];
+    let rel: Vec<f64> = tr.times().iter().map(|t| t - t0).collect();
+    let recon = bdecode(k, &e.frames, tr.joints(), &rel)?;
+    let n = e.numbers as usize;
+    let joints = tr.joints();
+    // Segments between knots (PVT: 3 numbers per record) or set-points
+    // (stream: one period value per joint).
+    let segments = if k == Kind::Pvt {
+        (n / 3).saturating_sub(joints)
+    } else {
+        n.saturating_sub(2 * joints)
+    };
+    Ok(BaselineRun {
+        setup: Vec::new(),
+        frames: e.frames,
+        recon,
+        segments,
+        numbers: n,
+    })
 }

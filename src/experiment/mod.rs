@@ -21,6 +21,7 @@ pub mod output;
 
 use std::sync::Arc;
 
+use crate::tally::ErrorStats;
 use arm_sim::{Arm, ArmConfig, Chain, Circle};
 use bus_sim::{Bus, BusConfig, NodeConfig, NodeId, Phy};
 use joint_sim::motor::{Axis, DriveParams, IRB4600_LOAD_INERTIA};
@@ -288,26 +289,6 @@ fn path_error(setup: &Setup, ts: f64, p: &nalgebra::Vector3<f64>) -> f64 {
             let q = q_at(&setup.traj, k);
             (setup.chain.flange(&q).translation.vector - p).norm()
         }
-    }
-}
-
-/// Largest and root-mean-square of a series of errors.
-#[derive(Debug, Default)]
-struct ErrorStats {
-    max: f64,
-    sq: f64,
-    n: u64,
-}
-
-impl ErrorStats {
-    fn add(&mut self, e: f64) {
-        self.max = self.max.max(e);
-        self.sq += e * e;
-        self.n += 1;
-    }
-
-    fn rms(&self) -> f64 {
-        (self.sq / self.n.max(1) as f64).sqrt()
     }
 }
 
@@ -745,9 +726,9 @@ impl Tally {
             wire_bits: self.stats.wire_bits,
             bus_load_pct: m.mean_load_pct(end_ns),
             setup_bytes: self.stats.setup_bytes,
-            ref_err_max_rad: self.motion.ref_err.max,
+            ref_err_max_rad: self.motion.ref_err.max(),
             ref_err_rms_rad: self.motion.ref_err.rms(),
-            tcp_err_max_mm: self.motion.tcp_err.max * 1e3,
+            tcp_err_max_mm: self.motion.tcp_err.max() * 1e3,
             tcp_err_rms_mm: self.motion.tcp_err.rms() * 1e3,
             deadline_misses: m.deadline_misses(),
             stops: self.stopped.iter().filter(|&&s| s).count() as u64,

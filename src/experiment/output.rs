@@ -10,7 +10,7 @@ use foxglove::messages as fg;
 use foxglove::Encode;
 use serde::Serialize;
 
-use super::{Ideal, MethodReport, MethodRun, Setup};
+use super::{Ideal, MethodReport, MethodRun, Series, Setup};
 use bus_sim::Phy;
 
 /// Bus settings in the report.
@@ -231,78 +231,7 @@ pub fn write_mcap(path: &Path, setup: &Setup, runs: &[MethodRun]) -> anyhow::Res
         let end = s.t.last().copied().unwrap_or(0.0);
         put(&mut w, pc, 0, t_of(end), &line_entity(name, pts, colour))?;
         if m == 0 {
-            let tf = channel::<fg::FrameTransforms, _>(&mut w, "/tf")?;
-            for (i, (t, poses)) in s.links.iter().enumerate() {
-                let transforms = (0..7)
-                    .map(|k| {
-                        let rel = if k == 0 {
-                            poses[0]
-                        } else {
-                            poses[k - 1].inverse() * poses[k]
-                        };
-                        fg::FrameTransform {
-                            timestamp: Some(ts(t_of(*t))),
-                            parent_frame_id: if k == 0 {
-                                "world".into()
-                            } else {
-                                LINKS[k - 1].into()
-                            },
-                            child_frame_id: LINKS[k].into(),
-                            translation: Some(vec3(&rel.translation.vector)),
-                            rotation: Some(quat(&rel.rotation)),
-                        }
-                    })
-                    .collect();
-                put(
-                    &mut w,
-                    tf,
-                    i as u32,
-                    t_of(*t),
-                    &fg::FrameTransforms { transforms },
-                )?;
-            }
-            let arm = channel::<fg::SceneUpdate, _>(&mut w, "/arm")?;
-            let entities = setup
-                .chain
-                .links
-                .iter()
-                .enumerate()
-                .map(|(k, l)| fg::SceneEntity {
-                    timestamp: Some(ts(off)),
-                    frame_id: LINKS[k].into(),
-                    id: LINKS[k].into(),
-                    frame_locked: true,
-                    cubes: vec![fg::CubePrimitive {
-                        pose: Some(fg::Pose {
-                            position: Some(vec3(&l.com)),
-                            orientation: Some(fg::Quaternion {
-                                x: 0.0,
-                                y: 0.0,
-                                z: 0.0,
-                                w: 1.0,
-                            }),
-                        }),
-                        size: Some(box_size(l)),
-                        color: Some(fg::Color {
-                            r: 0.95,
-                            g: 0.6,
-                            b: 0.1,
-                            a: 0.8,
-                        }),
-                    }],
-                    ..Default::default()
-                })
-                .collect();
-            put(
-                &mut w,
-                arm,
-                0,
-                off,
-                &fg::SceneUpdate {
-                    deletions: vec![],
-                    entities,
-                },
-            )?;
+            write_links(&mut w, setup, s, t_of)?;
         }
         if setup.record {
             let shift = off.saturating_sub(run.start_ns);
@@ -310,6 +239,90 @@ pub fn write_mcap(path: &Path, setup: &Setup, runs: &[MethodRun]) -> anyhow::Res
         }
     }
     w.finish()?;
+    Ok(())
+}
+
+/// `/tf` (the links' FrameTransforms, 100 Hz) and `/arm` (SceneUpdate
+/// boxes on the links) from one run's series.
+fn write_links<W: std::io::Write + std::io::Seek>(
+    w: &mut mcap::Writer<W>,
+    setup: &Setup,
+    s: &Series,
+    t_of: impl Fn(f64) -> u64,
+) -> anyhow::Result<()> {
+    let off = t_of(0.0);
+    let tf = channel::<fg::FrameTransforms, _>(w, "/tf")?;
+    for (i, (t, poses)) in s.links.iter().enumerate() {
+        let transforms = (0..7)
+            .map(|k| {
+                let rel = if k == 0 {
+                    poses[0]
+                } else {
+                    poses[k - 1].inverse() * poses[k]
+                };
+                fg::FrameTransform {
+                    timestamp: Some(ts(t_of(*t))),
+                    parent_frame_id: if k == 0 {
+                        "world".into()
+                    } else {
+                        LINKS[k - 1].into()
+                    },
+                    child_frame_id: LINKS[k].into(),
+                    translation: Some(vec3(&rel.translation.vector)),
+                    rotation: Some(quat(&rel.rotation)),
+                }
+            })
+            .collect();
+        put(
+            w,
+            tf,
+            i as u32,
+            t_of(*t),
+            &fg::FrameTransforms { transforms },
+        )?;
+    }
+    let arm = channel::<fg::SceneUpdate, _>(w, "/arm")?;
+    let entities = setup
+        .chain
+        .links
+        .iter()
+        .enumerate()
+        .map(|(k, l)| fg::SceneEntity {
+            timestamp: Some(ts(off)),
+            frame_id: LINKS[k].into(),
+            id: LINKS[k].into(),
+            frame_locked: true,
+            cubes: vec![fg::CubePrimitive {
+                pose: Some(fg::Pose {
+                    position: Some(vec3(&l.com)),
+                    orientation: Some(fg::Quaternion {
+                        x: 0.0,
+                        y: 0.0,
+                        z: 0.0,
+                        w: 1.0,
+                    }),
+                }),
+                size: Some(box_size(l)),
+                color: Some(fg::Color {
+                    r: 0.95,
+                    g: 0.6,
+                    b: 0.1,
+                    a: 0.8,
+                }),
+            }],
+            ..Default::default()
+        })
+        .collect();
+    put(
+        w,
+        arm,
+        0,
+        off,
+        &fg::SceneUpdate {
+            deletions: vec![],
+            entities,
+        },
+    )?;
     Ok(())
 }
 
@@ -373,27 +386,14 @@ pub fn write_candump(path: &Path, run: &MethodRun) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// Writes the three plots as PNG and SVG into `dir`: `path_top` (tool path
-/// from above against the ideal circle), `path_error` (over time, per
-/// method), `bus_load` (10 ms window, per method).
-pub fn write_plots(dir: &Path, setup: &Setup, runs: &[MethodRun]) -> anyhow::Result<()> {
+mod plots {
+    //! The drawing of `write_plots`'s charts.
+
+    use super::*;
     use plotters::prelude::*;
-    let colours = [RED, BLUE, MAGENTA, RGBColor(230, 150, 20), CYAN];
-    macro_rules! both {
-        ($name:expr, $draw:expr) => {{
-            let png = dir.join(format!("{}.png", $name));
-            let svg = dir.join(format!("{}.svg", $name));
-            {
-                let root = BitMapBackend::new(&png, (1000, 700)).into_drawing_area();
-                $draw(root).map_err(|e| anyhow::anyhow!("plot {}: {e}", $name))?;
-            }
-            {
-                let root = SVGBackend::new(&svg, (1000, 700)).into_drawing_area();
-                $draw(root).map_err(|e| anyhow::anyhow!("plot {}: {e}", $name))?;
-            }
-        }};
-    }
-    fn path_top<DB: DrawingBackend>(
+
+    /// The tool path from above against the ideal circle.
+    pub(super) fn path_top<DB: plotters::prelude::DrawingBackend>(
         root: DrawingArea<DB, plotters::coord::Shift>,
         setup: &Setup,
         runs: &[MethodRun],
@@ -453,7 +453,8 @@ pub fn write_plots(dir: &Path, setup: &Setup, runs: &[MethodRun]) -> anyhow::Res
             .draw()?;
         root.present()
     }
-    fn over_time<DB: DrawingBackend>(
+    /// One line per method over time.
+    pub(super) fn over_time<DB: plotters::prelude::DrawingBackend>(
         root: DrawingArea<DB, plotters::coord::Shift>,
         title: &str,
         ylabel: &str,
@@ -495,7 +496,31 @@ pub fn write_plots(dir: &Path, setup: &Setup, runs: &[MethodRun]) -> anyhow::Res
             .draw()?;
         root.present()
     }
-    both!("path_top", |root| path_top(root, setup, runs, &colours));
+}
+
+/// Writes the three plots as PNG and SVG into `dir`: `path_top` (tool path
+/// from above against the ideal circle), `path_error` (over time, per
+/// method), `bus_load` (10 ms window, per method).
+pub fn write_plots(dir: &Path, setup: &Setup, runs: &[MethodRun]) -> anyhow::Result<()> {
+    use plotters::prelude::*;
+    let colours = [RED, BLUE, MAGENTA, RGBColor(230, 150, 20), CYAN];
+    macro_rules! both {
+        ($name:expr, $draw:expr) => {{
+            let png = dir.join(format!("{}.png", $name));
+            let svg = dir.join(format!("{}.svg", $name));
+            {
+                let root = BitMapBackend::new(&png, (1000, 700)).into_drawing_area();
+                $draw(root).map_err(|e| anyhow::anyhow!("plot {}: {e}", $name))?;
+            }
+            {
+                let root = SVGBackend::new(&svg, (1000, 700)).into_drawing_area();
+                $draw(root).map_err(|e| anyhow::anyhow!("plot {}: {e}", $name))?;
+            }
+        }};
+    }
+    both!("path_top", |root| plots::path_top(
+        root, setup, runs, &colours
+    ));
     let err: Vec<(String, Vec<(f64, f64)>)> = runs
         .iter()
         .map(|r| {
@@ -510,7 +535,7 @@ pub fn write_plots(dir: &Path, setup: &Setup, runs: &[MethodRun]) -> anyhow::Res
             )
         })
         .collect();
-    both!("path_error", |root| over_time(
+    both!("path_error", |root| plots::over_time(
         root,
         "Tool-path error of the simulated arm",
         "error [mm]",
@@ -534,7 +559,7 @@ pub fn write_plots(dir: &Path, setup: &Setup, runs: &[MethodRun]) -> anyhow::Res
             )
         })
         .collect();
-    both!("bus_load", |root| over_time(
+    both!("bus_load", |root| plots::over_time(
         root,
         "Bus load (10 ms window), status frames included",
         "load [%]",
