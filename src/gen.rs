@@ -337,94 +337,8 @@ fn path(rng: &mut Pcg64Mcg, p: &GenParams) -> (Vec<f64>, Vec<Vec<f64>>) {
         let scale = rng.random_range(0.4..1.0);
         let vmax: [f64; JOINTS] = core::array::from_fn(|j| VMAX[j] * scale);
         let amax: [f64; JOINTS] = core::array::from_fn(|j| AMAX[j] * scale);
-        let grid = 2000;
-        let ds = 1.0 / grid as f64;
-        let derivs: Vec<[(f64, f64); JOINTS]> = (0..=grid)
-            .map(|i| {
-                core::array::from_fn(|j| {
-                    let (_, d1, d2) = splines[j].eval(i as f64 * ds);
-                    (d1, d2)
-                })
-            })
-            .collect();
-        // Path-acceleration bounds at grid point i for ṡ² = x, or None if x is infeasible.
-        let ubounds = |i: usize, x: f64| -> Option<(f64, f64)> {
-            let (mut lo, mut hi) = (f64::NEG_INFINITY, f64::INFINITY);
-            for j in 0..JOINTS {
-                let (d1, d2) = derivs[i][j];
-                if d1.abs() * x.sqrt() > vmax[j] * (1.0 + 1e-12) {
-                    return None;
-                }
-                if d1.abs() < 1e-9 {
-                    if (d2 * x).abs() > amax[j] {
-                        return None;
-                    }
-                    continue;
-                }
-                let a = (-amax[j] - d2 * x) / d1;
-                let b = (amax[j] - d2 * x) / d1;
-                lo = lo.max(a.min(b));
-                hi = hi.min(a.max(b));
-            }
-            (lo <= hi).then_some((lo, hi))
-        };
-        // Backward pass: the largest x at each point from which rest at the end stays reachable.
-        let mut xb = vec![0.0; grid + 1];
-        for i in (0..grid).rev() {
-            let ok = |x: f64| match ubounds(i, x) {
-                Some((lo, _)) => x + 2.0 * ds * lo <= xb[i + 1],
-                None => false,
-            };
-            let mut hi = 1.0;
-            while ok(hi) && hi < 1e6 {
-                hi *= 2.0;
-            }
-            let mut lo = 0.0;
-            for _ in 0..60 {
-                let mid = 0.5 * (lo + hi);
-                if ok(mid) {
-                    lo = mid;
-                } else {
-                    hi = mid;
-                }
-            }
-            xb[i] = lo;
-        }
-        // Forward pass at the largest feasible path acceleration.
-        let mut x = vec![0.0; grid + 1];
-        for i in 0..grid {
-            let u = ubounds(i, x[i]).map_or(0.0, |b| b.1);
-            x[i + 1] = (x[i] + 2.0 * ds * u).clamp(0.0, xb[i + 1]);
-        }
-        // Time at each grid point; then sample s(t) with constant s̈ per interval.
-        let mut tg = vec![0.0; grid + 1];
-        for i in 0..grid {
-            let v = x[i].sqrt() + x[i + 1].sqrt();
-            tg[i + 1] = tg[i] + if v > 0.0 { 2.0 * ds / v } else { 0.0 };
-        }
-        let t0 = *ts.last().expect("non-empty");
-        let total = tg[grid];
-        let mut i = 0usize;
-        let mut k = 1usize;
-        loop {
-            let tl = k as f64 * p.dt;
-            if tl > total {
-                break;
-            }
-            while i + 1 < grid && tg[i + 1] < tl {
-                i += 1;
-            }
-            let h = tg[i + 1] - tg[i];
-            let tau = tl - tg[i];
-            let (sd0, sd1) = (x[i].sqrt(), x[i + 1].sqrt());
-            let acc = if h > 0.0 { (sd1 - sd0) / h } else { 0.0 };
-            let s = (i as f64 * ds + sd0 * tau + acc * tau * tau / 2.0).clamp(0.0, 1.0);
-            ts.push(t0 + tl);
-            for j in 0..JOINTS {
-                q[j].push(splines[j].eval(s).0);
-            }
-            k += 1;
-        }
+        let (x, tg) = time_optimal(&splines, &vmax, &amax);
+        sample_path(&splines, (&x, &tg), p.dt, (&mut ts, &mut q));
         for j in 0..JOINTS {
             pose[j] = splines[j].eval(1.0).0;
         }
@@ -439,6 +353,122 @@ fn path(rng: &mut Pcg64Mcg, p: &GenParams) -> (Vec<f64>, Vec<Vec<f64>>) {
         }
     }
     (ts, q)
+}
+
+/// Grid points of the path parameter `s ∈ [0, 1]` in [`time_optimal`].
+const PATH_GRID: usize = 2000;
+
+/// The time-optimal profile along `splines` under per-joint velocity and
+/// acceleration limits, from rest to rest (a backward pass for the largest
+/// ṡ² from which rest at the end stays reachable, then a forward pass at
+/// the largest feasible path acceleration): ṡ² at each of the
+/// [`PATH_GRID`] + 1 grid points, and the time at each.
+fn time_optimal(
+    splines: &[Spline],
+    vmax: &[f64; JOINTS],
+    amax: &[f64; JOINTS],
+) -> (Vec<f64>, Vec<f64>) {
+    let grid = PATH_GRID;
+    let ds = 1.0 / grid as f64;
+    let derivs: Vec<[(f64, f64); JOINTS]> = (0..=grid)
+        .map(|i| {
+            core::array::from_fn(|j| {
+                let (_, d1, d2) = splines[j].eval(i as f64 * ds);
+                (d1, d2)
+            })
+        })
+        .collect();
+    // Path-acceleration bounds at grid point i for ṡ² = x, or None if x is infeasible.
+    let ubounds = |i: usize, x: f64| -> Option<(f64, f64)> {
+        let (mut lo, mut hi) = (f64::NEG_INFINITY, f64::INFINITY);
+        for j in 0..JOINTS {
+            let (d1, d2) = derivs[i][j];
+            if d1.abs() * x.sqrt() > vmax[j] * (1.0 + 1e-12) {
+                return None;
+            }
+            if d1.abs() < 1e-9 {
+                if (d2 * x).abs() > amax[j] {
+                    return None;
+                }
+                continue;
+            }
+            let a = (-amax[j] - d2 * x) / d1;
+            let b = (amax[j] - d2 * x) / d1;
+            lo = lo.max(a.min(b));
+            hi = hi.min(a.max(b));
+        }
+        (lo <= hi).then_some((lo, hi))
+    };
+    // Backward pass: the largest x at each point from which rest at the end stays reachable.
+    let mut xb = vec![0.0; grid + 1];
+    for i in (0..grid).rev() {
+        let ok = |x: f64| match ubounds(i, x) {
+            Some((lo, _)) => x + 2.0 * ds * lo <= xb[i + 1],
+            None => false,
+        };
+        let mut hi = 1.0;
+        while ok(hi) && hi < 1e6 {
+            hi *= 2.0;
+        }
+        let mut lo = 0.0;
+        for _ in 0..60 {
+            let mid = 0.5 * (lo + hi);
+            if ok(mid) {
+                lo = mid;
+            } else {
+                hi = mid;
+            }
+        }
+        xb[i] = lo;
+    }
+    // Forward pass at the largest feasible path acceleration.
+    let mut x = vec![0.0; grid + 1];
+    for i in 0..grid {
+        let u = ubounds(i, x[i]).map_or(0.0, |b| b.1);
+        x[i + 1] = (x[i] + 2.0 * ds * u).clamp(0.0, xb[i + 1]);
+    }
+    // Time at each grid point; then sample s(t) with constant s̈ per interval.
+    let mut tg = vec![0.0; grid + 1];
+    for i in 0..grid {
+        let v = x[i].sqrt() + x[i + 1].sqrt();
+        tg[i + 1] = tg[i] + if v > 0.0 { 2.0 * ds / v } else { 0.0 };
+    }
+    (x, tg)
+}
+
+/// Appends the samples of one path, every `dt` from the end of `ts`, on
+/// the profile `(x, tg)` of [`time_optimal`] (constant s̈ per interval).
+fn sample_path(
+    splines: &[Spline],
+    (x, tg): (&[f64], &[f64]),
+    dt: f64,
+    (ts, q): (&mut Vec<f64>, &mut [Vec<f64>]),
+) {
+    let t0 = *ts.last().expect("non-empty");
+    let grid = PATH_GRID;
+    let ds = 1.0 / grid as f64;
+    let total = tg[grid];
+    let mut i = 0usize;
+    let mut k = 1usize;
+    loop {
+        let tl = k as f64 * dt;
+        if tl > total {
+            break;
+        }
+        while i + 1 < grid && tg[i + 1] < tl {
+            i += 1;
+        }
+        let h = tg[i + 1] - tg[i];
+        let tau = tl - tg[i];
+        let (sd0, sd1) = (x[i].sqrt(), x[i + 1].sqrt());
+        let acc = if h > 0.0 { (sd1 - sd0) / h } else { 0.0 };
+        let s = (i as f64 * ds + sd0 * tau + acc * tau * tau / 2.0).clamp(0.0, 1.0);
+        ts.push(t0 + tl);
+        for j in 0..JOINTS {
+            q[j].push(splines[j].eval(s).0);
+        }
+        k += 1;
+    }
 }
 
 // ---------------------------------------------------------------- demo

@@ -115,47 +115,7 @@ impl Chain {
     /// joints to `flange` and `tool0` (identity if absent).
     pub fn from_urdf(text: &str) -> Result<Self, ModelError> {
         let robot = urdf_rs::read_from_string(text).map_err(|e| ModelError::Urdf(e.to_string()))?;
-        let link = |name: &str| -> Result<Link, ModelError> {
-            let l = robot
-                .links
-                .iter()
-                .find(|l| l.name == name)
-                .ok_or_else(|| ModelError::MissingLink(name.into()))?;
-            let i = &l.inertial;
-            let iner = &i.inertia;
-            finite(
-                name,
-                &[
-                    i.mass.value,
-                    iner.ixx,
-                    iner.iyy,
-                    iner.izz,
-                    iner.ixy,
-                    iner.ixz,
-                    iner.iyz,
-                ],
-            )?;
-            finite(name, &i.origin.xyz.0)?;
-            finite(name, &i.origin.rpy.0)?;
-            if i.mass.value <= 0.0 {
-                return Err(ModelError::BadValue {
-                    name: name.into(),
-                    what: "mass must be positive",
-                });
-            }
-            let local = Matrix3::new(
-                iner.ixx, iner.ixy, iner.ixz, iner.ixy, iner.iyy, iner.iyz, iner.ixz, iner.iyz,
-                iner.izz,
-            );
-            let o = pose(&i.origin);
-            let r = o.rotation.to_rotation_matrix();
-            Ok(Link {
-                name: name.into(),
-                mass: i.mass.value,
-                com: o.translation.vector,
-                inertia: r.matrix() * local * r.matrix().transpose(),
-            })
-        };
+        let link = |name: &str| link_of(&robot, name);
         let mut links = vec![link("base_link")?];
         let mut joints = Vec::new();
         let mut current = "base_link".to_string();
@@ -177,58 +137,14 @@ impl Chain {
                     next.len()
                 )));
             };
-            finite(&j.name, &j.origin.xyz.0)?;
-            finite(&j.name, &j.origin.rpy.0)?;
-            finite(&j.name, &j.axis.xyz.0)?;
-            let axis = Vector3::new(j.axis.xyz[0], j.axis.xyz[1], j.axis.xyz[2]);
-            let axis = Unit::try_new(axis, 1e-9).ok_or_else(|| ModelError::BadValue {
-                name: j.name.clone(),
-                what: "zero axis",
-            })?;
-            let (lower, upper) = match j.joint_type {
-                urdf_rs::JointType::Continuous => (f64::NEG_INFINITY, f64::INFINITY),
-                _ => (j.limit.lower, j.limit.upper),
-            };
-            if lower.is_nan() || upper.is_nan() || lower > upper {
-                return Err(ModelError::BadValue {
-                    name: j.name.clone(),
-                    what: "empty limit range",
-                });
-            }
-            joints.push(Joint {
-                name: j.name.clone(),
-                origin: pose(&j.origin),
-                axis,
-                lower,
-                upper,
-                velocity: j.limit.velocity,
-                effort: j.limit.effort,
-            });
+            joints.push(joint_of(j)?);
             current = j.child.link.clone();
             links.push(link(&current)?);
         }
-        // Fixed frames below the last link.
-        let fixed_to = |target: &str| -> Isometry3<f64> {
-            let mut chain = Vec::new();
-            let mut name = target.to_string();
-            while name != current {
-                let Some(j) = robot.joints.iter().find(|j| {
-                    j.child.link == name && matches!(j.joint_type, urdf_rs::JointType::Fixed)
-                }) else {
-                    return Isometry3::identity();
-                };
-                chain.push(pose(&j.origin));
-                name = j.parent.link.clone();
-            }
-            chain
-                .iter()
-                .rev()
-                .fold(Isometry3::identity(), |acc, p| acc * p)
-        };
         Ok(Self {
             name: robot.name.clone(),
-            flange: fixed_to("flange"),
-            tool0: fixed_to("tool0"),
+            flange: fixed_below(&robot, &current, "flange"),
+            tool0: fixed_below(&robot, &current, "tool0"),
             joints,
             links,
         })
@@ -253,4 +169,98 @@ impl Chain {
             .zip(q)
             .all(|(j, &x)| x >= j.lower && x <= j.upper)
     }
+}
+/// The link `name` of `robot`, its inertia turned into the link frame.
+fn link_of(robot: &urdf_rs::Robot, name: &str) -> Result<Link, ModelError> {
+    let l = robot
+        .links
+        .iter()
+        .find(|l| l.name == name)
+        .ok_or_else(|| ModelError::MissingLink(name.into()))?;
+    let i = &l.inertial;
+    let iner = &i.inertia;
+    finite(
+        name,
+        &[
+            i.mass.value,
+            iner.ixx,
+            iner.iyy,
+            iner.izz,
+            iner.ixy,
+            iner.ixz,
+            iner.iyz,
+        ],
+    )?;
+    finite(name, &i.origin.xyz.0)?;
+    finite(name, &i.origin.rpy.0)?;
+    if i.mass.value <= 0.0 {
+        return Err(ModelError::BadValue {
+            name: name.into(),
+            what: "mass must be positive",
+        });
+    }
+    let local = Matrix3::new(
+        iner.ixx, iner.ixy, iner.ixz, iner.ixy, iner.iyy, iner.iyz, iner.ixz, iner.iyz, iner.izz,
+    );
+    let o = pose(&i.origin);
+    let r = o.rotation.to_rotation_matrix();
+    Ok(Link {
+        name: name.into(),
+        mass: i.mass.value,
+        com: o.translation.vector,
+        inertia: r.matrix() * local * r.matrix().transpose(),
+    })
+}
+
+/// A revolute (or continuous) joint, its values checked.
+fn joint_of(j: &urdf_rs::Joint) -> Result<Joint, ModelError> {
+    finite(&j.name, &j.origin.xyz.0)?;
+    finite(&j.name, &j.origin.rpy.0)?;
+    finite(&j.name, &j.axis.xyz.0)?;
+    let axis = Vector3::new(j.axis.xyz[0], j.axis.xyz[1], j.axis.xyz[2]);
+    let axis = Unit::try_new(axis, 1e-9).ok_or_else(|| ModelError::BadValue {
+        name: j.name.clone(),
+        what: "zero axis",
+    })?;
+    let (lower, upper) = match j.joint_type {
+        urdf_rs::JointType::Continuous => (f64::NEG_INFINITY, f64::INFINITY),
+        _ => (j.limit.lower, j.limit.upper),
+    };
+    if lower.is_nan() || upper.is_nan() || lower > upper {
+        return Err(ModelError::BadValue {
+            name: j.name.clone(),
+            what: "empty limit range",
+        });
+    }
+    Ok(Joint {
+        name: j.name.clone(),
+        origin: pose(&j.origin),
+        axis,
+        lower,
+        upper,
+        velocity: j.limit.velocity,
+        effort: j.limit.effort,
+    })
+}
+
+/// The pose of `target` in the frame of `last` (the chain's last link)
+/// through fixed joints; identity if `target` is not below it.
+fn fixed_below(robot: &urdf_rs::Robot, last: &str, target: &str) -> Isometry3<f64> {
+    let mut chain = Vec::new();
+    let mut name = target.to_string();
+    while name != last {
+        let Some(j) = robot
+            .joints
+            .iter()
+            .find(|j| j.child.link == name && matches!(j.joint_type, urdf_rs::JointType::Fixed))
+        else {
+            return Isometry3::identity();
+        };
+        chain.push(pose(&j.origin));
+        name = j.parent.link.clone();
+    }
+    chain
+        .iter()
+        .rev()
+        .fold(Isometry3::identity(), |acc, p| acc * p)
 }

@@ -467,106 +467,128 @@ impl<const N: usize> Interpreter<N> {
 
     /// Reads one segment frame into the queue (all or nothing).
     fn read_segments(&mut self, s: &mdlg_wire::msg::Segments<'_>) -> Result<(), RxError> {
-        {
-            {
-                if matches!(self.mode, Mode::Stopping | Mode::Stopped) {
-                    // A stopped joint ignores the rest of the old stream.
-                    return Ok(());
-                }
-                let behind = self.reader.next_seq().wrapping_sub(s.seq);
-                if behind != 0 && behind < 0x8000 {
-                    // A repetition of a frame already accepted.
-                    return Ok(());
-                }
-                let joint = usize::from(self.cfg.joint);
-                let stream_cfg = self.reader.config().copied().or_else(|| {
-                    // Peek at the start record's joint count before reading.
-                    let mut r = mdlg_core::bits::BitReader::new(s.bits);
-                    if s.has_start {
-                        mdlg_core::stream::StartRecord::read(&mut r)
-                            .ok()
-                            .map(|x| x.config)
-                    } else {
-                        None
-                    }
-                });
-                if let Some(st) = stream_cfg {
-                    if usize::from(st.joints) <= joint {
-                        return Err(RxError::NoSuchJoint {
-                            joints: st.joints,
-                            joint: self.cfg.joint,
-                        });
-                    }
-                }
-                // This joint's segments in the frame (rows carry only the
-                // joints whose segments end at their start).
-                // Every atom block must be playable before any row is taken.
-                let mut mine = 0usize;
-                let mut atoms_err = None;
-                let held = self.atoms.as_ref();
-                self.reader.peek(s, |row| {
-                    mine += usize::from(row.members >> joint & 1);
-                    if let Some(c) = &stream_cfg {
-                        if let Err(e) = usable_atoms(c, row, held) {
-                            atoms_err = atoms_err.or(Some(e));
-                        }
-                    }
-                })?;
-                if let Some(e) = atoms_err {
-                    return Err(RxError::Decode(DecodeError::Stream(e)));
-                }
-                let free = N - self.queue.len();
-                if mine > free {
-                    return Err(RxError::QueueFull { free, rows: mine });
-                }
-                let Self {
-                    reader,
-                    dec,
-                    queue,
-                    mode,
-                    reference,
-                    have_reference,
-                    atoms,
-                    ..
-                } = self;
-                let atoms = atoms.as_ref();
-                let mut row_err = None;
-                // Both callbacks advance the one decoder, one after the other.
-                let dec = core::cell::RefCell::new(dec);
-                reader.read(
-                    s,
-                    |st| {
-                        let mut dec = dec.borrow_mut();
-                        dec.start(st);
-                        *reference = dec.states()[joint];
-                        *have_reference = true;
-                        if *mode == Mode::Idle || *mode == Mode::Finished {
-                            *mode = Mode::Ready;
-                        }
-                    },
-                    |row| {
-                        let mut segs =
-                            [Segment::hold(0.0, 1.0, State::default(), row_cont()); MAX_JOINTS];
-                        match dec.borrow_mut().row_with(row, atoms, &mut segs) {
-                            // Capacity was checked above.
-                            Ok(m) => {
-                                if m >> joint & 1 == 1 {
-                                    let _ = queue.push_back(segs[joint]);
-                                }
-                            }
-                            Err(e) => row_err = Some(e),
-                        }
-                    },
-                )?;
-                if let Some(e) = row_err {
-                    return Err(RxError::Decode(DecodeError::Stream(e)));
-                }
-                if self.mode == Mode::Ready && self.start_at_us.is_some() {
-                    self.mode = Mode::Playing;
-                }
-            }
+        if matches!(self.mode, Mode::Stopping | Mode::Stopped) {
+            // A stopped joint ignores the rest of the old stream.
+            return Ok(());
+        }
+        let behind = self.reader.next_seq().wrapping_sub(s.seq);
+        if behind != 0 && behind < 0x8000 {
+            // A repetition of a frame already accepted.
+            return Ok(());
+        }
+        let stream_cfg = self.stream_config(s)?;
+        self.check_room(s, stream_cfg.as_ref())?;
+        self.take_rows(s)?;
+        if self.mode == Mode::Ready && self.start_at_us.is_some() {
+            self.mode = Mode::Playing;
         }
         Ok(())
+    }
+
+    /// The stream's configuration: the one read, or the start record's in
+    /// this frame (peeked at before reading), if either; an error if the
+    /// stream has no segment for this joint.
+    fn stream_config(
+        &self,
+        s: &mdlg_wire::msg::Segments<'_>,
+    ) -> Result<Option<mdlg_core::stream::StreamConfig>, RxError> {
+        let stream_cfg = self.reader.config().copied().or_else(|| {
+            let mut r = mdlg_core::bits::BitReader::new(s.bits);
+            if s.has_start {
+                mdlg_core::stream::StartRecord::read(&mut r)
+                    .ok()
+                    .map(|x| x.config)
+            } else {
+                None
+            }
+        });
+        if let Some(st) = stream_cfg {
+            if st.joints <= self.cfg.joint {
+                return Err(RxError::NoSuchJoint {
+                    joints: st.joints,
+                    joint: self.cfg.joint,
+                });
+            }
+        }
+        Ok(stream_cfg)
+    }
+
+    /// Checks, before any row is taken, that every atom block of the frame
+    /// is playable and that this joint's segments in it (rows carry only
+    /// the joints whose segments end at their start) fit the queue.
+    fn check_room(
+        &mut self,
+        s: &mdlg_wire::msg::Segments<'_>,
+        stream_cfg: Option<&mdlg_core::stream::StreamConfig>,
+    ) -> Result<(), RxError> {
+        let joint = usize::from(self.cfg.joint);
+        let mut mine = 0usize;
+        let mut atoms_err = None;
+        let held = self.atoms.as_ref();
+        self.reader.peek(s, |row| {
+            mine += usize::from(row.members >> joint & 1);
+            if let Some(c) = stream_cfg {
+                if let Err(e) = usable_atoms(c, row, held) {
+                    atoms_err = atoms_err.or(Some(e));
+                }
+            }
+        })?;
+        if let Some(e) = atoms_err {
+            return Err(RxError::Decode(DecodeError::Stream(e)));
+        }
+        let free = N - self.queue.len();
+        if mine > free {
+            return Err(RxError::QueueFull { free, rows: mine });
+        }
+        Ok(())
+    }
+
+    /// Reads the frame's start record (if any) and rows, queueing this
+    /// joint's segments (room checked by [`Self::check_room`]).
+    fn take_rows(&mut self, s: &mdlg_wire::msg::Segments<'_>) -> Result<(), RxError> {
+        let joint = usize::from(self.cfg.joint);
+        let Self {
+            reader,
+            dec,
+            queue,
+            mode,
+            reference,
+            have_reference,
+            atoms,
+            ..
+        } = self;
+        let atoms = atoms.as_ref();
+        let mut row_err = None;
+        // Both callbacks advance the one decoder, one after the other.
+        let dec = core::cell::RefCell::new(dec);
+        reader.read(
+            s,
+            |st| {
+                let mut dec = dec.borrow_mut();
+                dec.start(st);
+                *reference = dec.states()[joint];
+                *have_reference = true;
+                if *mode == Mode::Idle || *mode == Mode::Finished {
+                    *mode = Mode::Ready;
+                }
+            },
+            |row| {
+                let mut segs = [Segment::hold(0.0, 1.0, State::default(), row_cont()); MAX_JOINTS];
+                match dec.borrow_mut().row_with(row, atoms, &mut segs) {
+                    // Capacity was checked above.
+                    Ok(m) => {
+                        if m >> joint & 1 == 1 {
+                            let _ = queue.push_back(segs[joint]);
+                        }
+                    }
+                    Err(e) => row_err = Some(e),
+                }
+            },
+        )?;
+        match row_err {
+            Some(e) => Err(RxError::Decode(DecodeError::Stream(e))),
+            None => Ok(()),
+        }
     }
 
     /// What [`Self::reset_stream`] and a frame read change, for a joint

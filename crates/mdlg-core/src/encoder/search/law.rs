@@ -386,19 +386,10 @@ impl Session {
                 dur: span.kb - span.ka,
                 free_start: k > 0,
             };
-            // Switches inside the row, one per cluster: a trapezoidal move
-            // has at most two (and its ends); more, and it is not one move.
-            let mut hints: Vec<f64> = Vec::new();
-            let mut last = None;
-            for &kk in kinks.iter().filter(|&&kk| tick + kk > at && tick + kk < e) {
-                if last.is_none_or(|l| kk > l + LAW_END_GAP) {
-                    hints.push((tick + kk - at) as f64 / (e - at) as f64);
-                }
-                last = Some(kk);
-            }
-            if hints.len() > LAW_MAX_SWITCHES {
+            // More switches than a trapezoidal move has: not one move.
+            let Some(hints) = switch_hints(kinks, tick, (at, e)) else {
                 break;
-            }
+            };
             let Some((law, rms)) = problem.solve(from_rest, prev_law, &hints) else {
                 continue;
             };
@@ -418,17 +409,7 @@ impl Session {
             let (pre_bits, pre, start) = if k == 0 {
                 (0, None, self.state)
             } else {
-                let Some(st) = problem.start_states(&law) else {
-                    continue;
-                };
-                let mut target = self.state;
-                for (j, s) in member_iter(self.sched.members(), self.cfg.joints).zip(st) {
-                    target[j] = s;
-                }
-                // The law row's start slope in u is v·T/u'(0): a velocity
-                // error that its bubbles can absorb.
-                let vtol = LEAD_IN_SLOPE_TOL * self.p.tol * law.at(0.0).1 / (span.kb - span.ka);
-                let Some(c) = self.lead_in_row(s, k, &target, vtol) else {
+                let Some(c) = self.lead_in_for(s, (&problem, &law), k, &span) else {
                     continue;
                 };
                 (c.bits, Some(c.row), c.ends)
@@ -456,6 +437,44 @@ impl Session {
         }
         best
     }
+}
+
+impl Session {
+    /// The lead-in row of span `k` that takes the members into the start
+    /// states the law's fit over `span` asks for, if one passes.
+    fn lead_in_for(
+        &self,
+        s: Samples<'_>,
+        (problem, law): (&LawProblem<'_>, &Law),
+        k: u64,
+        span: &RowSpan,
+    ) -> Option<RowChoice> {
+        let st = problem.start_states(law)?;
+        let mut target = self.state;
+        for (j, s) in member_iter(self.sched.members(), self.cfg.joints).zip(st) {
+            target[j] = s;
+        }
+        // The law row's start slope in u is v·T/u'(0): a velocity error
+        // that its bubbles can absorb.
+        let vtol = LEAD_IN_SLOPE_TOL * self.p.tol * law.at(0.0).1 / (span.kb - span.ka);
+        self.lead_in_row(s, k, &target, vtol)
+    }
+}
+
+/// The switch points inside a law row from tick `at` to `e` (the row
+/// window's `kinks`, relative to `tick`), one per cluster, as fractions of
+/// the row; `None` if there are more than a trapezoidal move has
+/// ([`LAW_MAX_SWITCHES`]).
+fn switch_hints(kinks: &[u64], tick: u64, (at, e): (u64, u64)) -> Option<Vec<f64>> {
+    let mut hints: Vec<f64> = Vec::new();
+    let mut last = None;
+    for &kk in kinks.iter().filter(|&&kk| tick + kk > at && tick + kk < e) {
+        if last.is_none_or(|l| kk > l + LAW_END_GAP) {
+            hints.push((tick + kk - at) as f64 / (e - at) as f64);
+        }
+        last = Some(kk);
+    }
+    (hints.len() <= LAW_MAX_SWITCHES).then_some(hints)
 }
 
 /// A lead-in block, its segment and bits.
