@@ -2,7 +2,8 @@
 //! the filter word and `--bench throughput` select the same set.
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
-use mdlg_core::{paper, read_csv_file, Atom, BasisFn};
+use mdlg_core::alphabet::{Atom, BasisFn};
+use mdlg_core::{paper, read_csv_file};
 use std::hint::black_box;
 
 fn pvt5() -> mdlg_core::Trajectory {
@@ -39,7 +40,11 @@ fn paper_eval(c: &mut Criterion) {
             b.iter(|| {
                 let mut acc = 0.0;
                 for k in 0..N {
-                    acc += mdlg_core::eval_merged(atoms, &alpha, black_box(k as f64 / N as f64));
+                    acc += mdlg_core::alphabet::eval_merged(
+                        atoms,
+                        &alpha,
+                        black_box(k as f64 / N as f64),
+                    );
                 }
                 acc
             })

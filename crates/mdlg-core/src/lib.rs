@@ -26,8 +26,9 @@ pub mod segment;
 #[cfg(feature = "alloc")]
 pub mod trajectory;
 
-pub use alphabet::{eval_merged, Atom, BasisFn};
 #[cfg(feature = "std")]
 pub use csv_io::{read_csv, read_csv_file, write_csv, CsvError};
+#[cfg(feature = "alloc")]
+pub use encoder::{encode, EncodeError, Encoded, EncoderParams, OnlineEncoder};
 #[cfg(feature = "alloc")]
 pub use trajectory::{Trajectory, TrajectoryError};

@@ -100,7 +100,7 @@ proptest! {
         for s in &pj.segments {
             let us = stretch(&t[s.start..=s.end], &q[s.start..=s.end], len);
             let resid: Vec<f64> = us.iter().enumerate().map(|(i, u)| {
-                u - mdlg_core::eval_merged(&atoms, &s.alpha, i as f64 / (len - 1) as f64)
+                u - mdlg_core::alphabet::eval_merged(&atoms, &s.alpha, i as f64 / (len - 1) as f64)
             }).collect();
             let e = trap(&resid, traj.mean_dt());
             prop_assert!(e < eps_energy, "segment {}..{}: residual energy {e:e} >= {eps_energy:e}", s.start, s.end);

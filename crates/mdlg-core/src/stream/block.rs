@@ -18,7 +18,7 @@ pub struct Block {
     pub s: u8,
     /// Exp-Golomb order of the end-point coefficients, 0 ..= 15.
     pub k: u8,
-    /// Exp-Golomb order of the bubble coefficients, 0 ..= [`MAX_GOLOMB`].
+    /// Exp-Golomb order of the bubble coefficients, 0 ..= [`MAX_GOLOMB`](crate::stream::MAX_GOLOMB).
     pub kb: u8,
     /// Coefficients in steps.
     pub z: [i64; MAX_COEFS],
@@ -31,7 +31,7 @@ pub struct Block {
     /// coefficients.
     pub warp: i8,
     /// The coefficients are a residual on the joint's prediction from
-    /// earlier joints ([`Predictors`]); then no warp field (the
+    /// earlier joints ([`Predictors`](crate::stream::Predictors)); then no warp field (the
     /// predictors' warp or law applies), and `n` may be 0.
     pub pred: bool,
 }

@@ -19,14 +19,14 @@ pub struct StreamConfig {
     /// Exp-Golomb order of segment spans, 0 ..= 15 ([`span_order`] picks it
     /// from the tick).
     pub span_k: u8,
-    /// The tag of the learned atoms ([`LearnedAtoms`]) the stream's blocks
+    /// The tag of the learned atoms ([`LearnedAtoms`](crate::stream::LearnedAtoms)) the stream's blocks
     /// may use, sent beforehand as setup traffic; `None`: bubbles only (and
     /// no per-block atom flag).
     pub atoms: Option<u8>,
-    /// Blocks may carry a time warp ([`Block::warp`]); `false`: no per-block
+    /// Blocks may carry a time warp ([`Block::warp`](crate::stream::Block::warp)); `false`: no per-block
     /// warp flag.
     pub warps: bool,
-    /// Rows may carry a shared time law ([`Row::law`]); `false`: no per-row
+    /// Rows may carry a shared time law ([`Row::law`](crate::stream::Row::law)); `false`: no per-row
     /// law flag. Only under C0 and C1.
     pub laws: bool,
     /// Which joints' blocks may be predicted from earlier joints' in the

@@ -18,7 +18,7 @@
 //!
 //! Decoding is strict and allocation-free: every field is range-checked and
 //! an error names the field; nothing panics on any input.
-//! [`StreamDecoder`] turns rows into [`Segment`]s, carrying each joint's end
+//! [`StreamDecoder`] turns rows into [`Segment`](crate::poly::Segment)s, carrying each joint's end
 //! state into its next segment: that carry is what makes the reference
 //! continuous at the joint.
 //!
