@@ -361,6 +361,37 @@ impl<const N: usize> Interpreter<N> {
         self.last_status_ns = None; // report at once
     }
 
+    /// A stop the drive itself asks for at local time `now_ns` (its own
+    /// halt input): along the path while playing, as a master's `Halt`
+    /// naming no instant; in joint space otherwise. No fault is reported.
+    pub fn halt(&mut self, now_ns: u64) {
+        if self.mode == Mode::Playing {
+            let from = self.clock.master_ns(now_ns);
+            self.begin_path_stop(Fault::None, from);
+        } else {
+            let lim = self.cfg.stop;
+            self.begin_stop(Fault::None, lim);
+        }
+    }
+
+    /// A fault the drive detected itself at local time `now_ns` (a sensor,
+    /// an amplifier): the same stop as a predicate's, and the fault in the
+    /// next status frame. `Fault::EmergencyStop` stops with the emergency
+    /// limits; `Fault::None` is a [`Self::halt`].
+    pub fn raise(&mut self, fault: Fault, now_ns: u64) {
+        match fault {
+            Fault::None => self.halt(now_ns),
+            Fault::EmergencyStop => {
+                let lim = self.cfg.estop;
+                self.begin_stop(fault, lim);
+            }
+            _ => {
+                let from = self.clock.master_ns(now_ns);
+                self.begin_path_stop(fault, from);
+            }
+        }
+    }
+
     /// Handles one received frame at local time `now_ns` \[ns\].
     pub fn on_frame(&mut self, f: &FdFrame, now_ns: u64) -> Result<(), RxError> {
         match decode(f)? {

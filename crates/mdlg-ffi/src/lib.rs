@@ -1,0 +1,712 @@
+//! A C ABI over the MDLg joint interpreter ([`joint_sim::Interpreter`]),
+//! for drive firmware written in C. `include/mdlg.h` is generated from this
+//! file by cbindgen (`cbindgen.toml`; CI checks that it has not drifted).
+//!
+//! - **Caller-owned state.** A joint is an [`MdlgJoint`]: opaque bytes of
+//!   [`MDLG_JOINT_SIZE`] at an alignment of [`MDLG_JOINT_ALIGN`] that the
+//!   caller places (static, stack or a pool); nothing is allocated.
+//! - **Status codes.** Every call returns an [`MdlgStatus`];
+//!   [`mdlg_strerror`] names it. A refused frame leaves everything accepted
+//!   before it in place.
+//! - **No unwinding.** Nothing here panics on any input (the interpreter
+//!   refuses bad frames with typed errors); a C image links the
+//!   `panic-handler` feature, which aborts, and `extern "C"` functions abort
+//!   rather than unwind in any case.
+//! - **Time is passed in.** `now_ns` is the drive's local clock
+//!   (monotonic, ns); the interpreter keeps its own model of the master's.
+//!
+//! Costs, interrupt and thread safety are stated per call. One joint's
+//! calls must not run concurrently with each other (one owner, e.g. the
+//! servo task, or a lock); different joints are independent.
+#![cfg_attr(not(test), no_std)]
+
+use core::ffi::c_char;
+use joint_sim::interp::{Config, Feedback, Interpreter, Limits, Mode, RxError};
+use joint_sim::stop::StopLimits;
+use mdlg_wire::msg::Fault;
+use mdlg_wire::FdFrame;
+
+/// Segment queue capacity of a joint (segments received ahead of play).
+pub const MDLG_QUEUE: usize = 16;
+
+/// 64-bit words of an [`MdlgJoint`].
+pub const MDLG_JOINT_WORDS: usize = 672;
+
+/// Bytes of an [`MdlgJoint`] (the interpreter and its queue; checked at
+/// compile time on every target).
+pub const MDLG_JOINT_SIZE: usize = MDLG_JOINT_WORDS * 8;
+
+/// Alignment of an [`MdlgJoint`] \[bytes\].
+pub const MDLG_JOINT_ALIGN: usize = 8;
+
+/// Largest CAN-FD payload \[bytes\].
+pub const MDLG_FRAME_MAX: usize = 64;
+
+/// A joint's state, owned by the caller: [`MDLG_JOINT_SIZE`] bytes aligned
+/// to [`MDLG_JOINT_ALIGN`]. Initialise it with [`mdlg_joint_init`] before
+/// any other call; copying it is allowed only between calls.
+///
+/// (Its words are `u64` so that C gives it the same alignment.)
+#[repr(C)]
+pub struct MdlgJoint {
+    /// The state's bytes: opaque, touched only by these calls.
+    pub _opaque: [u64; MDLG_JOINT_WORDS],
+}
+
+/// What lives in an [`MdlgJoint`]'s bytes.
+#[repr(C)]
+struct State {
+    /// [`MAGIC`] once initialised.
+    magic: u32,
+    interp: Interpreter<MDLG_QUEUE>,
+    /// The status frame the last tick made due, until taken.
+    status: Option<FdFrame>,
+}
+
+const MAGIC: u32 = 0x4D44_4C47; // "MDLG"
+
+const _: () = assert!(core::mem::size_of::<State>() <= MDLG_JOINT_SIZE);
+const _: () = assert!(core::mem::align_of::<State>() <= MDLG_JOINT_ALIGN);
+const _: () = assert!(core::mem::align_of::<MdlgJoint>() >= MDLG_JOINT_ALIGN);
+const _: () = assert!(core::mem::size_of::<MdlgJoint>() == MDLG_JOINT_SIZE);
+
+/// Result of every call.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum MdlgStatus {
+    /// Done.
+    Ok = 0,
+    /// A pointer argument was NULL.
+    Null = 1,
+    /// The joint's storage is not aligned to [`MDLG_JOINT_ALIGN`].
+    Misaligned = 2,
+    /// The joint was not initialised with [`mdlg_joint_init`].
+    Uninit = 3,
+    /// A configuration value is out of range (not finite, negative, or a
+    /// position range that is empty).
+    BadConfig = 4,
+    /// A frame longer than 64 bytes, of a length CAN-FD cannot carry, or
+    /// with an identifier beyond 11 bits.
+    BadFrame = 5,
+    /// A frame that does not decode (unknown identifier, truncated,
+    /// corrupt, a bad field); nothing changed.
+    Decode = 6,
+    /// The segment queue cannot take the frame's segments now; nothing
+    /// changed. The master resends it.
+    QueueFull = 7,
+    /// The stream has no segments for this joint's index.
+    NoSuchJoint = 8,
+    /// A new stream (or new learned atoms) while one is playing.
+    Busy = 9,
+    /// A setup transfer out of order, too long or failing its CRC.
+    Setup = 10,
+    /// A learned-atoms transfer whose bytes do not parse.
+    Atoms = 11,
+    /// No status frame is due ([`mdlg_joint_status_frame`]).
+    NoStatus = 12,
+    /// A fault code outside [`MdlgFault`].
+    BadFault = 13,
+}
+
+/// What the joint is doing.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum MdlgMode {
+    /// No stream: holding the last reference.
+    Idle = 0,
+    /// A stream is loaded; holding its start until `Start`.
+    Ready = 1,
+    /// Playing the stream.
+    Playing = 2,
+    /// The stream ended and was played out: holding.
+    Finished = 3,
+    /// A controlled stop in progress.
+    Stopping = 4,
+    /// Stopped after a fault or halt, holding; the master's `Resume` clears.
+    Stopped = 5,
+}
+
+/// Fault codes (those of the status frame).
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum MdlgFault {
+    /// No fault.
+    None = 0,
+    /// Following error over its limit.
+    FollowingError = 1,
+    /// Velocity over its limit.
+    Velocity = 2,
+    /// Torque over its limit.
+    Torque = 3,
+    /// Position outside its range.
+    Position = 4,
+    /// A segment did not arrive in time.
+    Underrun = 5,
+    /// Emergency stop.
+    EmergencyStop = 6,
+}
+
+/// Joint settings ([`mdlg_config_default`] fills the defaults).
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MdlgConfig {
+    /// This joint's index in the stream (0-based).
+    pub joint: u8,
+    /// Largest |reference − measured position| \[rad\].
+    pub following_error: f64,
+    /// Largest |measured velocity| \[rad/s\].
+    pub velocity: f64,
+    /// Largest |measured torque| \[N·m\] (`INFINITY`: unlimited).
+    pub torque: f64,
+    /// Position range \[rad\] (`-INFINITY`, `INFINITY`: unlimited).
+    pub position_min: f64,
+    /// Upper end of the position range \[rad\].
+    pub position_max: f64,
+    /// Controlled stop: acceleration \[rad/s²\] and jerk \[rad/s³\].
+    pub stop_accel: f64,
+    /// Jerk of the controlled stop \[rad/s³\].
+    pub stop_jerk: f64,
+    /// Emergency stop: acceleration \[rad/s²\].
+    pub estop_accel: f64,
+    /// Jerk of the emergency stop \[rad/s³\].
+    pub estop_jerk: f64,
+    /// Path stop: braking of stream time \[1/s²\].
+    pub path_accel: f64,
+    /// Jerk of the path stop \[1/s³\].
+    pub path_jerk: f64,
+    /// Status frame period \[µs\]; 0 disables status frames.
+    pub status_period_us: u32,
+}
+
+/// Drive feedback for one tick.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MdlgFeedback {
+    /// Measured position \[rad\].
+    pub position: f64,
+    /// Measured velocity \[rad/s\].
+    pub velocity: f64,
+    /// Measured torque \[N·m\].
+    pub torque: f64,
+}
+
+/// One tick's output: the reference the position loop follows.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MdlgTick {
+    /// Reference position \[rad\].
+    pub position: f64,
+    /// Reference velocity \[rad/s\] (feed-forward).
+    pub velocity: f64,
+    /// Reference acceleration \[rad/s²\] (feed-forward).
+    pub acceleration: f64,
+    /// Mode after the tick.
+    pub mode: MdlgMode,
+    /// Active fault.
+    pub fault: MdlgFault,
+    /// A status frame is due: take it with [`mdlg_joint_status_frame`].
+    pub status_due: bool,
+}
+
+/// A CAN-FD frame.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct MdlgFrame {
+    /// 11-bit identifier.
+    pub id: u32,
+    /// Payload bytes used.
+    pub len: u8,
+    /// Payload.
+    pub data: [u8; MDLG_FRAME_MAX],
+}
+
+fn config_of(c: &MdlgConfig) -> Option<Config> {
+    let finite_pos = |v: f64| v.is_finite() && v > 0.0;
+    let limit = |v: f64| !v.is_nan() && v > 0.0;
+    let ok = limit(c.following_error)
+        && limit(c.velocity)
+        && limit(c.torque)
+        && !c.position_min.is_nan()
+        && !c.position_max.is_nan()
+        && c.position_min <= c.position_max
+        && [
+            c.stop_accel,
+            c.stop_jerk,
+            c.estop_accel,
+            c.estop_jerk,
+            c.path_accel,
+            c.path_jerk,
+        ]
+        .iter()
+        .all(|&v| finite_pos(v));
+    ok.then_some(Config {
+        joint: c.joint,
+        limits: Limits {
+            following_error: c.following_error,
+            velocity: c.velocity,
+            torque: c.torque,
+            position: (c.position_min, c.position_max),
+        },
+        stop: StopLimits {
+            accel: c.stop_accel,
+            jerk: c.stop_jerk,
+        },
+        estop: StopLimits {
+            accel: c.estop_accel,
+            jerk: c.estop_jerk,
+        },
+        path_stop: StopLimits {
+            accel: c.path_accel,
+            jerk: c.path_jerk,
+        },
+        status_period_us: c.status_period_us,
+    })
+}
+
+fn default_config() -> MdlgConfig {
+    let d = Config::default();
+    MdlgConfig {
+        joint: d.joint,
+        following_error: d.limits.following_error,
+        velocity: d.limits.velocity,
+        torque: d.limits.torque,
+        position_min: d.limits.position.0,
+        position_max: d.limits.position.1,
+        stop_accel: d.stop.accel,
+        stop_jerk: d.stop.jerk,
+        estop_accel: d.estop.accel,
+        estop_jerk: d.estop.jerk,
+        path_accel: d.path_stop.accel,
+        path_jerk: d.path_stop.jerk,
+        status_period_us: d.status_period_us,
+    }
+}
+
+fn mode_of(m: Mode) -> MdlgMode {
+    match m {
+        Mode::Idle => MdlgMode::Idle,
+        Mode::Ready => MdlgMode::Ready,
+        Mode::Playing => MdlgMode::Playing,
+        Mode::Finished => MdlgMode::Finished,
+        Mode::Stopping => MdlgMode::Stopping,
+        Mode::Stopped => MdlgMode::Stopped,
+    }
+}
+
+fn fault_of(f: Fault) -> MdlgFault {
+    match f {
+        Fault::None => MdlgFault::None,
+        Fault::FollowingError => MdlgFault::FollowingError,
+        Fault::Velocity => MdlgFault::Velocity,
+        Fault::Torque => MdlgFault::Torque,
+        Fault::Position => MdlgFault::Position,
+        Fault::Underrun => MdlgFault::Underrun,
+        Fault::EmergencyStop => MdlgFault::EmergencyStop,
+    }
+}
+
+fn fault_from(code: u32) -> Option<Fault> {
+    Some(match code {
+        0 => Fault::None,
+        1 => Fault::FollowingError,
+        2 => Fault::Velocity,
+        3 => Fault::Torque,
+        4 => Fault::Position,
+        5 => Fault::Underrun,
+        6 => Fault::EmergencyStop,
+        _ => return None,
+    })
+}
+
+fn status_of(e: RxError) -> MdlgStatus {
+    match e {
+        RxError::Decode(_) => MdlgStatus::Decode,
+        RxError::QueueFull { .. } => MdlgStatus::QueueFull,
+        RxError::NoSuchJoint { .. } => MdlgStatus::NoSuchJoint,
+        RxError::Busy => MdlgStatus::Busy,
+        RxError::Setup(_) => MdlgStatus::Setup,
+        RxError::Atoms(_) => MdlgStatus::Atoms,
+        _ => MdlgStatus::Decode,
+    }
+}
+
+/// The initialised state behind `j`.
+///
+/// # Safety
+/// `j` is NULL or points to an [`MdlgJoint`] the caller owns and does not
+/// touch during the call.
+unsafe fn state<'a>(j: *mut MdlgJoint) -> Result<&'a mut State, MdlgStatus> {
+    if j.is_null() {
+        return Err(MdlgStatus::Null);
+    }
+    if (j as usize) % MDLG_JOINT_ALIGN != 0 {
+        return Err(MdlgStatus::Misaligned);
+    }
+    // SAFETY: `j` is non-null, aligned for `State` (checked above and by the
+    // compile-time asserts) and points to MDLG_JOINT_SIZE ≥ size_of::<State>()
+    // bytes the caller owns; `magic` is the first field of the `repr(C)`
+    // `State`, and any bit pattern is a valid `u32`.
+    let magic = unsafe { core::ptr::read(j.cast::<u32>()) };
+    if magic != MAGIC {
+        return Err(MdlgStatus::Uninit);
+    }
+    // SAFETY: `magic` is only ever MAGIC after `mdlg_joint_init` wrote a
+    // whole valid `State` there; the caller gives exclusive access for the
+    // call (the documented contract), so no other reference exists.
+    Ok(unsafe { &mut *j.cast::<State>() })
+}
+
+/// Fills `out` with the default joint settings (joint 0, following error
+/// 0.05 rad, velocity 5 rad/s, unlimited torque and position, stop 5 rad/s²
+/// and 100 rad/s³, emergency stop 20 rad/s² and 1000 rad/s³, path stop 5
+/// and 100, status every 10 ms).
+///
+/// Cost: a copy. Any context.
+///
+/// # Safety
+/// `out` is NULL or points to writable memory for an [`MdlgConfig`].
+#[no_mangle]
+pub unsafe extern "C" fn mdlg_config_default(out: *mut MdlgConfig) -> MdlgStatus {
+    if out.is_null() {
+        return MdlgStatus::Null;
+    }
+    // SAFETY: non-null, and the caller provides a writable MdlgConfig.
+    unsafe { out.write(default_config()) };
+    MdlgStatus::Ok
+}
+
+/// Initialises (or re-initialises: everything is forgotten) the joint at
+/// `j` with the settings `cfg`.
+///
+/// Cost: writes the whole state (about [`MDLG_JOINT_SIZE`] bytes). Not in
+/// an interrupt that may preempt another call on the same joint.
+///
+/// # Safety
+/// `j` is NULL or points to [`MDLG_JOINT_SIZE`] writable bytes the caller
+/// owns; `cfg` is NULL or points to a readable [`MdlgConfig`].
+#[no_mangle]
+pub unsafe extern "C" fn mdlg_joint_init(j: *mut MdlgJoint, cfg: *const MdlgConfig) -> MdlgStatus {
+    if j.is_null() || cfg.is_null() {
+        return MdlgStatus::Null;
+    }
+    if (j as usize) % MDLG_JOINT_ALIGN != 0 {
+        return MdlgStatus::Misaligned;
+    }
+    // SAFETY: non-null, and the caller provides a readable MdlgConfig.
+    let c = unsafe { cfg.read() };
+    let Some(config) = config_of(&c) else {
+        return MdlgStatus::BadConfig;
+    };
+    let s = State {
+        magic: MAGIC,
+        interp: Interpreter::new(config),
+        status: None,
+    };
+    // SAFETY: `j` is non-null and aligned (checked), and points to
+    // MDLG_JOINT_SIZE ≥ size_of::<State>() writable bytes the caller owns;
+    // `write` does not read or drop what was there.
+    unsafe { j.cast::<State>().write(s) };
+    MdlgStatus::Ok
+}
+
+/// Hands the joint one received CAN-FD frame (identifier `id`, `len`
+/// payload bytes at `data`) at local time `now_ns`. Frames not meant for
+/// the joints' protocol return [`MdlgStatus::Decode`] and change nothing;
+/// so does every refused frame.
+///
+/// Cost: a time sync or control frame, a few hundred instructions; a
+/// segment frame decodes its rows (the most expensive call; see the README
+/// for measured counts). May run in the CAN receive interrupt if no other
+/// call on this joint can preempt it or be preempted by it.
+///
+/// # Safety
+/// `j` is NULL or an initialised joint; `data` is NULL (with `len` 0) or
+/// points to `len` readable bytes.
+#[no_mangle]
+pub unsafe extern "C" fn mdlg_joint_on_frame(
+    j: *mut MdlgJoint,
+    id: u32,
+    data: *const u8,
+    len: usize,
+    now_ns: u64,
+) -> MdlgStatus {
+    // SAFETY: forwarded contract of this function.
+    let s = match unsafe { state(j) } {
+        Ok(s) => s,
+        Err(e) => return e,
+    };
+    if len > MDLG_FRAME_MAX || id > 0x7FF || (data.is_null() && len > 0) {
+        return if data.is_null() {
+            MdlgStatus::Null
+        } else {
+            MdlgStatus::BadFrame
+        };
+    }
+    let bytes: &[u8] = if len == 0 {
+        &[]
+    } else {
+        // SAFETY: non-null with `len` ≤ 64 readable bytes (the contract).
+        unsafe { core::slice::from_raw_parts(data, len) }
+    };
+    let Ok(frame) = FdFrame::new(id as u16, bytes) else {
+        return MdlgStatus::BadFrame;
+    };
+    match s.interp.on_frame(&frame, now_ns) {
+        Ok(()) => MdlgStatus::Ok,
+        Err(e) => status_of(e),
+    }
+}
+
+/// One servo tick at local time `now_ns` with the drive's feedback `fb`
+/// (NULL: none, the predicates are skipped): the reference to follow,
+/// written to `out`. Call it at the servo rate.
+///
+/// Cost: evaluates one segment (typical) and, at a segment hand-off, takes
+/// the next from the queue; see the README for measured instruction
+/// counts. Meant for the servo interrupt or task.
+///
+/// # Safety
+/// `j` is NULL or an initialised joint; `fb` is NULL or readable; `out` is
+/// NULL or writable.
+#[no_mangle]
+pub unsafe extern "C" fn mdlg_joint_tick(
+    j: *mut MdlgJoint,
+    now_ns: u64,
+    fb: *const MdlgFeedback,
+    out: *mut MdlgTick,
+) -> MdlgStatus {
+    // SAFETY: forwarded contract of this function.
+    let s = match unsafe { state(j) } {
+        Ok(s) => s,
+        Err(e) => return e,
+    };
+    if out.is_null() {
+        return MdlgStatus::Null;
+    }
+    let feedback = if fb.is_null() {
+        None
+    } else {
+        // SAFETY: non-null and readable (the contract).
+        let f = unsafe { fb.read() };
+        Some(Feedback {
+            position: f.position,
+            velocity: f.velocity,
+            torque: f.torque,
+        })
+    };
+    let t = s.interp.tick(now_ns, feedback);
+    if t.status.is_some() {
+        s.status = t.status;
+    }
+    let tick = MdlgTick {
+        position: t.reference.p,
+        velocity: t.reference.v,
+        acceleration: t.reference.a,
+        mode: mode_of(t.mode),
+        fault: fault_of(t.fault),
+        status_due: s.status.is_some(),
+    };
+    // SAFETY: non-null and writable (the contract).
+    unsafe { out.write(tick) };
+    MdlgStatus::Ok
+}
+
+/// Takes the status frame the last tick made due into `out` (the joint's
+/// acknowledgement, mode and fault, for the master), or returns
+/// [`MdlgStatus::NoStatus`].
+///
+/// Cost: a copy. Same context as [`mdlg_joint_tick`].
+///
+/// # Safety
+/// `j` is NULL or an initialised joint; `out` is NULL or writable.
+#[no_mangle]
+pub unsafe extern "C" fn mdlg_joint_status_frame(
+    j: *mut MdlgJoint,
+    out: *mut MdlgFrame,
+) -> MdlgStatus {
+    // SAFETY: forwarded contract of this function.
+    let s = match unsafe { state(j) } {
+        Ok(s) => s,
+        Err(e) => return e,
+    };
+    if out.is_null() {
+        return MdlgStatus::Null;
+    }
+    let Some(f) = s.status.take() else {
+        return MdlgStatus::NoStatus;
+    };
+    let mut data = [0u8; MDLG_FRAME_MAX];
+    data[..f.data().len()].copy_from_slice(f.data());
+    let frame = MdlgFrame {
+        id: u32::from(f.id()),
+        len: f.data().len() as u8,
+        data,
+    };
+    // SAFETY: non-null and writable (the contract).
+    unsafe { out.write(frame) };
+    MdlgStatus::Ok
+}
+
+/// A stop the drive asks for itself at local time `now_ns` (its halt
+/// input): along the path while playing, like the master's `Halt`; no
+/// fault is reported.
+///
+/// Cost: plans the stop (a few hundred instructions). Same context as
+/// [`mdlg_joint_tick`].
+///
+/// # Safety
+/// `j` is NULL or an initialised joint.
+#[no_mangle]
+pub unsafe extern "C" fn mdlg_joint_halt(j: *mut MdlgJoint, now_ns: u64) -> MdlgStatus {
+    // SAFETY: forwarded contract of this function.
+    match unsafe { state(j) } {
+        Ok(s) => {
+            s.interp.halt(now_ns);
+            MdlgStatus::Ok
+        }
+        Err(e) => e,
+    }
+}
+
+/// A fault the drive detected itself (`fault`: an [`MdlgFault`] code) at
+/// local time `now_ns`: the joint stops as for its own predicates and
+/// reports the fault in its next status frame.
+///
+/// Cost and context as [`mdlg_joint_halt`].
+///
+/// # Safety
+/// `j` is NULL or an initialised joint.
+#[no_mangle]
+pub unsafe extern "C" fn mdlg_joint_raise(
+    j: *mut MdlgJoint,
+    fault: u32,
+    now_ns: u64,
+) -> MdlgStatus {
+    // SAFETY: forwarded contract of this function.
+    let s = match unsafe { state(j) } {
+        Ok(s) => s,
+        Err(e) => return e,
+    };
+    let Some(f) = fault_from(fault) else {
+        return MdlgStatus::BadFault;
+    };
+    s.interp.raise(f, now_ns);
+    MdlgStatus::Ok
+}
+
+/// Segments queued ahead of play, or -1 if `j` is not an initialised joint.
+///
+/// Cost: a read. Any context that may call [`mdlg_joint_tick`].
+///
+/// # Safety
+/// `j` is NULL or an initialised joint.
+#[no_mangle]
+pub unsafe extern "C" fn mdlg_joint_queued(j: *mut MdlgJoint) -> i32 {
+    // SAFETY: forwarded contract of this function.
+    match unsafe { state(j) } {
+        Ok(s) => s.interp.queued() as i32,
+        Err(_) => -1,
+    }
+}
+
+/// A static, NUL-terminated English description of a status code (also of
+/// codes no call returns: "unknown status").
+///
+/// Cost: a table lookup. Any context, any thread.
+#[no_mangle]
+pub extern "C" fn mdlg_strerror(status: i32) -> *const c_char {
+    let s: &'static [u8] = match status {
+        0 => b"ok\0",
+        1 => b"a pointer argument was NULL\0",
+        2 => b"joint storage not aligned to MDLG_JOINT_ALIGN\0",
+        3 => b"joint not initialised (mdlg_joint_init)\0",
+        4 => b"configuration value out of range\0",
+        5 => b"frame length or identifier not valid for CAN-FD\0",
+        6 => b"frame does not decode; nothing changed\0",
+        7 => b"segment queue full; nothing changed, the master resends\0",
+        8 => b"the stream has no segments for this joint\0",
+        9 => b"new stream or atoms while one is playing\0",
+        10 => b"setup transfer out of order, too long or bad CRC\0",
+        11 => b"learned atoms do not parse\0",
+        12 => b"no status frame due\0",
+        13 => b"fault code out of range\0",
+        _ => b"unknown status\0",
+    };
+    s.as_ptr().cast()
+}
+
+/// The `panic-handler` feature: a C image has no std; a panic (none is
+/// reachable from valid or invalid input) stops the core here.
+#[cfg(all(feature = "panic-handler", not(test)))]
+#[panic_handler]
+fn panic(_: &core::panic::PanicInfo<'_>) -> ! {
+    loop {
+        core::hint::spin_loop();
+    }
+}
+
+/// A host build of the C library links the pre-built `core`, whose
+/// unwind tables name this personality routine; nothing here unwinds
+/// (panics abort), so it is never called. Firmware targets abort on panic
+/// and do not reference it.
+#[cfg(all(feature = "panic-handler", not(test), not(target_os = "none")))]
+#[no_mangle]
+extern "C" fn rust_eh_personality() {}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn state_fits_and_calls_refuse_bad_pointers() {
+        std::println!("State {} bytes", core::mem::size_of::<State>());
+        let mut j = MdlgJoint {
+            _opaque: [0; MDLG_JOINT_WORDS],
+        };
+        let mut cfg = default_config();
+        // SAFETY: valid pointers to owned locals.
+        unsafe {
+            assert_eq!(
+                mdlg_joint_tick(
+                    &mut j,
+                    0,
+                    core::ptr::null(),
+                    &mut MdlgTick {
+                        position: 0.0,
+                        velocity: 0.0,
+                        acceleration: 0.0,
+                        mode: MdlgMode::Idle,
+                        fault: MdlgFault::None,
+                        status_due: false,
+                    }
+                ),
+                MdlgStatus::Uninit
+            );
+            assert_eq!(
+                mdlg_joint_init(core::ptr::null_mut(), &cfg),
+                MdlgStatus::Null
+            );
+            cfg.stop_accel = f64::NAN;
+            assert_eq!(mdlg_joint_init(&mut j, &cfg), MdlgStatus::BadConfig);
+            cfg = default_config();
+            assert_eq!(mdlg_joint_init(&mut j, &cfg), MdlgStatus::Ok);
+            assert_eq!(
+                mdlg_joint_on_frame(&mut j, 0x100, [0u8; 9].as_ptr(), 9, 0),
+                MdlgStatus::BadFrame
+            );
+            assert_eq!(
+                mdlg_joint_on_frame(&mut j, 0x100, [0xFFu8; 8].as_ptr(), 8, 0),
+                MdlgStatus::Decode
+            );
+            assert_eq!(
+                mdlg_joint_on_frame(&mut j, 0x800, [0u8; 8].as_ptr(), 8, 0),
+                MdlgStatus::BadFrame
+            );
+            assert_eq!(mdlg_joint_raise(&mut j, 99, 0), MdlgStatus::BadFault);
+            assert_eq!(mdlg_joint_queued(&mut j), 0);
+        }
+        for code in 0..20 {
+            assert!(!mdlg_strerror(code).is_null());
+        }
+    }
+}
