@@ -24,7 +24,7 @@ struct Cli {
         default_value = "mdlg,paper,csp-1khz,stream-25ms,pvt"
     )]
     method: Vec<String>,
-    /// MDLg and PVT tolerance on every joint [rad].
+    /// MDLg and PVT tolerance on every joint (rad).
     #[arg(long, default_value_t = 1e-6)]
     tol: f64,
     /// Bus bit rates: 1/5, 1/2, 1/8 (CAN FD, Mbit/s) or classic (1 Mbit/s).
@@ -36,10 +36,10 @@ struct Cli {
     /// Run this joint trajectory (CSV `t,q1..q6` [s, rad]) instead of the circle.
     #[arg(long)]
     reference: Option<PathBuf>,
-    /// Circle duration [s].
+    /// Circle duration (s).
     #[arg(long, default_value_t = 12.95)]
     duration: f64,
-    /// Circle radius [m].
+    /// Circle radius (m).
     #[arg(long, default_value_t = 0.4217)]
     radius: f64,
     /// Output folder.

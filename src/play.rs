@@ -1,7 +1,7 @@
 //! `mdlg play`: a trajectory through [`mdlg_master::Master`] over a frame
 //! link, at the joints' 1 kHz tick. The link is either the emulated bus
 //! with six `joint-sim` joints ([`EmulatedJoints`], what CI runs) or a real
-//! CAN-FD interface ([`socketcan::CanLink`], feature `socketcan`, Linux);
+//! CAN-FD interface (`socketcan::CanLink`, feature `socketcan`, Linux);
 //! the loop ([`play`]) is the same for both, so the code that only runs on
 //! a real bus is the few lines of its [`FrameLink`].
 

@@ -498,11 +498,28 @@ mod plots {
     }
 }
 
+/// The plots' text face, shipped with the project (DejaVu Sans, its
+/// licence beside it in `assets/fonts/`): no system font library, and the
+/// same text on every machine.
+static FONT: &[u8] = include_bytes!("../../assets/fonts/DejaVuSans.ttf");
+
+/// Registers [`FONT`] as plotters' `sans-serif` (once per process).
+fn register_font() -> anyhow::Result<()> {
+    static DONE: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
+    let ok = *DONE.get_or_init(|| {
+        plotters::style::register_font("sans-serif", plotters::style::FontStyle::Normal, FONT)
+            .is_ok()
+    });
+    anyhow::ensure!(ok, "the shipped font does not parse");
+    Ok(())
+}
+
 /// Writes the three plots as PNG and SVG into `dir`: `path_top` (tool path
 /// from above against the ideal circle), `path_error` (over time, per
 /// method), `bus_load` (10 ms window, per method).
 pub fn write_plots(dir: &Path, setup: &Setup, runs: &[MethodRun]) -> anyhow::Result<()> {
     use plotters::prelude::*;
+    register_font()?;
     let colours = [RED, BLUE, MAGENTA, RGBColor(230, 150, 20), CYAN];
     macro_rules! both {
         ($name:expr, $draw:expr) => {{

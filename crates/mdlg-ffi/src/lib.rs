@@ -18,6 +18,28 @@
 //! Costs, interrupt and thread safety are stated per call. One joint's
 //! calls must not run concurrently with each other (one owner, e.g. the
 //! servo task, or a lock); different joints are independent.
+//!
+//! The calls as C makes them (here from Rust; `tests/c/test_mdlg.c` plays a
+//! whole recorded stream through them in C):
+//!
+//! ```
+//! use mdlg_ffi::*;
+//! let mut joint = MdlgJoint { _opaque: [0; MDLG_JOINT_WORDS] };
+//! let mut cfg = core::mem::MaybeUninit::<MdlgConfig>::uninit();
+//! let mut tick = core::mem::MaybeUninit::<MdlgTick>::uninit();
+//! // SAFETY: every pointer is to a live, exclusively borrowed local.
+//! unsafe {
+//!     assert_eq!(mdlg_config_default(cfg.as_mut_ptr()), MdlgStatus::Ok);
+//!     assert_eq!(mdlg_joint_init(&mut joint, cfg.as_ptr()), MdlgStatus::Ok);
+//!     // A time sync (id 0x020): master time 1 ms at local time 1 ms.
+//!     let sync = [0u8, 0x40, 0x42, 0x0F, 0, 0, 0, 0];
+//!     assert_eq!(mdlg_joint_on_frame(&mut joint, 0x020, sync.as_ptr(), 8, 1_000_000), MdlgStatus::Ok);
+//!     // A frame that is no protocol message changes nothing.
+//!     assert_eq!(mdlg_joint_on_frame(&mut joint, 0x7F0, sync.as_ptr(), 8, 1_000_000), MdlgStatus::Decode);
+//!     assert_eq!(mdlg_joint_tick(&mut joint, 2_000_000, core::ptr::null(), tick.as_mut_ptr()), MdlgStatus::Ok);
+//!     assert_eq!(tick.assume_init().mode, MdlgMode::Idle);
+//! }
+//! ```
 #![cfg_attr(not(test), no_std)]
 
 use core::ffi::c_char;
