@@ -45,6 +45,21 @@
 #define MDLG_FRAME_MAX 64
 
 /**
+ * 64-bit words of an [`MdlgDecoder`].
+ */
+#define MDLG_DECODER_WORDS 96
+
+/**
+ * Bytes of an [`MdlgDecoder`] (checked at compile time on every target).
+ */
+#define MDLG_DECODER_SIZE (MDLG_DECODER_WORDS * 8)
+
+/**
+ * Coefficients of a segment at most.
+ */
+#define MDLG_MAX_COEFS 15
+
+/**
  * Result of every call.
  */
 typedef enum MdlgStatus {
@@ -312,6 +327,85 @@ typedef struct mdlg_frame_t {
   uint8_t data[MDLG_FRAME_MAX];
 } mdlg_frame_t;
 
+/**
+ * A segment-stream decoder for a drive that runs its own loop: segment
+ * frames in, this joint's segments out ([`MdlgSegment`], evaluated with
+ * [`mdlg_segment_eval`]); the drive handles control, time and stops
+ * itself. Caller-owned like [`MdlgJoint`]: [`MDLG_DECODER_SIZE`] bytes,
+ * initialised with [`mdlg_decoder_init`].
+ */
+typedef struct mdlg_decoder_t {
+  /**
+   * The state's bytes: opaque, touched only by these calls.
+   */
+  uint64_t _opaque[MDLG_DECODER_WORDS];
+} mdlg_decoder_t;
+
+/**
+ * One segment of a joint's reference: `t0 .. t0 + dur` on the stream's
+ * clock \[s\], from the state it inherits, `n` coefficients on the
+ * stream's basis, an optional time warp or time law. Evaluate it with
+ * [`mdlg_segment_eval`]; its fields are for logging and checks.
+ */
+typedef struct mdlg_segment_t {
+  /**
+   * Start \[s, stream time\].
+   */
+  double t0;
+  /**
+   * Duration \[s\], > 0.
+   */
+  double dur;
+  /**
+   * Start position \[rad\], velocity \[rad/s\], acceleration \[rad/s²\].
+   */
+  double p0;
+  /**
+   * Start velocity.
+   */
+  double v0;
+  /**
+   * Start acceleration.
+   */
+  double a0;
+  /**
+   * Time warp, −1 ..= 1 (0: none).
+   */
+  double warp;
+  /**
+   * Coefficients \[rad\] (the first `n`).
+   */
+  double c[MDLG_MAX_COEFS];
+  /**
+   * Coefficients in use.
+   */
+  uint8_t n;
+  /**
+   * Continuity order (0, 1 or 2).
+   */
+  uint8_t cont;
+  /**
+   * The segment runs on a time law (the four `law_` fields).
+   */
+  bool has_law;
+  /**
+   * Law: end of the speed ramp-up \[1/4096 of the segment\].
+   */
+  uint16_t law_ta;
+  /**
+   * Law: length of the ramp-down \[1/4096\].
+   */
+  uint16_t law_te;
+  /**
+   * Law: start speed \[1/16384 of cruise\].
+   */
+  uint16_t law_s0;
+  /**
+   * Law: end speed \[1/16384 of cruise\].
+   */
+  uint16_t law_s1;
+} mdlg_segment_t;
+
 #ifdef __cplusplus
 extern "C" {
 #endif // __cplusplus
@@ -427,6 +521,59 @@ enum MdlgStatus mdlg_joint_raise(struct mdlg_joint_t *j, uint32_t fault, uint64_
  * `j` is NULL or an initialised joint.
  */
 int32_t mdlg_joint_queued(struct mdlg_joint_t *j);
+
+/**
+ * Initialises (or resets) the decoder at `d` for joint `joint` of the
+ * stream, whose time 0 is `t0` \[s\] on the drive's clock.
+ *
+ * Cost: writes the state (about [`MDLG_DECODER_SIZE`] bytes). Same
+ * context rules as [`mdlg_joint_init`].
+ *
+ * # Safety
+ * `d` is NULL or points to [`MDLG_DECODER_SIZE`] writable bytes the
+ * caller owns.
+ */
+enum MdlgStatus mdlg_decoder_init(struct mdlg_decoder_t *d, uint8_t joint, double t0);
+
+/**
+ * Decodes one received segment frame (identifier 0x100): this joint's new
+ * segments, in order, go to `out[0 .. *count]` (at most `cap`). All or
+ * nothing: a frame that does not decode, that comes out of order, or
+ * whose segments for this joint exceed `cap` changes nothing (status
+ * [`MdlgStatus::Decode`], or [`MdlgStatus::QueueFull`] with `*count` set
+ * to the room needed); a repetition of an accepted frame gives 0
+ * segments. Other frames are [`MdlgStatus::Decode`]. Streams that use
+ * learned atoms need the interpreter ([`mdlg_joint_on_frame`]): their
+ * atom rows are refused here.
+ *
+ * Cost: decodes the frame's rows (the figures of [`mdlg_joint_on_frame`]).
+ * Same context rules.
+ *
+ * # Safety
+ * `d` is NULL or an initialised decoder; `data` points to `len` readable
+ * bytes (or is NULL with `len` 0); `out` points to `cap` writable
+ * segments (or is NULL with `cap` 0); `count` is NULL or writable.
+ */
+enum MdlgStatus mdlg_decoder_on_frame(struct mdlg_decoder_t *d,
+                                      uint32_t id,
+                                      const uint8_t *data,
+                                      size_t len,
+                                      struct mdlg_segment_t *out,
+                                      size_t cap,
+                                      size_t *count);
+
+/**
+ * The reference of segment `s` at stream time `t` \[s\] (clamped to the
+ * segment): position, velocity and acceleration into `out[0..3]`,
+ * computed as the MDLg interpreter computes them (bit for bit).
+ *
+ * Cost: one segment evaluation (the bulk of [`mdlg_joint_tick`]'s). Any
+ * context; no state.
+ *
+ * # Safety
+ * `s` is NULL or readable; `out` is NULL or points to 3 writable doubles.
+ */
+enum MdlgStatus mdlg_segment_eval(const struct mdlg_segment_t *s, double t, double *out);
 
 /**
  * A static, NUL-terminated English description of a status code (also of

@@ -631,6 +631,330 @@ pub unsafe extern "C" fn mdlg_joint_queued(j: *mut MdlgJoint) -> i32 {
     }
 }
 
+/// 64-bit words of an [`MdlgDecoder`].
+pub const MDLG_DECODER_WORDS: usize = 96;
+
+/// Bytes of an [`MdlgDecoder`] (checked at compile time on every target).
+pub const MDLG_DECODER_SIZE: usize = MDLG_DECODER_WORDS * 8;
+
+/// Coefficients of a segment at most.
+pub const MDLG_MAX_COEFS: usize = 15;
+
+const _: () = assert!(MDLG_MAX_COEFS == mdlg_core::poly::MAX_COEFS);
+
+/// A segment-stream decoder for a drive that runs its own loop: segment
+/// frames in, this joint's segments out ([`MdlgSegment`], evaluated with
+/// [`mdlg_segment_eval`]); the drive handles control, time and stops
+/// itself. Caller-owned like [`MdlgJoint`]: [`MDLG_DECODER_SIZE`] bytes,
+/// initialised with [`mdlg_decoder_init`].
+#[repr(C)]
+pub struct MdlgDecoder {
+    /// The state's bytes: opaque, touched only by these calls.
+    pub _opaque: [u64; MDLG_DECODER_WORDS],
+}
+
+/// What lives in an [`MdlgDecoder`]'s bytes.
+#[repr(C)]
+struct DecoderState {
+    /// [`DECODER_MAGIC`] once initialised.
+    magic: u32,
+    joint: u8,
+    reader: mdlg_wire::msg::SegmentReader,
+    dec: mdlg_core::stream::StreamDecoder,
+}
+
+const DECODER_MAGIC: u32 = 0x4D44_4443; // "MDDC"
+
+const _: () = assert!(core::mem::size_of::<DecoderState>() <= MDLG_DECODER_SIZE);
+const _: () = assert!(core::mem::align_of::<DecoderState>() <= MDLG_JOINT_ALIGN);
+
+/// One segment of a joint's reference: `t0 .. t0 + dur` on the stream's
+/// clock \[s\], from the state it inherits, `n` coefficients on the
+/// stream's basis, an optional time warp or time law. Evaluate it with
+/// [`mdlg_segment_eval`]; its fields are for logging and checks.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MdlgSegment {
+    /// Start \[s, stream time\].
+    pub t0: f64,
+    /// Duration \[s\], > 0.
+    pub dur: f64,
+    /// Start position \[rad\], velocity \[rad/s\], acceleration \[rad/s²\].
+    pub p0: f64,
+    /// Start velocity.
+    pub v0: f64,
+    /// Start acceleration.
+    pub a0: f64,
+    /// Time warp, −1 ..= 1 (0: none).
+    pub warp: f64,
+    /// Coefficients \[rad\] (the first `n`).
+    pub c: [f64; MDLG_MAX_COEFS],
+    /// Coefficients in use.
+    pub n: u8,
+    /// Continuity order (0, 1 or 2).
+    pub cont: u8,
+    /// The segment runs on a time law (the four `law_` fields).
+    pub has_law: bool,
+    /// Law: end of the speed ramp-up \[1/4096 of the segment\].
+    pub law_ta: u16,
+    /// Law: length of the ramp-down \[1/4096\].
+    pub law_te: u16,
+    /// Law: start speed \[1/16384 of cruise\].
+    pub law_s0: u16,
+    /// Law: end speed \[1/16384 of cruise\].
+    pub law_s1: u16,
+}
+
+fn segment_out(s: &mdlg_core::poly::Segment) -> MdlgSegment {
+    let law = s.law.unwrap_or(mdlg_core::poly::Law {
+        ta: 0,
+        te: 0,
+        s0: 0,
+        s1: 0,
+    });
+    MdlgSegment {
+        t0: s.t0,
+        dur: s.dur,
+        p0: s.start.p,
+        v0: s.start.v,
+        a0: s.start.a,
+        warp: s.warp,
+        c: s.c,
+        n: s.n as u8,
+        cont: s.cont.order() as u8,
+        has_law: s.law.is_some(),
+        law_ta: law.ta,
+        law_te: law.te,
+        law_s0: law.s0,
+        law_s1: law.s1,
+    }
+}
+
+fn segment_in(m: &MdlgSegment) -> Option<mdlg_core::poly::Segment> {
+    let cont = mdlg_core::poly::Continuity::from_order(m.cont)?;
+    let law = m.has_law.then_some(mdlg_core::poly::Law {
+        ta: m.law_ta,
+        te: m.law_te,
+        s0: m.law_s0,
+        s1: m.law_s1,
+    });
+    let ok = usize::from(m.n) <= MDLG_MAX_COEFS
+        && m.dur.is_finite()
+        && m.dur > 0.0
+        && m.t0.is_finite()
+        && (-1.0..=1.0).contains(&m.warp)
+        && law.is_none_or(|l| l.is_valid());
+    ok.then_some(mdlg_core::poly::Segment {
+        t0: m.t0,
+        dur: m.dur,
+        start: mdlg_core::poly::State {
+            p: m.p0,
+            v: m.v0,
+            a: m.a0,
+        },
+        cont,
+        n: usize::from(m.n),
+        c: m.c,
+        warp: m.warp,
+        law,
+    })
+}
+
+/// The initialised decoder behind `d`.
+///
+/// # Safety
+/// `d` is NULL or points to an [`MdlgDecoder`] the caller owns and does
+/// not touch during the call.
+unsafe fn decoder<'a>(d: *mut MdlgDecoder) -> Result<&'a mut DecoderState, MdlgStatus> {
+    if d.is_null() {
+        return Err(MdlgStatus::Null);
+    }
+    if (d as usize) % MDLG_JOINT_ALIGN != 0 {
+        return Err(MdlgStatus::Misaligned);
+    }
+    // SAFETY: non-null, aligned, MDLG_DECODER_SIZE ≥ size_of::<DecoderState>()
+    // bytes the caller owns; `magic` is the first field of the `repr(C)`
+    // state and any bit pattern is a valid `u32`.
+    let magic = unsafe { core::ptr::read(d.cast::<u32>()) };
+    if magic != DECODER_MAGIC {
+        return Err(MdlgStatus::Uninit);
+    }
+    // SAFETY: the magic is only ever set by `mdlg_decoder_init`, which wrote
+    // a whole valid state; the caller gives exclusive access for the call.
+    Ok(unsafe { &mut *d.cast::<DecoderState>() })
+}
+
+/// Initialises (or resets) the decoder at `d` for joint `joint` of the
+/// stream, whose time 0 is `t0` \[s\] on the drive's clock.
+///
+/// Cost: writes the state (about [`MDLG_DECODER_SIZE`] bytes). Same
+/// context rules as [`mdlg_joint_init`].
+///
+/// # Safety
+/// `d` is NULL or points to [`MDLG_DECODER_SIZE`] writable bytes the
+/// caller owns.
+#[no_mangle]
+pub unsafe extern "C" fn mdlg_decoder_init(d: *mut MdlgDecoder, joint: u8, t0: f64) -> MdlgStatus {
+    if d.is_null() {
+        return MdlgStatus::Null;
+    }
+    if (d as usize) % MDLG_JOINT_ALIGN != 0 {
+        return MdlgStatus::Misaligned;
+    }
+    if !t0.is_finite() {
+        return MdlgStatus::BadConfig;
+    }
+    let s = DecoderState {
+        magic: DECODER_MAGIC,
+        joint,
+        reader: mdlg_wire::msg::SegmentReader::new(),
+        dec: mdlg_core::stream::StreamDecoder::new(t0),
+    };
+    // SAFETY: non-null, aligned (checked), and MDLG_DECODER_SIZE writable
+    // bytes the caller owns; `write` neither reads nor drops the old bytes.
+    unsafe { d.cast::<DecoderState>().write(s) };
+    MdlgStatus::Ok
+}
+
+/// Decodes one received segment frame (identifier 0x100): this joint's new
+/// segments, in order, go to `out[0 .. *count]` (at most `cap`). All or
+/// nothing: a frame that does not decode, that comes out of order, or
+/// whose segments for this joint exceed `cap` changes nothing (status
+/// [`MdlgStatus::Decode`], or [`MdlgStatus::QueueFull`] with `*count` set
+/// to the room needed); a repetition of an accepted frame gives 0
+/// segments. Other frames are [`MdlgStatus::Decode`]. Streams that use
+/// learned atoms need the interpreter ([`mdlg_joint_on_frame`]): their
+/// atom rows are refused here.
+///
+/// Cost: decodes the frame's rows (the figures of [`mdlg_joint_on_frame`]).
+/// Same context rules.
+///
+/// # Safety
+/// `d` is NULL or an initialised decoder; `data` points to `len` readable
+/// bytes (or is NULL with `len` 0); `out` points to `cap` writable
+/// segments (or is NULL with `cap` 0); `count` is NULL or writable.
+#[no_mangle]
+pub unsafe extern "C" fn mdlg_decoder_on_frame(
+    d: *mut MdlgDecoder,
+    id: u32,
+    data: *const u8,
+    len: usize,
+    out: *mut MdlgSegment,
+    cap: usize,
+    count: *mut usize,
+) -> MdlgStatus {
+    // SAFETY: forwarded contract of this function.
+    let s = match unsafe { decoder(d) } {
+        Ok(s) => s,
+        Err(e) => return e,
+    };
+    if count.is_null() || (data.is_null() && len > 0) || (out.is_null() && cap > 0) {
+        return MdlgStatus::Null;
+    }
+    if len > MDLG_FRAME_MAX || id > 0x7FF {
+        return MdlgStatus::BadFrame;
+    }
+    let bytes: &[u8] = if len == 0 {
+        &[]
+    } else {
+        // SAFETY: non-null with `len` ≤ 64 readable bytes (the contract).
+        unsafe { core::slice::from_raw_parts(data, len) }
+    };
+    let Ok(frame) = FdFrame::new(id as u16, bytes) else {
+        return MdlgStatus::BadFrame;
+    };
+    let Ok(mdlg_wire::msg::Message::Segments(seg)) = mdlg_wire::msg::decode(&frame) else {
+        return MdlgStatus::Decode;
+    };
+    let behind = s.reader.next_seq().wrapping_sub(seg.seq);
+    if behind != 0 && behind < 0x8000 {
+        // A repetition of a frame already accepted.
+        // SAFETY: non-null and writable (the contract).
+        unsafe { count.write(0) };
+        return MdlgStatus::Ok;
+    }
+    let joint = usize::from(s.joint);
+    let mut mine = 0usize;
+    if s.reader
+        .peek(&seg, |row| mine += usize::from(row.members >> joint & 1))
+        .is_err()
+    {
+        return MdlgStatus::Decode;
+    }
+    if mine > cap {
+        // SAFETY: non-null and writable (the contract).
+        unsafe { count.write(mine) };
+        return MdlgStatus::QueueFull;
+    }
+    let DecoderState { reader, dec, .. } = s;
+    let dec = core::cell::RefCell::new(dec);
+    let mut n = 0usize;
+    let mut row_err = false;
+    let res = reader.read(
+        &seg,
+        |st| dec.borrow_mut().start(st),
+        |row| {
+            let hold = mdlg_core::poly::Segment::hold(
+                0.0,
+                1.0,
+                mdlg_core::poly::State::default(),
+                mdlg_core::poly::Continuity::C1,
+            );
+            let mut segs = [hold; mdlg_core::stream::MAX_JOINTS];
+            match dec.borrow_mut().row_with(row, None, &mut segs) {
+                Ok(m) if m >> joint & 1 == 1 && n < cap => {
+                    // SAFETY: n < cap, and `out` points to `cap` writable
+                    // segments (the contract).
+                    unsafe { out.add(n).write(segment_out(&segs[joint])) };
+                    n += 1;
+                }
+                Ok(_) => {}
+                Err(_) => row_err = true,
+            }
+        },
+    );
+    // SAFETY: non-null and writable (the contract).
+    unsafe { count.write(n) };
+    if res.is_err() || row_err {
+        MdlgStatus::Decode
+    } else {
+        MdlgStatus::Ok
+    }
+}
+
+/// The reference of segment `s` at stream time `t` \[s\] (clamped to the
+/// segment): position, velocity and acceleration into `out[0..3]`,
+/// computed as the MDLg interpreter computes them (bit for bit).
+///
+/// Cost: one segment evaluation (the bulk of [`mdlg_joint_tick`]'s). Any
+/// context; no state.
+///
+/// # Safety
+/// `s` is NULL or readable; `out` is NULL or points to 3 writable doubles.
+#[no_mangle]
+pub unsafe extern "C" fn mdlg_segment_eval(
+    s: *const MdlgSegment,
+    t: f64,
+    out: *mut f64,
+) -> MdlgStatus {
+    if s.is_null() || out.is_null() {
+        return MdlgStatus::Null;
+    }
+    // SAFETY: non-null and readable (the contract).
+    let m = unsafe { s.read() };
+    let Some(seg) = segment_in(&m) else {
+        return MdlgStatus::BadConfig;
+    };
+    let st = seg.eval(t);
+    // SAFETY: non-null and points to 3 writable doubles (the contract).
+    unsafe {
+        out.write(st.p);
+        out.add(1).write(st.v);
+        out.add(2).write(st.a);
+    }
+    MdlgStatus::Ok
+}
+
 /// A static, NUL-terminated English description of a status code (also of
 /// codes no call returns: "unknown status").
 ///

@@ -237,9 +237,66 @@ static void bad_input(void) {
     check(mdlg_joint_status_frame(&fresh, &f) == MDLG_STATUS_NO_STATUS, "taken once");
 }
 
+/* The decoder API: every joint's segments from the recorded stream, each
+ * starting in the state the one before it ends in (the carry that makes the
+ * reference continuous), and its refusals. */
+static void decoder(void) {
+    static mdlg_decoder_t dec;
+    static mdlg_segment_t segs[64];
+    double prev_end[3] = {0, 0, 0}, here[3];
+    int j, line, have_prev;
+    unsigned total = 0, joins = 0, bad_joins = 0;
+    size_t n, k, small;
+    uint64_t t;
+    uint32_t id;
+    uint8_t d[64];
+    size_t len;
+    check(mdlg_decoder_on_frame(&dec, 0x100, d, 0, segs, 64, &n) == MDLG_STATUS_UNINIT, "decoder before init");
+    for (j = 0; j < JOINTS; j++) {
+        check(mdlg_decoder_init(&dec, (uint8_t)j, 0.0) == MDLG_STATUS_OK, "decoder init");
+        have_prev = 0;
+        for (line = 0; line < PVT5_LINES; line++) {
+            MdlgStatus st;
+            if (!parse_line(PVT5_LOG[line], &t, &id, d, &len)) continue;
+            if (id != 0x100) {
+                check(mdlg_decoder_on_frame(&dec, id, d, len, segs, 64, &n) == MDLG_STATUS_DECODE,
+                      "non-segment frame refused by the decoder");
+                continue;
+            }
+            /* Too little room: refused, the room needed said, nothing changed. */
+            st = mdlg_decoder_on_frame(&dec, id, d, len, segs, 0, &small);
+            check(st == MDLG_STATUS_OK || (st == MDLG_STATUS_QUEUE_FULL && small > 0), "room check");
+            check(mdlg_decoder_on_frame(&dec, id, d, len, segs, 64, &n) == MDLG_STATUS_OK, "segment frame");
+            check(st == MDLG_STATUS_OK ? n == 0 : n == small, "room needed is the segments given");
+            for (k = 0; k < n; k++) {
+                if (have_prev) {
+                    double tol = 1e-9 * (1.0 + (prev_end[0] < 0 ? -prev_end[0] : prev_end[0]));
+                    double dp = segs[k].p0 - prev_end[0], dv = segs[k].v0 - prev_end[1];
+                    joins++;
+                    if (dp > tol || dp < -tol || dv > 1e-6 || dv < -1e-6) bad_joins++;
+                }
+                check(mdlg_segment_eval(&segs[k], segs[k].t0, here) == MDLG_STATUS_OK, "eval");
+                check(here[0] == segs[k].p0, "a segment starts at its start state");
+                check(mdlg_segment_eval(&segs[k], segs[k].t0 + segs[k].dur, prev_end) == MDLG_STATUS_OK, "eval end");
+                have_prev = 1;
+                total++;
+            }
+            /* A repetition of an accepted frame gives no segments. */
+            st = mdlg_decoder_on_frame(&dec, id, d, len, segs, 64, &n);
+            check(st == MDLG_STATUS_OK && n == 0, "repetition gives nothing");
+        }
+    }
+    printf("decoder: %u segments, %u joins, %u discontinuous\n", total, joins, bad_joins);
+    check(total > 0 && bad_joins == 0, "decoded segments join continuously");
+    segs[0].n = 200;
+    check(mdlg_segment_eval(&segs[0], 0.0, here) == MDLG_STATUS_BAD_CONFIG, "bad segment refused");
+    check(mdlg_segment_eval(NULL, 0.0, here) == MDLG_STATUS_NULL, "NULL segment");
+}
+
 int main(void) {
     playback();
     bad_input();
+    decoder();
 #ifdef MDLG_COUNT_INSTRUCTIONS
     {
         /* Counts to instructions with the measured scale (one count is 40
