@@ -76,17 +76,10 @@ impl OnlineEncoder {
         }
         let s = self.session.as_mut().expect("session exists");
         // A row is final once max_ticks of input lie beyond its start.
-        let mut res = Ok(());
-        while t + ARRIVAL_EPS >= s.knot(s.tick() + u64::from(self.p.max_ticks)) + s.late() {
-            match s.step(&self.times, &self.q) {
-                Ok(true) => {}
-                Ok(false) => break,
-                Err(e) => {
-                    res = Err(e);
-                    break;
-                }
-            }
-        }
+        let max_ticks = u64::from(self.p.max_ticks);
+        let res = steps(s, (&self.times, &self.q), |s| {
+            t + ARRIVAL_EPS >= s.knot(s.tick() + max_ticks) + s.late()
+        });
         // Rows finished before an error are still handed out.
         self.drain(out);
         res
@@ -104,19 +97,24 @@ impl OnlineEncoder {
         let whole = Session::new(&traj, &self.p)?;
         let s = self.session.get_or_insert(whole);
         s.end_tick = Session::end_tick(&traj, &s.cfg);
-        let mut res = Ok(());
-        loop {
-            match s.step(&self.times, &self.q) {
-                Ok(true) => {}
-                Ok(false) => break,
-                Err(e) => {
-                    res = Err(e);
-                    break;
-                }
-            }
-        }
+        let res = steps(s, (&self.times, &self.q), |_| true);
         self.drain(out);
         res?;
         Ok(self.session.take().expect("session exists").finish())
     }
+}
+
+/// Emits rows while `more(session)` holds and the stream is not complete;
+/// stops at the first error (the rows before it stay emitted).
+fn steps(
+    s: &mut Session,
+    (t, q): (&[f64], &[Vec<f64>]),
+    more: impl Fn(&Session) -> bool,
+) -> Result<(), EncodeError> {
+    while more(s) {
+        if !s.step(t, q)? {
+            break;
+        }
+    }
+    Ok(())
 }
