@@ -126,7 +126,7 @@ pub fn atoms_frames(a: &LearnedAtoms) -> Result<Vec<mdlg_wire::FdFrame>, mdlg_wi
 
 /// Exact wire bits of frames.
 fn wire_bits(frames: &[mdlg_wire::FdFrame]) -> u64 {
-    crate::tally::FrameTally::of(frames).wire_bits_exact
+    mdlg_baselines::tally::FrameTally::of(frames).wire_bits_exact
 }
 
 /// Encodes with the atoms and without, and keeps the atoms only if the

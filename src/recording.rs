@@ -90,7 +90,7 @@ pub fn frames(enc: &Encoded, s: &FrameTiming) -> anyhow::Result<Vec<(u64, FdFram
 /// [`frames`] as a candump log on `can0`.
 pub fn log(enc: &Encoded, s: &FrameTiming) -> anyhow::Result<String> {
     let frames = frames(enc, s)?;
-    Ok(crate::tally::candump_timed(
+    Ok(mdlg_baselines::tally::candump_timed(
         frames.iter().map(|(t, f)| (*t, f)),
         "can0",
     )?)

@@ -3,8 +3,8 @@
 //! and MDLg needs at most half the wire bits of the best of them at 1e-4
 //! and 1e-5 rad.
 
-use mdlg::baselines::compare;
 use mdlg::gen::{generate, GenParams, Kind};
+use mdlg_baselines::compare;
 
 #[test]
 fn mdlg_needs_at_most_half_the_bits_of_the_best_baseline() {

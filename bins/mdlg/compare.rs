@@ -4,14 +4,15 @@
 use std::path::PathBuf;
 
 use anyhow::{Context, Result};
-use mdlg_core::read_csv_file;
 
 /// Options of `mdlg compare`.
 #[derive(clap::Args)]
 pub(crate) struct Args {
-    /// Input trajectories.
+    /// Input trajectories: CSVs or ROS 2 bags (MCAP).
     #[arg(required = true)]
     traj: Vec<PathBuf>,
+    #[command(flatten)]
+    bag: crate::input::BagArgs,
     /// Tolerances [rad], comma-separated.
     #[arg(long, value_delimiter = ',', default_value = "1e-4,1e-5")]
     tol: Vec<f64>,
@@ -22,12 +23,17 @@ pub(crate) struct Args {
 
 /// Runs `mdlg compare`.
 pub(crate) fn run(a: Args) -> Result<()> {
-    let Args { traj, tol, json } = a;
+    let Args {
+        traj,
+        bag,
+        tol,
+        json,
+    } = a;
     let mut all = Vec::new();
     for p in &traj {
-        let tr = read_csv_file(p).with_context(|| format!("reading {}", p.display()))?;
+        let tr = crate::input::read_trajectory(p, &bag)?;
         for &t in &tol {
-            let figs = mdlg::baselines::compare(&tr, t)
+            let figs = mdlg_baselines::compare(&tr, t)
                 .with_context(|| format!("{} at tol {t}", p.display()))?;
             if !json {
                 print_compare(&p.display().to_string(), t, &figs);
@@ -41,7 +47,7 @@ pub(crate) fn run(a: Args) -> Result<()> {
     Ok(())
 }
 
-fn print_compare(name: &str, tol: f64, figs: &[mdlg::baselines::Figures]) {
+fn print_compare(name: &str, tol: f64, figs: &[mdlg_baselines::Figures]) {
     let best = figs
         .iter()
         .filter(|f| !f.method.starts_with("mdlg") && f.error.is_none())

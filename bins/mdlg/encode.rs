@@ -5,10 +5,10 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
 use clap::ValueEnum;
-use mdlg::tally::{candump_log, ErrorStats, FrameTally};
+use mdlg_baselines::tally::{candump_log, ErrorStats, FrameTally};
 use mdlg_core::encoder::{encode, play_with, Effort, EncoderParams, Spans};
 use mdlg_core::stream::{LearnedAtoms, Row, StartRecord};
-use mdlg_core::{read_csv_file, Trajectory};
+use mdlg_core::Trajectory;
 use mdlg_wire::msg::{pack_stream_with, Packing};
 use mdlg_wire::FdFrame;
 
@@ -57,8 +57,10 @@ pub(crate) enum EncMethod {
 /// Options of `mdlg encode`.
 #[derive(clap::Args)]
 pub(crate) struct Args {
-    /// Input trajectory.
+    /// Input trajectory: a CSV, or a ROS 2 bag (MCAP).
     traj: PathBuf,
+    #[command(flatten)]
+    bag: crate::input::BagArgs,
     /// Maximum error at every sample [rad].
     #[arg(long)]
     tol: f64,
@@ -104,7 +106,7 @@ pub(crate) struct Args {
 
 /// Runs `mdlg encode`.
 pub(crate) fn run(a: Args) -> Result<()> {
-    let tr = read_csv_file(&a.traj).with_context(|| format!("reading {}", a.traj.display()))?;
+    let tr = crate::input::read_trajectory(&a.traj, &a.bag)?;
     if a.method != EncMethod::Mdlg {
         return encode_baseline(&tr, a.tol, a.method, &a.output, a.json);
     }
@@ -283,7 +285,7 @@ fn encode_baseline(
 /// The paper's method: its frames and its in-memory reconstruction.
 fn paper_baseline(tr: &Trajectory) -> Result<BaselineRun> {
     let pe = mdlg_core::paper::encode(tr, &mdlg_core::paper::PaperParams::default())?;
-    let (setup, frames) = mdlg::baselines::paper_frames(&pe)?;
+    let (setup, frames) = mdlg_baselines::paper_frames(&pe)?;
     Ok(BaselineRun {
         setup,
         frames,
@@ -296,13 +298,13 @@ fn paper_baseline(tr: &Trajectory) -> Result<BaselineRun> {
 /// PVT, or the shorter of the decimated set-point streams, decoded back
 /// from its frames.
 fn fixed_baseline(tr: &Trajectory, tol: f64, method: EncMethod) -> Result<BaselineRun> {
-    use mdlg::baselines::{decode as bdecode, encode as bencode, Kind};
+    use mdlg_baselines::{decode as bdecode, encode as bencode, Kind};
     let kinds: &[Kind] = if method == EncMethod::Pvt {
         &[Kind::Pvt]
     } else {
         &[Kind::DecimatedLinear, Kind::DecimatedCubic]
     };
-    let mut best: Option<(Kind, mdlg::baselines::Encoded)> = None;
+    let mut best: Option<(Kind, mdlg_baselines::Encoded)> = None;
     let mut last_err = None;
     for &k in kinds {
         let e = match bencode(k, tr, tol) {
@@ -312,7 +314,7 @@ fn fixed_baseline(tr: &Trajectory, tol: f64, method: EncMethod) -> Result<Baseli
                 continue;
             }
         };
-        let bits = |e: &mdlg::baselines::Encoded| FrameTally::of(&e.frames).wire_bits_exact;
+        let bits = |e: &mdlg_baselines::Encoded| FrameTally::of(&e.frames).wire_bits_exact;
         if best.as_ref().is_none_or(|b| bits(&e) < bits(&b.1)) {
             best = Some((k, e));
         }

@@ -4,7 +4,7 @@
 use std::path::PathBuf;
 
 use anyhow::Result;
-use mdlg::tally::FrameTally;
+use mdlg_baselines::tally::FrameTally;
 use mdlg_wire::msg::{decode, Message};
 
 use crate::log::read_log;
@@ -26,9 +26,9 @@ pub(crate) fn run(a: Args) -> Result<()> {
     let mut kinds: std::collections::BTreeMap<&str, FrameTally> = Default::default();
     for (_, f) in &log {
         let baseline =
-            mdlg::baselines::Kind::from_id(f.id())
+            mdlg_baselines::Kind::from_id(f.id())
                 .map(|k| k.name())
-                .or((mdlg::baselines::ID_PAPER..mdlg::baselines::ID_PAPER + 16)
+                .or((mdlg_baselines::ID_PAPER..mdlg_baselines::ID_PAPER + 16)
                     .contains(&f.id())
                     .then_some("paper"));
         let kind = match decode(f) {

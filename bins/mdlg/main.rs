@@ -1,13 +1,13 @@
 //! `mdlg`: encode, decode and inspect MDLg trajectories as CAN-FD frames.
 //!
-//! - `mdlg encode <traj.csv> --tol <rad> [--method mdlg|paper|stream|pvt] [--continuity c0|c1|c2] [--spans shared|per-joint|best] [--lookahead N] [--effort best|fast] [--no-warps] [--atoms atoms.bin] -o <frames.log> [--json]`
-//! - `mdlg decode <frames.log> -o <recon.csv> [--at <traj.csv>]`
+//! - `mdlg encode <traj.csv|bag.mcap> [--topic T] [--joints a,b] [--resample] --tol <rad> [--method mdlg|paper|stream|pvt] [--continuity c0|c1|c2] [--spans shared|per-joint|best] [--lookahead N] [--effort best|fast] [--no-warps] [--atoms atoms.bin] -o <frames.log> [--json]`
+//! - `mdlg decode <frames.log> [-o <recon.csv>] [--mcap <out.mcap>] [--at <traj.csv|bag.mcap>]`
 //! - `mdlg inspect <frames.log> [--json]`
 //! - `mdlg play <traj.csv> [--tol <rad>] [--iface can0] [--start-ms 300]`:
 //!   stream it through the master library to emulated joints, or to real
 //!   ones on a CAN-FD interface (feature `socketcan`)
 //! - `mdlg learn <traj.csv>... --tol <rad> [--atoms 1..4] -o <atoms.bin>`: learned atoms for `encode --atoms`
-//! - `mdlg compare <traj.csv>... --tol <rad>[,<rad>...] [--json]`: MDLg and
+//! - `mdlg compare <traj.csv|bag.mcap>... --tol <rad>[,<rad>...] [--json]`: MDLg and
 //!   every baseline (PVT, Chebyshev, B-spline, decimated set-points) on the
 //!   same input, each measured on its decoded frames
 //! - `mdlg gen ptp|path|demo [--seed N] [--duration S] -o <traj.csv>`:
@@ -17,6 +17,7 @@ mod compare;
 mod decode;
 mod encode;
 mod gen;
+mod input;
 mod inspect;
 mod learn;
 mod log;
@@ -57,7 +58,8 @@ impl Cont {
 
 #[derive(Subcommand)]
 enum Cmd {
-    /// Encode a trajectory CSV (`t,q1,...,qN`, s and rad) into a candump log of CAN-FD frames.
+    /// Encode a trajectory CSV (`t,q1,...,qN`, s and rad) or a ROS 2 bag (MCAP:
+    /// JointState or JointTrajectory) into a candump log of CAN-FD frames.
     Encode(encode::Args),
     /// Rebuild a trajectory from a candump log, through the joint-side decoder
     /// (or a `pvt` / `stream` log through its drive-side interpolation).

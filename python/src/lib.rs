@@ -7,13 +7,13 @@
 
 use std::time::Instant;
 
+use mdlg_baselines::tally::{ErrorStats, FrameTally};
 use mdlg_core::encoder::{encode as mdlg_encode, play, Effort, EncoderParams, Spans};
 use mdlg_core::poly::Continuity;
 use mdlg_core::stream::{member_iter, Row, StartRecord};
 use mdlg_core::Trajectory;
 use mdlg_wire::candump::{parse_line, write_line};
 use mdlg_wire::msg::{decode as decode_msg, pack_stream_with, Message, Packing, SegmentReader};
-use mdlg_wire::timing::{exact_bits, worst_bits};
 use mdlg_wire::FdFrame;
 use numpy::ndarray::Array2;
 use numpy::{AllowTypeChange, IntoPyArray, PyArray2, PyArrayLike1, PyArrayLike2};
@@ -164,17 +164,7 @@ fn encode(
     laws: bool,
     warps: bool,
 ) -> PyResult<Stream> {
-    let t = t.as_array();
-    let q = q.as_array();
-    let (n, joints) = q.dim();
-    if t.len() != n {
-        return Err(value_err(format!(
-            "t has {} samples, q has {n} rows: q must be (len(t), joints)",
-            t.len()
-        )));
-    }
-    let times: Vec<f64> = t.iter().copied().collect();
-    let cols: Vec<Vec<f64>> = (0..joints).map(|j| q.column(j).to_vec()).collect();
+    let (times, cols) = columns(&t, &q)?;
     let params = EncoderParams {
         tol,
         continuity: self::continuity(continuity)?,
@@ -205,6 +195,25 @@ fn encode(
         .map_err(value_err)
 }
 
+/// `t` (n,) and `q` (n, joints) as a time vector and joint columns.
+fn columns(
+    t: &PyArrayLike1<'_, f64, AllowTypeChange>,
+    q: &PyArrayLike2<'_, f64, AllowTypeChange>,
+) -> PyResult<(Vec<f64>, Vec<Vec<f64>>)> {
+    let t = t.as_array();
+    let q = q.as_array();
+    let (n, joints) = q.dim();
+    if t.len() != n {
+        return Err(value_err(format!(
+            "t has {} samples, q has {n} rows: q must be (len(t), joints)",
+            t.len()
+        )));
+    }
+    let times: Vec<f64> = t.iter().copied().collect();
+    let cols: Vec<Vec<f64>> = (0..joints).map(|j| q.column(j).to_vec()).collect();
+    Ok((times, cols))
+}
+
 fn encode_inner(times: Vec<f64>, cols: Vec<Vec<f64>>, p: &EncoderParams) -> Result<Stream, String> {
     let traj = Trajectory::new(times, cols).map_err(|e| e.to_string())?;
     let clock = Instant::now();
@@ -216,17 +225,8 @@ fn encode_inner(times: Vec<f64>, cols: Vec<Vec<f64>>, p: &EncoderParams) -> Resu
     // Measured on the frames, as a joint decodes them.
     let (start, rows) = stream_of(&frames)?;
     let rebuilt = play(&start, &rows, traj.times()[0], traj.times());
-    let (mut max, mut sq, mut cnt) = (0.0f64, 0.0f64, 0usize);
-    for (j, r) in rebuilt.iter().enumerate() {
-        for (a, b) in traj.joint(j).iter().zip(r) {
-            let e = (a - b).abs();
-            // One rule for NaN (as `mdlg encode`): it counts as infinite.
-            let e = if e.is_finite() { e } else { f64::INFINITY };
-            max = max.max(e);
-            sq += e * e;
-            cnt += 1;
-        }
-    }
+    let err = ErrorStats::between(&traj, &rebuilt);
+    let tally = FrameTally::of(&frames);
     let stats = Stats {
         joints: traj.joints(),
         samples: traj.len(),
@@ -238,18 +238,12 @@ fn encode_inner(times: Vec<f64>, cols: Vec<Vec<f64>>, p: &EncoderParams) -> Resu
             .sum(),
         rows: enc.rows.len(),
         frames: frames.len(),
-        payload_bytes: frames.iter().map(|f| f.data().len()).sum(),
-        wire_bits_exact: frames
-            .iter()
-            .map(|f| u64::from(exact_bits(f).total()))
-            .sum(),
-        wire_bits_worst: frames
-            .iter()
-            .map(|f| u64::from(worst_bits(f.data().len()).total()))
-            .sum(),
+        payload_bytes: tally.payload_bytes as usize,
+        wire_bits_exact: tally.wire_bits_exact,
+        wire_bits_worst: tally.wire_bits_worst,
         stream_bits: enc.bits(),
-        max_abs_err_rad: max,
-        rms_err_rad: (sq / cnt.max(1) as f64).sqrt(),
+        max_abs_err_rad: err.max(),
+        rms_err_rad: err.rms(),
         encode_seconds,
     };
     Ok(Stream { frames, stats })
@@ -335,11 +329,52 @@ fn read_candump<'py>(
         .collect())
 }
 
+/// MDLg and every baseline (PVT, piecewise Chebyshev, B-spline, decimated
+/// set-points) on one trajectory at each tolerance of `tols`, each measured
+/// on its own decoded frames: the rows of `mdlg compare`, one dict per
+/// (tol, method) with `tol`, `method`, `numbers`, `frames`,
+/// `payload_bytes`, `wire_bits`, `max_err_rad` and, for a method that
+/// cannot carry the trajectory, `error` (then the counts are 0).
+#[pyfunction]
+fn compare<'py>(
+    py: Python<'py>,
+    t: PyArrayLike1<'py, f64, AllowTypeChange>,
+    q: PyArrayLike2<'py, f64, AllowTypeChange>,
+    tols: Vec<f64>,
+) -> PyResult<Vec<Bound<'py, PyDict>>> {
+    let (times, cols) = columns(&t, &q)?;
+    let traj = Trajectory::new(times, cols).map_err(value_err)?;
+    let mut rows = Vec::new();
+    for tol in tols {
+        let figs = py
+            .detach(|| mdlg_baselines::compare(&traj, tol))
+            .map_err(|e| value_err(format!("tol {tol}: {e:#}")))?;
+        rows.extend(figs.into_iter().map(|f| (tol, f)));
+    }
+    rows.into_iter()
+        .map(|(tol, f)| {
+            let d = PyDict::new(py);
+            d.set_item("tol", tol)?;
+            d.set_item("method", f.method)?;
+            d.set_item("numbers", f.numbers)?;
+            d.set_item("frames", f.frames)?;
+            d.set_item("payload_bytes", f.payload_bytes)?;
+            d.set_item("wire_bits", f.wire_bits)?;
+            d.set_item("max_err_rad", f.max_err_rad)?;
+            if let Some(e) = f.error {
+                d.set_item("error", e)?;
+            }
+            Ok(d)
+        })
+        .collect()
+}
+
 #[pymodule]
 fn _mdlg(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<Stream>()?;
     m.add_function(wrap_pyfunction!(encode, m)?)?;
     m.add_function(wrap_pyfunction!(decode, m)?)?;
     m.add_function(wrap_pyfunction!(read_candump, m)?)?;
+    m.add_function(wrap_pyfunction!(compare, m)?)?;
     Ok(())
 }

@@ -143,3 +143,55 @@ def test_candump_is_byte_identical_to_the_command_line(tmp_path, tol, effort):
         capture_output=True,
     )
     assert ours.read_bytes() == theirs.read_bytes()
+
+
+def test_compare_measures_every_method_on_its_decoded_frames():
+    t, q = smooth(n=3000, joints=2)
+    rows = mdlg.compare(t, q, [1e-4, 1e-5])
+    methods = {r["method"] for r in rows}
+    assert {"mdlg", "mdlg-fast", "pvt", "chebyshev-f32", "bspline-f32"} <= methods
+    assert {r["tol"] for r in rows} == {1e-4, 1e-5}
+    for r in rows:
+        if "error" in r:
+            assert r["wire_bits"] == 0
+            continue
+        assert r["max_err_rad"] <= r["tol"] * (1 + 1e-9), r
+        assert r["frames"] > 0 and r["wire_bits"] > r["payload_bytes"] * 8
+    # MDLg's row is what mdlg.encode measures for the same input.
+    enc = mdlg.encode(t, q, 1e-5)
+    row = next(r for r in rows if r["method"] == "mdlg" and r["tol"] == 1e-5)
+    assert row["wire_bits"] == enc.stats["realtime"]["wire_bits_exact"]
+    with pytest.raises(ValueError):
+        mdlg.compare(t, q, [-1.0])
+    with pytest.raises(ValueError):
+        mdlg.compare(t[:-1], q, [1e-4])
+
+
+@pytest.mark.skipif(cli() is None, reason="no mdlg binary built (cargo build --bin mdlg)")
+def test_a_ros2_bag_encodes_and_decodes_within_tol(tmp_path):
+    """The committed fixture bag through the command line, read back here
+    with mcap-ros2-support where it is installed (the Rust tests read it
+    without it)."""
+    reader = pytest.importorskip("mcap_ros2.reader")
+    exe = cli()
+    bag = ROOT / "assets" / "bags" / "ruckig_arm.mcap"
+    log, out = tmp_path / "f.log", tmp_path / "out.mcap"
+    subprocess.run([exe, "encode", bag, "--topic", "/joint_states", "--tol", "1e-5", "-o", log], check=True, capture_output=True)
+    subprocess.run([exe, "decode", log, "--at", bag, "--topic", "/joint_states", "--mcap", out], check=True, capture_output=True)
+
+    def states(path, topic):
+        msgs = []
+        for m in reader.read_ros2_messages(str(path), topics=[topic]):
+            names = list(m.ros_msg.name)
+            if "joint_1" not in names:
+                continue
+            pos = dict(zip(names, m.ros_msg.position))
+            stamp = m.ros_msg.header.stamp.sec * 10**9 + m.ros_msg.header.stamp.nanosec
+            msgs.append((stamp, [pos[f"joint_{i}"] for i in range(1, 7)]))
+        return msgs
+
+    a, b = states(bag, "/joint_states"), states(out, "/joint_states")
+    assert len(a) == len(b) == 844
+    assert all(x[0] == y[0] for x, y in zip(a, b))
+    err = max(abs(u - v) for x, y in zip(a, b) for u, v in zip(x[1], y[1]))
+    assert 1e-7 < err <= 1e-5

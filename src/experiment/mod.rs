@@ -21,11 +21,11 @@ pub mod output;
 
 use std::sync::Arc;
 
-use crate::tally::ErrorStats;
 use arm_sim::{Arm, ArmConfig, Chain, Circle};
 use bus_sim::{Bus, BusConfig, NodeConfig, NodeId, Phy};
 use joint_sim::motor::{Axis, DriveParams, IRB4600_LOAD_INERTIA};
 use joint_sim::Feedback;
+use mdlg_baselines::tally::ErrorStats;
 use mdlg_core::poly::State;
 use mdlg_core::Trajectory;
 use mdlg_master::{Master, TxKind};

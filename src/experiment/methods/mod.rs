@@ -23,7 +23,7 @@ use mdlg_wire::msg::{self, Command, Message};
 use mdlg_wire::FdFrame;
 
 use super::{Knot, KnotPlayer, DT, LEAD_S};
-use crate::pvt::{PvtRecord, PVT_P_UNIT};
+use mdlg_baselines::pvt::{PvtRecord, PVT_P_UNIT};
 
 pub(crate) const DT_NS: u64 = 1_000_000;
 /// Stream time 0 of every method on the bus clock \[ns\].
@@ -33,7 +33,7 @@ pub(crate) const LEAD_NS: u64 = (LEAD_S * 1e9) as u64;
 const SP_UNIT: f64 = PVT_P_UNIT;
 pub(crate) const ID_SETPOINT: u16 = 0x180;
 pub(crate) const ID_PVT: u16 = 0x181;
-pub(crate) use crate::baselines::ID_PAPER_REALTIME as ID_PAPER;
+pub(crate) use mdlg_baselines::ID_PAPER_REALTIME as ID_PAPER;
 
 /// A frame a baseline's master sends.
 #[derive(Debug, Clone, Copy)]

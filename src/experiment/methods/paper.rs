@@ -25,7 +25,7 @@ pub(crate) fn plan(setup: &Setup) -> anyhow::Result<Plan> {
         let cost = pe.cost_of(|_| true);
         // Setup: the grown atoms as f32 samples in one setup transfer
         // (descriptor with length and CRC-32, then 61-byte chunks).
-        let (setup, _) = crate::baselines::paper_frames(&pe)?;
+        let (setup, _) = mdlg_baselines::paper_frames(&pe)?;
         let setup_frames = setup.len() as u64;
         let mut t = 0u64;
         for f in setup {
@@ -40,7 +40,7 @@ pub(crate) fn plan(setup: &Setup) -> anyhow::Result<Plan> {
         let start = BASE_START_NS.max(t + 20 * DT_NS).div_ceil(DT_NS) * DT_NS;
         // Realtime: each segment's β and α in start-time order, 15 numbers
         // a frame, each frame needed when its first segment starts.
-        let realtime = crate::baselines::paper_realtime_frames(&pe)?;
+        let realtime = mdlg_baselines::paper_realtime_frames(&pe)?;
         let mut slot = 0u64;
         let mut coverage = Vec::with_capacity(realtime.len());
         for &(f, first) in &realtime {

@@ -1,5 +1,5 @@
 //! PVT records: per joint an 8-byte position-velocity-time record
-//! ([`crate::pvt::PvtRecord`]), six per 48-byte frame (0x181), at knots
+//! ([`mdlg_baselines::pvt::PvtRecord`]), six per 48-byte frame (0x181), at knots
 //! common to all joints chosen greedily so that Hermite interpolation with
 //! the exact knot velocities meets `tol` at every 1 ms sample.
 
@@ -8,7 +8,7 @@ use mdlg_core::Trajectory;
 use super::{at, knot_tail, push_ahead, pvt_frame, q_at, Plan, BASE_START_NS, DT_NS};
 use crate::experiment::knots;
 use crate::experiment::{Setup, DT};
-use crate::pvt::{PVT_P_UNIT, PVT_V_UNIT};
+use mdlg_baselines::pvt::{PVT_P_UNIT, PVT_V_UNIT};
 
 /// Greedy PVT knots: from each knot, the farthest next knot (≤ 255 ms)
 /// such that Hermite interpolation with the exact knot velocities meets

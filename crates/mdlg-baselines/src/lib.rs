@@ -28,8 +28,17 @@
 //!   drive linearly or by a Catmull-Rom cubic; values: the period, then the
 //!   set-points.
 //!
+//! The crate also holds the figures every report prints, computed one way
+//! ([`tally`]: frame tallies, error statistics, candump logs), and the PVT
+//! record codec the `circle` experiment shares ([`pvt`]).
+//!
 //! None of them is continuous in velocity by construction except PVT and
 //! the B-spline (C2), which is an advantage MDLg does not take.
+
+#![forbid(unsafe_code)]
+
+pub mod pvt;
+pub mod tally;
 
 use mdlg_core::Trajectory;
 use mdlg_wire::frame::round_up_len;
