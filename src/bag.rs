@@ -238,7 +238,7 @@ type Points<'a> = Vec<(Time, Time, &'a [String], &'a [f64])>;
 /// Largest record or decompressed chunk accepted \[bytes\] (rosbag2 writes
 /// chunks of about 1 MiB). `mcap` 0.26's `MessageStream` sets no limit and
 /// reserves whatever length a record claims, so a corrupt length inside a
-/// chunk asks for exabytes and aborts; [`messages`] reads with this limit.
+/// chunk asks for exabytes and aborts; [`read`] reads with this limit.
 pub const CHUNK_LIMIT: u64 = 1 << 30;
 
 /// The bag's messages in file order, read with [`CHUNK_LIMIT`].
