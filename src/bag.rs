@@ -438,8 +438,7 @@ fn de<'a, T: Deserialize<'a>>(
         &JOINT_TRAJECTORY_SHAPE
     };
     lengths_fit(data, shape).map_err(|e| err(e.into()))?;
-    cdr::deserialize_from(data, cdr::Bounded(data.len() as u64))
-        .map_err(|e| err(e.to_string()))
+    cdr::deserialize_from(data, cdr::Bounded(data.len() as u64)).map_err(|e| err(e.to_string()))
 }
 
 /// The shape of a CDR message, for [`lengths_fit`].

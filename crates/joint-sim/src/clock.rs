@@ -33,6 +33,9 @@ pub struct SyncClock {
     synced: bool,
     /// Last prediction error \[ns\].
     last_error_ns: f64,
+    /// Local time of the newest sample \[ns\] (its `samples` entry as an
+    /// integer).
+    newest_local_ns: u64,
 }
 
 impl Default for SyncClock {
@@ -53,6 +56,7 @@ impl SyncClock {
             fitted: false,
             synced: false,
             last_error_ns: 0.0,
+            newest_local_ns: 0,
         }
     }
 
@@ -76,9 +80,11 @@ impl SyncClock {
         if !self.synced {
             return local_ns as f64;
         }
-        // Relative to the newest sample keeps the products small.
-        let (l0, _) = self.samples[(self.head + WINDOW - 1) % WINDOW];
-        (local_ns as f64 - l0) * self.rate + self.offset
+        // Relative to the newest sample keeps the products small; the
+        // difference is taken in integers (exact, as the f64 one was for
+        // any time below 2⁵³ ns), one f64 operation fewer per tick.
+        let d = local_ns.wrapping_sub(self.newest_local_ns) as i64;
+        d as f64 * self.rate + self.offset
     }
 
     fn sample(&self, i: usize) -> (f64, f64) {
@@ -97,6 +103,7 @@ impl SyncClock {
             self.last_error_ns = m - self.master_ns(local_ns);
         }
         self.samples[self.head] = (l, m);
+        self.newest_local_ns = local_ns;
         self.head = (self.head + 1) % WINDOW;
         self.len = (self.len + 1).min(WINDOW);
         self.synced = true;

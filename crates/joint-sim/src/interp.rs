@@ -39,6 +39,7 @@
 use heapless::Deque;
 use mdlg_core::math::abs;
 use mdlg_core::poly::{Segment, State};
+use mdlg_core::poly32::Prepared;
 use mdlg_core::stream::{
     usable_atoms, LearnedAtoms, StreamDecoder, StreamError, MAX_JOINTS, SETUP_LEARNED_ATOMS,
 };
@@ -195,12 +196,47 @@ pub struct Tick {
     pub status: Option<FdFrame>,
 }
 
+/// The segment being played: its single-precision form
+/// ([`mdlg_core::poly32`]), prepared once when it becomes current, and the
+/// stream time it ends at. A tick then costs one f64 subtraction and f32
+/// arithmetic (a Cortex-M4F has no f64 hardware).
+#[derive(Debug, Clone, Copy)]
+struct Current {
+    seg: Segment,
+    prep: Prepared,
+    /// `t0 + dur` \[s\].
+    end: f64,
+}
+
+impl Current {
+    fn new(seg: Segment) -> Self {
+        Self {
+            seg,
+            prep: Prepared::new(&seg),
+            end: seg.t0 + seg.dur,
+        }
+    }
+
+    /// The reference at stream time `t` \[s\], clamped to the segment.
+    #[inline]
+    fn state_at(&self, t: f64) -> State {
+        // A NaN τ stays NaN and trips the finite check of `tick`.
+        let tau = mdlg_core::poly32::tau_clamped(t - self.seg.t0, self.prep.dur32());
+        self.prep.state(tau)
+    }
+
+    /// The end state, which the next segment inherits.
+    fn end_state(&self) -> State {
+        self.prep.state(1.0)
+    }
+}
+
 /// The state a refused first frame of a new stream must leave as it was.
 #[derive(Debug, Clone)]
 struct Snapshot {
     reader: SegmentReader,
     dec: StreamDecoder,
-    current: Option<Segment>,
+    current: Option<Current>,
     mode: Mode,
     start_at_us: Option<u32>,
     ended: bool,
@@ -216,17 +252,24 @@ pub struct Interpreter<const N: usize> {
     reader: SegmentReader,
     dec: StreamDecoder,
     queue: Deque<Segment, N>,
-    current: Option<Segment>,
+    current: Option<Current>,
     mode: Mode,
     fault: Fault,
     stop: Option<Stop>,
     /// Path stop: the braking profile of stream time and its start
     /// [master ns].
     time_stop: Option<(Stop, f64)>,
-    /// Stream time a path stop travels from full speed \[s\].
-    stop_distance: f64,
+    /// The least stream time that must stay covered ahead of playback
+    /// (`stop_distance` + 2 ms) before an underrun stop begins \[s\].
+    stop_margin: f64,
+    /// Stream time at which playback must begin an underrun stop: what the
+    /// received rows cover (the earliest end among every joint's segments
+    /// and this joint's own last one) less `stop_margin` \[s\].
+    underrun_at: f64,
     clock: SyncClock,
     start_at_us: Option<u32>,
+    /// `start_at_us` in ns as f64 (0 when unset), for `stream_time`.
+    start_ns: f64,
     ended: bool,
     reference: State,
     have_reference: bool,
@@ -243,6 +286,17 @@ pub struct Interpreter<const N: usize> {
 impl<const N: usize> Interpreter<N> {
     /// A new interpreter.
     pub fn new(cfg: Config) -> Self {
+        let stop_distance = {
+            let s = Stop::new(
+                State {
+                    p: 0.0,
+                    v: 1.0,
+                    a: 0.0,
+                },
+                cfg.path_stop,
+            );
+            s.state_at(s.duration()).p
+        };
         Self {
             cfg,
             reader: SegmentReader::new(),
@@ -253,19 +307,11 @@ impl<const N: usize> Interpreter<N> {
             fault: Fault::None,
             stop: None,
             time_stop: None,
-            stop_distance: {
-                let s = Stop::new(
-                    State {
-                        p: 0.0,
-                        v: 1.0,
-                        a: 0.0,
-                    },
-                    cfg.path_stop,
-                );
-                s.state_at(s.duration()).p
-            },
+            stop_margin: stop_distance + 0.002,
+            underrun_at: f64::NEG_INFINITY,
             clock: SyncClock::new(),
             start_at_us: None,
+            start_ns: 0.0,
             ended: false,
             reference: State::default(),
             have_reference: false,
@@ -401,7 +447,7 @@ impl<const N: usize> Interpreter<N> {
             }
             Message::Control { cmd, at_us } => match cmd {
                 Command::Start => {
-                    self.start_at_us = Some(at_us);
+                    self.set_start(Some(at_us));
                     if self.mode == Mode::Ready {
                         self.mode = Mode::Playing;
                     }
@@ -452,7 +498,7 @@ impl<const N: usize> Interpreter<N> {
                     let start = (self.mode == Mode::Idle).then_some(self.start_at_us);
                     self.reset_stream();
                     if let Some(s) = start {
-                        self.start_at_us = s;
+                        self.set_start(s);
                     }
                 }
                 let result = self.read_segments(&s);
@@ -509,7 +555,9 @@ impl<const N: usize> Interpreter<N> {
         }
         let stream_cfg = self.stream_config(s)?;
         self.check_room(s, stream_cfg.as_ref())?;
-        self.take_rows(s)?;
+        let taken = self.take_rows(s);
+        self.underrun_at = self.coverage() - self.stop_margin;
+        taken?;
         if self.mode == Mode::Ready && self.start_at_us.is_some() {
             self.mode = Mode::Playing;
         }
@@ -646,11 +694,24 @@ impl<const N: usize> Interpreter<N> {
         self.dec = b.dec;
         self.current = b.current;
         self.mode = b.mode;
-        self.start_at_us = b.start_at_us;
+        self.set_start(b.start_at_us);
         self.ended = b.ended;
         self.stop = b.stop;
         self.reference = b.reference;
         self.have_reference = b.have_reference;
+        self.underrun_at = self.coverage() - self.stop_margin;
+    }
+
+    /// What the received rows cover: every joint decodes every row, so all joints see
+    /// the same earliest end and brake together, though each joint's own
+    /// segments may reach further.
+    fn coverage(&self) -> f64 {
+        let own = match (self.queue.back(), &self.current) {
+            (Some(l), _) => l.t0 + l.dur,
+            (None, Some(c)) => c.end,
+            (None, None) => f64::NEG_INFINITY,
+        };
+        own.min(self.dec.next_start())
     }
 
     fn reset_stream(&mut self) {
@@ -658,24 +719,27 @@ impl<const N: usize> Interpreter<N> {
         self.dec = StreamDecoder::new(0.0);
         self.queue.clear();
         self.current = None;
-        self.start_at_us = None;
+        self.set_start(None);
         self.ended = false;
         self.stop = None;
+        self.underrun_at = f64::NEG_INFINITY;
+    }
+
+    fn set_start(&mut self, at_us: Option<u32>) {
+        self.start_at_us = at_us;
+        self.start_ns = at_us.map_or(0.0, |at| f64::from(at) * 1e3);
     }
 
     /// Stream time \[s\] at local time `now_ns`, once started.
     pub fn stream_time(&self, now_ns: u64) -> Option<f64> {
-        let at = self.start_at_us?;
-        Some((self.clock.master_ns(now_ns) - f64::from(at) * 1e3) * 1e-9)
+        self.start_at_us?;
+        Some((self.clock.master_ns(now_ns) - self.start_ns) * 1e-9)
     }
 
     /// One servo tick at local time `now_ns` \[ns\] with the drive's
     /// feedback (`None` before the drive reports).
     pub fn tick(&mut self, now_ns: u64, fb: Option<Feedback>) -> Tick {
-        let dt = self
-            .last_tick_ns
-            .map_or(0.0, |l| now_ns.saturating_sub(l) as f64 * 1e-9);
-        self.last_tick_ns = Some(now_ns);
+        let last_tick_ns = self.last_tick_ns.replace(now_ns);
         if !self.have_reference {
             if let Some(fb) = fb {
                 self.reference = State {
@@ -691,6 +755,7 @@ impl<const N: usize> Interpreter<N> {
             Mode::Stopping if self.time_stop.is_some() => self.brake(now_ns),
             Mode::Stopping => {
                 if let Some(s) = self.stop.as_mut() {
+                    let dt = last_tick_ns.map_or(0.0, |l| now_ns.saturating_sub(l) as f64 * 1e-9);
                     self.reference = s.step(dt);
                     if s.done() {
                         self.mode = Mode::Stopped;
@@ -771,9 +836,9 @@ impl<const N: usize> Interpreter<N> {
         };
         loop {
             if self.current.is_none() {
-                self.current = self.queue.pop_front();
+                self.current = self.queue.pop_front().map(Current::new);
             }
-            let Some(seg) = self.current else {
+            let Some(cur) = self.current else {
                 if self.ended {
                     // The stream ended inside the stop: hold its end.
                     self.reference.v = 0.0;
@@ -789,10 +854,8 @@ impl<const N: usize> Interpreter<N> {
                 }
                 return;
             };
-            if s < seg.t0 + seg.dur
-                || (self.queue.is_empty() && self.ended && s <= seg.t0 + seg.dur)
-            {
-                let q = seg.eval(s);
+            if s < cur.end || (self.queue.is_empty() && self.ended && s <= cur.end) {
+                let q = cur.state_at(s);
                 self.reference = State {
                     p: q.p,
                     v: q.v * sd,
@@ -820,9 +883,11 @@ impl<const N: usize> Interpreter<N> {
         }
         loop {
             if self.current.is_none() {
-                self.current = self.queue.pop_front();
+                self.current = self.queue.pop_front().map(Current::new);
             }
-            let Some(seg) = self.current else {
+            // By reference: a copy of the current segment would cost more
+            // than evaluating it.
+            let Some(cur) = &self.current else {
                 // Nothing to play.
                 if self.ended {
                     self.mode = Mode::Finished;
@@ -834,17 +899,12 @@ impl<const N: usize> Interpreter<N> {
                 }
                 return;
             };
-            if t < seg.t0 + seg.dur {
-                self.reference = seg.eval(t);
+            if t < cur.end {
+                self.reference = cur.state_at(t);
                 if !self.ended {
                     // Brake in time: the stream must cover the stream time
-                    // a path stop travels. Coverage is the earliest end of
-                    // any joint's segments (every joint decodes every row,
-                    // so all joints see the same instant and brake together,
-                    // though each joint's own segments may reach further).
-                    let own = self.queue.back().map_or(seg.t0 + seg.dur, |l| l.t0 + l.dur);
-                    let end = own.min(self.dec.next_start());
-                    if end - t < self.stop_distance + 0.002 {
+                    // a path stop travels (`underrun_at`, kept by frame reads).
+                    if t > self.underrun_at {
                         let from = self.clock.master_ns(now_ns);
                         self.begin_path_stop(Fault::Underrun, from);
                     }
@@ -852,7 +912,7 @@ impl<const N: usize> Interpreter<N> {
                 return;
             }
             // Past this segment: its end state is the next one's start.
-            self.reference = seg.end_state();
+            self.reference = cur.end_state();
             self.current = None;
             if self.queue.is_empty() && self.ended {
                 self.mode = Mode::Finished;

@@ -180,7 +180,11 @@ proptest! {
     }
 
     /// Position and velocity are continuous across every hand-off (and
-    /// acceleration for C2): evaluated 1 ns either side of each boundary.
+    /// acceleration for C2): evaluated 1 ns either side of each boundary, to
+    /// the joint's single precision (`mdlg_core::poly32`: τ, the deviation
+    /// from a segment's start position and the derivatives are f32, so a
+    /// value 1 ns before the end carries a few f32 ulp and τ steps by 2⁻²⁴
+    /// of the segment; at the boundary itself the position is exact).
     #[test]
     fn hand_offs_are_continuous_on_random_chains((start, rows) in arb_stream()) {
         let joints = start.config.joints;
@@ -195,14 +199,18 @@ proptest! {
         for j in 0..joints {
             let mut ip = loaded(&start, &rows, j, Limits::default());
             let bs = &boundaries[usize::from(j)];
-            for &b in &bs[..bs.len().saturating_sub(1)] {
+            for (k, &b) in bs[..bs.len().saturating_sub(1)].iter().enumerate() {
                 let before = ip.tick(START_NS + b - 1, None).reference;
                 let after = ip.tick(START_NS + b + 1, None).reference;
                 prop_assert_eq!(ip.mode(), Mode::Playing);
-                let dt = 2e-9;
-                prop_assert!((after.p - before.p).abs() <= (before.v.abs() + 1.0) * dt + 1e-12,
+                // 2 ns, and τ's f32 resolution near the end of the segment
+                // before the boundary (2⁻²⁴ of its duration).
+                let dur_s = (b - if k == 0 { 0 } else { bs[k - 1] }) as f64 * 1e-9;
+                let dt = 2e-9 + dur_s / 8_388_608.0;
+                let ulp = 1.0 / 16_777_216.0 * 8.0;
+                prop_assert!((after.p - before.p).abs() <= (before.v.abs() + 1.0) * dt + ulp * (1.0 + before.p.abs()),
                     "joint {} position jumps at {}: {:?} -> {:?}", j, b, before, after);
-                prop_assert!((after.v - before.v).abs() <= (before.a.abs() + after.a.abs() + 1.0) * dt + 1e-9,
+                prop_assert!((after.v - before.v).abs() <= (before.a.abs() + after.a.abs() + 1.0) * dt + ulp * (1.0 + before.v.abs()),
                     "joint {} velocity jumps at {}: {:?} -> {:?}", j, b, before, after);
                 if start.config.cont == Continuity::C2 {
                     // 2 ns of jerk (up to ~1e5 rad/s³ in these random rows)

@@ -11,6 +11,7 @@ pub mod alphabet;
 pub mod bits;
 pub mod math;
 pub mod poly;
+pub mod poly32;
 pub mod stream;
 
 #[cfg(feature = "std")]

@@ -34,9 +34,15 @@
 //! inherits the start position and (under C1) velocity.
 //!
 //! Derivatives 0…r of consecutive segments therefore agree at the joint by
-//! construction: the next segment inherits the end state this code computes.
-//! Position continuity is exact in floating point (every term but the
-//! inherited ones and H₀ is exactly 0 at τ = 1, and H₀(1) = 1 exactly).
+//! construction: the next segment inherits the end state the joint computes.
+//! What a joint computes is [`crate::poly32`]'s single-precision evaluation
+//! ([`Segment::eval`], [`Segment::pos_tau`], [`Segment::end_state`]); this
+//! module's f64 basis serves the encoder's least squares
+//! ([`Segment::eval_tau_f64`] is the exact polynomial). Position continuity
+//! is exact in floating point (every term but the inherited ones and H₀ is
+//! exactly 0 at τ = 1, and H₀(1) = 1 exactly, in f32 too).
+
+use crate::poly32::Prepared;
 
 /// Most coefficients in one segment: `r + 1 ≤ 3` end-point terms plus
 /// [`MAX_BUBBLES`] bubbles.
@@ -414,9 +420,36 @@ impl Segment {
         }
     }
 
-    /// (Q, dQ/dτ, d²Q/dτ²) at normalised time τ (not clamped).
+    /// (Q, dQ/dτ, d²Q/dτ²) at normalised time τ (not clamped), as a joint
+    /// computes them: the single-precision evaluation of
+    /// [`crate::poly32`] (at τ rounded to f32; a joint's own τ comes from
+    /// [`crate::poly32::tau_clamped`], see [`Self::eval`]).
     #[inline]
     pub fn eval_tau(&self, tau: f64) -> (f64, f64, f64) {
+        let p = Prepared::new(self);
+        let (q, dq, ddq) = p.deviation(tau as f32);
+        (
+            p.start_position() + f64::from(q),
+            f64::from(dq),
+            f64::from(ddq),
+        )
+    }
+
+    /// Position only at normalised time τ, as a joint computes it: the
+    /// position of [`eval_tau`] bit for bit, which is what the encoder
+    /// checks every sample with.
+    ///
+    /// [`eval_tau`]: Self::eval_tau
+    #[inline]
+    pub fn pos_tau(&self, tau: f64) -> f64 {
+        Prepared::new(self).pos(tau as f32)
+    }
+
+    /// (Q, dQ/dτ, d²Q/dτ²) of the segment's polynomial in f64 at τ: the
+    /// function the encoder's least squares models, and the reference
+    /// [`crate::poly32::Prepared::rounding_bound`] bounds the joint's
+    /// evaluation against. Not what a joint plays (that is [`Self::eval_tau`]).
+    pub fn eval_tau_f64(&self, tau: f64) -> (f64, f64, f64) {
         let t = self.dur;
         let v0 = self.start.v * t;
         let a0 = self.start.a * t * t;
@@ -481,13 +514,8 @@ impl Segment {
         (q, dq, ddq)
     }
 
-    /// Position only, at normalised time τ: the position of [`eval_tau`]
-    /// bit for bit (the same operations in the same order, without the
-    /// derivatives), which is what the encoder checks every sample with.
-    ///
-    /// [`eval_tau`]: Self::eval_tau
-    #[inline]
-    pub fn pos_tau(&self, tau: f64) -> f64 {
+    /// The position of [`Self::eval_tau_f64`], by fewer operations.
+    pub fn pos_tau_f64(&self, tau: f64) -> f64 {
         let t = self.dur;
         let v0 = self.start.v * t;
         let a0 = self.start.a * t * t;
@@ -533,26 +561,27 @@ impl Segment {
         q
     }
 
-    /// State at time `t` \[s\], clamped to the segment.
+    /// State at time `t` \[s\], clamped to the segment, as a joint computes
+    /// it ([`crate::poly32`], with the joint's τ: [`crate::poly32::tau_clamped`]).
     #[inline]
     pub fn eval(&self, t: f64) -> State {
-        let tau = ((t - self.t0) / self.dur).clamp(0.0, 1.0);
-        let (q, dq, ddq) = self.eval_tau(tau);
-        State {
-            p: q,
-            v: dq / self.dur,
-            a: ddq / (self.dur * self.dur),
-        }
+        let p = Prepared::new(self);
+        p.state(crate::poly32::tau_clamped(t - self.t0, p.dur32()))
     }
 
-    /// The end state, which the next segment inherits.
+    /// Position at time `t` \[s\] as a joint computes it, not clamped (the
+    /// encoder checks samples a little past a knot too): within the
+    /// segment, the position of [`Self::eval`] bit for bit.
+    #[inline]
+    pub fn pos_at(&self, t: f64) -> f64 {
+        let p = Prepared::new(self);
+        p.pos(crate::poly32::tau(t - self.t0, p.dur32()))
+    }
+
+    /// The end state, which the next segment inherits (as a joint computes
+    /// it).
     pub fn end_state(&self) -> State {
-        let (q, dq, ddq) = self.eval_tau(1.0);
-        State {
-            p: q,
-            v: dq / self.dur,
-            a: ddq / (self.dur * self.dur),
-        }
+        Prepared::new(self).state(1.0)
     }
 }
 
@@ -598,7 +627,7 @@ mod one_pass_tests {
                     dq += seg.c[i] * db;
                     ddq += seg.c[i] * ddb;
                 }
-                let (a, b, c) = seg.eval_tau(tau);
+                let (a, b, c) = seg.eval_tau_f64(tau);
                 assert_eq!(
                     (a.to_bits(), b.to_bits(), c.to_bits()),
                     (q.to_bits(), dq.to_bits(), ddq.to_bits())
@@ -639,15 +668,16 @@ mod tests {
                 }
                 let s0 = seg.eval(0.0);
                 assert_eq!(s0.p, start.p);
+                // The joint's arithmetic carries v and a in f32.
                 assert!(
-                    (s0.v - start.v).abs() <= 1e-12,
+                    (s0.v - start.v).abs() <= 1e-6,
                     "k {k}: v {} vs {}",
                     s0.v,
                     start.v
                 );
                 if cont == Continuity::C2 {
                     assert!(
-                        (s0.a - start.a).abs() <= 1e-9,
+                        (s0.a - start.a).abs() <= 1e-5,
                         "k {k}: a {} vs {}",
                         s0.a,
                         start.a
@@ -656,9 +686,9 @@ mod tests {
                 for i in 1..20 {
                     let tau = i as f64 / 20.0;
                     let h = 1e-5;
-                    let (q, dq, ddq) = seg.eval_tau(tau);
-                    assert_eq!(q.to_bits(), seg.pos_tau(tau).to_bits());
-                    let (qp, qm) = (seg.pos_tau(tau + h), seg.pos_tau(tau - h));
+                    let (q, dq, ddq) = seg.eval_tau_f64(tau);
+                    assert_eq!(q.to_bits(), seg.pos_tau_f64(tau).to_bits());
+                    let (qp, qm) = (seg.pos_tau_f64(tau + h), seg.pos_tau_f64(tau - h));
                     assert!((dq - (qp - qm) / (2.0 * h)).abs() <= 1e-6, "k {k} τ {tau}");
                     assert!(
                         (ddq - (qp - 2.0 * q + qm) / (h * h)).abs() <= 1e-3,
@@ -756,7 +786,7 @@ mod tests {
                 let slow = law.ta > 0 && law.s0 == 0;
                 if cont == Continuity::C1 && !slow {
                     assert!(
-                        (s0.v - start.v).abs() <= 1e-9,
+                        (s0.v - start.v).abs() <= 1e-6,
                         "{law:?}: v {} vs {}",
                         s0.v,
                         start.v
@@ -764,7 +794,10 @@ mod tests {
                 }
                 for i in 0..=50 {
                     let tau = i as f64 / 50.0;
-                    assert_eq!(seg.eval_tau(tau).0.to_bits(), seg.pos_tau(tau).to_bits());
+                    assert_eq!(
+                        seg.eval_tau_f64(tau).0.to_bits(),
+                        seg.pos_tau_f64(tau).to_bits()
+                    );
                 }
             }
         }
@@ -818,7 +851,10 @@ mod tests {
                 for (i, c) in seg.c.iter_mut().enumerate().take(n) {
                     *c = 0.01 * (i as f64 + 1.0) * if i % 2 == 0 { 1.0 } else { -1.0 };
                 }
-                assert_eq!(seg.pos_tau(tau).to_bits(), seg.eval_tau(tau).0.to_bits());
+                assert_eq!(
+                    seg.pos_tau_f64(tau).to_bits(),
+                    seg.eval_tau_f64(tau).0.to_bits()
+                );
             }
         }
     }

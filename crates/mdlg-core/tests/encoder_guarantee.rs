@@ -145,7 +145,9 @@ fn joins_are_continuous_to_the_requested_order() {
 }
 
 /// Consecutive segments of every joint meet without a gap, with equal
-/// positions and velocities (and accelerations under C2).
+/// positions and velocities (and accelerations under C2): positions
+/// exactly, the derivatives to the joint's single precision (a few f32
+/// ulp: `mdlg_core::poly32`).
 fn assert_continuous(enc: &mdlg_core::encoder::Encoded, cont: Continuity) {
     let mut dec = StreamDecoder::new(enc.t0);
     dec.start(&enc.start);
@@ -162,12 +164,12 @@ fn assert_continuous(enc: &mdlg_core::encoder::Encoded, cont: Continuity) {
                 );
                 assert_eq!(a.p, b.p, "position jumps at row {i}");
                 assert!(
-                    (a.v - b.v).abs() <= 1e-9 * (1.0 + a.v.abs()),
+                    (a.v - b.v).abs() <= 2e-6 * (1.0 + a.v.abs()),
                     "velocity jumps at row {i}"
                 );
                 if cont == Continuity::C2 {
                     assert!(
-                        (a.a - b.a).abs() <= 1e-7 * (1.0 + a.a.abs()),
+                        (a.a - b.a).abs() <= 2e-5 * (1.0 + a.a.abs()),
                         "acceleration jumps at row {i}"
                     );
                 }

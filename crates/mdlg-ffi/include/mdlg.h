@@ -26,7 +26,7 @@
 /**
  * 64-bit words of an [`MdlgJoint`].
  */
-#define MDLG_JOINT_WORDS 672
+#define MDLG_JOINT_WORDS 688
 
 /**
  * Bytes of an [`MdlgJoint`] (the interpreter and its queue; checked at

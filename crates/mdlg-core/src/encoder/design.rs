@@ -53,6 +53,9 @@ pub(super) struct Scratch {
 #[derive(Default)]
 pub(super) struct Design {
     pub tau: Vec<f64>,
+    /// The same samples' τ as a joint computes it
+    /// ([`crate::poly32::tau`]): what the check evaluates at.
+    pub tau32: Vec<f32>,
     /// Basis values per sample (`nmax` terms); empty until a joint needs them.
     pub basis: Vec<[f64; MAX_COEFS]>,
     /// Basis values computed per sample (the leading columns of `basis`).
@@ -85,6 +88,10 @@ impl Design {
         self.law = law;
         self.tau.clear();
         self.tau.extend(t.iter().map(|&x| (x - t0) / dur));
+        let d32 = dur as f32;
+        self.tau32.clear();
+        self.tau32
+            .extend(t.iter().map(|&x| crate::poly32::tau(x - t0, d32)));
         self.basis.clear();
         self.leg.clear();
         self.cols = 0;

@@ -11,6 +11,7 @@ use super::params::{Effort, EncoderParams};
 use crate::bits::signed_eg_len;
 use crate::linalg::cholesky_solve;
 use crate::poly::{Law, Segment, State, MAX_BUBBLES, MAX_COEFS};
+use crate::poly32::Prepared;
 use crate::stream::{
     block_segment, Block, LearnedAtoms, StreamConfig, MAX_GOLOMB, MAX_STEP_EXP, MAX_WARP,
 };
@@ -261,13 +262,13 @@ impl<'a> Fitter<'a> {
         }
         let design = &self.designs[di];
         let within = residuals(
-            &design.tau,
+            &design.tau32,
             &q[iv.lo..iv.hi],
             &hold,
-            plain,
             self.tol,
             &mut self.scratch.y,
         );
+        let hold_bound = Prepared::new(&hold).rounding_bound();
         if (plain || pred.is_some()) && within {
             return Some(Choice {
                 block: Block {
@@ -300,6 +301,7 @@ impl<'a> Fitter<'a> {
             pred: pred.as_ref(),
             nmax,
             fast: self.fast,
+            hold_bound,
         };
         let mut best = fit.best(design, &self.scratch.y, q, &pull);
         if let Some(at) = self.atoms.filter(|a| usize::from(a.r) == r && plain) {
@@ -311,7 +313,9 @@ impl<'a> Fitter<'a> {
             let sc = &mut self.scratch;
             let samples = Samples {
                 tau: &design.tau,
+                tau32: &design.tau32,
                 q: &q[iv.lo..iv.hi],
+                hold_bound,
             };
             atom_basis(&at, r, samples.tau, &mut sc.abasis);
             let atoms = atom_blocks(&rules, &iv, samples, (&sc.abasis, &sc.y), &pull, &at);
@@ -354,37 +358,18 @@ impl<'a> Fitter<'a> {
     }
 }
 
-/// Fills `y` with the samples' residuals `q − hold` (`tau`, `q`: the
-/// interval's) and returns whether every one is within `tol`. `plain`: the
-/// hold is an unwarped extrapolation of its start state, evaluated here
-/// operation for operation as `hold.pos_tau(τ)` does.
-fn residuals(
-    tau: &[f64],
-    q: &[f64],
-    hold: &Segment,
-    plain: bool,
-    tol: f64,
-    y: &mut Vec<f64>,
-) -> bool {
+/// Fills `y` with the samples' residuals `q − hold` (`tau32`, `q`: the
+/// interval's), the hold evaluated as the joint does (at the joint's τ),
+/// and returns whether every one is within `tol`.
+fn residuals(tau32: &[f32], q: &[f64], hold: &Segment, tol: f64, y: &mut Vec<f64>) -> bool {
     y.clear();
+    let p = Prepared::new(hold);
     let mut within = true;
-    if plain {
-        let (start, dur) = (hold.start, hold.dur);
-        let (v0, a0) = (start.v * dur, start.a * dur * dur);
-        for (&tau, &qk) in tau.iter().zip(q) {
-            let base = start.p + v0 * tau + 0.5 * a0 * tau * tau;
-            y.push(qk - base);
-            if crate::math::abs(qk - base) > tol {
-                within = false;
-            }
-        }
-    } else {
-        for (&tau, &qk) in tau.iter().zip(q) {
-            let yk = qk - hold.pos_tau(tau);
-            y.push(yk);
-            if crate::math::abs(yk) > tol {
-                within = false;
-            }
+    for (&tau, &qk) in tau32.iter().zip(q) {
+        let yk = qk - p.pos(tau);
+        y.push(yk);
+        if crate::math::abs(yk) > tol {
+            within = false;
         }
     }
     within
@@ -399,11 +384,16 @@ struct Rules<'a> {
     atoms: Option<&'a LearnedAtoms>,
 }
 
-/// The samples a block must meet: normalised times and positions.
+/// The samples a block must meet: normalised times and positions, and the
+/// rounding bound of the residual targets (the inherited part evaluated as
+/// the joint does, [`Prepared::rounding_bound`]).
 #[derive(Clone, Copy)]
 struct Samples<'a> {
     tau: &'a [f64],
+    /// The joint's τ of the same samples ([`crate::poly32::tau`]).
+    tau32: &'a [f32],
     q: &'a [f64],
+    hold_bound: f64,
 }
 
 /// The soft pull of a block's end derivatives 1 ..= r towards the data's
@@ -427,6 +417,8 @@ struct BubbleFit<'a> {
     nmax: usize,
     /// Take the first passing number of terms.
     fast: bool,
+    /// The residual targets' rounding bound ([`Samples::hold_bound`]).
+    hold_bound: f64,
 }
 
 impl BubbleFit<'_> {
@@ -478,7 +470,9 @@ impl BubbleFit<'_> {
             };
             let samples = Samples {
                 tau: &design.tau,
+                tau32: &design.tau32,
                 q: &q[iv.lo..iv.hi],
+                hold_bound: self.hold_bound,
             };
             let cand = quantise_and_check(&self.rules, &fitted, samples, (&design.basis, y), iv);
             let passed = cand.is_some();
@@ -693,7 +687,6 @@ fn quantise_and_check(
             c[i] = blk.z[i] as f64 * step;
             csum += crate::math::abs(c[i]);
         }
-        let slack = ROUNDING_SLACK * (1.0 + csum + qmax);
         let mut seg = block_segment(
             cfg,
             &blk,
@@ -705,15 +698,20 @@ fn quantise_and_check(
         if let Some(ps) = pred {
             add_prediction(&mut seg, ps);
         }
+        // The joint evaluates `seg` in f32 and `y` came from the hold in
+        // f32: both rounding bounds, on top of the f64 pre-check's own.
+        let prepared = Prepared::new(&seg);
+        let slack =
+            ROUNDING_SLACK * (1.0 + csum + qmax) + prepared.rounding_bound() + samples.hold_bound;
         let ok = basis
             .iter()
             .zip(y)
-            .zip(samples.tau.iter().zip(samples.q))
+            .zip(samples.tau32.iter().zip(samples.q))
             .all(|((b, &yk), (&tau, &qk))| {
                 let f: f64 = c[..n].iter().zip(&b[..n]).map(|(c, v)| c * v).sum();
                 let e = crate::math::abs(f - yk);
                 e <= tol - slack
-                    || (e <= tol + slack && crate::math::abs(seg.pos_tau(tau) - qk) <= tol)
+                    || (e <= tol + slack && crate::math::abs(prepared.pos(tau) - qk) <= tol)
             });
         if !ok {
             continue;
@@ -729,8 +727,9 @@ fn quantise_and_check(
     None
 }
 
-/// Relative bound on the rounding difference between the fit's evaluation
-/// of a block and the joint's (a few ulp of each term, with a wide margin).
+/// Relative bound on the rounding of the fit's own f64 evaluation of a
+/// block (a few ulp of each term, with a wide margin); the joint's f32
+/// rounding is bounded separately ([`Prepared::rounding_bound`]).
 const ROUNDING_SLACK: f64 = 1e-12;
 
 /// Adds a prediction's coefficients to a residual block's segment, which

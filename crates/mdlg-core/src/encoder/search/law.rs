@@ -106,8 +106,8 @@ impl Session {
         for j in member_iter(row.members, self.cfg.joints) {
             row.ticks[j] = len as u32;
             let hold = Segment::hold(ka, dur, states[j], self.cfg.cont);
-            let holds = (lo..hi)
-                .all(|i| crate::math::abs(hold.pos_tau((t[i] - ka) / dur) - q[j][i]) <= self.p.tol);
+            let holds =
+                (lo..hi).all(|i| crate::math::abs(hold.pos_at(t[i]) - q[j][i]) <= self.p.tol);
             let iv = span.from(states[j]);
             let plain = if holds {
                 Some(Choice {
@@ -195,8 +195,7 @@ impl Session {
         let dur = span.kb - span.ka;
         let r = self.cfg.cont.order();
         let within = |seg: &Segment| {
-            (lo..hi)
-                .all(|i| crate::math::abs(seg.pos_tau((t[i] - ka) / dur) - q[j][i]) <= self.p.tol)
+            (lo..hi).all(|i| crate::math::abs(seg.pos_at(t[i]) - q[j][i]) <= self.p.tol)
         };
         let seg_of = |b: &Block| {
             let mut seg = block_segment(&self.cfg, b, None, None, (ka, dur), self.state[j]);
