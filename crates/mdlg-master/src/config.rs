@@ -95,10 +95,23 @@ pub struct MasterConfig {
     /// and the frames after it are usually held (the joint refuses them out
     /// of order), so four frames cover a burst without flooding the bus.
     pub window: u16,
-    /// Time sync period \[ns\]. Default 100 ms: the joints' clocks drift
-    /// by ≤ 200 ppm, 20 µs per period, well inside a 1 ms servo tick; the
-    /// syncs run at every multiple of the period on the master's clock.
+    /// Time sync period while the joints' clocks settle \[ns\]: the first
+    /// [`Self::sync_settle`] syncs after the master starts, and after each
+    /// new stream, go out this often. Default 100 ms: a joint's clock
+    /// drifts by ≤ 200 ppm, 20 µs per period, well inside a 1 ms servo tick,
+    /// until its rate is fitted.
     pub sync_period_ns: u64,
+    /// Syncs at [`Self::sync_period_ns`] before the period grows. Default
+    /// 16: a joint's clock fits its rate to its last 16 syncs
+    /// (`joint_sim::clock::WINDOW`), so by then every joint that heard them
+    /// has a fitted rate.
+    pub sync_settle: u8,
+    /// Longest sync period once settled \[ns\]: after the settling syncs the
+    /// period doubles at each sync up to this. Default 1 s: with the rate
+    /// fitted the clocks keep within a few µs of the master between syncs
+    /// (`circle --faults drift=200ppm`: README), and a sync costs about
+    /// 130 bits, most of MDLg's overhead on a long move.
+    pub sync_period_max_ns: u64,
     /// `Start` and `End` go out this many extra times after the first,
     /// [`Self::control_repeat_ns`] apart, against loss. Default 2.
     pub control_repeats: u8,
@@ -140,6 +153,8 @@ impl Default for MasterConfig {
             ack_timeout_ns: 20_000_000,
             window: 4,
             sync_period_ns: 100_000_000,
+            sync_settle: 16,
+            sync_period_max_ns: 1_000_000_000,
             control_repeats: 2,
             control_repeat_ns: 20_000_000,
             control_refresh_ns: 1_000_000_000,
@@ -160,6 +175,7 @@ impl MasterConfig {
     pub fn is_valid(&self) -> bool {
         let ps = self.path_stop;
         self.sync_period_ns > 0
+            && self.sync_period_max_ns >= self.sync_period_ns
             && self.window > 0
             && self.ack_timeout_ns > 0
             && self.control_refresh_ns > 0

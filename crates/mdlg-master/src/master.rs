@@ -287,6 +287,11 @@ pub struct Master {
     urgent: VecDeque<Transmit>,
     next_sync_ns: u64,
     sync_seq: u8,
+    /// Syncs left at the settling period, the period after the last sync,
+    /// and when the last went out \[ns\].
+    sync_settling: u8,
+    sync_gap_ns: u64,
+    last_sync_ns: Option<u64>,
     stream: Option<Stream>,
     online: Option<Online>,
     halt: Option<Halt>,
@@ -316,6 +321,9 @@ impl Master {
             urgent: VecDeque::new(),
             next_sync_ns: 0,
             sync_seq: 0,
+            sync_settling: cfg.sync_settle,
+            sync_gap_ns: cfg.sync_period_ns,
+            last_sync_ns: None,
             stream: None,
             online: None,
             halt: None,
@@ -492,6 +500,13 @@ impl Master {
     }
 
     fn reset_for_stream(&mut self) {
+        // The joints' clocks settle again (one may have rebooted or joined):
+        // fast syncs from one settling period after the last.
+        self.sync_settling = self.cfg.sync_settle;
+        self.sync_gap_ns = self.cfg.sync_period_ns;
+        if let Some(l) = self.last_sync_ns {
+            self.next_sync_ns = self.next_sync_ns.min(l + self.cfg.sync_period_ns);
+        }
         self.halt = None;
         self.faults = [Fault::None; MAX_JOINTS];
         self.plan.retain(|_, p| p.kind == TxKind::TimeSync);
@@ -756,30 +771,45 @@ impl Master {
         }
     }
 
-    /// Plans every time sync (and the control refresh that follows it)
-    /// due by `now_ns`.
+    /// Plans every time sync due by `now_ns`, and the control refresh once
+    /// it is due (on its own period, not the syncs': they grow apart).
     fn plan_syncs(&mut self, now_ns: u64) {
         while self.next_sync_ns <= now_ns {
             let t = self.next_sync_ns;
             let f = self.sync_frame(t);
             self.schedule(t, f, None, TxKind::TimeSync);
             self.sync_seq = self.sync_seq.wrapping_add(1);
-            self.next_sync_ns += self.cfg.sync_period_ns;
-            let refresh = self
-                .stream
-                .as_ref()
-                .is_some_and(|s| t > 0 && t >= s.next_refresh_ns);
-            if refresh {
-                let at = t + self.cfg.control_refresh_offset_ns;
-                let f = control(Command::Start, self.start_us());
-                self.schedule(at, f, None, TxKind::Start);
-                let s = self.stream.as_mut().expect("stream");
-                s.next_refresh_ns =
-                    t - t % self.cfg.control_refresh_ns + self.cfg.control_refresh_ns;
-                if s.complete && t > s.last_segment_ns {
-                    let f = control(Command::End, (t / 1000) as u32);
-                    self.schedule(at, f, None, TxKind::End);
-                }
+            self.last_sync_ns = Some(t);
+            self.sync_gap_ns = if self.sync_settling > 0 {
+                self.sync_settling -= 1;
+                self.cfg.sync_period_ns
+            } else {
+                (self.sync_gap_ns * 2).min(self.cfg.sync_period_max_ns)
+            };
+            self.next_sync_ns += self.sync_gap_ns;
+        }
+        let due = self
+            .stream
+            .as_ref()
+            .filter(|s| s.next_refresh_ns <= now_ns)
+            .map(|s| s.next_refresh_ns);
+        if let Some(t) = due {
+            // Clear of the syncs: a control frame queued at a sync instant
+            // would delay the sync and spoil its stamp.
+            let off = self.cfg.control_refresh_offset_ns;
+            let near = |x: u64| x.abs_diff(t) < off;
+            let at = if self.last_sync_ns.is_some_and(near) || near(self.next_sync_ns) {
+                t + off
+            } else {
+                t
+            };
+            let f = control(Command::Start, self.start_us());
+            self.schedule(at, f, None, TxKind::Start);
+            let s = self.stream.as_mut().expect("stream");
+            s.next_refresh_ns = t - t % self.cfg.control_refresh_ns + self.cfg.control_refresh_ns;
+            if s.complete && t > s.last_segment_ns {
+                let f = control(Command::End, (t / 1000) as u32);
+                self.schedule(at, f, None, TxKind::End);
             }
         }
     }
@@ -1168,6 +1198,9 @@ impl Master {
         }
         if let Some(f) = self.online_flush_ns() {
             t = t.min(f);
+        }
+        if let Some(s) = &self.stream {
+            t = t.min(s.next_refresh_ns);
         }
         if let Some(h) = &self.halt {
             if h.sent < self.cfg.halt_repeats {

@@ -76,7 +76,20 @@ fn frames_go_out_in_order_and_a_refused_frame_goes_again_first() {
         .iter()
         .filter(|(_, _, k)| *k == TxKind::TimeSync)
         .count();
-    assert_eq!(syncs as u64, 4_000_000_000 / cfg.sync_period_ns);
+    // The settling syncs at the short period, then doubling gaps up to the
+    // long one, over the 4 s drained.
+    let mut want = 0u64;
+    let (mut t, mut gap) = (0u64, cfg.sync_period_ns);
+    while t < 4_000_000_000 {
+        want += 1;
+        gap = if want <= u64::from(cfg.sync_settle) {
+            cfg.sync_period_ns
+        } else {
+            (gap * 2).min(cfg.sync_period_max_ns)
+        };
+        t += gap;
+    }
+    assert_eq!(syncs as u64, want);
     // Refusals delay planned frames but keep the set and the order (no
     // joint acknowledges here, so go-back-N resends run all along; when
     // depends on when frames went, so they are left out).
