@@ -122,12 +122,26 @@ fn main() -> Result<()> {
     if cli.json {
         bar.set_draw_target(indicatif::ProgressDrawTarget::hidden());
     }
-    let mut runs = Vec::new();
-    for m in methods {
-        bar.set_message(m.name());
-        runs.push(experiment::run(&setup, m)?);
-        bar.inc(1);
-    }
+    // The methods are independent runs (each its own bus, joints and arm,
+    // seeded alike): one thread each, collected in report order.
+    bar.set_message("running");
+    let runs = std::thread::scope(|sc| {
+        let handles: Vec<_> = methods
+            .iter()
+            .map(|&m| {
+                let (setup, bar) = (&setup, &bar);
+                sc.spawn(move || {
+                    let r = experiment::run(setup, m);
+                    bar.inc(1);
+                    r
+                })
+            })
+            .collect();
+        handles
+            .into_iter()
+            .map(|h| h.join().expect("a method's run panicked"))
+            .collect::<anyhow::Result<Vec<_>>>()
+    })?;
     bar.finish_and_clear();
     let report = output::Report::new(&setup, &runs, &cli.faults);
     std::fs::create_dir_all(&cli.out).with_context(|| format!("creating {}", cli.out.display()))?;
