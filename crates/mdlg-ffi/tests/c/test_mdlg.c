@@ -76,6 +76,9 @@ static uint32_t fnv1a(uint32_t h, const uint8_t *b, size_t n) {
 uint32_t mdlg_counter(void);   /* m4f/startup.c: a count-down timer */
 uint32_t mdlg_calibrate(void); /* its counts for 200001 instructions */
 static uint32_t tick_worst, frame_worst;
+/* Worst per received frame by kind: segment (0x100), time sync (0x020),
+ * other. */
+static uint32_t seg_worst, sync_worst, other_worst;
 static uint64_t tick_sum_all;
 static uint32_t ticks_timed;
 #endif
@@ -116,6 +119,13 @@ static void playback(void) {
 #ifdef MDLG_COUNT_INSTRUCTIONS
                 c = c0 - mdlg_counter();
                 if (c > frame_worst) frame_worst = c;
+                if (id == 0x100u) {
+                    if (c > seg_worst) seg_worst = c;
+                } else if (id == 0x020u) {
+                    if (c > sync_worst) sync_worst = c;
+                } else if (c > other_worst) {
+                    other_worst = c;
+                }
 #endif
                 if (st != MDLG_STATUS_OK) rejected++;
             }
@@ -306,6 +316,9 @@ int main(void) {
         printf("instructions per tick per joint: mean %u, worst %u; per frame per joint: worst %u\n",
                (unsigned)(tick_sum_all * 200001u / cal / ticks_timed),
                (unsigned)(tick_worst * 200001u / cal), (unsigned)(frame_worst * 200001u / cal));
+        printf("per frame per joint, worst: segment %u, time sync %u, control %u\n",
+               (unsigned)(seg_worst * 200001u / cal), (unsigned)(sync_worst * 200001u / cal),
+               (unsigned)(other_worst * 200001u / cal));
     }
 #endif
     printf("%u passed, %u failed\n", passed, failed);
