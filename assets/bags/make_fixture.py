@@ -12,7 +12,9 @@ Topics:
   the same motion as one planned trajectory, a point every 10 ms, header
   stamp zero ("start now").
 
-Needs `pip install mcap-ros2-support ruckig zstandard`; no ROS install.
+Needs `pip install ruckig==0.19.4 mcap==1.6.0 mcap-ros2-support==0.6.0
+zstandard==0.26.0` (the versions that wrote the committed file: the writer
+stamps its version into it); no ROS install.
 Run from the repository's root: python3 assets/bags/make_fixture.py
 """
 
