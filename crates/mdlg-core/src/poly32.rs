@@ -377,40 +377,46 @@ impl Prepared {
 #[inline]
 fn endpoint<const DERIV: bool>(r: usize, e: usize, t: f32) -> (f32, f32, f32) {
     let w = 1.0 - t;
-    let d = |f: &dyn Fn() -> (f32, f32)| if DERIV { f() } else { (0.0, 0.0) };
+    // The derivatives only when asked (the position alone is what the
+    // encoder's check evaluates).
+    macro_rules! d {
+        ($a:expr, $b:expr) => {
+            if DERIV {
+                ($a, $b)
+            } else {
+                (0.0, 0.0)
+            }
+        };
+    }
     match (r, e) {
         (0, _) => (t, 1.0, 0.0),
         (1, 0) => {
-            let (a, b) = d(&|| (6.0 * t * w, 6.0 - 12.0 * t));
+            let (a, b) = d!(6.0 * t * w, 6.0 - 12.0 * t);
             (t * t * (3.0 - 2.0 * t), a, b)
         }
         (1, _) => {
             const S: f32 = 6.75;
-            let (a, b) = d(&|| (S * t * (3.0 * t - 2.0), S * (6.0 * t - 2.0)));
+            let (a, b) = d!(S * t * (3.0 * t - 2.0), S * (6.0 * t - 2.0));
             (-S * t * t * w, a, b)
         }
         (_, 0) => {
-            let (a, b) = d(&|| (30.0 * t * t * w * w, 60.0 * t * w * (1.0 - 2.0 * t)));
+            let (a, b) = d!(30.0 * t * t * w * w, 60.0 * t * w * (1.0 - 2.0 * t));
             (t * t * t * (10.0 + t * (-15.0 + 6.0 * t)), a, b)
         }
         (_, 1) => {
             const S: f32 = 81.0 / 16.0;
-            let (a, b) = d(&|| {
-                (
-                    -S * t * t * (5.0 * t - 6.0) * (3.0 * t - 2.0),
-                    12.0 * S * t * (5.0 * t - 2.0) * w,
-                )
-            });
+            let (a, b) = d!(
+                -S * t * t * (5.0 * t - 6.0) * (3.0 * t - 2.0),
+                12.0 * S * t * (5.0 * t - 2.0) * w
+            );
             (-S * t * t * t * w * (4.0 - 3.0 * t), a, b)
         }
         (_, _) => {
             const S: f32 = (0.5 / 0.01728) as f32;
-            let (a, b) = d(&|| {
-                (
-                    -S * t * t * (5.0 * t - 3.0) * w,
-                    2.0 * S * t * (3.0 + t * (-12.0 + 10.0 * t)),
-                )
-            });
+            let (a, b) = d!(
+                -S * t * t * (5.0 * t - 3.0) * w,
+                2.0 * S * t * (3.0 + t * (-12.0 + 10.0 * t))
+            );
             (S * t * t * t * w * w, a, b)
         }
     }
