@@ -213,24 +213,10 @@ struct JointTrajectory {
 }
 
 /// The `ros2msg` schema text of `sensor_msgs/msg/JointState` with its
-/// dependencies, as rosbag2 stores it.
-const JOINT_STATE_SCHEMA: &str = "std_msgs/Header header
-
-string[] name
-float64[] position
-float64[] velocity
-float64[] effort
-
-================================================================================
-MSG: std_msgs/Header
-builtin_interfaces/Time stamp
-string frame_id
-
-================================================================================
-MSG: builtin_interfaces/Time
-int32 sec
-uint32 nanosec
-";
+/// dependencies, as rosbag2 stores it (the fixture's script writes with the
+/// same file).
+const JOINT_STATE_SCHEMA: &str =
+    include_str!("../assets/bags/schemas/sensor_msgs-msg-JointState.msg");
 
 /// One message's samples: `(time, names, positions)` per point.
 type Points<'a> = Vec<(Time, Time, &'a [String], &'a [f64])>;

@@ -19,56 +19,17 @@ Run from the repository's root: python3 assets/bags/make_fixture.py
 """
 
 import math
+import pathlib
 import random
 
 from mcap_ros2.writer import Writer
 from ruckig import InputParameter, Result, Ruckig, Synchronization, Trajectory
 
-JOINT_STATE = """std_msgs/Header header
-
-string[] name
-float64[] position
-float64[] velocity
-float64[] effort
-
-================================================================================
-MSG: std_msgs/Header
-builtin_interfaces/Time stamp
-string frame_id
-
-================================================================================
-MSG: builtin_interfaces/Time
-int32 sec
-uint32 nanosec
-"""
-
-JOINT_TRAJECTORY = """std_msgs/Header header
-string[] joint_names
-JointTrajectoryPoint[] points
-
-================================================================================
-MSG: std_msgs/Header
-builtin_interfaces/Time stamp
-string frame_id
-
-================================================================================
-MSG: builtin_interfaces/Time
-int32 sec
-uint32 nanosec
-
-================================================================================
-MSG: trajectory_msgs/JointTrajectoryPoint
-float64[] positions
-float64[] velocities
-float64[] accelerations
-float64[] effort
-builtin_interfaces/Duration time_from_start
-
-================================================================================
-MSG: builtin_interfaces/Duration
-int32 sec
-uint32 nanosec
-"""
+SCHEMAS = pathlib.Path(__file__).parent / "schemas"
+# The ros2msg definitions (each with its dependencies, as rosbag2 stores
+# them); src/bag.rs writes JointState with the same file.
+JOINT_STATE = (SCHEMAS / "sensor_msgs-msg-JointState.msg").read_text()
+JOINT_TRAJECTORY = (SCHEMAS / "trajectory_msgs-msg-JointTrajectory.msg").read_text()
 
 NAMES = [f"joint_{i}" for i in range(1, 7)]
 T0_NS = 1_765_000_000 * 1_000_000_000  # an epoch start (December 2025)
