@@ -24,7 +24,8 @@ const RATE_GAIN: f64 = 0.2;
 /// Sync state.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SyncClock {
-    samples: [(f64, f64); WINDOW],
+    /// (local, master) \[ns\] of the last syncs, in arrival order.
+    samples: [(u64, u64); WINDOW],
     len: usize,
     head: usize,
     rate: f64,
@@ -33,8 +34,7 @@ pub struct SyncClock {
     synced: bool,
     /// Last prediction error \[ns\].
     last_error_ns: f64,
-    /// Local time of the newest sample \[ns\] (its `samples` entry as an
-    /// integer).
+    /// Local time of the newest sample \[ns\].
     newest_local_ns: u64,
 }
 
@@ -48,7 +48,7 @@ impl SyncClock {
     /// A clock that reads local time until the first sync.
     pub fn new() -> Self {
         Self {
-            samples: [(0.0, 0.0); WINDOW],
+            samples: [(0, 0); WINDOW],
             len: 0,
             head: 0,
             rate: 1.0,
@@ -87,39 +87,56 @@ impl SyncClock {
         d as f64 * self.rate + self.offset
     }
 
-    fn sample(&self, i: usize) -> (f64, f64) {
-        // i = 0 is the oldest.
+    /// Sample `i` (0 is the oldest) relative to the oldest, \[ns\].
+    fn rel(&self, i: usize) -> (i128, i128) {
+        let (l0, m0) = self.sample(0);
+        let (l, m) = self.sample(i);
+        (
+            i128::from(l) - i128::from(l0),
+            i128::from(m) - i128::from(m0),
+        )
+    }
+
+    fn sample(&self, i: usize) -> (u64, u64) {
         self.samples[(self.head + WINDOW - self.len + i) % WINDOW]
     }
 
     /// A sync message with master time `master_ns` received at `local_ns`.
+    ///
+    /// The hull and the choice of its edge are exact integer arithmetic
+    /// (times relative to the oldest sample, products in i128): a joint's
+    /// MCU does them without software f64, and only the chosen edge's
+    /// slope and the offset are f64.
     pub fn sync(&mut self, master_ns: u64, local_ns: u64) {
-        let (m, l) = (master_ns as f64, local_ns as f64);
         if self.synced {
             let (lp, _) = self.samples[(self.head + WINDOW - 1) % WINDOW];
-            if l.is_nan() || l <= lp {
+            if local_ns <= lp {
                 return;
             }
-            self.last_error_ns = m - self.master_ns(local_ns);
+            self.last_error_ns = master_ns as f64 - self.master_ns(local_ns);
         }
-        self.samples[self.head] = (l, m);
+        self.samples[self.head] = (local_ns, master_ns);
         self.newest_local_ns = local_ns;
         self.head = (self.head + 1) % WINDOW;
         self.len = (self.len + 1).min(WINDOW);
         self.synced = true;
-        let (l0, _) = self.samples[(self.head + WINDOW - 1) % WINDOW];
         // The feasible lines with the least total gap are edges of the
         // samples' upper hull (Andrew's monotone chain; the samples are in
-        // time order): O(n) for the hull, O(n) per edge for the gap.
+        // time order): O(n) for the hull, O(1) per edge for the gap from
+        // the samples' sums.
         let mut hull = [0usize; WINDOW];
         let mut h = 0usize;
+        let (mut sum_l, mut sum_m) = (0i128, 0i128);
         for k in 0..self.len {
-            let (lk, mk) = self.sample(k);
+            let (lk, mk) = self.rel(k);
+            sum_l += lk;
+            sum_m += mk;
             while h >= 2 {
-                let (l1, m1) = self.sample(hull[h - 2]);
-                let (l2, m2) = self.sample(hull[h - 1]);
-                // Drop the middle point unless it turns clockwise (stays above).
-                if (l2 - l1) * (mk - m1) - (m2 - m1) * (lk - l1) >= 0.0 {
+                let (l1, m1) = self.rel(hull[h - 2]);
+                let (l2, m2) = self.rel(hull[h - 1]);
+                // Drop the middle point unless it turns clockwise (stays
+                // above).
+                if !clockwise((l1, m1), (l2, m2), (lk, mk)) {
                     h -= 1;
                 } else {
                     break;
@@ -128,28 +145,47 @@ impl SyncClock {
             hull[h] = k;
             h += 1;
         }
-        let mut fit: Option<(f64, f64, f64)> = None; // (gap, rate, offset at l0)
+        let n = self.len as i128;
+        // (gap·span, span, rise) of the best edge: the line through it lies
+        // on or above every sample, and its total gap Σ (line − m) is
+        // n·ma − Σm + (rise/span)·(Σl − n·la).
+        let mut best: Option<(i128, i128, i128)> = None;
         for e in 1..h {
-            let (la, ma) = self.sample(hull[e - 1]);
-            let (lb, mb) = self.sample(hull[e]);
-            if lb - la < 1e6 {
+            let (la, ma) = self.rel(hull[e - 1]);
+            let (lb, mb) = self.rel(hull[e]);
+            let (span, rise) = (lb - la, mb - ma);
+            // At least 1 ms apart, and a rate within ±1000 ppm.
+            let in_range = match (
+                rise.checked_mul(1000),
+                span.checked_mul(999),
+                span.checked_mul(1001),
+            ) {
+                (Some(r), Some(lo), Some(hi)) => (lo..=hi).contains(&r),
+                _ => false,
+            };
+            if span < 1_000_000 || !in_range {
                 continue;
             }
-            let r = (mb - ma) / (lb - la);
-            if !(0.999..=1.001).contains(&r) {
+            let Some(g) = (n * ma - sum_m).checked_mul(span).and_then(|a| {
+                rise.checked_mul(sum_l - n * la)
+                    .and_then(|b| a.checked_add(b))
+            }) else {
                 continue;
-            }
-            let gap: f64 = (0..self.len)
-                .map(|k| {
-                    let (lk, mk) = self.sample(k);
-                    ma + r * (lk - la) - mk
-                })
-                .sum();
-            if fit.is_none_or(|f| gap < f.0) {
-                fit = Some((gap, r, ma + r * (l0 - la)));
+            };
+            let better = match best {
+                None => true,
+                // g/span < bg/bspan, both spans positive.
+                Some((bg, bspan, _)) => match (g.checked_mul(bspan), bg.checked_mul(span)) {
+                    (Some(x), Some(y)) => x < y,
+                    _ => (g as f64 / span as f64) < (bg as f64 / bspan as f64),
+                },
+            };
+            if better {
+                best = Some((g, span, rise));
             }
         }
-        if let Some((_, r, _)) = fit {
+        if let Some((_, span, rise)) = best {
+            let r = rise as f64 / span as f64;
             // The hull edge's slope is noisy when its two samples are close:
             // low-pass it (the drift of a crystal changes slowly).
             self.rate = if self.fitted {
@@ -159,14 +195,29 @@ impl SyncClock {
             };
             self.fitted = true;
         }
-        // Offset: the upper envelope (least-delayed sample) under that rate.
+        // Offset: the upper envelope (least-delayed sample) under that rate,
+        // at the newest sample's local time. `m − r·l` is greatest at a
+        // vertex of the upper hull, so only those are evaluated.
         let r = self.rate;
-        self.offset = (0..self.len)
-            .map(|i| {
+        let l0 = local_ns as f64;
+        self.offset = hull[..h]
+            .iter()
+            .map(|&i| {
                 let (li, mi) = self.sample(i);
-                mi + (l0 - li) * r
+                mi as f64 + (l0 - li as f64) * r
             })
             .fold(f64::NEG_INFINITY, f64::max);
+    }
+}
+
+/// Whether `a → b → c` turns clockwise (`b` lies strictly above the chord
+/// `a–c`): exact in i128, and in f64 for differences so large (beyond 2⁶³
+/// ns apart, from a corrupt master time) that the products overflow.
+fn clockwise(a: (i128, i128), b: (i128, i128), c: (i128, i128)) -> bool {
+    let (x1, y1, x2, y2) = (b.0 - a.0, b.1 - a.1, c.0 - a.0, c.1 - a.1);
+    match (x1.checked_mul(y2), y1.checked_mul(x2)) {
+        (Some(p), Some(q)) => p < q,
+        _ => (x1 as f64) * (y2 as f64) < (y1 as f64) * (x2 as f64),
     }
 }
 
@@ -197,5 +248,40 @@ mod tests {
             // The error floor is the least delay among the window's syncs.
             assert!(worst < 5_000.0, "{drift_ppm} ppm: {worst} ns");
         }
+    }
+
+    /// Master times anywhere in u64 (a corrupt or hostile master) give a
+    /// finite clock or none, never a panic or overflow.
+    #[test]
+    fn extreme_master_times_do_not_overflow() {
+        let mut c = SyncClock::new();
+        let mut x = 7u64;
+        for k in 1..200u64 {
+            x = x.wrapping_mul(6_364_136_223_846_793_005).wrapping_add(1);
+            let master = match k % 4 {
+                0 => u64::MAX - k,
+                1 => x,
+                2 => k * 1_000_000,
+                _ => x >> 1,
+            };
+            c.sync(master, k * 100_000_000);
+            assert!(c.rate().is_finite());
+            assert!(c.master_ns(k * 100_000_000 + 1).is_finite());
+        }
+    }
+
+    /// On exact samples (no delay) the fit is exact: the edge chosen in
+    /// integers has the master's rate.
+    #[test]
+    fn exact_samples_give_the_exact_rate() {
+        let mut c = SyncClock::new();
+        for k in 0..40u64 {
+            // 100 ppm fast master: master = 1.0001 · local.
+            let local = 5_000_000_000 + k * 50_000_000;
+            c.sync(local + local / 10_000, local);
+        }
+        assert!((c.rate() - 1.0001).abs() < 1e-9, "{}", c.rate());
+        let l = 5_000_000_000 + 40 * 50_000_000;
+        assert!((c.master_ns(l) - (l + l / 10_000) as f64).abs() < 2.0);
     }
 }

@@ -27,6 +27,14 @@
 //! jumps, and the fault goes to the master in a status frame at once. `Resume` clears a stopped joint,
 //! which then waits for a new stream (a new start record in frame 0).
 //!
+//! Frames are cheap to take: a segment frame is checked whole when it
+//! arrives (one pass over its bits, integers only: sequence, every row's
+//! syntax, room in the queue, the atoms it needs), accepted or refused with
+//! an [`RxError`], and kept; its rows become segments one per
+//! [`Interpreter::tick`] (this joint's own only), or at once when playback
+//! needs the next segment before that. Accepted means accepted: the
+//! status frame acknowledges it, and its rows decode without error.
+//!
 //! Learned atoms: a setup transfer (`0x080`, content
 //! [`SETUP_LEARNED_ATOMS`]) is reassembled, checked (CRC-32, then
 //! [`LearnedAtoms::from_bytes`]) and kept across streams until another
@@ -41,9 +49,11 @@ use mdlg_core::math::abs;
 use mdlg_core::poly::{Segment, State};
 use mdlg_core::poly32::Prepared;
 use mdlg_core::stream::{
-    usable_atoms, LearnedAtoms, StreamDecoder, StreamError, MAX_JOINTS, SETUP_LEARNED_ATOMS,
+    usable_atoms, JointDecoder, LearnedAtoms, Row, StreamError, SETUP_LEARNED_ATOMS,
 };
-use mdlg_wire::msg::{decode, encode, Command, DecodeError, Fault, Message, SegmentReader, Status};
+use mdlg_wire::msg::{
+    decode, encode, Command, DecodeError, Fault, FrameRows, Message, SegmentReader, Status,
+};
 use mdlg_wire::setup::{Progress, SetupError, SetupReader};
 use mdlg_wire::FdFrame;
 
@@ -231,11 +241,15 @@ impl Current {
     }
 }
 
+/// Accepted segment frames whose rows are not decoded yet (beyond these,
+/// the oldest is decoded at once to make room).
+pub const PENDING_FRAMES: usize = 4;
+
 /// The state a refused first frame of a new stream must leave as it was.
 #[derive(Debug, Clone)]
 struct Snapshot {
     reader: SegmentReader,
-    dec: StreamDecoder,
+    dec: JointDecoder,
     current: Option<Current>,
     mode: Mode,
     start_at_us: Option<u32>,
@@ -250,8 +264,14 @@ struct Snapshot {
 pub struct Interpreter<const N: usize> {
     cfg: Config,
     reader: SegmentReader,
-    dec: StreamDecoder,
+    dec: JointDecoder,
     queue: Deque<Segment, N>,
+    /// Accepted frames with rows left to decode, oldest first.
+    pending: Deque<FrameRows, PENDING_FRAMES>,
+    /// This joint's segments in `pending`.
+    pending_own: usize,
+    /// The row being decoded (reused: a row is about 1 kB).
+    row: Row,
     current: Option<Current>,
     mode: Mode,
     fault: Fault,
@@ -300,8 +320,11 @@ impl<const N: usize> Interpreter<N> {
         Self {
             cfg,
             reader: SegmentReader::new(),
-            dec: StreamDecoder::new(0.0),
+            dec: JointDecoder::new(cfg.joint, 0.0),
             queue: Deque::new(),
+            pending: Deque::new(),
+            pending_own: 0,
+            row: Row::default(),
             current: None,
             mode: Mode::Idle,
             fault: Fault::None,
@@ -340,9 +363,10 @@ impl<const N: usize> Interpreter<N> {
         self.fault
     }
 
-    /// Segments queued (not counting the one playing).
+    /// Segments queued, not counting the one playing (decoded, and in
+    /// accepted frames still to decode).
     pub fn queued(&self) -> usize {
-        self.queue.len()
+        self.queue.len() + self.pending_own
     }
 
     /// The next segment frame sequence number this joint accepts (every
@@ -542,7 +566,7 @@ impl<const N: usize> Interpreter<N> {
         }
     }
 
-    /// Reads one segment frame into the queue (all or nothing).
+    /// Checks one segment frame and keeps it for decoding (all or nothing).
     fn read_segments(&mut self, s: &mdlg_wire::msg::Segments<'_>) -> Result<(), RxError> {
         if matches!(self.mode, Mode::Stopping | Mode::Stopped) {
             // A stopped joint ignores the rest of the old stream.
@@ -554,10 +578,53 @@ impl<const N: usize> Interpreter<N> {
             return Ok(());
         }
         let stream_cfg = self.stream_config(s)?;
-        self.check_room(s, stream_cfg.as_ref())?;
-        let taken = self.take_rows(s);
+        // One pass over the frame: its syntax, this joint's segments in it
+        // (rows carry only the joints whose segments end at their start),
+        // and whether every atom block is playable.
+        let joint = usize::from(self.cfg.joint);
+        let mut mine = 0usize;
+        let mut atoms_err = None;
+        let held = self.atoms.as_ref();
+        let checked = self.reader.check_with(s, &mut self.row, |row| {
+            mine += usize::from(row.members >> joint & 1);
+            if let Some(c) = &stream_cfg {
+                if let Err(e) = usable_atoms(c, row, held) {
+                    atoms_err = atoms_err.or(Some(e));
+                }
+            }
+        })?;
+        if let Some(e) = atoms_err {
+            return Err(RxError::Decode(DecodeError::Stream(e)));
+        }
+        let free = N - self.queued();
+        if mine > free {
+            return Err(RxError::QueueFull { free, rows: mine });
+        }
+        if self.pending.is_full() {
+            // Make room: decode the oldest frame's rows now.
+            let n = self.pending.front().map_or(0, |f| f.rows_left());
+            for _ in 0..n {
+                self.decode_row();
+            }
+        }
+        let rows = self.reader.commit(checked)?;
+        if let Some(st) = rows.start() {
+            // Checked: the stream has this joint.
+            self.dec
+                .start(st)
+                .map_err(|e| RxError::Decode(DecodeError::Stream(e)))?;
+            self.reference = self.dec.state();
+            self.have_reference = true;
+            if self.mode == Mode::Idle || self.mode == Mode::Finished {
+                self.mode = Mode::Ready;
+            }
+        }
+        if rows.rows_left() > 0 {
+            // Room was made above.
+            let _ = self.pending.push_back(rows);
+            self.pending_own += mine;
+        }
         self.underrun_at = self.coverage() - self.stop_margin;
-        taken?;
         if self.mode == Mode::Ready && self.start_at_us.is_some() {
             self.mode = Mode::Playing;
         }
@@ -592,81 +659,57 @@ impl<const N: usize> Interpreter<N> {
         Ok(stream_cfg)
     }
 
-    /// Checks, before any row is taken, that every atom block of the frame
-    /// is playable and that this joint's segments in it (rows carry only
-    /// the joints whose segments end at their start) fit the queue.
-    fn check_room(
-        &mut self,
-        s: &mdlg_wire::msg::Segments<'_>,
-        stream_cfg: Option<&mdlg_core::stream::StreamConfig>,
-    ) -> Result<(), RxError> {
-        let joint = usize::from(self.cfg.joint);
-        let mut mine = 0usize;
-        let mut atoms_err = None;
-        let held = self.atoms.as_ref();
-        self.reader.peek(s, |row| {
-            mine += usize::from(row.members >> joint & 1);
-            if let Some(c) = stream_cfg {
-                if let Err(e) = usable_atoms(c, row, held) {
-                    atoms_err = atoms_err.or(Some(e));
-                }
+    /// Decodes the next row of the oldest pending frame, queueing this
+    /// joint's segment if it is a member (room was counted when the frame
+    /// was accepted).
+    fn decode_row(&mut self) {
+        let Some(cfg) = self.dec.config().copied() else {
+            return;
+        };
+        let members = self.dec.schedule().members();
+        let Some(frame) = self.pending.front_mut() else {
+            return;
+        };
+        let read = frame.next_row(&cfg, members, &mut self.row);
+        if frame.rows_left() == 0 {
+            self.pending.pop_front();
+        }
+        let seg = match read {
+            None => return,
+            Some(Ok(())) => self.dec.row(&self.row, self.atoms.as_ref()),
+            Some(Err(e)) => Err(e),
+        };
+        match seg {
+            Ok(Some(seg)) => {
+                self.pending_own = self.pending_own.saturating_sub(1);
+                let _ = self.queue.push_back(seg);
             }
-        })?;
-        if let Some(e) = atoms_err {
-            return Err(RxError::Decode(DecodeError::Stream(e)));
+            Ok(None) => {}
+            Err(_) => {
+                // Cannot happen (the frame was checked with this schedule
+                // and configuration); if it did, what was decoded plays
+                // and an underrun stop follows.
+                self.pending.clear();
+                self.pending_own = 0;
+                let own = self
+                    .queue
+                    .back()
+                    .map_or(f64::NEG_INFINITY, |l| l.t0 + l.dur);
+                self.underrun_at = self.underrun_at.min(own - self.stop_margin);
+            }
         }
-        let free = N - self.queue.len();
-        if mine > free {
-            return Err(RxError::QueueFull { free, rows: mine });
-        }
-        Ok(())
     }
 
-    /// Reads the frame's start record (if any) and rows, queueing this
-    /// joint's segments (room checked by [`Self::check_room`]).
-    fn take_rows(&mut self, s: &mdlg_wire::msg::Segments<'_>) -> Result<(), RxError> {
-        let joint = usize::from(self.cfg.joint);
-        let Self {
-            reader,
-            dec,
-            queue,
-            mode,
-            reference,
-            have_reference,
-            atoms,
-            ..
-        } = self;
-        let atoms = atoms.as_ref();
-        let mut row_err = None;
-        // Both callbacks advance the one decoder, one after the other.
-        let dec = core::cell::RefCell::new(dec);
-        reader.read(
-            s,
-            |st| {
-                let mut dec = dec.borrow_mut();
-                dec.start(st);
-                *reference = dec.states()[joint];
-                *have_reference = true;
-                if *mode == Mode::Idle || *mode == Mode::Finished {
-                    *mode = Mode::Ready;
-                }
-            },
-            |row| {
-                let mut segs = [Segment::hold(0.0, 1.0, State::default(), row_cont()); MAX_JOINTS];
-                match dec.borrow_mut().row_with(row, atoms, &mut segs) {
-                    // Capacity was checked above.
-                    Ok(m) => {
-                        if m >> joint & 1 == 1 {
-                            let _ = queue.push_back(segs[joint]);
-                        }
-                    }
-                    Err(e) => row_err = Some(e),
-                }
-            },
-        )?;
-        match row_err {
-            Some(e) => Err(RxError::Decode(DecodeError::Stream(e))),
-            None => Ok(()),
+    /// The next segment to play: queued, or decoded now from a pending frame.
+    fn next_segment(&mut self) -> Option<Segment> {
+        loop {
+            if let Some(s) = self.queue.pop_front() {
+                return Some(s);
+            }
+            if self.pending.is_empty() {
+                return None;
+            }
+            self.decode_row();
         }
     }
 
@@ -674,7 +717,7 @@ impl<const N: usize> Interpreter<N> {
     /// with an empty queue (idle or finished): a few hundred bytes rather
     /// than a copy of the interpreter and its queue on the stack.
     fn snapshot(&self) -> Snapshot {
-        debug_assert!(self.queue.is_empty());
+        debug_assert!(self.queue.is_empty() && self.pending.is_empty());
         Snapshot {
             reader: self.reader.clone(),
             dec: self.dec.clone(),
@@ -690,6 +733,8 @@ impl<const N: usize> Interpreter<N> {
 
     fn restore(&mut self, b: Snapshot) {
         self.queue.clear();
+        self.pending.clear();
+        self.pending_own = 0;
         self.reader = b.reader;
         self.dec = b.dec;
         self.current = b.current;
@@ -702,22 +747,24 @@ impl<const N: usize> Interpreter<N> {
         self.underrun_at = self.coverage() - self.stop_margin;
     }
 
-    /// What the received rows cover: every joint decodes every row, so all joints see
-    /// the same earliest end and brake together, though each joint's own
-    /// segments may reach further.
+    /// What the accepted rows cover: the earliest end among every joint's
+    /// segments (every joint reads every row's spans, so all joints see the
+    /// same and brake together) and this joint's own last one.
     fn coverage(&self) -> f64 {
-        let own = match (self.queue.back(), &self.current) {
-            (Some(l), _) => l.t0 + l.dur,
-            (None, Some(c)) => c.end,
-            (None, None) => f64::NEG_INFINITY,
-        };
-        own.min(self.dec.next_start())
+        if self.reader.config().is_none() {
+            return f64::NEG_INFINITY;
+        }
+        let sched = self.reader.schedule();
+        let own = sched.end(usize::from(self.cfg.joint));
+        self.dec.time(own.min(sched.start()))
     }
 
     fn reset_stream(&mut self) {
         self.reader = SegmentReader::new();
-        self.dec = StreamDecoder::new(0.0);
+        self.dec = JointDecoder::new(self.cfg.joint, 0.0);
         self.queue.clear();
+        self.pending.clear();
+        self.pending_own = 0;
         self.current = None;
         self.set_start(None);
         self.ended = false;
@@ -749,6 +796,10 @@ impl<const N: usize> Interpreter<N> {
                 };
                 self.have_reference = true;
             }
+        }
+        if !self.pending.is_empty() {
+            // One row of an accepted frame per tick.
+            self.decode_row();
         }
         match self.mode {
             Mode::Playing => self.play(now_ns),
@@ -836,7 +887,7 @@ impl<const N: usize> Interpreter<N> {
         };
         loop {
             if self.current.is_none() {
-                self.current = self.queue.pop_front().map(Current::new);
+                self.current = self.next_segment().map(Current::new);
             }
             let Some(cur) = self.current else {
                 if self.ended {
@@ -854,7 +905,8 @@ impl<const N: usize> Interpreter<N> {
                 }
                 return;
             };
-            if s < cur.end || (self.queue.is_empty() && self.ended && s <= cur.end) {
+            let last = self.queue.is_empty() && self.pending.is_empty();
+            if s < cur.end || (last && self.ended && s <= cur.end) {
                 let q = cur.state_at(s);
                 self.reference = State {
                     p: q.p,
@@ -883,7 +935,7 @@ impl<const N: usize> Interpreter<N> {
         }
         loop {
             if self.current.is_none() {
-                self.current = self.queue.pop_front().map(Current::new);
+                self.current = self.next_segment().map(Current::new);
             }
             // By reference: a copy of the current segment would cost more
             // than evaluating it.
@@ -914,7 +966,7 @@ impl<const N: usize> Interpreter<N> {
             // Past this segment: its end state is the next one's start.
             self.reference = cur.end_state();
             self.current = None;
-            if self.queue.is_empty() && self.ended {
+            if self.queue.is_empty() && self.pending.is_empty() && self.ended {
                 self.mode = Mode::Finished;
                 self.reference.v = 0.0;
                 self.reference.a = 0.0;
@@ -944,7 +996,7 @@ impl<const N: usize> Interpreter<N> {
         encode(&Message::Status(Status {
             joint: self.cfg.joint & 15,
             fault: self.fault,
-            buffer: self.queue.len().min(255) as u8,
+            buffer: self.queued().min(255) as u8,
             next_seq: self.reader.next_seq() as u8,
             position_urad: clamp(self.reference.p * 1e6),
             following_error_nrad: clamp(self.following_error * 1e9),
@@ -957,8 +1009,4 @@ impl<const N: usize> Interpreter<N> {
 /// predicate).
 fn within(x: f64, limit: f64) -> bool {
     x <= limit
-}
-
-fn row_cont() -> mdlg_core::poly::Continuity {
-    mdlg_core::poly::Continuity::C1
 }

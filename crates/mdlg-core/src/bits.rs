@@ -48,6 +48,14 @@ impl<'a> BitReader<'a> {
         }
     }
 
+    /// A reader over the first `bits` bits of `buf` whose next bit is bit
+    /// `pos` (clamped to the end).
+    pub fn starting_at(buf: &'a [u8], bits: usize, pos: usize) -> Self {
+        let mut r = Self::with_bits(buf, bits);
+        r.pos = pos.min(r.end);
+        r
+    }
+
     /// Bits read so far.
     pub fn position(&self) -> usize {
         self.pos
@@ -75,24 +83,94 @@ impl<'a> BitReader<'a> {
         if self.remaining() < n as usize {
             return Err(BitError::UnexpectedEnd);
         }
+        // A byte at a time: at most 9 steps whatever `n` (a joint on a
+        // Cortex-M reads every frame with this).
         let mut v = 0u64;
-        for _ in 0..n {
-            v = (v << 1) | u64::from(self.bit()?);
+        let mut left = n;
+        while left > 0 {
+            let off = (self.pos % 8) as u32;
+            let take = (8 - off).min(left);
+            let byte = u32::from(self.buf[self.pos / 8]);
+            let chunk = (byte >> (8 - off - take)) & ((1u32 << take) - 1);
+            v = (v << take) | u64::from(chunk);
+            self.pos += take as usize;
+            left -= take;
         }
         Ok(v)
     }
 
+    /// The next 32 bits, MSB first, with zeros for bits past the end.
+    #[inline]
+    fn peek32(&self) -> u32 {
+        let at = self.pos / 8;
+        let mut w = 0u64;
+        for i in 0..5 {
+            w = (w << 8) | u64::from(self.buf.get(at + i).copied().unwrap_or(0));
+        }
+        let v = ((w << (self.pos % 8)) >> 8) as u32;
+        let avail = self.end - self.pos;
+        if avail >= 32 {
+            v
+        } else {
+            v & !(u32::MAX.checked_shr(avail as u32).unwrap_or(0))
+        }
+    }
+
     /// Unsigned exp-Golomb code of order `k`.
+    #[inline]
     pub fn eg(&mut self, k: u32) -> Result<u64, BitError> {
+        // A code of at most 32 bits (most of a stream's) from one window:
+        // its leading zeros, then `zeros + k + 1` bits that start with the
+        // one.
+        let v = self.peek32();
+        let zeros = v.leading_zeros();
+        let len = 2 * zeros + k + 1;
+        if v != 0 && len <= 32 && len as usize <= self.end - self.pos {
+            let code = u64::from(v >> (32 - len));
+            self.pos += len as usize;
+            return Ok(code - (1u64 << k));
+        }
+        self.eg_slow(k)
+    }
+
+    fn eg_slow(&mut self, k: u32) -> Result<u64, BitError> {
+        // The zeros before the first one, a byte at a time: the same result
+        // and the same error as reading bit by bit (a zero that makes the
+        // prefix reach 63 − k bits is `CodeTooLong`, running out first is
+        // `UnexpectedEnd`).
         let mut zeros = 0u32;
-        while !self.bit()? {
-            zeros += 1;
-            if zeros + k >= 63 {
+        loop {
+            if self.pos >= self.end {
+                return Err(BitError::UnexpectedEnd);
+            }
+            let off = (self.pos % 8) as u32;
+            let avail = (8 - off).min((self.end - self.pos) as u32);
+            // This byte's unread bits at the top of a u8, the rest zero.
+            let top = (u32::from(self.buf[self.pos / 8]) << off) & !(0xffu32 >> avail) & 0xff;
+            let lz = (top as u8).leading_zeros().min(avail);
+            if lz > 0 && zeros + lz + k >= 63 {
                 return Err(BitError::CodeTooLong);
             }
+            zeros += lz;
+            if lz < avail {
+                self.pos += lz as usize + 1;
+                break;
+            }
+            self.pos += avail as usize;
         }
         let rest = self.bits(zeros + k)?;
         Ok(((1u64 << (zeros + k)) | rest) - (1u64 << k))
+    }
+
+    /// The number of one-bits before the next zero-bit, at most `max`,
+    /// consuming them and the zero (if fewer than `max` ones): a unary
+    /// code as [`BitSink::ones`] writes it.
+    pub fn unary(&mut self, max: u32) -> Result<u32, BitError> {
+        let mut n = 0;
+        while n < max && self.bit()? {
+            n += 1;
+        }
+        Ok(n)
     }
 
     /// Signed (zig-zag) exp-Golomb code of order `k`.
@@ -140,8 +218,71 @@ impl<'a> BitWriter<'a> {
 
     /// The low `n ≤ 64` bits of `v`, MSB first.
     pub fn bits(&mut self, v: u64, n: u32) -> Result<(), BitError> {
-        for i in (0..n).rev() {
-            self.bit((v >> i) & 1 == 1)?;
+        if self.pos + n as usize > self.buf.len() * 8 {
+            // What fits, then the error (as bit by bit).
+            for i in (0..n).rev() {
+                self.bit((v >> i) & 1 == 1)?;
+            }
+            return Ok(());
+        }
+        // A byte at a time.
+        let mut left = n;
+        while left > 0 {
+            let off = (self.pos % 8) as u32;
+            let take = (8 - off).min(left);
+            let chunk = ((v >> (left - take)) as u32) & ((1u32 << take) - 1);
+            self.buf[self.pos / 8] |= (chunk << (8 - off - take)) as u8;
+            self.pos += take as usize;
+            left -= take;
+        }
+        Ok(())
+    }
+
+    /// The first `bits` bits of `src`, MSB first (a byte copy when this
+    /// writer is at a byte boundary).
+    pub fn append(&mut self, src: &[u8], bits: usize) -> Result<(), BitError> {
+        self.append_range(src, 0, bits)
+    }
+
+    /// Bits `start..end` of `src`, MSB first: a byte at a time whatever the
+    /// two offsets (a byte copy when both are byte-aligned).
+    pub fn append_range(&mut self, src: &[u8], start: usize, end: usize) -> Result<(), BitError> {
+        let end = end.min(src.len() * 8);
+        let start = start.min(end);
+        let bits = end - start;
+        if self.pos + bits > self.buf.len() * 8 {
+            // What fits, then the error (as bit by bit).
+            let mut r = BitReader::starting_at(src, end, start);
+            while r.remaining() > 0 {
+                self.bit(r.bit()?)?;
+            }
+            return Ok(());
+        }
+        let whole = bits / 8;
+        let (so, wo) = (start % 8, self.pos % 8);
+        if so == 0 && wo == 0 {
+            let (at, from) = (self.pos / 8, start / 8);
+            self.buf[at..at + whole].copy_from_slice(&src[from..from + whole]);
+        } else {
+            for i in 0..whole {
+                // Source byte i: bits start + 8i .. start + 8i + 8.
+                let b = start / 8 + i;
+                let hi = u16::from(src[b]) << 8 | u16::from(src.get(b + 1).copied().unwrap_or(0));
+                let byte = (hi << so >> 8) as u8;
+                // Into the writer's byte at pos + 8i, split over two.
+                let at = (self.pos + 8 * i) / 8;
+                self.buf[at] |= byte >> wo;
+                if wo > 0 {
+                    self.buf[at + 1] |= byte << (8 - wo);
+                }
+            }
+        }
+        self.pos += whole * 8;
+        let rest = (bits % 8) as u32;
+        if rest > 0 {
+            let mut r = BitReader::starting_at(src, end, start + whole * 8);
+            let v = r.bits(rest)?;
+            self.bits(v, rest)?;
         }
         Ok(())
     }
@@ -273,4 +414,136 @@ pub fn eg_len(v: u64, k: u32) -> u32 {
 #[inline]
 pub fn signed_eg_len(v: i64, k: u32) -> u32 {
     eg_len(zigzag(v), k)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+
+    /// The reader as the format defines it: one bit at a time.
+    struct Reference<'a>(BitReader<'a>);
+
+    impl Reference<'_> {
+        fn bits(&mut self, n: u32) -> Result<u64, BitError> {
+            if self.0.remaining() < n as usize {
+                return Err(BitError::UnexpectedEnd);
+            }
+            let mut v = 0u64;
+            for _ in 0..n {
+                v = (v << 1) | u64::from(self.0.bit()?);
+            }
+            Ok(v)
+        }
+
+        fn eg(&mut self, k: u32) -> Result<u64, BitError> {
+            let mut zeros = 0u32;
+            while !self.0.bit()? {
+                zeros += 1;
+                if zeros + k >= 63 {
+                    return Err(BitError::CodeTooLong);
+                }
+            }
+            let rest = self.bits(zeros + k)?;
+            Ok(((1u64 << (zeros + k)) | rest) - (1u64 << k))
+        }
+    }
+
+    proptest! {
+        /// The byte-wise reads give the bit-by-bit reads' values, errors and
+        /// positions on any bytes, from any offset, for any field sequence.
+        #[test]
+        fn bytewise_reads_are_the_bitwise_ones(
+            buf in proptest::collection::vec(any::<u8>(), 0..24),
+            cut in 0usize..200,
+            skip in 0usize..9,
+            ops in proptest::collection::vec((any::<bool>(), 0u32..=64), 1..40),
+        ) {
+            let bits = cut.min(buf.len() * 8);
+            let mut fast = BitReader::with_bits(&buf, bits);
+            let mut slow = Reference(BitReader::with_bits(&buf, bits));
+            for _ in 0..skip.min(bits) {
+                prop_assert_eq!(fast.bit(), slow.0.bit());
+            }
+            for (is_eg, n) in ops {
+                let (a, b) = if is_eg {
+                    let k = n % 20;
+                    (fast.eg(k), slow.eg(k))
+                } else {
+                    (fast.bits(n), slow.bits(n))
+                };
+                prop_assert_eq!(a, b);
+                if a.is_err() {
+                    break;
+                }
+                prop_assert_eq!(fast.position(), slow.0.position());
+            }
+        }
+
+        /// Writes read back, and the byte-wise writer's bytes are the
+        /// bit-by-bit writer's.
+        #[test]
+        fn writes_read_back(fields in proptest::collection::vec((any::<u64>(), 0u32..=64, 0u32..12), 1..30)) {
+            let mut a = [0u8; 600];
+            let mut b = [0u8; 600];
+            let mut fast = BitWriter::new(&mut a);
+            let mut slow = BitWriter::new(&mut b);
+            for &(v, n, k) in &fields {
+                let v = if n == 64 { v } else { v & ((1u64 << n) - 1) };
+                fast.bits(v, n).unwrap();
+                for i in (0..n).rev() {
+                    slow.bit((v >> i) & 1 == 1).unwrap();
+                }
+                let e = v >> 8;
+                fast.eg(e, k).unwrap();
+                slow.eg(e, k).unwrap();
+            }
+            let end = fast.position();
+            prop_assert_eq!(end, slow.position());
+            prop_assert_eq!(&a[..], &b[..]);
+            let mut r = BitReader::with_bits(&a, end);
+            for &(v, n, k) in &fields {
+                let v = if n == 64 { v } else { v & ((1u64 << n) - 1) };
+                prop_assert_eq!(r.bits(n), Ok(v));
+                prop_assert_eq!(r.eg(k), Ok(v >> 8));
+            }
+            prop_assert_eq!(r.remaining(), 0);
+        }
+    }
+
+    proptest! {
+        /// `append_range` writes the bits a bit-by-bit copy writes, aligned
+        /// or not.
+        #[test]
+        fn append_is_a_bit_copy(
+            src in proptest::collection::vec(any::<u8>(), 0..20),
+            lead in 0u32..20,
+            bits in 0usize..170,
+        ) {
+            let mut a = [0u8; 48];
+            let mut b = [0u8; 48];
+            let mut fast = BitWriter::new(&mut a);
+            let mut slow = BitWriter::new(&mut b);
+            fast.bits(0x5_a5a5, lead).unwrap();
+            slow.bits(0x5_a5a5, lead).unwrap();
+            let from = (lead as usize * 3) % 11;
+            fast.append_range(&src, from, bits).unwrap();
+            let mut r = BitReader::starting_at(&src, bits, from);
+            while r.remaining() > 0 {
+                slow.bit(r.bit().unwrap()).unwrap();
+            }
+            prop_assert_eq!(fast.position(), slow.position());
+            prop_assert_eq!(a, b);
+        }
+    }
+
+    #[test]
+    fn a_full_writer_writes_what_fits_then_refuses() {
+        let mut buf = [0u8; 2];
+        let mut w = BitWriter::new(&mut buf);
+        w.bits(0b101, 3).unwrap();
+        assert_eq!(w.bits(0xffff, 16), Err(BitError::BufferFull));
+        assert_eq!(w.position(), 16);
+        assert_eq!(buf, [0b1011_1111, 0xff]);
+    }
 }

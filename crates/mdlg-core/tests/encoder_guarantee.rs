@@ -4,7 +4,9 @@
 use mdlg_core::bits::{BitReader, BitWriter};
 use mdlg_core::encoder::{encode, Effort, EncoderParams, OnlineEncoder, Spans};
 use mdlg_core::poly::{Continuity, Segment, State};
-use mdlg_core::stream::{member_iter, Row, Schedule, StartRecord, StreamDecoder, MAX_JOINTS};
+use mdlg_core::stream::{
+    member_iter, JointDecoder, Row, Schedule, StartRecord, StreamDecoder, MAX_JOINTS,
+};
 use mdlg_core::Trajectory;
 use proptest::prelude::*;
 
@@ -44,6 +46,19 @@ fn rebuild_from_bits(enc: &mdlg_core::encoder::Encoded, times: &[f64]) -> Vec<Ve
         for j in member_iter(m, start.config.joints) {
             chains[j].push(segs[j]);
         }
+    }
+    // A joint's own decoder builds the same segments, bit for bit.
+    for (j, chain) in chains.iter().enumerate() {
+        let mut jd = JointDecoder::new(j as u8, enc.t0);
+        jd.start(&start).unwrap();
+        let own: Vec<Segment> = rows
+            .iter()
+            .filter_map(|r| jd.row(r, None).unwrap())
+            .collect();
+        assert_eq!(
+            &own, chain,
+            "joint {j}: JointDecoder differs from StreamDecoder"
+        );
     }
     let mut out = vec![Vec::new(); n];
     for j in 0..n {

@@ -26,7 +26,7 @@
 /**
  * 64-bit words of an [`MdlgJoint`].
  */
-#define MDLG_JOINT_WORDS 688
+#define MDLG_JOINT_WORDS 952
 
 /**
  * Bytes of an [`MdlgJoint`] (the interpreter and its queue; checked at

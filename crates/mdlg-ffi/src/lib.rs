@@ -52,7 +52,7 @@ use mdlg_wire::FdFrame;
 pub const MDLG_QUEUE: usize = 16;
 
 /// 64-bit words of an [`MdlgJoint`].
-pub const MDLG_JOINT_WORDS: usize = 688;
+pub const MDLG_JOINT_WORDS: usize = 952;
 
 /// Bytes of an [`MdlgJoint`] (the interpreter and its queue; checked at
 /// compile time on every target).

@@ -638,40 +638,93 @@ impl Default for SegmentReader {
     }
 }
 
-/// A segment frame checked against a reader's state, not yet applied.
-struct Parsed {
-    buf: [u8; CARRY_BYTES + SEGMENT_BITS / 8],
-    total: usize,
-    start: Option<StartRecord>,
+/// A segment frame checked against a reader's state ([`SegmentReader::check`]),
+/// not yet applied: commit it with [`SegmentReader::commit`].
+#[derive(Debug, Clone)]
+pub struct Checked {
+    rows: FrameRows,
+    seq: u16,
     cfg: StreamConfig,
-    /// The schedule before the frame's first row.
+    /// The schedule after the frame's rows.
     sched: Schedule,
-    rows: u8,
+    /// Where the head of a row continued in the next frame begins.
+    tail: usize,
     continues: bool,
 }
 
-impl Parsed {
-    /// Calls `on_start` and `on_row` for the frame's contents; returns the
-    /// schedule after its rows and the bit reader's position.
-    fn deliver(
-        &self,
-        mut on_start: impl FnMut(&StartRecord),
-        mut on_row: impl FnMut(&Row),
-    ) -> (Schedule, usize) {
-        let mut r = BitReader::with_bits(&self.buf, self.total);
-        if let Some(st) = self.start {
-            let _ = StartRecord::read(&mut r);
-            on_start(&st);
-        }
-        let mut sched = self.sched;
-        for _ in 0..self.rows {
-            if let Ok(row) = Row::read(&self.cfg, sched.members(), &mut r) {
-                sched.advance(&row);
-                on_row(&row);
-            }
-        }
-        (sched, r.position())
+impl Checked {
+    /// The frame's rows, to read from the start.
+    pub fn rows(&self) -> &FrameRows {
+        &self.rows
     }
+}
+
+/// An accepted segment frame's bits (the head of a row carried from the
+/// frame before it, then its own), its start record and a cursor over its
+/// rows: a joint keeps it and reads its rows later, one at a time
+/// ([`Self::next_row`]), without parsing the frame again.
+#[derive(Debug, Clone)]
+// Word-aligned: it is moved whole (checked, committed, queued), and an
+// aligned move is a word copy on a Cortex-M.
+#[repr(align(8))]
+pub struct FrameRows {
+    buf: [u8; CARRY_BYTES + SEGMENT_BITS / 8],
+    total: u16,
+    /// The next row's first bit.
+    pos: u16,
+    /// Rows not read yet.
+    left: u8,
+    start: Option<StartRecord>,
+}
+
+impl FrameRows {
+    /// The frame's start record, if it has one.
+    pub fn start(&self) -> Option<&StartRecord> {
+        self.start.as_ref()
+    }
+
+    /// Rows not read yet.
+    pub fn rows_left(&self) -> u8 {
+        self.left
+    }
+
+    /// Reads the next row, which carries the joints `members` (the
+    /// schedule's, as every reader of the stream keeps it); `None` after the
+    /// last. The rows were checked when the frame was accepted, so a read
+    /// fails only if `cfg` or `members` are not the ones it was checked with.
+    pub fn next_row(
+        &mut self,
+        cfg: &StreamConfig,
+        members: u8,
+        row: &mut Row,
+    ) -> Option<Result<(), StreamError>> {
+        if self.left == 0 {
+            return None;
+        }
+        let mut r =
+            BitReader::starting_at(&self.buf, usize::from(self.total), usize::from(self.pos));
+        let res = Row::read_into(cfg, members, &mut r, row);
+        self.pos = r.position() as u16;
+        self.left = if res.is_ok() { self.left - 1 } else { 0 };
+        Some(res)
+    }
+}
+
+/// Calls `on_row` for every row of `rows` with the schedule it starts from,
+/// advancing `sched`.
+fn for_each_row(
+    rows: &mut FrameRows,
+    cfg: &StreamConfig,
+    sched: &mut Schedule,
+    row: &mut Row,
+    mut on_row: impl FnMut(&Row),
+) -> Result<(), StreamError> {
+    while let Some(res) = rows.next_row(cfg, sched.members(), row) {
+        res?;
+        sched.advance(row);
+        on_row(row);
+    }
+    Ok(())
 }
 
 impl SegmentReader {
@@ -696,7 +749,27 @@ impl SegmentReader {
         self.next_seq
     }
 
-    fn parse(&self, s: &Segments<'_>) -> Result<Parsed, DecodeError> {
+    /// Checks one segment frame against the reader's state in one pass over
+    /// its bits, calling `on_row` for each row as it is read; nothing
+    /// changes. On error, `on_row` may have seen the rows before the bad
+    /// one: a caller that acts on them waits for the `Ok`.
+    pub fn check(
+        &self,
+        s: &Segments<'_>,
+        on_row: impl FnMut(&Row),
+    ) -> Result<Checked, DecodeError> {
+        self.check_with(s, &mut Row::default(), on_row)
+    }
+
+    /// [`Self::check`] reading the rows into `scratch` (a joint keeps one:
+    /// a row is about 1 kB, and clearing a fresh one per frame costs more
+    /// than reading it).
+    pub fn check_with(
+        &self,
+        s: &Segments<'_>,
+        scratch: &mut Row,
+        on_row: impl FnMut(&Row),
+    ) -> Result<Checked, DecodeError> {
         // A frame from the last 2^15 already accepted is a repetition: it is
         // ignored (retransmission and redundancy make them normal).
         let behind = self.next_seq.wrapping_sub(s.seq);
@@ -716,14 +789,9 @@ impl SegmentReader {
         let mut buf = [0u8; CARRY_BYTES + SEGMENT_BITS / 8];
         let total = {
             let mut w = BitWriter::new(&mut buf);
-            let mut c = BitReader::with_bits(&self.carry, usize::from(self.carry_bits));
-            let mut f = BitReader::new(s.bits);
-            for rd in [&mut c, &mut f] {
-                while rd.remaining() > 0 {
-                    let b = rd.bit().map_err(StreamError::from)?;
-                    w.bit(b).map_err(StreamError::from)?;
-                }
-            }
+            w.append(&self.carry, usize::from(self.carry_bits))
+                .and_then(|()| w.append(s.bits, s.bits.len() * 8))
+                .map_err(StreamError::from)?;
             w.position()
         };
         let mut r = BitReader::with_bits(&buf, total);
@@ -736,16 +804,21 @@ impl SegmentReader {
             .map(|st| st.config)
             .or(self.cfg)
             .ok_or(DecodeError::NoConfig)?;
-        let sched0 = match start {
+        let mut sched = match start {
             Some(st) => Schedule::new(st.config.joints),
             None => self.sched,
         };
-        let mut sched = sched0;
-        for _ in 0..s.rows {
-            let row = Row::read(&cfg, sched.members(), &mut r)?;
-            sched.advance(&row);
-        }
-        let tail = r.position();
+        let mut rows = FrameRows {
+            buf,
+            total: total as u16,
+            pos: r.position() as u16,
+            left: s.rows,
+            start,
+        };
+        let rows_at = rows.pos;
+        for_each_row(&mut rows, &cfg, &mut sched, scratch, on_row)?;
+        let tail = usize::from(rows.pos);
+        let mut r = BitReader::starting_at(&rows.buf, total, tail);
         if s.continues {
             // The rest begins the next row: at least one bit, at most a row.
             let left = total - tail;
@@ -754,28 +827,57 @@ impl SegmentReader {
             }
         } else {
             while r.remaining() > 0 {
-                if r.bit().map_err(StreamError::from)? {
+                let n = r.remaining().min(64) as u32;
+                if r.bits(n).map_err(StreamError::from)? != 0 {
                     return Err(DecodeError::Padding);
                 }
             }
         }
-        Ok(Parsed {
-            buf,
-            total,
-            start,
+        rows.pos = rows_at;
+        rows.left = s.rows;
+        Ok(Checked {
+            rows,
+            seq: s.seq,
             cfg,
-            sched: sched0,
-            rows: s.rows,
+            sched,
+            tail,
             continues: s.continues,
         })
     }
 
+    /// Applies a frame [`Self::check`] accepted: the reader expects the next
+    /// frame. Returns the frame's rows. A `Checked` from another state of
+    /// this reader (a frame checked before another was committed) is
+    /// refused.
+    pub fn commit(&mut self, c: Checked) -> Result<FrameRows, DecodeError> {
+        if c.seq != self.next_seq {
+            return Err(DecodeError::BadSequence {
+                expected: self.next_seq,
+                found: c.seq,
+            });
+        }
+        let mut carry = [0u8; CARRY_BYTES];
+        let mut carry_bits = 0u16;
+        if c.continues {
+            let mut w = BitWriter::new(&mut carry);
+            w.append_range(&c.rows.buf, c.tail, usize::from(c.rows.total))
+                .map_err(StreamError::from)?;
+            carry_bits = w.position() as u16;
+        }
+        self.carry = carry;
+        self.carry_bits = carry_bits;
+        self.cfg = Some(c.cfg);
+        self.sched = c.sched;
+        self.next_seq = self.next_seq.wrapping_add(1);
+        Ok(c.rows)
+    }
+
     /// Checks one segment frame as [`Self::read`] would and calls `on_row`
     /// for each of its rows, without changing the reader (a joint counts
-    /// its own segments before it commits queue space).
+    /// its own segments before it commits queue space). On error, `on_row`
+    /// may have seen the rows before the bad one.
     pub fn peek(&self, s: &Segments<'_>, on_row: impl FnMut(&Row)) -> Result<(), DecodeError> {
-        self.parse(s)?.deliver(|_| {}, on_row);
-        Ok(())
+        self.check(s, on_row).map(|_| ())
     }
 
     /// Parses one segment frame, calling `on_start` for its start record and
@@ -785,30 +887,32 @@ impl SegmentReader {
     pub fn read(
         &mut self,
         s: &Segments<'_>,
-        on_start: impl FnMut(&StartRecord),
+        mut on_start: impl FnMut(&StartRecord),
         on_row: impl FnMut(&Row),
     ) -> Result<(), DecodeError> {
-        let p = self.parse(s)?;
-        let (sched, pos) = p.deliver(on_start, on_row);
-        let mut carry = [0u8; CARRY_BYTES];
-        let mut carry_bits = 0u16;
-        if p.continues {
-            let mut r = BitReader::with_bits(&p.buf, p.total);
-            let mut w = BitWriter::new(&mut carry);
-            for _ in 0..pos {
-                let _ = r.bit();
-            }
-            while r.remaining() > 0 {
-                let b = r.bit().map_err(StreamError::from)?;
-                w.bit(b).map_err(StreamError::from)?;
-            }
-            carry_bits = w.position() as u16;
+        let c = self.check(s, |_| {})?;
+        let cfg = c.cfg;
+        let mut sched = match c.rows.start {
+            Some(st) => Schedule::new(st.config.joints),
+            None => self.sched,
+        };
+        let mut rows = self.commit(c)?;
+        if let Some(st) = rows.start {
+            on_start(&st);
         }
-        self.carry = carry;
-        self.carry_bits = carry_bits;
-        self.cfg = Some(p.cfg);
-        self.sched = sched;
-        self.next_seq = self.next_seq.wrapping_add(1);
+        // Checked above: these reads succeed. A fresh row each (the
+        // entries of non-members as `Row::read` leaves them).
+        let mut on_row = on_row;
+        loop {
+            let mut row = Row::default();
+            match rows.next_row(&cfg, sched.members(), &mut row) {
+                Some(Ok(())) => {
+                    sched.advance(&row);
+                    on_row(&row);
+                }
+                _ => break,
+            }
+        }
         Ok(())
     }
 }

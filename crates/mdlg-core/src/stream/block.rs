@@ -115,18 +115,37 @@ impl Block {
         Ok(())
     }
 
+    #[cfg(test)]
     pub(super) fn read(
         cfg: &StreamConfig,
         law: bool,
         rd: &mut BitReader<'_>,
     ) -> Result<Self, StreamError> {
+        let mut b = Block::default();
+        Self::read_into(cfg, law, rd, &mut b)?;
+        Ok(b)
+    }
+
+    /// Reads a block into `b`: all of it but the coefficients past `n`.
+    pub(super) fn read_into(
+        cfg: &StreamConfig,
+        law: bool,
+        rd: &mut BitReader<'_>,
+        b: &mut Block,
+    ) -> Result<(), StreamError> {
         let cont = cfg.cont;
         let r = cont.order();
-        let mut code = 0u8;
-        while code < 1 + MAX_BUBBLES as u8 && rd.bit()? {
-            code += 1;
-        }
-        let mut b = Block::default();
+        let code = rd.unary(1 + MAX_BUBBLES as u32)? as u8;
+        // Every field but the coefficients past `n`, which nothing reads
+        // (a fresh block has them zero: `Row::read`); clearing all fifteen
+        // would cost a reader that decodes many rows more than the reading.
+        b.n = 0;
+        b.s = 0;
+        b.k = 0;
+        b.kb = 0;
+        b.atoms = false;
+        b.warp = 0;
+        b.pred = false;
         if code > 0 {
             b.n = code + r as u8;
             if cfg.atoms.is_some() {
@@ -140,9 +159,7 @@ impl Block {
                 // Every 4-bit code is a warp.
                 b.warp = warp_from_code(c).unwrap_or(0);
             }
-            while b.s < MAX_STEP_EXP && rd.bit()? {
-                b.s += 1;
-            }
+            b.s = rd.unary(u32::from(MAX_STEP_EXP))? as u8;
             b.k = rd.bits(4)? as u8;
             if usize::from(b.n) > r + 1 {
                 b.kb = rd.bits(3)? as u8;
@@ -155,7 +172,7 @@ impl Block {
                 b.z[i] = z;
             }
         }
-        Ok(b)
+        Ok(())
     }
 }
 

@@ -159,19 +159,76 @@ impl StreamConfig {
     pub fn step(&self, s: u8) -> f64 {
         pow2(i32::from(self.exp) - i32::from(s))
     }
+
+    /// `z` steps of exponent `s` \[rad\]: `z · step(s)`, bit for bit, built
+    /// from the bits when it is a normal number (every coefficient of a
+    /// stream is), which spares a drive's MCU a software f64 conversion
+    /// and multiplication per coefficient.
+    #[inline]
+    pub fn steps(&self, z: i64, s: u8) -> f64 {
+        scaled(z, i32::from(self.exp) - i32::from(s))
+    }
 }
 
-/// `2^e` exactly.
+/// `2^e` exactly (0 below the least subnormal, infinite above the
+/// greatest finite power): built from its bits, since a joint computes
+/// every step with it and a Cortex-M4F does f64 arithmetic in software.
 pub fn pow2(e: i32) -> f64 {
-    let mut v = 1.0;
-    if e >= 0 {
-        for _ in 0..e {
-            v *= 2.0;
-        }
+    if e > 1023 {
+        f64::INFINITY
+    } else if e >= -1022 {
+        f64::from_bits(((e + 1023) as u64) << 52)
+    } else if e >= -1074 {
+        f64::from_bits(1u64 << (e + 1074))
     } else {
-        for _ in 0..(-e) {
-            v *= 0.5;
+        0.0
+    }
+}
+
+/// `z · 2^e`, exactly when `|z|` < 2⁵³ (as `z as f64 * pow2(e)` is).
+#[inline]
+pub fn scaled(z: i64, e: i32) -> f64 {
+    let m = z.unsigned_abs();
+    if m == 0 || m >= 1 << 53 {
+        return z as f64 * pow2(e);
+    }
+    let lz = m.leading_zeros() as i32;
+    // The exponent of the leading bit, biased.
+    let biased = 63 - lz + e + 1023;
+    if !(1..=2046).contains(&biased) {
+        return z as f64 * pow2(e);
+    }
+    // The bits below the leading one, at the top of the 52-bit fraction.
+    let frac = ((m << lz) << 1) >> 12;
+    let sign = u64::from(z < 0) << 63;
+    f64::from_bits(sign | (biased as u64) << 52 | frac)
+}
+
+#[cfg(test)]
+mod pow2_tests {
+    use proptest::prelude::*;
+
+    proptest! {
+        /// The bit construction is the conversion and multiplication.
+        #[test]
+        fn scaled_is_the_product(z in any::<i64>(), small in -(1i64 << 41)..(1i64 << 41), e in -1200i32..1200) {
+            for z in [z, small, z >> 11, 0, 1, -1] {
+                let want = z as f64 * super::pow2(e);
+                prop_assert_eq!(super::scaled(z, e).to_bits(), want.to_bits(), "{} 2^{}", z, e);
+            }
         }
     }
-    v
+
+    /// The bit construction equals repeated doubling or halving, the
+    /// definition, over the whole exponent range and beyond.
+    #[test]
+    fn pow2_is_the_repeated_product() {
+        for e in -1100i32..=1100 {
+            let mut v = 1.0f64;
+            for _ in 0..e.unsigned_abs() {
+                v *= if e >= 0 { 2.0 } else { 0.5 };
+            }
+            assert_eq!(super::pow2(e).to_bits(), v.to_bits(), "2^{e}");
+        }
+    }
 }

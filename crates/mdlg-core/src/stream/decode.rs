@@ -28,18 +28,17 @@ pub fn block_segment(
     } else if b.n > 0 && cfg.warps {
         seg.warp = f64::from(b.warp.clamp(-MAX_WARP, MAX_WARP)) / 8.0;
     }
-    let step = cfg.step(b.s);
     let n = usize::from(b.n).min(MAX_COEFS);
     let r = cfg.cont.order();
     if b.atoms && n > r + 1 {
         for i in 0..=r {
-            seg.c[i] = b.z[i] as f64 * step;
+            seg.c[i] = cfg.steps(b.z[i], b.s);
         }
         seg.n = r + 1;
         if let Some(a) = atoms {
             let m = (n - r - 1).min(usize::from(a.k));
             for (ai, &z) in a.coef[..m].iter().zip(&b.z[r + 1..]) {
-                let zq = z as f64 * step;
+                let zq = cfg.steps(z, b.s);
                 for (i, &v) in ai.iter().enumerate() {
                     seg.c[r + 1 + i] += zq * v;
                 }
@@ -50,7 +49,7 @@ pub fn block_segment(
     }
     seg.n = n;
     for i in 0..seg.n {
-        seg.c[i] = b.z[i] as f64 * step;
+        seg.c[i] = cfg.steps(b.z[i], b.s);
     }
     seg
 }
@@ -58,17 +57,31 @@ pub fn block_segment(
 /// Adds joint `j`'s prediction to its segment: the weighted coefficients
 /// of its predictors' segments `segs[m]` (this row's), on their warp or law.
 pub fn predict(seg: &mut Segment, pred: &Predictors, j: usize, segs: &[Segment]) {
+    predict_with(seg, pred, j, |m| segs[m]);
+}
+
+/// [`predict`] with each predictor's segment from `seg_of(m)` (only its
+/// coefficients, warp and law are read).
+fn predict_with(seg: &mut Segment, pred: &Predictors, j: usize, seg_of: impl Fn(usize) -> Segment) {
     let mut first = true;
     for m in member_iter(pred.of(j), MAX_JOINTS as u8) {
-        let (w, sm) = (pred.weight(j, m), &segs[m]);
+        let (w, sm) = (pred.weight(j, m), seg_of(m));
         if first {
             seg.warp = sm.warp;
             seg.law = sm.law;
             first = false;
         }
         let n = sm.n.min(MAX_COEFS);
+        // Weights are ±1 (or 0): `c ± x` is `c + w·x` exactly, without the
+        // multiplication (software f64 on a drive's MCU).
         for i in 0..n {
-            seg.c[i] += w * sm.c[i];
+            if w > 0.0 {
+                seg.c[i] += sm.c[i];
+            } else if w < 0.0 {
+                seg.c[i] -= sm.c[i];
+            } else {
+                seg.c[i] += w * sm.c[i];
+            }
         }
         seg.n = seg.n.max(n);
     }
@@ -213,4 +226,142 @@ impl StreamDecoder {
         self.sched.advance(row);
         Ok(row.members)
     }
+}
+
+/// One joint's view of a stream: [`StreamDecoder`] for a single joint,
+/// which is what a drive needs. It keeps this joint's state and the
+/// schedule, and builds only this joint's segments (and, for a predicted
+/// block, its predictors' coefficients, which do not depend on their
+/// states): the segments are [`StreamDecoder`]'s for this joint, bit for
+/// bit, at a fraction of the work when other joints are members too.
+#[derive(Debug, Clone)]
+pub struct JointDecoder {
+    cfg: Option<StreamConfig>,
+    joint: u8,
+    state: State,
+    sched: Schedule,
+    t0: f64,
+}
+
+impl JointDecoder {
+    /// A decoder for joint `joint` whose stream starts at time `t0` \[s\].
+    pub fn new(joint: u8, t0: f64) -> Self {
+        Self {
+            cfg: None,
+            joint,
+            state: State::default(),
+            sched: Schedule::default(),
+            t0,
+        }
+    }
+
+    /// The configuration, once started.
+    pub fn config(&self) -> Option<&StreamConfig> {
+        self.cfg.as_ref()
+    }
+
+    /// Applies the start record; an error if the stream has no such joint.
+    pub fn start(&mut self, s: &StartRecord) -> Result<(), StreamError> {
+        let j = usize::from(self.joint);
+        if j >= usize::from(s.config.joints) {
+            return Err(StreamError::JointCount {
+                expected: j + 1,
+                found: usize::from(s.config.joints),
+            });
+        }
+        self.cfg = Some(s.config);
+        self.state = State {
+            p: s.p0[j] as f64 * s.config.unit(),
+            v: 0.0,
+            a: 0.0,
+        };
+        self.sched = Schedule::new(s.config.joints);
+        Ok(())
+    }
+
+    /// Which joint's segment ends when.
+    pub fn schedule(&self) -> &Schedule {
+        &self.sched
+    }
+
+    /// This joint's state: the end of its last segment.
+    pub fn state(&self) -> State {
+        self.state
+    }
+
+    /// Stream time of `tick` \[s\].
+    pub fn time(&self, tick: u64) -> f64 {
+        match self.cfg {
+            Some(c) => self.t0 + tick as f64 * c.tick(),
+            None => self.t0,
+        }
+    }
+
+    /// Applies a row as [`StreamDecoder::row_with`] does: this joint's
+    /// segment if it is a member, and the schedule advanced.
+    pub fn row(
+        &mut self,
+        row: &Row,
+        atoms: Option<&LearnedAtoms>,
+    ) -> Result<Option<Segment>, StreamError> {
+        let cfg = self.cfg.ok_or(StreamError::NotStarted)?;
+        let expected = self.sched.members();
+        if row.members != expected {
+            return Err(StreamError::Members {
+                expected,
+                found: row.members,
+            });
+        }
+        let atoms = usable_atoms(&cfg, row, atoms)?;
+        let j = usize::from(self.joint);
+        let mut out = None;
+        if row.members >> j & 1 == 1 {
+            let span = |m: usize| {
+                let a = self.sched.end(m);
+                let t0 = self.time(a);
+                (t0, self.time(a + u64::from(row.ticks[m])) - t0)
+            };
+            let mut seg = block_segment(
+                &cfg,
+                &row.blocks[j],
+                atoms,
+                row.law.as_ref(),
+                span(j),
+                self.state,
+            );
+            if row.blocks[j].pred && row.predictable(&cfg, j) {
+                predict_with(&mut seg, &cfg.pred, j, |m| predictor(&cfg, row, atoms, m));
+            }
+            self.state = seg.end_state();
+            out = Some(seg);
+        }
+        self.sched.advance(row);
+        Ok(out)
+    }
+}
+
+/// Member `m`'s segment in `row` as far as a prediction reads it (its
+/// coefficients, warp and law, with its own prediction from earlier
+/// members): predictors are earlier joints, so this ends.
+fn predictor(cfg: &StreamConfig, row: &Row, atoms: Option<&LearnedAtoms>, m: usize) -> Segment {
+    let mut seg = block_segment(
+        cfg,
+        &row.blocks[m],
+        atoms,
+        row.law.as_ref(),
+        (0.0, 1.0),
+        State::default(),
+    );
+    if row.blocks[m].pred && row.predictable(cfg, m) {
+        // Only earlier joints (as a stream's own predictors are): a
+        // configuration built by hand cannot make this recurse forever.
+        predict_with(&mut seg, &cfg.pred, m, |k| {
+            if k < m {
+                predictor(cfg, row, atoms, k)
+            } else {
+                Segment::hold(0.0, 1.0, State::default(), cfg.cont)
+            }
+        });
+    }
+    seg
 }

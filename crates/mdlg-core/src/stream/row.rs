@@ -94,13 +94,23 @@ impl Row {
         members: u8,
         r: &mut BitReader<'_>,
     ) -> Result<Self, StreamError> {
-        let mut row = Row {
-            members,
-            ..Row::default()
-        };
-        if cfg.laws {
-            row.law = read_law(cfg, r)?;
-        }
+        let mut row = Row::default();
+        Self::read_into(cfg, members, r, &mut row)?;
+        Ok(row)
+    }
+
+    /// [`Self::read`] into `row`, which is overwritten for the members only
+    /// (the entries of other joints, and coefficients past a block's `n`,
+    /// keep what they held, as a row's unused entries may): a reader that
+    /// reads many rows keeps one.
+    pub fn read_into(
+        cfg: &StreamConfig,
+        members: u8,
+        r: &mut BitReader<'_>,
+        row: &mut Row,
+    ) -> Result<(), StreamError> {
+        row.members = members;
+        row.law = if cfg.laws { read_law(cfg, r)? } else { None };
         let law = row.law.is_some();
         let mut prev: Option<u32> = None;
         for j in member_iter(members, cfg.joints) {
@@ -120,11 +130,11 @@ impl Row {
             };
             row.ticks[j] = t;
             let pred = row.predictable(cfg, j) && r.bit()?;
-            row.blocks[j] = Block::read(cfg, law || pred, r)?;
+            Block::read_into(cfg, law || pred, r, &mut row.blocks[j])?;
             row.blocks[j].pred = pred;
             prev = Some(t);
         }
-        Ok(row)
+        Ok(())
     }
 }
 

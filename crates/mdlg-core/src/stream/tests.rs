@@ -235,6 +235,14 @@ fn predicted_blocks_round_trip_and_add_their_predictors() {
     }
     assert_eq!(segs[2].n, 3);
     assert_eq!(segs[2].warp, 3.0 / 8.0);
+    // Each joint's own decoder builds its segment alone, the same bits.
+    for j in 0..3 {
+        let mut jd = JointDecoder::new(j as u8, 0.0);
+        jd.start(&st).unwrap();
+        assert_eq!(jd.row(&row, None).unwrap(), Some(segs[j]), "joint {j}");
+        assert_eq!(jd.state(), segs[j].end_state());
+    }
+    assert!(JointDecoder::new(3, 0.0).start(&st).is_err());
     // A predictor with another span: no prediction bit, no prediction.
     row.ticks[1] = 41;
     assert!(!row.predictable(&c, 2));
