@@ -245,6 +245,61 @@ impl Current {
 /// the oldest is decoded at once to make room).
 pub const PENDING_FRAMES: usize = 4;
 
+/// Accepted frames with rows left to decode, oldest first: a ring whose
+/// next free slot a frame is checked into, so taking a frame copies it
+/// once (from the bus buffer).
+#[derive(Debug, Clone)]
+struct Pending {
+    slots: [FrameRows; PENDING_FRAMES],
+    head: usize,
+    len: usize,
+}
+
+impl Pending {
+    fn new() -> Self {
+        Self {
+            slots: core::array::from_fn(|_| FrameRows::default()),
+            head: 0,
+            len: 0,
+        }
+    }
+
+    fn is_empty(&self) -> bool {
+        self.len == 0
+    }
+
+    fn is_full(&self) -> bool {
+        self.len == PENDING_FRAMES
+    }
+
+    fn front_mut(&mut self) -> Option<&mut FrameRows> {
+        (self.len > 0).then(|| &mut self.slots[self.head])
+    }
+
+    fn pop_front(&mut self) {
+        if self.len > 0 {
+            self.head = (self.head + 1) % PENDING_FRAMES;
+            self.len -= 1;
+        }
+    }
+
+    /// The slot the next frame is checked into (the oldest's when full).
+    fn free_slot(&mut self) -> &mut FrameRows {
+        &mut self.slots[(self.head + self.len) % PENDING_FRAMES]
+    }
+
+    /// Keeps the frame in [`Self::free_slot`].
+    fn push_free_slot(&mut self) {
+        if self.len < PENDING_FRAMES {
+            self.len += 1;
+        }
+    }
+
+    fn clear(&mut self) {
+        self.len = 0;
+    }
+}
+
 /// The state a refused first frame of a new stream must leave as it was.
 #[derive(Debug, Clone)]
 struct Snapshot {
@@ -267,7 +322,7 @@ pub struct Interpreter<const N: usize> {
     dec: JointDecoder,
     queue: Deque<Segment, N>,
     /// Accepted frames with rows left to decode, oldest first.
-    pending: Deque<FrameRows, PENDING_FRAMES>,
+    pending: Pending,
     /// This joint's segments in `pending`.
     pending_own: usize,
     /// The row being decoded (reused: a row is about 1 kB).
@@ -322,7 +377,7 @@ impl<const N: usize> Interpreter<N> {
             reader: SegmentReader::new(),
             dec: JointDecoder::new(cfg.joint, 0.0),
             queue: Deque::new(),
-            pending: Deque::new(),
+            pending: Pending::new(),
             pending_own: 0,
             row: Row::default(),
             current: None,
@@ -584,8 +639,16 @@ impl<const N: usize> Interpreter<N> {
         let joint = usize::from(self.cfg.joint);
         let mut mine = 0usize;
         let mut atoms_err = None;
+        if self.pending.is_full() {
+            // Make room: decode the oldest frame's rows now.
+            let n = self.pending.front_mut().map_or(0, |f| f.rows_left());
+            for _ in 0..n {
+                self.decode_row();
+            }
+        }
         let held = self.atoms.as_ref();
-        let checked = self.reader.check_with(s, &mut self.row, |row| {
+        let slot = self.pending.free_slot();
+        let checked = self.reader.check_into(s, &mut self.row, slot, |row| {
             mine += usize::from(row.members >> joint & 1);
             if let Some(c) = &stream_cfg {
                 if let Err(e) = usable_atoms(c, row, held) {
@@ -600,14 +663,8 @@ impl<const N: usize> Interpreter<N> {
         if mine > free {
             return Err(RxError::QueueFull { free, rows: mine });
         }
-        if self.pending.is_full() {
-            // Make room: decode the oldest frame's rows now.
-            let n = self.pending.front().map_or(0, |f| f.rows_left());
-            for _ in 0..n {
-                self.decode_row();
-            }
-        }
-        let rows = self.reader.commit(checked)?;
+        let rows = self.pending.free_slot();
+        self.reader.commit(checked, rows)?;
         if let Some(st) = rows.start() {
             // Checked: the stream has this joint.
             self.dec
@@ -621,7 +678,7 @@ impl<const N: usize> Interpreter<N> {
         }
         if rows.rows_left() > 0 {
             // Room was made above.
-            let _ = self.pending.push_back(rows);
+            self.pending.push_free_slot();
             self.pending_own += mine;
         }
         self.underrun_at = self.coverage() - self.stop_margin;

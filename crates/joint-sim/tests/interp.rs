@@ -471,3 +471,90 @@ fn host_playback_matches_the_firmware_line() {
     assert_eq!(line, expected.trim());
     assert_eq!(p.rejected, 0);
 }
+
+/// A whole stream's frames arriving at once, more than the joint keeps
+/// undecoded ([`joint_sim::interp::PENDING_FRAMES`]): the oldest are
+/// decoded early to make room, and the joint still plays exactly what the
+/// host decoder rebuilds. Then the same frames one per tick: the same
+/// references, bit for bit.
+#[test]
+fn frames_in_a_burst_or_one_per_tick_play_the_host_decoders_segments() {
+    let tr = read_csv_file(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../assets/paper/PVT5.csv"
+    ))
+    .unwrap();
+    let enc = encode(
+        &tr,
+        &EncoderParams {
+            tol: 1e-7,
+            ..EncoderParams::default()
+        },
+    )
+    .unwrap();
+    let mut frames = Vec::new();
+    mdlg_wire::msg::pack_stream(&enc.start, &enc.rows, |f| frames.push(f)).unwrap();
+    assert!(
+        frames.len() > 2 * joint_sim::interp::PENDING_FRAMES,
+        "{} frames",
+        frames.len()
+    );
+    let start_ns = 100_000_000u64;
+    let n = 14_200usize;
+    let times: Vec<f64> = (0..n as u64)
+        .map(|k| ((k * 1_000_000) as f64 - start_ns as f64) * 1e-9)
+        .filter(|&t| t >= 0.0)
+        .collect();
+    let host = play(&enc.start, &enc.rows, 0.0, &times);
+    let end = enc.ticks() as f64 * enc.start.config.tick();
+    for j in 0..tr.joints() {
+        let mut played = Vec::new();
+        for burst in [true, false] {
+            let mut ip: Interpreter<512> = Interpreter::new(Config {
+                joint: j as u8,
+                status_period_us: 0,
+                ..Config::default()
+            });
+            let start = encode_msg(&Message::Control {
+                cmd: Command::Start,
+                at_us: (start_ns / 1000) as u32,
+            })
+            .unwrap();
+            let mut next = 0;
+            let mut out = Vec::new();
+            for k in 0..n as u64 {
+                let now = k * 1_000_000;
+                let take = if burst { frames.len() } else { 1 };
+                for f in frames.iter().skip(next).take(take) {
+                    ip.on_frame(f, now).unwrap();
+                }
+                next = (next + take).min(frames.len());
+                if k == 0 {
+                    ip.on_frame(&start, now).unwrap();
+                    ip.on_frame(
+                        &encode_msg(&Message::Control {
+                            cmd: Command::End,
+                            at_us: 0,
+                        })
+                        .unwrap(),
+                        now,
+                    )
+                    .unwrap();
+                }
+                out.push(ip.tick(now, None).reference.p);
+            }
+            let out = out[out.len() - times.len()..].to_vec();
+            for (i, (&a, &b)) in out.iter().zip(&host[j]).enumerate() {
+                if times[i] <= end {
+                    assert!(
+                        (a - b).abs() <= 1e-12,
+                        "joint {j} burst {burst} t = {}: {a} vs {b}",
+                        times[i]
+                    );
+                }
+            }
+            played.push(out);
+        }
+        assert_eq!(played[0], played[1], "joint {j}: burst and trickle differ");
+    }
+}

@@ -638,11 +638,11 @@ impl Default for SegmentReader {
     }
 }
 
-/// A segment frame checked against a reader's state ([`SegmentReader::check`]),
-/// not yet applied: commit it with [`SegmentReader::commit`].
+/// A segment frame checked against a reader's state
+/// ([`SegmentReader::check_into`]), not yet applied: commit it with
+/// [`SegmentReader::commit`].
 #[derive(Debug, Clone)]
 pub struct Checked {
-    rows: FrameRows,
     seq: u16,
     cfg: StreamConfig,
     /// The schedule after the frame's rows.
@@ -652,20 +652,12 @@ pub struct Checked {
     continues: bool,
 }
 
-impl Checked {
-    /// The frame's rows, to read from the start.
-    pub fn rows(&self) -> &FrameRows {
-        &self.rows
-    }
-}
-
 /// An accepted segment frame's bits (the head of a row carried from the
 /// frame before it, then its own), its start record and a cursor over its
 /// rows: a joint keeps it and reads its rows later, one at a time
 /// ([`Self::next_row`]), without parsing the frame again.
 #[derive(Debug, Clone)]
-// Word-aligned: it is moved whole (checked, committed, queued), and an
-// aligned move is a word copy on a Cortex-M.
+// Word-aligned: an aligned copy is a word copy on a Cortex-M.
 #[repr(align(8))]
 pub struct FrameRows {
     buf: [u8; CARRY_BYTES + SEGMENT_BITS / 8],
@@ -675,6 +667,19 @@ pub struct FrameRows {
     /// Rows not read yet.
     left: u8,
     start: Option<StartRecord>,
+}
+
+impl Default for FrameRows {
+    /// No rows.
+    fn default() -> Self {
+        Self {
+            buf: [0; CARRY_BYTES + SEGMENT_BITS / 8],
+            total: 0,
+            pos: 0,
+            left: 0,
+            start: None,
+        }
+    }
 }
 
 impl FrameRows {
@@ -750,24 +755,17 @@ impl SegmentReader {
     }
 
     /// Checks one segment frame against the reader's state in one pass over
-    /// its bits, calling `on_row` for each row as it is read; nothing
-    /// changes. On error, `on_row` may have seen the rows before the bad
+    /// its bits, reading its rows into `scratch` (a joint keeps one: a row
+    /// is about 1 kB) and calling `on_row` for each as it is read; the
+    /// frame's bits go to `out` (valid on `Ok` only: a joint checks into a
+    /// free slot of its queue of frames, with no copy). The reader does not
+    /// change. On error, `on_row` may have seen the rows before the bad
     /// one: a caller that acts on them waits for the `Ok`.
-    pub fn check(
-        &self,
-        s: &Segments<'_>,
-        on_row: impl FnMut(&Row),
-    ) -> Result<Checked, DecodeError> {
-        self.check_with(s, &mut Row::default(), on_row)
-    }
-
-    /// [`Self::check`] reading the rows into `scratch` (a joint keeps one:
-    /// a row is about 1 kB, and clearing a fresh one per frame costs more
-    /// than reading it).
-    pub fn check_with(
+    pub fn check_into(
         &self,
         s: &Segments<'_>,
         scratch: &mut Row,
+        out: &mut FrameRows,
         on_row: impl FnMut(&Row),
     ) -> Result<Checked, DecodeError> {
         // A frame from the last 2^15 already accepted is a repetition: it is
@@ -786,15 +784,14 @@ impl SegmentReader {
             return Err(DecodeError::Reserved);
         }
         // The carried head of a row, then this frame's bits.
-        let mut buf = [0u8; CARRY_BYTES + SEGMENT_BITS / 8];
         let total = {
-            let mut w = BitWriter::new(&mut buf);
+            let mut w = BitWriter::new(&mut out.buf);
             w.append(&self.carry, usize::from(self.carry_bits))
                 .and_then(|()| w.append(s.bits, s.bits.len() * 8))
                 .map_err(StreamError::from)?;
             w.position()
         };
-        let mut r = BitReader::with_bits(&buf, total);
+        let mut r = BitReader::with_bits(&out.buf, total);
         let start = if s.has_start {
             Some(StartRecord::read(&mut r)?)
         } else {
@@ -808,17 +805,14 @@ impl SegmentReader {
             Some(st) => Schedule::new(st.config.joints),
             None => self.sched,
         };
-        let mut rows = FrameRows {
-            buf,
-            total: total as u16,
-            pos: r.position() as u16,
-            left: s.rows,
-            start,
-        };
-        let rows_at = rows.pos;
-        for_each_row(&mut rows, &cfg, &mut sched, scratch, on_row)?;
-        let tail = usize::from(rows.pos);
-        let mut r = BitReader::starting_at(&rows.buf, total, tail);
+        out.total = total as u16;
+        out.pos = r.position() as u16;
+        out.left = s.rows;
+        out.start = start;
+        let rows_at = out.pos;
+        for_each_row(out, &cfg, &mut sched, scratch, on_row)?;
+        let tail = usize::from(out.pos);
+        let mut r = BitReader::starting_at(&out.buf, total, tail);
         if s.continues {
             // The rest begins the next row: at least one bit, at most a row.
             let left = total - tail;
@@ -833,10 +827,9 @@ impl SegmentReader {
                 }
             }
         }
-        rows.pos = rows_at;
-        rows.left = s.rows;
+        out.pos = rows_at;
+        out.left = s.rows;
         Ok(Checked {
-            rows,
             seq: s.seq,
             cfg,
             sched,
@@ -845,11 +838,11 @@ impl SegmentReader {
         })
     }
 
-    /// Applies a frame [`Self::check`] accepted: the reader expects the next
-    /// frame. Returns the frame's rows. A `Checked` from another state of
-    /// this reader (a frame checked before another was committed) is
-    /// refused.
-    pub fn commit(&mut self, c: Checked) -> Result<FrameRows, DecodeError> {
+    /// Applies a frame [`Self::check_into`] accepted (`rows`: the frame
+    /// bits it wrote): the reader expects the next frame. A `Checked` from
+    /// another state of this reader (a frame checked before another was
+    /// committed) is refused.
+    pub fn commit(&mut self, c: Checked, rows: &FrameRows) -> Result<(), DecodeError> {
         if c.seq != self.next_seq {
             return Err(DecodeError::BadSequence {
                 expected: self.next_seq,
@@ -860,7 +853,7 @@ impl SegmentReader {
         let mut carry_bits = 0u16;
         if c.continues {
             let mut w = BitWriter::new(&mut carry);
-            w.append_range(&c.rows.buf, c.tail, usize::from(c.rows.total))
+            w.append_range(&rows.buf, c.tail, usize::from(rows.total))
                 .map_err(StreamError::from)?;
             carry_bits = w.position() as u16;
         }
@@ -869,7 +862,7 @@ impl SegmentReader {
         self.cfg = Some(c.cfg);
         self.sched = c.sched;
         self.next_seq = self.next_seq.wrapping_add(1);
-        Ok(c.rows)
+        Ok(())
     }
 
     /// Checks one segment frame as [`Self::read`] would and calls `on_row`
@@ -877,7 +870,9 @@ impl SegmentReader {
     /// its own segments before it commits queue space). On error, `on_row`
     /// may have seen the rows before the bad one.
     pub fn peek(&self, s: &Segments<'_>, on_row: impl FnMut(&Row)) -> Result<(), DecodeError> {
-        self.check(s, on_row).map(|_| ())
+        let mut rows = FrameRows::default();
+        self.check_into(s, &mut Row::default(), &mut rows, on_row)
+            .map(|_| ())
     }
 
     /// Parses one segment frame, calling `on_start` for its start record and
@@ -890,13 +885,14 @@ impl SegmentReader {
         mut on_start: impl FnMut(&StartRecord),
         on_row: impl FnMut(&Row),
     ) -> Result<(), DecodeError> {
-        let c = self.check(s, |_| {})?;
+        let mut rows = FrameRows::default();
+        let c = self.check_into(s, &mut Row::default(), &mut rows, |_| {})?;
         let cfg = c.cfg;
-        let mut sched = match c.rows.start {
+        let mut sched = match rows.start {
             Some(st) => Schedule::new(st.config.joints),
             None => self.sched,
         };
-        let mut rows = self.commit(c)?;
+        self.commit(c, &rows)?;
         if let Some(st) = rows.start {
             on_start(&st);
         }
