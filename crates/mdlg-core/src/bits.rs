@@ -103,10 +103,16 @@ impl<'a> BitReader<'a> {
     #[inline]
     fn peek32(&self) -> u32 {
         let at = self.pos / 8;
-        let mut w = 0u64;
-        for i in 0..5 {
-            w = (w << 8) | u64::from(self.buf.get(at + i).copied().unwrap_or(0));
-        }
+        let w = match self.buf.get(at..at + 5) {
+            Some(&[a, b, c, d, e]) => u64::from_be_bytes([0, 0, 0, a, b, c, d, e]),
+            _ => {
+                let mut w = 0u64;
+                for i in 0..5 {
+                    w = (w << 8) | u64::from(self.buf.get(at + i).copied().unwrap_or(0));
+                }
+                w
+            }
+        };
         let v = ((w << (self.pos % 8)) >> 8) as u32;
         let avail = self.end - self.pos;
         if avail >= 32 {
@@ -166,6 +172,19 @@ impl<'a> BitReader<'a> {
     /// consuming them and the zero (if fewer than `max` ones): a unary
     /// code as [`BitSink::ones`] writes it.
     pub fn unary(&mut self, max: u32) -> Result<u32, BitError> {
+        if max < 32 {
+            // One window: the ones are its leading ones.
+            let avail = self.remaining();
+            let ones = (!self.peek32()).leading_zeros();
+            if ones < max && (ones as usize) < avail {
+                self.pos += ones as usize + 1;
+                return Ok(ones);
+            }
+            if ones >= max && max as usize <= avail {
+                self.pos += max as usize;
+                return Ok(max);
+            }
+        }
         let mut n = 0;
         while n < max && self.bit()? {
             n += 1;
@@ -466,7 +485,22 @@ mod tests {
                 prop_assert_eq!(fast.bit(), slow.0.bit());
             }
             for (is_eg, n) in ops {
-                let (a, b) = if is_eg {
+                let (a, b) = if n % 5 == 0 {
+                    // A unary code of at most n / 2 ones.
+                    let max = n / 2;
+                    let mut k = 0;
+                    let slow_u = loop {
+                        if k == max {
+                            break Ok(u64::from(k));
+                        }
+                        match slow.0.bit() {
+                            Ok(true) => k += 1,
+                            Ok(false) => break Ok(u64::from(k)),
+                            Err(e) => break Err(e),
+                        }
+                    };
+                    (fast.unary(max).map(u64::from), slow_u)
+                } else if is_eg {
                     let k = n % 20;
                     (fast.eg(k), slow.eg(k))
                 } else {
