@@ -27,7 +27,7 @@ def frames(path):
 def test_a_circle_runs_fixed_layout_frames_decode_with_the_dbc(tmp_path):
     db = cantools.database.load_file(ROOT / "docs" / "mdlg.dbc")
     subprocess.run([CIRCLE, "--method", "mdlg", "--out", tmp_path], check=True, capture_output=True)
-    seen = {"control": [], "sync": [], "status": 0}
+    seen = {"control": [], "sync": [], "status": 0, "started": 0, "ended": 0}
     for t, ident, data in frames(tmp_path / "frames.log"):
         if ident == 0x100:
             continue  # segment frames are a bit stream (mdlg decode)
@@ -46,12 +46,19 @@ def test_a_circle_runs_fixed_layout_frames_decode_with_the_dbc(tmp_path):
             assert abs(msg["position"]) < 6.3
             assert abs(msg["following_error"]) < 0.01
             seen["status"] += 1
+            seen["started"] += msg["started"]
+            # A joint holds End only once it holds Start.
+            assert msg["ended"] <= msg["started"]
+            seen["ended"] += msg["ended"]
     assert 1 in seen["control"] and 4 in seen["control"], "a start and an end"
     seqs = [s for s, _ in seen["sync"]]
     assert all((b - a) % 256 == 1 for a, b in zip(seqs, seqs[1:]))
     times = [t for _, t in seen["sync"]]
     assert all(b > a for a, b in zip(times, times[1:]))
     assert seen["status"] > 100
+    # The joints acknowledge Start and End in their status (the master's
+    # refreshes stop when all do).
+    assert 0 < seen["ended"] < seen["started"] < seen["status"]
 
 
 def test_the_dbc_names_every_fixed_layout_message():

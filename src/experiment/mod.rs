@@ -364,6 +364,8 @@ fn baseline_status(j: usize, pos: f64, reference: f64) -> anyhow::Result<FdFrame
         fault: Fault::None,
         buffer: 0,
         next_seq: 0,
+        started: false,
+        ended: false,
         position_urad: (pos * 1e6) as i32,
         following_error_nrad: ((reference - pos) * 1e9).clamp(-2e9, 2e9) as i32,
     };

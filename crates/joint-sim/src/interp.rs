@@ -1055,6 +1055,8 @@ impl<const N: usize> Interpreter<N> {
             fault: self.fault,
             buffer: self.queued().min(255) as u8,
             next_seq: self.reader.next_seq() as u8,
+            started: self.start_at_us.is_some(),
+            ended: self.ended,
             position_urad: clamp(self.reference.p * 1e6),
             following_error_nrad: clamp(self.following_error * 1e9),
         }))

@@ -118,9 +118,10 @@ pub struct MasterConfig {
     /// Interval of those repetitions \[ns\]. Default 20 ms.
     pub control_repeat_ns: u64,
     /// While a stream is loaded, `Start` (and `End` once every segment frame
-    /// has gone out) go out again every this many ns, so a joint that lost
-    /// every copy learns them late rather than never; both are idempotent.
-    /// Default 1 s.
+    /// has gone out) go out again every this many ns while a joint's status
+    /// frames do not acknowledge them (their `started` / `ended` flags), so
+    /// a joint that lost every copy learns them late rather than never;
+    /// both are idempotent. Default 1 s.
     pub control_refresh_ns: u64,
     /// Offset of those refreshes from a time sync \[ns\]: a control frame
     /// queued at a sync instant would delay the sync and spoil its stamp.

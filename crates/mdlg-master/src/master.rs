@@ -271,6 +271,13 @@ struct Stream {
     last_segment_ns: u64,
     end_ns: Option<u64>,
     next_refresh_ns: u64,
+    /// When `Start` / `End` first went out.
+    start_sent_ns: Option<u64>,
+    end_sent_ns: Option<u64>,
+    /// Joints whose status acknowledges `Start` / `End` (bit j): the
+    /// refreshes go out only while one does not.
+    started: u8,
+    ended: u8,
     warned: Option<u16>,
     played: bool,
     encoded: Option<Encoded>,
@@ -417,6 +424,10 @@ impl Master {
             last_segment_ns: 0,
             end_ns: None,
             next_refresh_ns: self.cfg.control_refresh_ns,
+            start_sent_ns: None,
+            end_sent_ns: None,
+            started: 0,
+            ended: 0,
             warned: None,
             played: false,
             encoded: None,
@@ -803,11 +814,15 @@ impl Master {
             } else {
                 t
             };
-            let f = control(Command::Start, self.start_us());
-            self.schedule(at, f, None, TxKind::Start);
+            let all = all_joints(self.joints);
             let s = self.stream.as_mut().expect("stream");
             s.next_refresh_ns = t - t % self.cfg.control_refresh_ns + self.cfg.control_refresh_ns;
-            if s.complete && t > s.last_segment_ns {
+            let end = s.complete && t > s.last_segment_ns && s.ended != all;
+            if s.started != all {
+                let f = control(Command::Start, self.start_us());
+                self.schedule(at, f, None, TxKind::Start);
+            }
+            if end {
                 let f = control(Command::End, (t / 1000) as u32);
                 self.schedule(at, f, None, TxKind::End);
             }
@@ -881,7 +896,14 @@ impl Master {
             }
             TxKind::TimeSync => self.stats.time_syncs += 1,
             TxKind::Start | TxKind::End | TxKind::Halt | TxKind::EmergencyStop | TxKind::Resume => {
-                self.stats.controls += 1
+                self.stats.controls += 1;
+                if let Some(s) = self.stream.as_mut() {
+                    match tx.kind {
+                        TxKind::Start => _ = s.start_sent_ns.get_or_insert(tx.at_ns),
+                        TxKind::End => _ = s.end_sent_ns.get_or_insert(tx.at_ns),
+                        _ => {}
+                    }
+                }
             }
         }
         tx
@@ -958,6 +980,7 @@ impl Master {
             });
         }
         let j = usize::from(st.joint);
+        let ack_after = self.cfg.ack_timeout_ns;
         if let Some(s) = self.stream.as_mut() {
             // The full sequence number nearest below what was sent.
             let sent = u32::from(s.sent);
@@ -974,6 +997,29 @@ impl Master {
                 self.stats.acks_backwards += 1;
             } else {
                 s.acked[j] = full as u16;
+            }
+            // `Start` and `End` acknowledged: by a status frame that left
+            // the joint after it could have heard them (it arrives two
+            // status periods after their first copy went out) from a joint
+            // that holds this stream's first frame. A later status saying
+            // otherwise (the joint restarted) brings the refreshes back.
+            let settled = |sent: Option<u64>| sent.is_some_and(|t| now_ns >= t + ack_after);
+            if s.acked[j] > 0 {
+                let bit = 1u8 << j;
+                if settled(s.start_sent_ns) {
+                    s.started = if st.started {
+                        s.started | bit
+                    } else {
+                        s.started & !bit
+                    };
+                }
+                if settled(s.end_sent_ns) {
+                    s.ended = if st.ended {
+                        s.ended | bit
+                    } else {
+                        s.ended & !bit
+                    };
+                }
             }
         } else if st.next_seq != 0 {
             self.stats.ack_unsent += 1;
@@ -1233,5 +1279,14 @@ impl Master {
             }
         }
         t
+    }
+}
+
+/// Bit j set for each of `joints` joints.
+fn all_joints(joints: u8) -> u8 {
+    if joints >= 8 {
+        u8::MAX
+    } else {
+        (1u8 << joints) - 1
     }
 }

@@ -322,6 +322,8 @@ fn frames_a_master_never_takes_are_refused_without_effect() {
             fault: msg::Fault::None,
             buffer: 0,
             next_seq,
+            started: false,
+            ended: false,
             position_urad: 0,
             following_error_nrad: 0,
         }))

@@ -148,6 +148,11 @@ pub struct Status {
     /// Low byte of the next segment frame sequence number the joint expects
     /// (its acknowledgement: every frame before it has been accepted).
     pub next_seq: u8,
+    /// The joint holds the stream's `Start` (its instant of stream time 0):
+    /// the master stops repeating `Start` once every joint says so.
+    pub started: bool,
+    /// The joint holds the stream's `End`: likewise for `End`.
+    pub ended: bool,
     /// Position \[µrad\].
     pub position_urad: i32,
     /// Following error \[nrad\].
@@ -269,7 +274,9 @@ pub fn decode(f: &FdFrame) -> Result<Message<'_>, DecodeError> {
         id if (ID_STATUS..ID_STATUS + 16).contains(&id) => {
             expect_len(f, 12)?;
             let joint = (id - ID_STATUS) as u8;
-            if d[0] != joint {
+            // Byte 0: the joint (low nibble), `started` (bit 4), `ended`
+            // (bit 5); bits 6 and 7 reserved.
+            if d[0] & 0x0f != joint || d[0] & 0xc0 != 0 {
                 return Err(DecodeError::Reserved);
             }
             Ok(Message::Status(Status {
@@ -277,6 +284,8 @@ pub fn decode(f: &FdFrame) -> Result<Message<'_>, DecodeError> {
                 fault: Fault::from_u8(d[1]).ok_or(DecodeError::BadFault(d[1]))?,
                 buffer: d[2],
                 next_seq: d[3],
+                started: d[0] & 0x10 != 0,
+                ended: d[0] & 0x20 != 0,
                 position_urad: i32::from_le_bytes([d[4], d[5], d[6], d[7]]),
                 following_error_nrad: i32::from_le_bytes([d[8], d[9], d[10], d[11]]),
             }))
@@ -303,7 +312,7 @@ pub fn encode(m: &Message<'_>) -> Result<FdFrame, FrameError> {
         }
         Message::Status(s) => {
             let mut d = [0u8; 12];
-            d[0] = s.joint;
+            d[0] = (s.joint & 15) | u8::from(s.started) << 4 | u8::from(s.ended) << 5;
             d[1] = s.fault as u8;
             d[2] = s.buffer;
             d[3] = s.next_seq;

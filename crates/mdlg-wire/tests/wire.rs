@@ -61,6 +61,8 @@ fn messages_round_trip_and_have_stable_bytes() {
             fault: Fault::FollowingError,
             buffer: 5,
             next_seq: 0,
+            started: true,
+            ended: false,
             position_urad: -523_598,
             following_error_nrad: 1500,
         }),
@@ -70,7 +72,7 @@ fn messages_round_trip_and_have_stable_bytes() {
         &[0x01, 0, 0, 0, 0x40, 0xE2, 0x01, 0x00],
         &[0x07, 0x9A, 0x78, 0x56, 0x34, 0x12, 0x00, 0x00],
         &[
-            0x02, 0x01, 0x05, 0x00, 0xB2, 0x02, 0xF8, 0xFF, 0xDC, 0x05, 0x00, 0x00,
+            0x12, 0x01, 0x05, 0x00, 0xB2, 0x02, 0xF8, 0xFF, 0xDC, 0x05, 0x00, 0x00,
         ],
     ];
     for (m, g) in msgs.iter().zip(golden) {
@@ -111,6 +113,23 @@ fn strict_decoding_names_the_problem() {
         decode(&FdFrame::new(0x201, &st).unwrap()),
         Err(BadFault(99))
     );
+    // Byte 0 of a status: the joint in the low nibble, flags above it, the
+    // top two bits reserved.
+    st[1] = 0;
+    for (b0, ok) in [
+        (0x01, true),
+        (0x31, true),
+        (0x02, false),
+        (0x41, false),
+        (0x81, false),
+    ] {
+        st[0] = b0;
+        assert_eq!(
+            decode(&FdFrame::new(0x201, &st).unwrap()).is_ok(),
+            ok,
+            "{b0:#x}"
+        );
+    }
     assert!(
         FdFrame::new(0x100, &[0; 9]).is_err(),
         "9 bytes is not a CAN-FD length"
