@@ -2,7 +2,7 @@
 //! delivery. Time is an input: [`Bus::send`] and [`Bus::poll`] take the
 //! current instant, and nothing reads a clock.
 
-use std::cmp::{Ordering, Reverse};
+use std::cmp::Reverse;
 use std::collections::{BinaryHeap, VecDeque};
 
 use mdlg_wire::FdFrame;
@@ -88,35 +88,105 @@ struct Pending {
     seq: u64,
 }
 
-impl PartialEq for Pending {
-    fn eq(&self, o: &Self) -> bool {
-        self.cmp(o) == Ordering::Equal
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
+struct RxKey(u64, u64);
+
+/// A node's deliveries in order of their instants (then of their frames):
+/// a deque kept sorted by insertion from the back, where almost every
+/// delivery goes (they come in bus order; only a delay spike lands one
+/// earlier), so a push and a pop are O(1) as a rule.
+#[derive(Debug, Default)]
+struct RxQueue(VecDeque<(RxKey, Delivery)>);
+
+impl RxQueue {
+    fn len(&self) -> usize {
+        self.0.len()
     }
-}
-impl Eq for Pending {}
-impl PartialOrd for Pending {
-    fn partial_cmp(&self, o: &Self) -> Option<Ordering> {
-        Some(self.cmp(o))
+
+    fn push(&mut self, key: RxKey, d: Delivery) {
+        if self.0.back().is_none_or(|(k, _)| *k < key) {
+            self.0.push_back((key, d));
+            return;
+        }
+        let mut i = self.0.len();
+        while i > 0 && self.0[i - 1].0 > key {
+            i -= 1;
+        }
+        self.0.insert(i, (key, d));
     }
-}
-impl Ord for Pending {
-    /// Mailbox priority: lowest identifier, then first sent.
-    fn cmp(&self, o: &Self) -> Ordering {
-        (self.frame.id(), self.seq).cmp(&(o.frame.id(), o.seq))
+
+    fn peek(&self) -> Option<(RxKey, &Delivery)> {
+        self.0.front().map(|(k, d)| (*k, d))
+    }
+
+    fn pop(&mut self) -> Option<(RxKey, Delivery)> {
+        self.0.pop_front()
     }
 }
 
-#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
-struct RxKey(u64, u64);
+/// A min-priority queue of `T` by a unique key `K` whose items stay put in
+/// a slab: the heap moves only (key, slot) pairs, not the frames (a frame
+/// is about 70 bytes, and sifting them dominated the emulator's cost).
+#[derive(Debug)]
+struct SlabHeap<K: Ord, T> {
+    heap: BinaryHeap<Reverse<(K, u32)>>,
+    slab: Vec<T>,
+    free: Vec<u32>,
+}
+
+impl<K: Ord + Copy, T: Copy> SlabHeap<K, T> {
+    fn new() -> Self {
+        Self {
+            heap: BinaryHeap::new(),
+            slab: Vec::new(),
+            free: Vec::new(),
+        }
+    }
+
+    fn len(&self) -> usize {
+        self.heap.len()
+    }
+
+    fn is_empty(&self) -> bool {
+        self.heap.is_empty()
+    }
+
+    fn push(&mut self, key: K, item: T) {
+        let slot = match self.free.pop() {
+            Some(s) => {
+                self.slab[s as usize] = item;
+                s
+            }
+            None => {
+                self.slab.push(item);
+                (self.slab.len() - 1) as u32
+            }
+        };
+        self.heap.push(Reverse((key, slot)));
+    }
+
+    fn peek(&self) -> Option<(K, &T)> {
+        self.heap
+            .peek()
+            .map(|Reverse((k, s))| (*k, &self.slab[*s as usize]))
+    }
+
+    fn pop(&mut self) -> Option<(K, T)> {
+        let Reverse((k, s)) = self.heap.pop()?;
+        self.free.push(s);
+        Some((k, self.slab[s as usize]))
+    }
+}
 
 #[derive(Debug)]
 pub(crate) struct Node {
     pub(crate) cfg: NodeConfig,
     /// Frames sent but not yet through the controller delay (FIFO in time).
     staging: VecDeque<Pending>,
-    /// Frames ready for arbitration, by priority.
-    ready: BinaryHeap<Reverse<Pending>>,
-    rx: BinaryHeap<Reverse<(RxKey, DeliverySlot)>>,
+    /// Frames ready for arbitration, by priority: lowest identifier, then
+    /// first sent.
+    ready: SlabHeap<(u16, u64), Pending>,
+    rx: RxQueue,
     pub(crate) tec: u16,
     pub(crate) rec: u16,
     pub(crate) state: ErrorState,
@@ -125,19 +195,6 @@ pub(crate) struct Node {
     /// Error-passive suspend: may not start before this instant.
     suspend_until: u64,
     next_bus_off: usize,
-}
-
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-struct DeliverySlot(Delivery);
-impl PartialOrd for DeliverySlot {
-    fn partial_cmp(&self, o: &Self) -> Option<Ordering> {
-        Some(self.cmp(o))
-    }
-}
-impl Ord for DeliverySlot {
-    fn cmp(&self, _: &Self) -> Ordering {
-        Ordering::Equal
-    }
 }
 
 impl Node {
@@ -239,8 +296,8 @@ impl Bus {
         self.nodes.push(Node {
             cfg,
             staging: VecDeque::new(),
-            ready: BinaryHeap::new(),
-            rx: BinaryHeap::new(),
+            ready: SlabHeap::new(),
+            rx: RxQueue::default(),
             tec: 0,
             rec: 0,
             state: ErrorState::Active,
@@ -329,9 +386,7 @@ impl Bus {
     pub fn recv(&mut self, node: NodeId, now_ns: u64) -> Option<Delivery> {
         let n = self.nodes.get_mut(node.0)?;
         match n.rx.peek() {
-            Some(Reverse((RxKey(at, _), _))) if *at <= now_ns => {
-                n.rx.pop().map(|Reverse((_, DeliverySlot(d)))| d)
-            }
+            Some((RxKey(at, _), _)) if at <= now_ns => n.rx.pop().map(|(_, d)| d),
             _ => None,
         }
     }
@@ -355,7 +410,7 @@ impl Bus {
         let rx = self
             .nodes
             .iter()
-            .filter_map(|n| n.rx.peek().map(|Reverse((RxKey(at, _), _))| *at))
+            .filter_map(|n| n.rx.peek().map(|(RxKey(at, _), _)| at))
             .min();
         let sched = self.next_scheduled().map(|(t, _)| t);
         [start, rx, sched].into_iter().flatten().min()
@@ -437,8 +492,8 @@ impl Bus {
         };
         let pending = self.offered(s, is_babble, t);
         let phy = self.cfg.phy;
-        let dur = phy
-            .frame_ns(&pending.frame)
+        let (bits, dur) = phy
+            .frame_bits_ns(&pending.frame)
             .expect("payload checked at send");
         // Receivers: connected nodes other than the sender.
         let mut receivers = core::mem::take(&mut self.scratch);
@@ -448,10 +503,7 @@ impl Bus {
                 && self.nodes[i].state != ErrorState::BusOff
                 && self.nodes[i].offline_at(t).is_none()
         }));
-        let bits = f64::from(
-            phy.frame_bits(&pending.frame)
-                .expect("payload checked at send"),
-        );
+        let bits = f64::from(bits);
         let error = self.draw_error(s, &receivers, bits, dur);
         let ack_error = receivers.is_empty();
         let destroyed = match error {
@@ -486,7 +538,7 @@ impl Bus {
             }
             while n.staging.front().is_some_and(|p| p.ready_ns <= t) {
                 let p = n.staging.pop_front().expect("front checked");
-                n.ready.push(Reverse(p));
+                n.ready.push((p.frame.id(), p.seq), p);
             }
         }
     }
@@ -502,7 +554,7 @@ impl Bus {
             if n.earliest_start(t) != Some(t) {
                 continue;
             }
-            let queued = n.ready.peek().map(|Reverse(p)| p.frame.id());
+            let queued = n.ready.peek().map(|((id, _), _)| id);
             let babble = n
                 .babble_at(t)
                 .filter(|&(from, _, _)| from <= t)
@@ -535,8 +587,7 @@ impl Bus {
                 seq: 0,
             }
         } else {
-            let Reverse(p) = *self.nodes[s].ready.peek().expect("winner has a frame");
-            p
+            *self.nodes[s].ready.peek().expect("winner has a frame").1
         }
     }
 
@@ -672,15 +723,15 @@ impl Bus {
                 continue;
             }
             self.seq += 1;
-            node.rx.push(Reverse((
+            node.rx.push(
                 RxKey(at, self.seq),
-                DeliverySlot(Delivery {
+                Delivery {
                     at_ns: at,
                     from: NodeId(s),
                     frame,
                     sent_ns: tx.pending.sent_ns,
-                }),
-            )));
+                },
+            );
         }
         for &r in receivers {
             self.update_state(r, end);

@@ -493,10 +493,9 @@ impl Phy {
         }
     }
 
-    /// Time on the bus of `f` \[ns\] (SOF to the end of intermission), from
-    /// the exact bit length with stuffing over its actual bits; `None` if
-    /// the payload does not fit this layer.
-    pub fn frame_ns(&self, f: &FdFrame) -> Option<u64> {
+    /// [`Self::frame_bits`] and [`Self::frame_ns`] from one count of the
+    /// frame's stuff bits.
+    pub fn frame_bits_ns(&self, f: &FdFrame) -> Option<(u32, u64)> {
         match *self {
             Phy::Fd {
                 nominal_bps,
@@ -505,8 +504,18 @@ impl Phy {
                 let b = exact_bits(f);
                 let (n, d) = (u128::from(nominal_bps), u128::from(data_bps));
                 let num = (u128::from(b.nominal) * d + u128::from(b.data) * n) * 1_000_000_000;
-                Some(num.div_ceil(n * d) as u64)
+                Some((b.total(), num.div_ceil(n * d) as u64))
             }
+            Phy::Classic { .. } => Some((self.frame_bits(f)?, self.frame_ns(f)?)),
+        }
+    }
+
+    /// Time on the bus of `f` \[ns\] (SOF to the end of intermission), from
+    /// the exact bit length with stuffing over its actual bits; `None` if
+    /// the payload does not fit this layer.
+    pub fn frame_ns(&self, f: &FdFrame) -> Option<u64> {
+        match *self {
+            Phy::Fd { .. } => self.frame_bits_ns(f).map(|(_, ns)| ns),
             Phy::Classic { bps } => {
                 let bits = classic_exact_bits(f.id(), f.data())?;
                 Some((u64::from(bits) * 1_000_000_000).div_ceil(u64::from(bps)))
