@@ -25,6 +25,16 @@ pub struct ArmConfig {
     /// Extra inertia on each joint coordinate [kg·m²] (reflected rotors).
     /// Default 0.
     pub armature: [f64; 6],
+    /// Solver substeps per step (Rapier's `num_solver_iterations`, whose
+    /// own default is 4, for stacks of contacts). Default 1: the arm has no
+    /// contacts and its reduced-coordinate multibody needs no constraint
+    /// iterations. The step is first order in its substep: an arm falling
+    /// freely (2.3 rad in 0.5 s) ends 0.2 % of its motion from the
+    /// converged one with one substep, 0.04 % with four (`tests/arm.rs`);
+    /// held by its servos on the circle, the tool-path figures move by
+    /// 0.04 µm at most, for a quarter of the cost (`throughput/arm`: 11 µs
+    /// a step, 41–47 µs with four).
+    pub substeps: usize,
 }
 
 impl Default for ArmConfig {
@@ -33,6 +43,7 @@ impl Default for ArmConfig {
             dt: 1e-3,
             gravity: crate::kinematics::G,
             armature: [0.0; 6],
+            substeps: 1,
         }
     }
 }
@@ -88,6 +99,7 @@ impl Arm {
         let mut world = PhysicsWorld::new();
         world.gravity = Vector::new(0.0, 0.0, -cfg.gravity);
         world.integration_parameters.dt = cfg.dt;
+        world.integration_parameters.num_solver_iterations = cfg.substeps.max(1);
         let zero = chain.link_poses(&[0.0; 6]);
         let mut links = Vec::with_capacity(7);
         for (k, l) in chain.links.iter().enumerate() {

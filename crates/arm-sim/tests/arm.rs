@@ -203,3 +203,41 @@ fn bad_urdf_is_a_typed_error() {
         Err(ModelError::BadValue { .. })
     ));
 }
+
+/// One solver substep per 1 ms step against four and sixteen: the arm
+/// swinging under gravity from the circle's start pose with its joints
+/// free (no servo holds it), 0.5 s. The step is first order in its
+/// substep, so one substep's difference from the converged motion is
+/// about four times four substeps'; with the servo holding the arm on the
+/// circle the report moves by a few hundredths of a µm (README).
+#[test]
+fn one_substep_swings_the_arm_as_the_converged_step_does() {
+    use arm_sim::{Arm, ArmConfig};
+    let chain = Chain::irb4600_40_255();
+    let q0 = arm_sim::circle::START_POSE_DEG.map(f64::to_radians);
+    let run = |substeps| {
+        let mut arm = Arm::new(
+            &chain,
+            &q0,
+            ArmConfig {
+                substeps,
+                ..ArmConfig::default()
+            },
+        );
+        let mut st = arm.state();
+        for _ in 0..500 {
+            st = arm.step(&[0.0; 6]);
+        }
+        st
+    };
+    let (a, b, c) = (run(1), run(4), run(16));
+    let moved = (0..6).map(|j| (c.q[j] - q0[j]).abs()).fold(0.0, f64::max);
+    let err = |x: &arm_sim::physics::ArmState| {
+        (0..6).map(|j| (x.q[j] - c.q[j]).abs()).fold(0.0, f64::max)
+    };
+    let (e1, e4) = (err(&a), err(&b));
+    std::println!("fell {moved:.3} rad; 1 substep {e1:.2e}, 4 substeps {e4:.2e} from 16");
+    assert!(moved > 0.1, "the arm falls: {moved} rad");
+    assert!(e1 < 2e-3 * moved, "1 substep: {e1} of {moved}");
+    assert!(e4 < e1 && e1 < 8.0 * e4, "first order: {e1} vs {e4}");
+}
