@@ -6,7 +6,7 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, Result};
 use clap::ValueEnum;
 use mdlg_baselines::tally::{candump_log, ErrorStats, FrameTally};
-use mdlg_core::encoder::{encode, play_with, Effort, EncoderParams, Spans};
+use mdlg_core::encoder::{encode_parallel, play_with, Effort, EncoderParams, Spans};
 use mdlg_core::stream::{LearnedAtoms, Row, StartRecord};
 use mdlg_core::Trajectory;
 use mdlg_wire::msg::{pack_stream_with, Packing};
@@ -80,6 +80,10 @@ pub(crate) struct Args {
     /// Search effort (mdlg): `fast` uses shared spans whatever `--spans` says.
     #[arg(long, value_enum, default_value = "best")]
     effort: EffortArg,
+    /// Threads for the full search's independent searches (0: one per
+    /// core). The stream is the same bit for bit whatever the count.
+    #[arg(long, default_value_t = 0)]
+    threads: usize,
     /// No time-warped blocks (mdlg, full search; the start record then
     /// says so and blocks spend no bit on it).
     #[arg(long)]
@@ -124,7 +128,13 @@ pub(crate) fn run(a: Args) -> Result<()> {
     let clock = std::time::Instant::now();
     let enc = match &atoms {
         Some(at) => mdlg::learn::encode_with_atoms(&tr, &params, at)?,
-        None => encode(&tr, &params)?,
+        None => {
+            let threads = match a.threads {
+                0 => std::thread::available_parallelism().map_or(1, |n| n.get()),
+                n => n,
+            };
+            encode_parallel(&tr, &params, threads)?
+        }
     };
     let secs = clock.elapsed().as_secs_f64();
     let setup = match &enc.atoms {

@@ -1,6 +1,6 @@
 //! `mdlg`: encode, decode and inspect MDLg trajectories as CAN-FD frames.
 //!
-//! - `mdlg encode <traj.csv|bag.mcap> [--topic T] [--joints a,b] [--resample] --tol <rad> [--method mdlg|paper|stream|pvt] [--continuity c0|c1|c2] [--spans shared|per-joint|best] [--lookahead N] [--effort best|fast] [--no-warps] [--atoms atoms.bin] -o <frames.log> [--json]`
+//! - `mdlg encode <traj.csv|bag.mcap> [--topic T] [--joints a,b] [--resample] --tol <rad> [--method mdlg|paper|stream|pvt] [--continuity c0|c1|c2] [--spans shared|per-joint|best] [--lookahead N] [--effort best|fast] [--threads N] [--no-warps] [--atoms atoms.bin] -o <frames.log> [--json]`
 //! - `mdlg decode <frames.log> [-o <recon.csv>] [--mcap <out.mcap>] [--at <traj.csv|bag.mcap>]`
 //! - `mdlg inspect <frames.log> [--json]`
 //! - `mdlg play <traj.csv> [--tol <rad>] [--iface can0] [--start-ms 300]`:

@@ -189,44 +189,67 @@ pub fn play_with(
 /// segment across a rest that shared knots would have cut; joints that move
 /// independently (the `demo` class) gain from their own knots.
 pub fn encode(traj: &Trajectory, p: &EncoderParams) -> Result<Encoded, EncodeError> {
-    let run_with = |spans: Spans, warps: bool, laws: bool| -> Result<Encoded, EncodeError> {
-        let mut enc = Session::new(
-            traj,
-            &EncoderParams {
-                spans,
-                warps,
-                laws: laws && p.laws,
-                ..*p
-            },
-        )?;
-        while enc.step(traj.times(), traj.columns())? {}
-        let mut e = enc.finish();
-        // No row took a law: drop the per-row law flag (the rows are the
-        // same; each is a bit shorter).
-        if !e.rows.iter().any(|r| r.law.is_some()) {
-            e.start.config.laws = false;
-        }
-        // No block was predicted: no predictors (and no prediction bits).
-        if !e.rows.iter().any(|r| r.blocks.iter().any(|b| b.pred)) {
-            e.start.config.pred = Predictors::default();
-        }
-        Ok(e)
-    };
-    let run = |spans: Spans, warps: bool| run_with(spans, warps, true);
     if p.effort == Effort::Fast {
-        // The fast chain of rows can run into a state from which no row
-        // passes (seen on sample times jittered by 9 % of the interval);
-        // the full search, with its four variants, then encodes it.
-        return run(p.spans, false).or_else(|_| {
-            encode(
-                traj,
-                &EncoderParams {
-                    effort: Effort::Best,
-                    ..*p
-                },
-            )
-        });
+        return encode_fast(traj, p);
     }
+    let variants = variants(p)?;
+    let results: Vec<_> = variants
+        .iter()
+        .map(|&(sp, w)| run_variant(traj, p, sp, w))
+        .collect();
+    pick(results)
+}
+
+/// [`encode`] with its searches run on up to `threads` threads (std): the
+/// same stream, bit for bit, whatever `threads` is (each search is
+/// deterministic and the shortest is picked in the same order), in about
+/// half the time on two cores when the searches cost alike.
+#[cfg(feature = "std")]
+pub fn encode_parallel(
+    traj: &Trajectory,
+    p: &EncoderParams,
+    threads: usize,
+) -> Result<Encoded, EncodeError> {
+    use core::sync::atomic::{AtomicUsize, Ordering};
+    if p.effort == Effort::Fast || threads <= 1 {
+        return encode(traj, p);
+    }
+    let variants = variants(p)?;
+    let next = AtomicUsize::new(0);
+    let mut done: Vec<(usize, VariantResult)> = std::thread::scope(|sc| {
+        let workers: Vec<_> = (0..threads.min(variants.len()))
+            .map(|_| {
+                sc.spawn(|| {
+                    let mut mine = Vec::new();
+                    loop {
+                        let i = next.fetch_add(1, Ordering::Relaxed);
+                        let Some(&(sp, w)) = variants.get(i) else {
+                            return mine;
+                        };
+                        mine.push((i, run_variant(traj, p, sp, w)));
+                    }
+                })
+            })
+            .collect();
+        workers
+            .into_iter()
+            .flat_map(|h| h.join().expect("an encoder search panicked"))
+            .collect()
+    });
+    done.sort_by_key(|(i, _)| *i);
+    pick(done.into_iter().map(|(_, r)| r).collect())
+}
+
+/// One search's stream, and the same search without time laws where the
+/// first took a law row.
+type VariantResult = (
+    Result<Encoded, EncodeError>,
+    Option<Result<Encoded, EncodeError>>,
+);
+
+/// The full search's variants, in the order their streams are compared:
+/// span searches × with and without warps.
+fn variants(p: &EncoderParams) -> Result<Vec<(Spans, bool)>, EncodeError> {
     let spans: &[Spans] = match p.spans {
         Spans::Best => &[Spans::Shared, Spans::PerJoint],
         Spans::Shared => &[Spans::Shared],
@@ -236,31 +259,91 @@ pub fn encode(traj: &Trajectory, p: &EncoderParams) -> Result<Encoded, EncodeErr
     // states can make later segments dearer (up to 5 % more bits on some
     // generated files), so a stream without warps is encoded too.
     let warps: &[bool] = if p.warps { &[true, false] } else { &[false] };
-    // Any search can fail where another passes (a chain of segments that
-    // runs into a state no segment recovers from): keep the shortest that
-    // passes.
+    let v: Vec<_> = spans
+        .iter()
+        .flat_map(|&sp| warps.iter().map(move |&w| (sp, w)))
+        .collect();
+    if v.is_empty() {
+        return Err(EncodeError::BadParameter("spans"));
+    }
+    Ok(v)
+}
+
+/// One whole-trajectory search.
+fn run_with(
+    traj: &Trajectory,
+    p: &EncoderParams,
+    spans: Spans,
+    warps: bool,
+    laws: bool,
+) -> Result<Encoded, EncodeError> {
+    let mut enc = Session::new(
+        traj,
+        &EncoderParams {
+            spans,
+            warps,
+            laws: laws && p.laws,
+            ..*p
+        },
+    )?;
+    while enc.step(traj.times(), traj.columns())? {}
+    let mut e = enc.finish();
+    // No row took a law: drop the per-row law flag (the rows are the
+    // same; each is a bit shorter).
+    if !e.rows.iter().any(|r| r.law.is_some()) {
+        e.start.config.laws = false;
+    }
+    // No block was predicted: no predictors (and no prediction bits).
+    if !e.rows.iter().any(|r| r.blocks.iter().any(|b| b.pred)) {
+        e.start.config.pred = Predictors::default();
+    }
+    Ok(e)
+}
+
+/// The fast search: one chain of rows.
+fn encode_fast(traj: &Trajectory, p: &EncoderParams) -> Result<Encoded, EncodeError> {
+    // The fast chain of rows can run into a state from which no row
+    // passes (seen on sample times jittered by 9 % of the interval);
+    // the full search, with its four variants, then encodes it.
+    run_with(traj, p, p.spans, false, true).or_else(|_| {
+        encode(
+            traj,
+            &EncoderParams {
+                effort: Effort::Best,
+                ..*p
+            },
+        )
+    })
+}
+
+/// One variant of the full search: its stream, and, where it took a law
+/// row, the same search without laws (law rows are chosen greedily too, by
+/// bits per tick: `mdlg gen ptp --seed 1` at 1e-4 took 15 907 wire bits
+/// with the laws it took, 15 814 without).
+fn run_variant(traj: &Trajectory, p: &EncoderParams, sp: Spans, w: bool) -> VariantResult {
+    let first = run_with(traj, p, sp, w, true);
+    let again = match &first {
+        Ok(e) if e.rows.iter().any(|r| r.law.is_some()) => Some(run_with(traj, p, sp, w, false)),
+        _ => None,
+    };
+    (first, again)
+}
+
+/// The shortest stream that passes, in variant order (a tie keeps the
+/// earlier); any search can fail where another passes (a chain of segments
+/// that runs into a state no segment recovers from).
+fn pick(results: Vec<VariantResult>) -> Result<Encoded, EncodeError> {
     let mut best: Option<Encoded> = None;
     let mut err = None;
-    for &sp in spans {
-        for &w in warps {
-            let first = run(sp, w);
-            // Law rows are chosen greedily too (by bits per tick): where one
-            // was taken, the same search without laws is run as well
-            // (`mdlg gen ptp --seed 1` at 1e-4: 15 907 wire bits with the
-            // laws it took, 15 814 without).
-            let again = match &first {
-                Ok(e) if e.rows.iter().any(|r| r.law.is_some()) => Some(run_with(sp, w, false)),
-                _ => None,
-            };
-            for res in core::iter::once(first).chain(again) {
-                match res {
-                    Ok(e) => {
-                        if best.as_ref().is_none_or(|b| e.bits() < b.bits()) {
-                            best = Some(e);
-                        }
+    for (first, again) in results {
+        for res in core::iter::once(first).chain(again) {
+            match res {
+                Ok(e) => {
+                    if best.as_ref().is_none_or(|b| e.bits() < b.bits()) {
+                        best = Some(e);
                     }
-                    Err(e) => err = err.or(Some(e)),
                 }
+                Err(e) => err = err.or(Some(e)),
             }
         }
     }
