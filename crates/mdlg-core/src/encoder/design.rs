@@ -127,6 +127,14 @@ impl Design {
         self.pull = pull;
     }
 
+    /// Samples its buffers have room for (the largest of them).
+    pub fn rows_capacity(&self) -> usize {
+        self.basis
+            .capacity()
+            .max(self.tau.capacity())
+            .max(self.leg.capacity())
+    }
+
     /// Makes the first `n` basis values of every sample available: at
     /// first at least [`FIRST_COLS`], later at least three more at a time
     /// (most blocks need few terms; the recurrence resumes where it

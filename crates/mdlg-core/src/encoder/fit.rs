@@ -97,6 +97,26 @@ pub(super) struct Fitter<'a> {
     pub pred: Option<Segment>,
 }
 
+/// Keeps the spare designs' buffers within twice [`DESIGN_ROWS`] rows in
+/// all, freeing the largest first: each keeps the capacity of the longest
+/// interval it ever held, so without a bound the pool grows with the
+/// trajectory (the encoder's memory did: 574 MB for a 60 s file, 291 MB
+/// for 10 s).
+fn trim_spare(spare: &mut Vec<Design>) {
+    let budget = 2 * DESIGN_ROWS;
+    let mut total: usize = spare.iter().map(Design::rows_capacity).sum();
+    if total <= budget {
+        return;
+    }
+    spare.sort_by_key(Design::rows_capacity);
+    while total > budget {
+        match spare.pop() {
+            Some(d) => total -= d.rows_capacity(),
+            None => break,
+        }
+    }
+}
+
 /// A design's identity: first sample, end sample, start and duration (as
 /// bits), warp and law (packed; 0 for none).
 #[derive(Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
@@ -151,6 +171,7 @@ impl<'a> Fitter<'a> {
     /// The buffers, for the next fitter.
     pub fn into_pool(mut self) -> Pool {
         self.spare.append(&mut self.designs);
+        trim_spare(&mut self.spare);
         Pool {
             designs: self.spare,
             scratch: self.scratch,
@@ -179,6 +200,7 @@ impl<'a> Fitter<'a> {
         }
         if self.design_rows > DESIGN_ROWS {
             self.spare.append(&mut self.designs);
+            trim_spare(&mut self.spare);
             self.index.clear();
             self.design_rows = 0;
         }
