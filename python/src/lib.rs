@@ -8,7 +8,7 @@
 use std::time::Instant;
 
 use mdlg_baselines::tally::{ErrorStats, FrameTally};
-use mdlg_core::encoder::{encode as mdlg_encode, play, Effort, EncoderParams, Spans};
+use mdlg_core::encoder::{encode_parallel, play, Effort, EncoderParams, Spans};
 use mdlg_core::poly::Continuity;
 use mdlg_core::stream::{member_iter, Row, StartRecord};
 use mdlg_core::Trajectory;
@@ -217,7 +217,10 @@ fn columns(
 fn encode_inner(times: Vec<f64>, cols: Vec<Vec<f64>>, p: &EncoderParams) -> Result<Stream, String> {
     let traj = Trajectory::new(times, cols).map_err(|e| e.to_string())?;
     let clock = Instant::now();
-    let enc = mdlg_encode(&traj, p).map_err(|e| e.to_string())?;
+    // The full search's independent searches on every core: the same
+    // stream as one thread, bit for bit.
+    let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let enc = encode_parallel(&traj, p, threads).map_err(|e| e.to_string())?;
     let encode_seconds = clock.elapsed().as_secs_f64();
     let mut frames = Vec::new();
     pack_stream_with(&enc.start, &enc.rows, Packing::Full, |f| frames.push(f))
