@@ -551,8 +551,9 @@ enum MdlgStatus mdlg_decoder_init(struct mdlg_decoder_t *d, uint8_t joint, doubl
  * learned atoms need the interpreter ([`mdlg_joint_on_frame`]): their
  * atom rows are refused here.
  *
- * Cost: decodes the frame's rows (the figures of [`mdlg_joint_on_frame`]).
- * Same context rules.
+ * Cost: checks the frame's rows in one pass (as [`mdlg_joint_on_frame`]
+ * does), then reads them again building this joint's segments only. Uses
+ * about 1.5 kB of stack (a row and the frame's bits). Same context rules.
  *
  * # Safety
  * `d` is NULL or an initialised decoder; `data` points to `len` readable

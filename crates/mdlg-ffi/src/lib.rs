@@ -665,7 +665,7 @@ struct DecoderState {
     magic: u32,
     joint: u8,
     reader: mdlg_wire::msg::SegmentReader,
-    dec: mdlg_core::stream::StreamDecoder,
+    dec: mdlg_core::stream::JointDecoder,
 }
 
 const DECODER_MAGIC: u32 = 0x4D44_4443; // "MDDC"
@@ -813,7 +813,7 @@ pub unsafe extern "C" fn mdlg_decoder_init(d: *mut MdlgDecoder, joint: u8, t0: f
         magic: DECODER_MAGIC,
         joint,
         reader: mdlg_wire::msg::SegmentReader::new(),
-        dec: mdlg_core::stream::StreamDecoder::new(t0),
+        dec: mdlg_core::stream::JointDecoder::new(joint, t0),
     };
     // SAFETY: non-null, aligned (checked), and MDLG_DECODER_SIZE writable
     // bytes the caller owns; `write` neither reads nor drops the old bytes.
@@ -831,8 +831,9 @@ pub unsafe extern "C" fn mdlg_decoder_init(d: *mut MdlgDecoder, joint: u8, t0: f
 /// learned atoms need the interpreter ([`mdlg_joint_on_frame`]): their
 /// atom rows are refused here.
 ///
-/// Cost: decodes the frame's rows (the figures of [`mdlg_joint_on_frame`]).
-/// Same context rules.
+/// Cost: checks the frame's rows in one pass (as [`mdlg_joint_on_frame`]
+/// does), then reads them again building this joint's segments only. Uses
+/// about 1.5 kB of stack (a row and the frame's bits). Same context rules.
 ///
 /// # Safety
 /// `d` is NULL or an initialised decoder; `data` points to `len` readable
@@ -878,12 +879,31 @@ pub unsafe extern "C" fn mdlg_decoder_on_frame(
         unsafe { count.write(0) };
         return MdlgStatus::Ok;
     }
+    // The stream's configuration: the one read, or this frame's start
+    // record's; a stream without this joint is refused.
+    let cfg = s.reader.config().copied().or_else(|| {
+        let mut r = mdlg_core::bits::BitReader::new(seg.bits);
+        seg.has_start
+            .then(|| mdlg_core::stream::StartRecord::read(&mut r).ok())
+            .flatten()
+            .map(|st| st.config)
+    });
+    if cfg.is_some_and(|c| c.joints <= s.joint) {
+        return MdlgStatus::Decode;
+    }
     let joint = usize::from(s.joint);
-    let mut mine = 0usize;
-    if s.reader
-        .peek(&seg, |row| mine += usize::from(row.members >> joint & 1))
-        .is_err()
-    {
+    let (mut mine, mut atoms) = (0usize, false);
+    let mut rows = mdlg_wire::msg::FrameRows::default();
+    let mut row = mdlg_core::stream::Row::default();
+    let checked = s.reader.check_into(&seg, &mut row, &mut rows, |r| {
+        mine += usize::from(r.members >> joint & 1);
+        // Atom blocks need the interpreter's alphabet.
+        atoms |= cfg.is_some_and(|c| mdlg_core::stream::usable_atoms(&c, r, None).is_err());
+    });
+    let Ok(checked) = checked else {
+        return MdlgStatus::Decode;
+    };
+    if atoms {
         return MdlgStatus::Decode;
     }
     if mine > cap {
@@ -891,36 +911,36 @@ pub unsafe extern "C" fn mdlg_decoder_on_frame(
         unsafe { count.write(mine) };
         return MdlgStatus::QueueFull;
     }
-    let DecoderState { reader, dec, .. } = s;
-    let dec = core::cell::RefCell::new(dec);
+    if s.reader.commit(checked, &rows).is_err() {
+        return MdlgStatus::Decode;
+    }
+    if let Some(st) = rows.start() {
+        // Checked above: the stream has this joint.
+        if s.dec.start(st).is_err() {
+            return MdlgStatus::Decode;
+        }
+    }
+    let Some(cfg) = s.dec.config().copied() else {
+        return MdlgStatus::Decode;
+    };
     let mut n = 0usize;
     let mut row_err = false;
-    let res = reader.read(
-        &seg,
-        |st| dec.borrow_mut().start(st),
-        |row| {
-            let hold = mdlg_core::poly::Segment::hold(
-                0.0,
-                1.0,
-                mdlg_core::poly::State::default(),
-                mdlg_core::poly::Continuity::C1,
-            );
-            let mut segs = [hold; mdlg_core::stream::MAX_JOINTS];
-            match dec.borrow_mut().row_with(row, None, &mut segs) {
-                Ok(m) if m >> joint & 1 == 1 && n < cap => {
-                    // SAFETY: n < cap, and `out` points to `cap` writable
-                    // segments (the contract).
-                    unsafe { out.add(n).write(segment_out(&segs[joint])) };
-                    n += 1;
-                }
-                Ok(_) => {}
-                Err(_) => row_err = true,
+    while let Some(read) = rows.next_row(&cfg, s.dec.schedule().members(), &mut row) {
+        // Checked when the frame was accepted: these succeed.
+        match read.and_then(|()| s.dec.row(&row, None)) {
+            Ok(Some(seg)) if n < cap => {
+                // SAFETY: n < cap, and `out` points to `cap` writable
+                // segments (the contract).
+                unsafe { out.add(n).write(segment_out(&seg)) };
+                n += 1;
             }
-        },
-    );
+            Ok(_) => {}
+            Err(_) => row_err = true,
+        }
+    }
     // SAFETY: non-null and writable (the contract).
     unsafe { count.write(n) };
-    if res.is_err() || row_err {
+    if row_err {
         MdlgStatus::Decode
     } else {
         MdlgStatus::Ok

@@ -296,6 +296,15 @@ static void decoder(void) {
             check(st == MDLG_STATUS_OK && n == 0, "repetition gives nothing");
         }
     }
+    /* A decoder for a joint the stream does not have refuses its first
+     * frame, and nothing is accepted (the next frame is out of order). */
+    check(mdlg_decoder_init(&dec, (uint8_t)JOINTS, 0.0) == MDLG_STATUS_OK, "decoder init, joint 6");
+    for (line = 0; line < PVT5_LINES; line++) {
+        if (parse_line(PVT5_LOG[line], &t, &id, d, &len) && id == 0x100) {
+            check(mdlg_decoder_on_frame(&dec, id, d, len, segs, 64, &n) == MDLG_STATUS_DECODE,
+                  "no such joint refused");
+        }
+    }
     printf("decoder: %u segments, %u joins, %u discontinuous\n", total, joins, bad_joins);
     check(total > 0 && bad_joins == 0, "decoded segments join continuously");
     segs[0].n = 200;
