@@ -15,6 +15,15 @@ use proptest::prelude::*;
 const LOG: &str = include_str!("../../../assets/frames/pvt5.log");
 const TOL: f64 = 6.98e-5;
 
+/// The paper's PVT5 trajectory (the circle it reports).
+fn pvt5() -> mdlg_core::Trajectory {
+    read_csv_file(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../assets/paper/PVT5.csv"
+    ))
+    .unwrap()
+}
+
 fn frames() -> Vec<(u64, FdFrame)> {
     LOG.lines()
         .map(|l| {
@@ -67,11 +76,7 @@ fn run(j: u8, keep: impl Fn(usize, &FdFrame) -> bool, ticks: usize) -> Vec<joint
 
 #[test]
 fn plays_exactly_what_the_host_decoder_rebuilds_and_meets_the_bound() {
-    let tr = read_csv_file(concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/../../assets/paper/PVT5.csv"
-    ))
-    .unwrap();
+    let tr = pvt5();
     let enc = encode(
         &tr,
         &EncoderParams {
@@ -260,11 +265,7 @@ fn one_row_per_frame(enc: &mdlg_core::encoder::Encoded) -> Vec<FdFrame> {
 /// holds its own segments, and a frame without any of them needs no room.
 #[test]
 fn per_joint_rows_take_queue_room_only_for_their_joints() {
-    let tr = read_csv_file(concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/../../assets/paper/PVT5.csv"
-    ))
-    .unwrap();
+    let tr = pvt5();
     let enc = encode(
         &tr,
         &EncoderParams {
@@ -309,11 +310,7 @@ fn full_queue_and_bad_frames_lose_nothing_accepted() {
     let mut ip: Interpreter<2> = Interpreter::new(Config::default());
     // The PVT5 stream as one row per frame (whole-row frames are valid
     // too), so that queue capacity is reached frame by frame.
-    let tr = read_csv_file(concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/../../assets/paper/PVT5.csv"
-    ))
-    .unwrap();
+    let tr = pvt5();
     let enc = encode(
         &tr,
         &EncoderParams {
@@ -479,11 +476,7 @@ fn host_playback_matches_the_firmware_line() {
 /// references, bit for bit.
 #[test]
 fn frames_in_a_burst_or_one_per_tick_play_the_host_decoders_segments() {
-    let tr = read_csv_file(concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/../../assets/paper/PVT5.csv"
-    ))
-    .unwrap();
+    let tr = pvt5();
     let enc = encode(
         &tr,
         &EncoderParams {

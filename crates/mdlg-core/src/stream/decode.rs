@@ -108,6 +108,33 @@ pub fn usable_atoms<'a>(
     Ok(atoms)
 }
 
+/// Checks that `row` carries the joints `sched` says are due and that its
+/// atom blocks are playable; the atoms to decode it with.
+fn row_atoms<'a>(
+    cfg: &StreamConfig,
+    sched: &Schedule,
+    row: &Row,
+    atoms: Option<&'a LearnedAtoms>,
+) -> Result<Option<&'a LearnedAtoms>, StreamError> {
+    let expected = sched.members();
+    if row.members != expected {
+        return Err(StreamError::Members {
+            expected,
+            found: row.members,
+        });
+    }
+    usable_atoms(cfg, row, atoms)
+}
+
+/// Stream time of `tick` \[s\] in a stream starting at `t0` (`cfg`: once
+/// started).
+fn tick_time(cfg: Option<&StreamConfig>, t0: f64, tick: u64) -> f64 {
+    match cfg {
+        Some(c) => t0 + tick as f64 * c.tick(),
+        None => t0,
+    }
+}
+
 /// Turns a start record and rows into each joint's segments, carrying end
 /// states from segment to segment. Allocation-free.
 #[derive(Debug, Clone)]
@@ -160,10 +187,7 @@ impl StreamDecoder {
 
     /// Stream time of `tick` \[s\].
     pub fn time(&self, tick: u64) -> f64 {
-        match self.cfg {
-            Some(c) => self.t0 + tick as f64 * c.tick(),
-            None => self.t0,
-        }
+        tick_time(self.cfg.as_ref(), self.t0, tick)
     }
 
     /// Each joint's current state (the end of its last segment).
@@ -197,14 +221,7 @@ impl StreamDecoder {
                 found: n,
             });
         }
-        let expected = self.sched.members();
-        if row.members != expected {
-            return Err(StreamError::Members {
-                expected,
-                found: row.members,
-            });
-        }
-        let atoms = usable_atoms(&cfg, row, atoms)?;
+        let atoms = row_atoms(&cfg, &self.sched, row, atoms)?;
         for j in member_iter(row.members, cfg.joints) {
             let a = self.sched.end(j);
             let (t0, t1) = (self.time(a), self.time(a + u64::from(row.ticks[j])));
@@ -291,10 +308,7 @@ impl JointDecoder {
 
     /// Stream time of `tick` \[s\].
     pub fn time(&self, tick: u64) -> f64 {
-        match self.cfg {
-            Some(c) => self.t0 + tick as f64 * c.tick(),
-            None => self.t0,
-        }
+        tick_time(self.cfg.as_ref(), self.t0, tick)
     }
 
     /// Applies a row as [`StreamDecoder::row_with`] does: this joint's
@@ -305,14 +319,7 @@ impl JointDecoder {
         atoms: Option<&LearnedAtoms>,
     ) -> Result<Option<Segment>, StreamError> {
         let cfg = self.cfg.ok_or(StreamError::NotStarted)?;
-        let expected = self.sched.members();
-        if row.members != expected {
-            return Err(StreamError::Members {
-                expected,
-                found: row.members,
-            });
-        }
-        let atoms = usable_atoms(&cfg, row, atoms)?;
+        let atoms = row_atoms(&cfg, &self.sched, row, atoms)?;
         let j = usize::from(self.joint);
         let mut out = None;
         if row.members >> j & 1 == 1 {
