@@ -304,7 +304,12 @@ pub struct Law {
 impl Law {
     /// Whether the fields are in range (and canonical).
     pub fn is_valid(&self) -> bool {
-        u32::from(self.ta) + u32::from(self.te) <= u32::from(LAW_KNOT_UNIT)
+        // Each knot fits its 12-bit field: a law braking over the whole
+        // segment has `te` = 4095, not 4096 (which the field cannot hold:
+        // a stream with it did not decode).
+        self.ta < LAW_KNOT_UNIT
+            && self.te < LAW_KNOT_UNIT
+            && u32::from(self.ta) + u32::from(self.te) <= u32::from(LAW_KNOT_UNIT)
             && self.s0 <= LAW_SPEED_UNIT
             && self.s1 <= LAW_SPEED_UNIT
             && (self.ta > 0 || self.s0 == 0)

@@ -286,7 +286,7 @@ impl LawProblem<'_> {
 /// fit, speeds of absent phases 0).
 fn canonical(ta: u16, te: u16, s0: i32, s1: i32) -> Law {
     let ta = ta.min(LAW_KNOT_UNIT - 1);
-    let te = te.min(LAW_KNOT_UNIT - ta);
+    let te = te.min(LAW_KNOT_UNIT - 1).min(LAW_KNOT_UNIT - ta);
     let clamp = |s: i32| s.clamp(0, i32::from(LAW_SPEED_UNIT)) as u16;
     Law {
         ta,

@@ -334,3 +334,25 @@ fn decoder_refuses_a_row_with_other_members() {
     );
     assert_eq!(dec.next_start(), 1e-3);
 }
+
+/// A law's knots fit their 12-bit fields: the extreme valid laws (braking
+/// or ramping over the whole segment, 4095/4096 of it) round-trip, and a
+/// knot of 4096 (which the field cannot hold, and which the law search once
+/// produced: a Ruckig S-curve stream that did not decode) is not valid.
+#[test]
+fn law_knots_fit_their_fields() {
+    for (ta, te, s0, s1) in [(0, 4095, 0, 3), (4095, 0, 5, 0), (2048, 2048, 1, 2), (4095, 1, 0, 0)] {
+        let law = Law { ta, te, s0, s1 };
+        assert!(law.is_valid(), "{law:?}");
+        let mut buf = [0u8; 16];
+        let mut w = BitWriter::new(&mut buf);
+        super::law::write_law(Some(&law), &mut w).unwrap();
+        let bits = w.position();
+        let mut rd = BitReader::with_bits(&buf, bits);
+        assert_eq!(read_law(&cfg(1), &mut rd).unwrap(), Some(law));
+        assert_eq!(rd.remaining(), 0);
+    }
+    for (ta, te) in [(0, 4096), (4096, 0)] {
+        assert!(!Law { ta, te, s0: 0, s1: 0 }.is_valid(), "{ta} {te}");
+    }
+}
