@@ -21,7 +21,14 @@ fn real_planner_trajectories_encode_and_decode_within_tol() {
     for f in &files {
         for tol in ["1e-4", "1e-5"] {
             let o = Command::new(env!("CARGO_BIN_EXE_mdlg"))
-                .args(["encode", f.to_str().unwrap(), "--tol", tol, "--json", "--output"])
+                .args([
+                    "encode",
+                    f.to_str().unwrap(),
+                    "--tol",
+                    tol,
+                    "--json",
+                    "--output",
+                ])
                 .arg(&out)
                 .output()
                 .unwrap();

@@ -341,7 +341,12 @@ fn decoder_refuses_a_row_with_other_members() {
 /// produced: a Ruckig S-curve stream that did not decode) is not valid.
 #[test]
 fn law_knots_fit_their_fields() {
-    for (ta, te, s0, s1) in [(0, 4095, 0, 3), (4095, 0, 5, 0), (2048, 2048, 1, 2), (4095, 1, 0, 0)] {
+    for (ta, te, s0, s1) in [
+        (0, 4095, 0, 3),
+        (4095, 0, 5, 0),
+        (2048, 2048, 1, 2),
+        (4095, 1, 0, 0),
+    ] {
         let law = Law { ta, te, s0, s1 };
         assert!(law.is_valid(), "{law:?}");
         let mut buf = [0u8; 16];
@@ -353,6 +358,15 @@ fn law_knots_fit_their_fields() {
         assert_eq!(rd.remaining(), 0);
     }
     for (ta, te) in [(0, 4096), (4096, 0)] {
-        assert!(!Law { ta, te, s0: 0, s1: 0 }.is_valid(), "{ta} {te}");
+        assert!(
+            !Law {
+                ta,
+                te,
+                s0: 0,
+                s1: 0
+            }
+            .is_valid(),
+            "{ta} {te}"
+        );
     }
 }
