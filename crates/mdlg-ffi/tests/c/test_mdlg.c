@@ -9,6 +9,7 @@
  * With MDLG_COUNT_INSTRUCTIONS defined (the M4F build), each tick is timed
  * with a counter that run.sh makes count instructions (QEMU -icount). */
 #include <stdint.h>
+#include <stdlib.h>
 #include <stdio.h>
 #include <string.h>
 
@@ -81,6 +82,10 @@ static uint32_t tick_worst, frame_worst;
 static uint32_t seg_worst, sync_worst, other_worst;
 static uint64_t tick_sum_all;
 static uint32_t ticks_timed;
+static uint32_t tick_worst_at, tick_worst_joint;
+/* A joint's frames received in this tick period, and the worst of a tick
+ * with them (what a drive's servo period must hold). */
+static uint32_t frames_this_tick[JOINTS], period_worst;
 #endif
 
 static mdlg_joint_t joints[JOINTS];
@@ -119,6 +124,7 @@ static void playback(void) {
 #ifdef MDLG_COUNT_INSTRUCTIONS
                 c = c0 - mdlg_counter();
                 if (c > frame_worst) frame_worst = c;
+                frames_this_tick[j] += c;
                 if (id == 0x100u) {
                     if (c > seg_worst) seg_worst = c;
                 } else if (id == 0x020u) {
@@ -145,7 +151,13 @@ static void playback(void) {
             c = c0 - mdlg_counter();
             tick_sum_all += c;
             ticks_timed++;
-            if (c > tick_worst) tick_worst = c;
+            if (c > tick_worst) {
+                tick_worst = c;
+                tick_worst_at = tick;
+                tick_worst_joint = (uint32_t)j;
+            }
+            if (c + frames_this_tick[j] > period_worst) period_worst = c + frames_this_tick[j];
+            frames_this_tick[j] = 0;
 #endif
             check(st == MDLG_STATUS_OK, "tick");
             memcpy(&bits, &out.position, 8);
@@ -155,6 +167,9 @@ static void playback(void) {
             all_done = all_done && (out.mode == MDLG_MODE_FINISHED || out.mode == MDLG_MODE_STOPPED);
         }
         if (all_done) break;
+#ifdef DBG_STOP
+        if (tick == DBG_STOP) exit(0);
+#endif
         now += 1000;
     }
     printf("checksum 0x%08x samples %u\n", (unsigned)h, (unsigned)samples);
@@ -328,6 +343,8 @@ int main(void) {
         printf("per frame per joint, worst: segment %u, time sync %u, control %u\n",
                (unsigned)(seg_worst * 200001u / cal), (unsigned)(sync_worst * 200001u / cal),
                (unsigned)(other_worst * 200001u / cal));
+        printf("per tick period per joint (its frames and its tick), worst: %u; worst tick alone at tick %u, joint %u\n",
+               (unsigned)(period_worst * 200001u / cal), (unsigned)tick_worst_at, (unsigned)tick_worst_joint);
     }
 #endif
     printf("%u passed, %u failed\n", passed, failed);
