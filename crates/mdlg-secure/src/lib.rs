@@ -1,0 +1,353 @@
+//! The MDLg secured mode: every frame authenticated and fresh, in the
+//! manner of AUTOSAR SecOC (a truncated MAC and a truncated freshness value
+//! in each secured frame).
+//!
+//! Without it a joint accepts any frame with the right identifier, and on
+//! CAN anyone on the bus can send one. In the secured mode each frame ends
+//! in an 8-byte trailer, in the last bytes of its (DLC-sized) payload:
+//!
+//! | bytes | field |
+//! |---|---|
+//! | `len − 8 .. len − 6` | freshness: the low 16 bits of the sender's message counter for this identifier, little-endian |
+//! | `len − 6 .. len` | MAC: the first 48 bits of AES-128-CMAC |
+//!
+//! The message itself fills the bytes before it (a fixed-size message
+//! zero-padded up to the trailer; `mdlg_wire::msg::encode_with` and
+//! `decode_with` take the trailer's length). The MAC covers
+//!
+//! `id (2 B LE) ‖ len − 8 (1 B) ‖ payload[..len − 8] ‖ session counter (4 B LE) ‖ message counter (4 B LE)`
+//!
+//! under the session key, so a frame cannot be moved to another identifier,
+//! shortened, replayed into another session or replayed in this one.
+//!
+//! **Freshness.** Every sender keeps a 32-bit message counter per
+//! identifier (per identifier, as SecOC keeps one per PDU: the bus sends a
+//! node's queued frames in priority order, so one counter across
+//! identifiers would arrive out of order). A receiver keeps the last
+//! counter it accepted per identifier and rebuilds the full counter from
+//! the 16 bits sent as the least value above it with those bits; the MAC is
+//! checked with that value, so a replayed frame (an older counter) fails
+//! it. Frames may be lost (up to 65,535 in a row per identifier) but never
+//! accepted twice.
+//!
+//! **Sessions.** The session key is derived from the provisioned key and a
+//! session announcement (identifier [`ID_SESSION`], 20 bytes: session
+//! counter `u32` LE, an 8-byte nonce, the trailer, MAC'd under the
+//! provisioned key itself) by the NIST SP 800-108 counter-mode KDF with
+//! AES-CMAC as its PRF. A receiver accepts an announcement only with a
+//! session counter above the last it accepted (which a joint keeps in
+//! non-volatile memory, so an announcement recorded yesterday is refused
+//! after a reboot too); the announcement resets every message counter.
+//! Key provisioning, reboots and what this does not protect against:
+//! `docs/security.md`.
+//!
+//! **Strength.** A forged frame passes with probability 2⁻⁴⁸ ≈ 3.6·10⁻¹⁵
+//! per attempt; at the bus's full load of the shortest secured frame (about
+//! 16,000 frames/s at 1 / 5 Mbit/s) that is ≈ 2·10⁻⁷ per hour.
+//!
+//! This crate is the bytes only (no clock, no I/O): [`Secure`] seals what a
+//! node sends and opens what it receives.
+#![no_std]
+#![forbid(unsafe_code)]
+
+use aes::Aes128;
+use cmac::{Cmac, Mac};
+use mdlg_wire::FdFrame;
+
+/// Bytes of the trailer every secured frame ends in.
+pub const TRAILER: usize = FV_BYTES + MAC_BYTES;
+/// Bytes of the truncated freshness value.
+pub const FV_BYTES: usize = 2;
+/// Bytes of the truncated MAC (48 bits).
+pub const MAC_BYTES: usize = 6;
+/// Identifier of the session announcement (master → joints).
+pub const ID_SESSION: u16 = 0x030;
+/// Payload bytes of a session announcement.
+pub const SESSION_LEN: usize = 20;
+
+/// Identifiers with a freshness counter: estop, control, time sync, the
+/// setup transfer, the segment stream and the sixteen status identifiers.
+const SLOTS: usize = 21;
+
+fn slot(id: u16) -> Option<usize> {
+    Some(match id {
+        0x000 => 0,
+        0x010 => 1,
+        0x020 => 2,
+        0x080 => 3,
+        0x100 => 4,
+        0x200..=0x20f => 5 + usize::from(id - 0x200),
+        _ => return None,
+    })
+}
+
+/// Why a frame was refused.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
+#[non_exhaustive]
+pub enum AuthError {
+    /// No session yet: only an announcement can be accepted.
+    #[error("no session: frame refused before a session announcement")]
+    NoSession,
+    /// The identifier is not one the secured mode covers.
+    #[error("identifier {0:#05x} is not secured")]
+    UnknownId(u16),
+    /// The payload is too short to hold a trailer.
+    #[error("payload of {0} bytes cannot hold the {TRAILER}-byte trailer")]
+    Short(usize),
+    /// The MAC does not match (forged, corrupted, replayed or of another
+    /// session).
+    #[error("MAC mismatch")]
+    BadMac,
+    /// A session announcement whose counter is not above the last accepted
+    /// one (a replayed or stale announcement).
+    #[error("session {found} is not after session {last}")]
+    StaleSession {
+        /// The last accepted session counter.
+        last: u32,
+        /// The announced one.
+        found: u32,
+    },
+    /// The sender's message counter for this identifier is exhausted: a new
+    /// session is needed.
+    #[error("message counter exhausted: start a new session")]
+    CounterExhausted,
+}
+
+/// A provisioned 128-bit key, shared by the master and the joints of one
+/// arm.
+#[derive(Clone, Copy, PartialEq, Eq)]
+pub struct Key(pub [u8; 16]);
+
+impl core::fmt::Debug for Key {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        f.write_str("Key(..)")
+    }
+}
+
+/// What [`Secure::open`] accepted.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Opened {
+    /// A frame of this session: parse it with the trailer's length.
+    Frame,
+    /// A new session began (counter given): every message counter reset.
+    Session(u32),
+}
+
+/// Counts of what [`Secure::open`] refused.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct AuthStats {
+    /// Frames that failed authentication (bad MAC, no session, malformed).
+    pub rejected: u32,
+    /// Announcements refused as stale.
+    pub stale_sessions: u32,
+    /// Frames accepted.
+    pub accepted: u32,
+}
+
+#[derive(Clone)]
+struct Session {
+    counter: u32,
+    mac: Cmac<Aes128>,
+}
+
+/// One node's secured-mode state: its provisioned key, the session, its
+/// message counters (sent and accepted, per identifier).
+#[derive(Clone)]
+pub struct Secure {
+    root: Cmac<Aes128>,
+    session: Option<Session>,
+    /// The last session counter accepted (or announced).
+    floor: u32,
+    tx: [u32; SLOTS],
+    rx: [u32; SLOTS],
+    stats: AuthStats,
+}
+
+impl core::fmt::Debug for Secure {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        f.debug_struct("Secure")
+            .field("session", &self.session.as_ref().map(|s| s.counter))
+            .field("floor", &self.floor)
+            .field("stats", &self.stats)
+            .finish_non_exhaustive()
+    }
+}
+
+fn cmac(key: &[u8; 16]) -> Cmac<Aes128> {
+    // A 16-byte key is the one length AES-128 takes: cannot fail.
+    <Cmac<Aes128> as Mac>::new_from_slice(key).unwrap_or_else(|_| unreachable!())
+}
+
+/// The session key for `counter` and `nonce` (NIST SP 800-108 counter
+/// mode, PRF AES-CMAC under the provisioned key, one 128-bit block).
+fn session_key(root: &Cmac<Aes128>, counter: u32, nonce: &[u8; 8]) -> [u8; 16] {
+    let mut m = root.clone();
+    m.update(&[1]);
+    m.update(b"MDLg session");
+    m.update(&[0]);
+    m.update(&counter.to_le_bytes());
+    m.update(nonce);
+    m.update(&[0x00, 0x80]);
+    m.finalize().into_bytes().into()
+}
+
+fn tag(m: &Cmac<Aes128>, id: u16, body: &[u8], session: u32, counter: u32) -> [u8; MAC_BYTES] {
+    let mut m = m.clone();
+    m.update(&id.to_le_bytes());
+    m.update(&[body.len() as u8]);
+    m.update(body);
+    m.update(&session.to_le_bytes());
+    m.update(&counter.to_le_bytes());
+    let full = m.finalize().into_bytes();
+    let mut t = [0u8; MAC_BYTES];
+    t.copy_from_slice(&full[..MAC_BYTES]);
+    t
+}
+
+/// Compares in time independent of where the bytes differ.
+fn same(a: &[u8], b: &[u8]) -> bool {
+    a.len() == b.len() && a.iter().zip(b).fold(0u8, |acc, (x, y)| acc | (x ^ y)) == 0
+}
+
+impl Secure {
+    /// A node holding `key` whose last accepted session counter is `floor`
+    /// (0 for a new node; a joint reloads it from non-volatile memory).
+    pub fn new(key: Key, floor: u32) -> Self {
+        Self {
+            root: cmac(&key.0),
+            session: None,
+            floor,
+            tx: [0; SLOTS],
+            rx: [0; SLOTS],
+            stats: AuthStats::default(),
+        }
+    }
+
+    /// The session counter in use, if a session is open.
+    pub fn session(&self) -> Option<u32> {
+        self.session.as_ref().map(|s| s.counter)
+    }
+
+    /// The last session counter accepted or announced: what a joint must
+    /// keep in non-volatile memory before acting on the session.
+    pub fn floor(&self) -> u32 {
+        self.floor
+    }
+
+    /// What was refused and accepted so far.
+    pub fn stats(&self) -> AuthStats {
+        self.stats
+    }
+
+    /// Opens session `counter` (above every earlier one) with a fresh
+    /// `nonce` and returns its announcement, for the master.
+    pub fn announce(&mut self, counter: u32, nonce: [u8; 8]) -> Result<FdFrame, AuthError> {
+        if counter <= self.floor {
+            return Err(AuthError::StaleSession {
+                last: self.floor,
+                found: counter,
+            });
+        }
+        let mut d = [0u8; SESSION_LEN];
+        d[..4].copy_from_slice(&counter.to_le_bytes());
+        d[4..12].copy_from_slice(&nonce);
+        let body = SESSION_LEN - TRAILER;
+        let t = tag(&self.root, ID_SESSION, &d[..body], counter, 0);
+        d[body + FV_BYTES..].copy_from_slice(&t);
+        self.begin(counter, &nonce);
+        FdFrame::new(ID_SESSION, &d).map_err(|_| AuthError::Short(SESSION_LEN))
+    }
+
+    fn begin(&mut self, counter: u32, nonce: &[u8; 8]) {
+        let k = session_key(&self.root, counter, nonce);
+        self.session = Some(Session {
+            counter,
+            mac: cmac(&k),
+        });
+        self.floor = counter;
+        self.tx = [0; SLOTS];
+        self.rx = [0; SLOTS];
+    }
+
+    /// Seals `f` in place of its last [`TRAILER`] bytes (which the encoder
+    /// left for it: `mdlg_wire::msg::encode_with`), with the next message
+    /// counter of its identifier.
+    pub fn seal(&mut self, f: &FdFrame) -> Result<FdFrame, AuthError> {
+        let s = self.session.as_ref().ok_or(AuthError::NoSession)?;
+        let i = slot(f.id()).ok_or(AuthError::UnknownId(f.id()))?;
+        let d = f.data();
+        if d.len() < TRAILER {
+            return Err(AuthError::Short(d.len()));
+        }
+        let counter = self.tx[i]
+            .checked_add(1)
+            .ok_or(AuthError::CounterExhausted)?;
+        let body = d.len() - TRAILER;
+        let t = tag(&s.mac, f.id(), &d[..body], s.counter, counter);
+        let mut out = [0u8; 64];
+        out[..body].copy_from_slice(&d[..body]);
+        out[body..body + FV_BYTES].copy_from_slice(&(counter as u16).to_le_bytes());
+        out[body + FV_BYTES..d.len()].copy_from_slice(&t);
+        self.tx[i] = counter;
+        FdFrame::new(f.id(), &out[..d.len()]).map_err(|_| AuthError::Short(d.len()))
+    }
+
+    /// Checks a received frame before anything parses it: a session
+    /// announcement (which opens the session it names if it is newer than
+    /// the last), or a frame of the open session with a fresh counter and
+    /// its MAC. A refused frame changes nothing but the counts.
+    pub fn open(&mut self, f: &FdFrame) -> Result<Opened, AuthError> {
+        let r = self.check(f);
+        match r {
+            Ok(_) => self.stats.accepted += 1,
+            Err(AuthError::StaleSession { .. }) => self.stats.stale_sessions += 1,
+            Err(_) => self.stats.rejected += 1,
+        }
+        r
+    }
+
+    fn check(&mut self, f: &FdFrame) -> Result<Opened, AuthError> {
+        let d = f.data();
+        if d.len() < TRAILER {
+            return Err(AuthError::Short(d.len()));
+        }
+        let body = d.len() - TRAILER;
+        let fv = u16::from_le_bytes([d[body], d[body + 1]]);
+        let mac = &d[body + FV_BYTES..];
+        if f.id() == ID_SESSION {
+            if d.len() != SESSION_LEN || fv != 0 {
+                return Err(AuthError::BadMac);
+            }
+            let counter = u32::from_le_bytes([d[0], d[1], d[2], d[3]]);
+            if !same(&tag(&self.root, ID_SESSION, &d[..body], counter, 0), mac) {
+                return Err(AuthError::BadMac);
+            }
+            if counter <= self.floor {
+                return Err(AuthError::StaleSession {
+                    last: self.floor,
+                    found: counter,
+                });
+            }
+            let mut nonce = [0u8; 8];
+            nonce.copy_from_slice(&d[4..12]);
+            self.begin(counter, &nonce);
+            return Ok(Opened::Session(counter));
+        }
+        let i = slot(f.id()).ok_or(AuthError::UnknownId(f.id()))?;
+        let s = self.session.as_ref().ok_or(AuthError::NoSession)?;
+        // The least counter above the last accepted one with these low bits.
+        let last = self.rx[i];
+        let mut counter = (last & !0xffff) | u32::from(fv);
+        if counter <= last {
+            counter = counter.checked_add(0x1_0000).ok_or(AuthError::BadMac)?;
+        }
+        if !same(&tag(&s.mac, f.id(), &d[..body], s.counter, counter), mac) {
+            return Err(AuthError::BadMac);
+        }
+        self.rx[i] = counter;
+        Ok(Opened::Frame)
+    }
+}
+
+#[cfg(test)]
+mod tests;
