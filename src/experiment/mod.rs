@@ -368,6 +368,7 @@ fn baseline_status(j: usize, pos: f64, reference: f64) -> anyhow::Result<FdFrame
         ended: false,
         position_urad: (pos * 1e6) as i32,
         following_error_nrad: ((reference - pos) * 1e9).clamp(-2e9, 2e9) as i32,
+        auth_rejected: 0,
     };
     Ok(msg::encode(&Message::Status(s))?)
 }

@@ -51,8 +51,10 @@ use mdlg_core::poly32::Prepared;
 use mdlg_core::stream::{
     usable_atoms, JointDecoder, LearnedAtoms, Row, StreamError, SETUP_LEARNED_ATOMS,
 };
+use mdlg_secure::{AuthError, AuthStats, Key, Opened, Secure, TRAILER};
 use mdlg_wire::msg::{
-    decode, encode, Command, DecodeError, Fault, FrameRows, Message, SegmentReader, Status,
+    decode_with, encode_with, Command, DecodeError, Fault, FrameRows, Message, SegmentReader,
+    Status,
 };
 use mdlg_wire::setup::{Progress, SetupError, SetupReader};
 use mdlg_wire::FdFrame;
@@ -191,6 +193,10 @@ pub enum RxError {
     /// atoms held before stay.
     #[error("learned atoms: {0}")]
     Atoms(StreamError),
+    /// Secured mode: the frame failed authentication (forged, replayed,
+    /// of another session, or unsecured) and was not parsed.
+    #[error("authentication: {0}")]
+    Auth(AuthError),
 }
 
 /// One tick's output.
@@ -356,6 +362,8 @@ pub struct Interpreter<const N: usize> {
     setup: SetupReader<[u8; LearnedAtoms::MAX_BYTES]>,
     /// The learned atoms received last, kept across streams.
     atoms: Option<LearnedAtoms>,
+    /// The secured mode, when a key is provisioned.
+    secure: Option<Secure>,
 }
 
 impl<const N: usize> Interpreter<N> {
@@ -399,6 +407,37 @@ impl<const N: usize> Interpreter<N> {
             last_position: 0.0,
             setup: SetupReader::new([0; LearnedAtoms::MAX_BYTES]),
             atoms: None,
+            secure: None,
+        }
+    }
+
+    /// Turns the secured mode on (`mdlg_secure`): from now on every frame
+    /// must carry a valid trailer of the session that the master's
+    /// announcement opens, and status frames go out sealed. `session_floor`
+    /// is the last session counter this joint accepted, kept in
+    /// non-volatile memory (0 when provisioned): announcements at or below
+    /// it are refused, so a recorded session cannot be replayed after a
+    /// reboot. Store [`Self::session_floor`] whenever it changes.
+    pub fn secure(&mut self, key: Key, session_floor: u32) {
+        self.secure = Some(Secure::new(key, session_floor));
+    }
+
+    /// What the secured mode refused and accepted (`None` when off).
+    pub fn auth_stats(&self) -> Option<AuthStats> {
+        self.secure.as_ref().map(Secure::stats)
+    }
+
+    /// The last session counter accepted, to keep in non-volatile memory
+    /// (`None` when the secured mode is off).
+    pub fn session_floor(&self) -> Option<u32> {
+        self.secure.as_ref().map(Secure::floor)
+    }
+
+    fn trailer(&self) -> usize {
+        if self.secure.is_some() {
+            TRAILER
+        } else {
+            0
         }
     }
 
@@ -519,7 +558,14 @@ impl<const N: usize> Interpreter<N> {
 
     /// Handles one received frame at local time `now_ns` \[ns\].
     pub fn on_frame(&mut self, f: &FdFrame, now_ns: u64) -> Result<(), RxError> {
-        match decode(f)? {
+        if let Some(sec) = self.secure.as_mut() {
+            // Authenticated before anything parses it.
+            match sec.open(f).map_err(RxError::Auth)? {
+                Opened::Session(_) => return Ok(()),
+                Opened::Frame => {}
+            }
+        }
+        match decode_with(f, self.trailer())? {
             Message::EmergencyStop { .. } => {
                 let lim = self.cfg.estop;
                 self.begin_stop(Fault::EmergencyStop, lim);
@@ -599,7 +645,12 @@ impl<const N: usize> Interpreter<N> {
     /// replaces the held atoms unless a loaded stream plays with them
     /// (other contents are for other consumers and are ignored).
     fn on_setup(&mut self, f: &FdFrame) -> Result<(), RxError> {
-        match self.setup.on_frame(f).map_err(RxError::Setup)? {
+        let trailer = self.trailer();
+        match self
+            .setup
+            .on_frame_with(f, trailer)
+            .map_err(RxError::Setup)?
+        {
             Progress::Complete { content, .. } if content == SETUP_LEARNED_ATOMS => {
                 let Some((_, _, data)) = self.setup.data() else {
                     return Ok(());
@@ -1050,17 +1101,31 @@ impl<const N: usize> Interpreter<N> {
                 i32::MAX
             }
         };
-        encode(&Message::Status(Status {
-            joint: self.cfg.joint & 15,
-            fault: self.fault,
-            buffer: self.queued().min(255) as u8,
-            next_seq: self.reader.next_seq() as u8,
-            started: self.start_at_us.is_some(),
-            ended: self.ended,
-            position_urad: clamp(self.reference.p * 1e6),
-            following_error_nrad: clamp(self.following_error * 1e9),
-        }))
-        .ok()
+        let trailer = self.trailer();
+        let auth_rejected = self.secure.as_ref().map_or(0, |s| {
+            let st = s.stats();
+            st.rejected.saturating_add(st.stale_sessions).min(0xffff) as u16
+        });
+        let f = encode_with(
+            &Message::Status(Status {
+                joint: self.cfg.joint & 15,
+                fault: self.fault,
+                buffer: self.queued().min(255) as u8,
+                next_seq: self.reader.next_seq() as u8,
+                started: self.start_at_us.is_some(),
+                ended: self.ended,
+                position_urad: clamp(self.reference.p * 1e6),
+                following_error_nrad: clamp(self.following_error * 1e9),
+                auth_rejected,
+            }),
+            trailer,
+        )
+        .ok()?;
+        match self.secure.as_mut() {
+            // No session yet: nothing the master could check.
+            Some(sec) => sec.seal(&f).ok(),
+            None => Some(f),
+        }
     }
 }
 

@@ -26,7 +26,7 @@
 /**
  * 64-bit words of an [`MdlgJoint`].
  */
-#define MDLG_JOINT_WORDS 952
+#define MDLG_JOINT_WORDS 984
 
 /**
  * Bytes of an [`MdlgJoint`] (the interpreter and its queue; checked at
@@ -123,6 +123,12 @@ typedef enum MdlgStatus {
    * A fault code outside [`MdlgFault`].
    */
   MDLG_STATUS_BAD_FAULT = 13,
+  /**
+   * Secured mode ([`mdlg_joint_secure`]): the frame failed
+   * authentication (forged, replayed, of another session, unsecured) and
+   * was not parsed; counted in the status frame.
+   */
+  MDLG_STATUS_AUTH = 14,
 } MdlgStatus;
 
 /**
@@ -526,6 +532,38 @@ enum MdlgStatus mdlg_joint_raise(struct mdlg_joint_t *j, uint32_t fault, uint64_
  * `j` is NULL or an initialised joint.
  */
 int32_t mdlg_joint_queued(struct mdlg_joint_t *j);
+
+/**
+ * Turns the secured mode on (`mdlg_secure`, `docs/security.md`): from now
+ * on the joint takes only frames sealed in the session the master's
+ * announcement (identifier 0x030) opens, and seals its status frames.
+ * `key` points to the 16-byte provisioned key; `session_floor` is the last
+ * session counter the joint accepted, kept in non-volatile memory (0 when
+ * provisioned; read it back with [`mdlg_joint_session_floor`] after each
+ * announcement and store it).
+ *
+ * Cost: a copy. Call once after [`mdlg_joint_init`], not from an interrupt
+ * that may preempt another call on this joint.
+ *
+ * # Safety
+ * `j` is NULL or an initialised joint; `key` is NULL or points to 16
+ * readable bytes.
+ */
+enum MdlgStatus mdlg_joint_secure(struct mdlg_joint_t *j,
+                                  const uint8_t *key,
+                                  uint32_t session_floor);
+
+/**
+ * The last session counter the joint accepted (to store in non-volatile
+ * memory), or 0 when the secured mode is off or `j` is not an initialised
+ * joint.
+ *
+ * Cost: a read. Any context that may call [`mdlg_joint_tick`].
+ *
+ * # Safety
+ * `j` is NULL or an initialised joint.
+ */
+uint32_t mdlg_joint_session_floor(struct mdlg_joint_t *j);
 
 /**
  * Initialises (or resets) the decoder at `d` for joint `joint` of the

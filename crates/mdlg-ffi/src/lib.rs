@@ -52,7 +52,7 @@ use mdlg_wire::FdFrame;
 pub const MDLG_QUEUE: usize = 16;
 
 /// 64-bit words of an [`MdlgJoint`].
-pub const MDLG_JOINT_WORDS: usize = 952;
+pub const MDLG_JOINT_WORDS: usize = 984;
 
 /// Bytes of an [`MdlgJoint`] (the interpreter and its queue; checked at
 /// compile time on every target).
@@ -128,6 +128,10 @@ pub enum MdlgStatus {
     NoStatus = 12,
     /// A fault code outside [`MdlgFault`].
     BadFault = 13,
+    /// Secured mode ([`mdlg_joint_secure`]): the frame failed
+    /// authentication (forged, replayed, of another session, unsecured) and
+    /// was not parsed; counted in the status frame.
+    Auth = 14,
 }
 
 /// What the joint is doing.
@@ -348,6 +352,7 @@ fn status_of(e: RxError) -> MdlgStatus {
         RxError::Busy => MdlgStatus::Busy,
         RxError::Setup(_) => MdlgStatus::Setup,
         RxError::Atoms(_) => MdlgStatus::Atoms,
+        RxError::Auth(_) => MdlgStatus::Auth,
         _ => MdlgStatus::Decode,
     }
 }
@@ -633,6 +638,58 @@ pub unsafe extern "C" fn mdlg_joint_queued(j: *mut MdlgJoint) -> i32 {
     match unsafe { state(j) } {
         Ok(s) => s.interp.queued() as i32,
         Err(_) => -1,
+    }
+}
+
+/// Turns the secured mode on (`mdlg_secure`, `docs/security.md`): from now
+/// on the joint takes only frames sealed in the session the master's
+/// announcement (identifier 0x030) opens, and seals its status frames.
+/// `key` points to the 16-byte provisioned key; `session_floor` is the last
+/// session counter the joint accepted, kept in non-volatile memory (0 when
+/// provisioned; read it back with [`mdlg_joint_session_floor`] after each
+/// announcement and store it).
+///
+/// Cost: a copy. Call once after [`mdlg_joint_init`], not from an interrupt
+/// that may preempt another call on this joint.
+///
+/// # Safety
+/// `j` is NULL or an initialised joint; `key` is NULL or points to 16
+/// readable bytes.
+#[no_mangle]
+pub unsafe extern "C" fn mdlg_joint_secure(
+    j: *mut MdlgJoint,
+    key: *const u8,
+    session_floor: u32,
+) -> MdlgStatus {
+    if key.is_null() {
+        return MdlgStatus::Null;
+    }
+    // SAFETY: forwarded contract of this function.
+    let s = match unsafe { state(j) } {
+        Ok(s) => s,
+        Err(e) => return e,
+    };
+    let mut k = [0u8; 16];
+    // SAFETY: `key` is non-NULL and points to 16 readable bytes (contract).
+    k.copy_from_slice(unsafe { core::slice::from_raw_parts(key, 16) });
+    s.interp.secure(mdlg_secure::Key(k), session_floor);
+    MdlgStatus::Ok
+}
+
+/// The last session counter the joint accepted (to store in non-volatile
+/// memory), or 0 when the secured mode is off or `j` is not an initialised
+/// joint.
+///
+/// Cost: a read. Any context that may call [`mdlg_joint_tick`].
+///
+/// # Safety
+/// `j` is NULL or an initialised joint.
+#[no_mangle]
+pub unsafe extern "C" fn mdlg_joint_session_floor(j: *mut MdlgJoint) -> u32 {
+    // SAFETY: forwarded contract of this function.
+    match unsafe { state(j) } {
+        Ok(s) => s.interp.session_floor().unwrap_or(0),
+        Err(_) => 0,
     }
 }
 
@@ -1001,6 +1058,7 @@ pub extern "C" fn mdlg_strerror(status: i32) -> *const c_char {
         11 => b"learned atoms do not parse\0",
         12 => b"no status frame due\0",
         13 => b"fault code out of range\0",
+        14 => b"frame failed authentication (secured mode); not parsed\0",
         _ => b"unknown status\0",
     };
     s.as_ptr().cast()

@@ -12,6 +12,7 @@ use mdlg_wire::msg::{self, Command, DecodeError, Fault, Message, SegmentPacker};
 use mdlg_wire::{FdFrame, FrameError};
 
 use crate::config::MasterConfig;
+use mdlg_secure::{AuthError, Secure, ID_SESSION, TRAILER};
 
 /// What a frame handed out by [`Master::poll_transmit`] is.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -32,6 +33,8 @@ pub enum TxKind {
     EmergencyStop,
     /// `Resume`: stopped joints clear and wait for a new stream.
     Resume,
+    /// The secured mode's session announcement ([`Master::secure`]).
+    Session,
 }
 
 /// A frame to put on the bus.
@@ -136,6 +139,9 @@ pub struct Stats {
     /// Frames rejected: a message a master does not take (another master's
     /// segment, control or sync frames on the bus, setup frames).
     pub not_for_master: u64,
+    /// Frames rejected in the secured mode: failed authentication (forged,
+    /// replayed, of another session, unsecured).
+    pub auth_rejected: u64,
 }
 
 /// Why [`Master::on_frame`] refused a frame (counted in [`Stats`], state
@@ -157,6 +163,9 @@ pub enum RxError {
     /// A message the master does not take (identifier given).
     #[error("identifier {0:#05x} is not for the master")]
     NotForMaster(u16),
+    /// Secured mode: the frame failed authentication.
+    #[error("authentication: {0}")]
+    Auth(AuthError),
 }
 
 /// Why the master could not take a stream.
@@ -202,6 +211,9 @@ pub enum MasterError {
     /// of rows in one stream).
     #[error("stream longer than 65,536 segment frames")]
     TooLong,
+    /// The secured mode could not open its session.
+    #[error("secured mode: {0}")]
+    Auth(AuthError),
 }
 
 /// Position of a planned frame: instant, then planning order (ties go out
@@ -305,6 +317,8 @@ pub struct Master {
     faults: [Fault; MAX_JOINTS],
     events: VecDeque<Event>,
     stats: Stats,
+    /// The secured mode, when a key is provisioned.
+    secure: Option<Secure>,
 }
 
 const URGENT: Key = (0, 0);
@@ -337,7 +351,75 @@ impl Master {
             faults: [Fault::None; MAX_JOINTS],
             events: VecDeque::new(),
             stats: Stats::default(),
+            secure: None,
         })
+    }
+
+    /// Turns the secured mode on (`mdlg_secure`, `docs/security.md`) and
+    /// opens session `session` (above every session the joints accepted
+    /// before; keep the last one in non-volatile memory) with a fresh
+    /// random `nonce`: its announcement goes out at `now_ns` and twice more
+    /// 5 ms apart (a joint that has it refuses the copies as stale). From
+    /// then on every frame the master sends is sealed (segment frames leave
+    /// the trailer's 8 bytes: 52 bytes of rows in a full frame instead of
+    /// 60) and it takes only status frames sealed in this session. Call
+    /// before loading a stream.
+    pub fn secure(
+        &mut self,
+        now_ns: u64,
+        key: mdlg_secure::Key,
+        session: u32,
+        nonce: [u8; 8],
+    ) -> Result<(), MasterError> {
+        self.check_free()?;
+        let mut sec = Secure::new(key, session.saturating_sub(1));
+        let f = sec.announce(session, nonce).map_err(MasterError::Auth)?;
+        for k in 0..3 {
+            self.schedule(now_ns + k * 5_000_000, f, None, TxKind::Session);
+        }
+        self.secure = Some(sec);
+        Ok(())
+    }
+
+    /// Whether the secured mode is on.
+    pub fn is_secure(&self) -> bool {
+        self.secure.is_some()
+    }
+
+    fn trailer(&self) -> usize {
+        if self.secure.is_some() {
+            TRAILER
+        } else {
+            0
+        }
+    }
+
+    /// `f` in the secured form, sealed: a template built without a
+    /// trailer (control, emergency stop) is re-encoded with one; segment
+    /// frames and syncs were built with it; the announcement is sealed
+    /// already.
+    fn seal(&mut self, f: FdFrame) -> FdFrame {
+        let Some(sec) = self.secure.as_mut() else {
+            return f;
+        };
+        if f.id() == ID_SESSION {
+            return f;
+        }
+        // Segment frames and syncs are built with the trailer; the other
+        // templates are plain frames.
+        let with = if f.id() == msg::ID_SEGMENTS || msg::decode_with(&f, TRAILER).is_ok() {
+            Some(f)
+        } else {
+            msg::decode(&f)
+                .ok()
+                .and_then(|m| msg::encode_with(&m, TRAILER).ok())
+        };
+        match with.map(|g| sec.seal(&g)) {
+            Some(Ok(g)) => g,
+            // Unsealable (counter exhausted): sent as it is, which the
+            // joints refuse; a new session is needed.
+            _ => f,
+        }
     }
 
     /// The configuration.
@@ -466,7 +548,9 @@ impl Master {
         }
         self.check_free()?;
         let mut frames = Vec::new();
-        let n = msg::pack_stream(&enc.start, &enc.rows, |f| frames.push(f))?;
+        let n = msg::pack_stream_with_trailer(&enc.start, &enc.rows, self.trailer(), |f| {
+            frames.push(f)
+        })?;
         if n == u16::MAX {
             return Err(MasterError::TooLong);
         }
@@ -520,7 +604,8 @@ impl Master {
         }
         self.halt = None;
         self.faults = [Fault::None; MAX_JOINTS];
-        self.plan.retain(|_, p| p.kind == TxKind::TimeSync);
+        self.plan
+            .retain(|_, p| matches!(p.kind, TxKind::TimeSync | TxKind::Session));
     }
 
     /// Plans segment frame `f` (the next sequence number), needed at `needed`.
@@ -695,6 +780,7 @@ impl Master {
         now_ns: u64,
         start: Option<StartRecord>,
     ) -> Result<(), MasterError> {
+        let trailer = self.trailer();
         let Some(on) = self.online.as_mut() else {
             return Ok(());
         };
@@ -702,7 +788,7 @@ impl Master {
             let Some(start) = start.or_else(|| on.enc.as_ref().and_then(|e| e.start())) else {
                 return Ok(());
             };
-            on.packer = Some(SegmentPacker::new(&start)?);
+            on.packer = Some(SegmentPacker::with_trailer(&start, trailer)?);
             let start_ns = on.start_ns;
             let s = self.new_stream(&start, start_ns);
             self.stream = Some(s);
@@ -836,8 +922,11 @@ impl Master {
     fn sync_frame(&self, t: u64) -> FdFrame {
         let link = self.cfg.link;
         let seq = self.sync_seq;
+        // Timed at the length it goes out with (a secured sync is longer).
+        let trailer = self.trailer();
         let enc = |time_ns| {
-            msg::encode(&Message::TimeSync { seq, time_ns }).expect("a time sync is 8 bytes")
+            msg::encode_with(&Message::TimeSync { seq, time_ns }, trailer)
+                .expect("a time sync is 8 bytes")
         };
         let mut f = enc(t);
         for _ in 0..4 {
@@ -871,7 +960,9 @@ impl Master {
                 prev_sent: None,
             }
         };
-        Some(self.mark_sent(tx))
+        let mut tx = self.mark_sent(tx);
+        tx.frame = self.seal(tx.frame);
+        Some(tx)
     }
 
     fn mark_sent(&mut self, mut tx: Transmit) -> Transmit {
@@ -895,7 +986,12 @@ impl Master {
                 }
             }
             TxKind::TimeSync => self.stats.time_syncs += 1,
-            TxKind::Start | TxKind::End | TxKind::Halt | TxKind::EmergencyStop | TxKind::Resume => {
+            TxKind::Start
+            | TxKind::End
+            | TxKind::Halt
+            | TxKind::EmergencyStop
+            | TxKind::Resume
+            | TxKind::Session => {
                 self.stats.controls += 1;
                 if let Some(s) = self.stream.as_mut() {
                     match tx.kind {
@@ -953,7 +1049,17 @@ impl Master {
     /// bytes that do not decode, is refused: counted in [`Stats`], nothing
     /// else changes.
     pub fn on_frame(&mut self, now_ns: u64, f: &FdFrame) -> Result<(), RxError> {
-        let m = match msg::decode(f) {
+        if f.id() == ID_SESSION {
+            self.stats.not_for_master += 1;
+            return Err(RxError::NotForMaster(f.id()));
+        }
+        if let Some(sec) = self.secure.as_mut() {
+            if let Err(e) = sec.open(f) {
+                self.stats.auth_rejected += 1;
+                return Err(RxError::Auth(e));
+            }
+        }
+        let m = match msg::decode_with(f, self.trailer()) {
             Ok(m) => m,
             Err(e) => {
                 self.stats.undecodable += 1;

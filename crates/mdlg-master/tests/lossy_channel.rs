@@ -326,6 +326,7 @@ fn frames_a_master_never_takes_are_refused_without_effect() {
             ended: false,
             position_urad: 0,
             following_error_nrad: 0,
+            auth_rejected: 0,
         }))
         .unwrap()
     };

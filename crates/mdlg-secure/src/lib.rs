@@ -144,17 +144,20 @@ pub struct AuthStats {
     pub accepted: u32,
 }
 
+/// Keys are kept as bytes and expanded per MAC: an expanded AES key is
+/// hundreds of bytes (16-byte aligned where AES-NI is detected), too much
+/// for a joint's caller-owned state.
 #[derive(Clone)]
 struct Session {
     counter: u32,
-    mac: Cmac<Aes128>,
+    key: [u8; 16],
 }
 
 /// One node's secured-mode state: its provisioned key, the session, its
 /// message counters (sent and accepted, per identifier).
 #[derive(Clone)]
 pub struct Secure {
-    root: Cmac<Aes128>,
+    root: [u8; 16],
     session: Option<Session>,
     /// The last session counter accepted (or announced).
     floor: u32,
@@ -180,8 +183,8 @@ fn cmac(key: &[u8; 16]) -> Cmac<Aes128> {
 
 /// The session key for `counter` and `nonce` (NIST SP 800-108 counter
 /// mode, PRF AES-CMAC under the provisioned key, one 128-bit block).
-fn session_key(root: &Cmac<Aes128>, counter: u32, nonce: &[u8; 8]) -> [u8; 16] {
-    let mut m = root.clone();
+fn session_key(root: &[u8; 16], counter: u32, nonce: &[u8; 8]) -> [u8; 16] {
+    let mut m = cmac(root);
     m.update(&[1]);
     m.update(b"MDLg session");
     m.update(&[0]);
@@ -191,8 +194,8 @@ fn session_key(root: &Cmac<Aes128>, counter: u32, nonce: &[u8; 8]) -> [u8; 16] {
     m.finalize().into_bytes().into()
 }
 
-fn tag(m: &Cmac<Aes128>, id: u16, body: &[u8], session: u32, counter: u32) -> [u8; MAC_BYTES] {
-    let mut m = m.clone();
+fn tag(key: &[u8; 16], id: u16, body: &[u8], session: u32, counter: u32) -> [u8; MAC_BYTES] {
+    let mut m = cmac(key);
     m.update(&id.to_le_bytes());
     m.update(&[body.len() as u8]);
     m.update(body);
@@ -214,7 +217,7 @@ impl Secure {
     /// (0 for a new node; a joint reloads it from non-volatile memory).
     pub fn new(key: Key, floor: u32) -> Self {
         Self {
-            root: cmac(&key.0),
+            root: key.0,
             session: None,
             floor,
             tx: [0; SLOTS],
@@ -260,10 +263,7 @@ impl Secure {
 
     fn begin(&mut self, counter: u32, nonce: &[u8; 8]) {
         let k = session_key(&self.root, counter, nonce);
-        self.session = Some(Session {
-            counter,
-            mac: cmac(&k),
-        });
+        self.session = Some(Session { counter, key: k });
         self.floor = counter;
         self.tx = [0; SLOTS];
         self.rx = [0; SLOTS];
@@ -283,7 +283,7 @@ impl Secure {
             .checked_add(1)
             .ok_or(AuthError::CounterExhausted)?;
         let body = d.len() - TRAILER;
-        let t = tag(&s.mac, f.id(), &d[..body], s.counter, counter);
+        let t = tag(&s.key, f.id(), &d[..body], s.counter, counter);
         let mut out = [0u8; 64];
         out[..body].copy_from_slice(&d[..body]);
         out[body..body + FV_BYTES].copy_from_slice(&(counter as u16).to_le_bytes());
@@ -341,7 +341,7 @@ impl Secure {
         if counter <= last {
             counter = counter.checked_add(0x1_0000).ok_or(AuthError::BadMac)?;
         }
-        if !same(&tag(&s.mac, f.id(), &d[..body], s.counter, counter), mac) {
+        if !same(&tag(&s.key, f.id(), &d[..body], s.counter, counter), mac) {
             return Err(AuthError::BadMac);
         }
         self.rx[i] = counter;

@@ -83,6 +83,12 @@ pub enum DecodeError {
     /// A segment frame with rows before any start record.
     #[error("segment frame needs a stream configuration (no start record yet)")]
     NoConfig,
+    /// A segment frame secured when the reader expects none, or the reverse.
+    #[error("segment frame {}secured, reader expects the other", if *secured { "" } else { "not " })]
+    Secured {
+        /// Whether the frame says it is secured.
+        secured: bool,
+    },
     /// A malformed setup-transfer frame.
     #[error("setup: {0}")]
     Setup(#[from] crate::setup::SetupError),
@@ -157,6 +163,11 @@ pub struct Status {
     pub position_urad: i32,
     /// Following error \[nrad\].
     pub following_error_nrad: i32,
+    /// Frames the joint refused in the secured mode (authentication:
+    /// forged, replayed, out of session), saturating. Carried by secured
+    /// status frames only (bytes 12–13 of their 16-byte message); a plain
+    /// status frame has no room and reads 0.
+    pub auth_rejected: u16,
 }
 
 /// A segment frame, as a view of its payload.
@@ -206,27 +217,55 @@ pub enum Message<'a> {
     Status(Status),
 }
 
-fn expect_len(f: &FdFrame, n: usize) -> Result<(), DecodeError> {
-    if f.data().len() != n {
+/// The first `n` bytes of `d`: exactly `n` without a trailer; with one
+/// (secured frames), at least `n` and zeros after them.
+fn fixed(id: u16, d: &[u8], n: usize, trailer: usize) -> Result<&[u8], DecodeError> {
+    let ok = if trailer == 0 {
+        d.len() == n
+    } else {
+        d.len() >= n
+    };
+    if !ok {
         return Err(DecodeError::BadLength {
-            id: f.id(),
-            expected: n,
-            actual: f.data().len(),
+            id,
+            expected: n + trailer,
+            actual: d.len() + trailer,
         });
     }
-    Ok(())
+    if d[n..].iter().any(|&b| b != 0) {
+        return Err(DecodeError::Padding);
+    }
+    Ok(&d[..n])
 }
 
 /// Decodes a frame (structure only; rows are parsed by [`SegmentReader`]).
 pub fn decode(f: &FdFrame) -> Result<Message<'_>, DecodeError> {
-    let d = f.data();
-    match f.id() {
+    decode_with(f, 0)
+}
+
+/// Decodes a frame whose last `trailer` bytes are not the message's: the
+/// secured mode's freshness and MAC (`mdlg-secure`, checked before this),
+/// or 0 for [`decode`]. A fixed-size message is then zero-padded up to the
+/// trailer; a segment frame must say it is secured (header bit 2) exactly
+/// when a trailer is expected.
+pub fn decode_with(f: &FdFrame, trailer: usize) -> Result<Message<'_>, DecodeError> {
+    let all = f.data();
+    if all.len() < trailer {
+        return Err(DecodeError::BadLength {
+            id: f.id(),
+            expected: trailer,
+            actual: all.len(),
+        });
+    }
+    let d = &all[..all.len() - trailer];
+    let id = f.id();
+    match id {
         ID_ESTOP => {
-            expect_len(f, 1)?;
+            let d = fixed(id, d, 1, trailer)?;
             Ok(Message::EmergencyStop { source: d[0] })
         }
         ID_CONTROL => {
-            expect_len(f, 8)?;
+            let d = fixed(id, d, 8, trailer)?;
             let cmd = match d[0] {
                 1 => Command::Start,
                 2 => Command::Halt,
@@ -243,7 +282,7 @@ pub fn decode(f: &FdFrame) -> Result<Message<'_>, DecodeError> {
             })
         }
         ID_TIME_SYNC => {
-            expect_len(f, 8)?;
+            let d = fixed(id, d, 8, trailer)?;
             let mut t = [0u8; 8];
             t[..7].copy_from_slice(&d[1..8]);
             Ok(Message::TimeSync {
@@ -254,13 +293,18 @@ pub fn decode(f: &FdFrame) -> Result<Message<'_>, DecodeError> {
         ID_SEGMENTS => {
             if d.len() < SEGMENT_HEADER + 1 {
                 return Err(DecodeError::BadLength {
-                    id: f.id(),
-                    expected: SEGMENT_HEADER + 1,
-                    actual: d.len(),
+                    id,
+                    expected: SEGMENT_HEADER + 1 + trailer,
+                    actual: all.len(),
                 });
             }
-            if d[2] & !3 != 0 {
+            if d[2] & !7 != 0 {
                 return Err(DecodeError::Reserved);
+            }
+            if (d[2] & 4 != 0) != (trailer > 0) {
+                return Err(DecodeError::Secured {
+                    secured: d[2] & 4 != 0,
+                });
             }
             Ok(Message::Segments(Segments {
                 seq: u16::from_le_bytes([d[0], d[1]]),
@@ -270,9 +314,12 @@ pub fn decode(f: &FdFrame) -> Result<Message<'_>, DecodeError> {
                 bits: &d[SEGMENT_HEADER..],
             }))
         }
-        crate::setup::ID_SETUP => Ok(Message::Setup(crate::setup::decode_chunk(f)?)),
+        crate::setup::ID_SETUP => Ok(Message::Setup(crate::setup::decode_chunk_with(f, trailer)?)),
         id if (ID_STATUS..ID_STATUS + 16).contains(&id) => {
-            expect_len(f, 12)?;
+            let d = fixed(id, d, if trailer > 0 { 16 } else { 12 }, trailer)?;
+            if trailer > 0 && d[14..16] != [0, 0] {
+                return Err(DecodeError::Reserved);
+            }
             let joint = (id - ID_STATUS) as u8;
             // Byte 0: the joint (low nibble), `started` (bit 4), `ended`
             // (bit 5); bits 6 and 7 reserved.
@@ -288,6 +335,11 @@ pub fn decode(f: &FdFrame) -> Result<Message<'_>, DecodeError> {
                 ended: d[0] & 0x20 != 0,
                 position_urad: i32::from_le_bytes([d[4], d[5], d[6], d[7]]),
                 following_error_nrad: i32::from_le_bytes([d[8], d[9], d[10], d[11]]),
+                auth_rejected: if trailer > 0 {
+                    u16::from_le_bytes([d[12], d[13]])
+                } else {
+                    0
+                },
             }))
         }
         id => Err(DecodeError::UnknownId(id)),
@@ -296,6 +348,51 @@ pub fn decode(f: &FdFrame) -> Result<Message<'_>, DecodeError> {
 
 /// Encodes a message other than [`Message::Segments`] (see [`pack_segments`]).
 pub fn encode(m: &Message<'_>) -> Result<FdFrame, FrameError> {
+    encode_with(m, 0)
+}
+
+/// Encodes a message with `trailer` zero bytes after it, at the end of the
+/// payload (the next valid length), for the secured mode to fill
+/// (`mdlg-secure`); a segment frame is marked secured when `trailer > 0`.
+pub fn encode_with(m: &Message<'_>, trailer: usize) -> Result<FdFrame, FrameError> {
+    if trailer == 0 {
+        return encode_plain(m);
+    }
+    let inner = match *m {
+        Message::Segments(s) => {
+            let mut d = [0u8; 64];
+            d[..2].copy_from_slice(&s.seq.to_le_bytes());
+            d[2] = u8::from(s.has_start) | u8::from(s.continues) << 1 | 4;
+            d[3] = s.rows;
+            let n = s.bits.len();
+            if SEGMENT_HEADER + n + trailer > 64 {
+                return Err(FrameError::BadLength(SEGMENT_HEADER + n + trailer));
+            }
+            d[4..4 + n].copy_from_slice(s.bits);
+            return with_trailer(ID_SEGMENTS, &d[..4 + n], trailer);
+        }
+        Message::Status(st) => {
+            let plain = encode_plain(m)?;
+            let mut d = [0u8; 16];
+            d[..12].copy_from_slice(plain.data());
+            d[12..14].copy_from_slice(&st.auth_rejected.to_le_bytes());
+            return with_trailer(plain.id(), &d, trailer);
+        }
+        _ => encode_plain(m)?,
+    };
+    with_trailer(inner.id(), inner.data(), trailer)
+}
+
+/// `data`, zeros, then `trailer` zero bytes ending at a valid length.
+fn with_trailer(id: u16, data: &[u8], trailer: usize) -> Result<FdFrame, FrameError> {
+    let len = crate::frame::round_up_len(data.len() + trailer)
+        .ok_or(FrameError::BadLength(data.len() + trailer))?;
+    let mut d = [0u8; 64];
+    d[..data.len()].copy_from_slice(data);
+    FdFrame::new(id, &d[..len])
+}
+
+fn encode_plain(m: &Message<'_>) -> Result<FdFrame, FrameError> {
     match *m {
         Message::EmergencyStop { source } => FdFrame::new(ID_ESTOP, &[source]),
         Message::Setup(c) => crate::setup::encode_chunk(&c),
@@ -408,6 +505,22 @@ pub fn pack_stream(
     pack_stream_with(start, rows, Packing::Full, emit)
 }
 
+/// [`pack_stream`] for the secured mode: frames that end in `trailer`
+/// bytes for `mdlg-secure` to fill ([`SegmentPacker::with_trailer`]).
+pub fn pack_stream_with_trailer(
+    start: &StartRecord,
+    rows: &[Row],
+    trailer: usize,
+    mut emit: impl FnMut(FdFrame),
+) -> Result<u16, FrameError> {
+    let mut p = SegmentPacker::with_trailer(start, trailer)?;
+    for r in rows {
+        p.push(r, &mut emit)?;
+    }
+    p.flush(&mut emit)?;
+    Ok(p.next_seq())
+}
+
 /// Frame lengths of a [`Packing::MinPayload`] stream of `bits` bits whose
 /// start record takes `start_bits`: `(full, tail)`, `full` 64-byte frames
 /// then the non-zero lengths of `tail`, longest first.
@@ -454,7 +567,11 @@ pub fn pack_stream_with(
             let bits = start.bit_len() as usize
                 + rows.iter().map(|r| r.bit_len(cfg) as usize).sum::<usize>();
             let (full, tail) = min_payload_plan(bits, start.bit_len() as usize);
-            FrameCaps { full, tail }
+            FrameCaps {
+                full,
+                tail,
+                trailer: 0,
+            }
         }
     };
     let mut p = SegmentPacker::with_caps(start, caps)?;
@@ -471,12 +588,15 @@ pub fn pack_stream_with(
 struct FrameCaps {
     full: usize,
     tail: [usize; 3],
+    /// Bytes at the end of every frame left for the secured mode.
+    trailer: usize,
 }
 
 impl FrameCaps {
     const FULL: FrameCaps = FrameCaps {
         full: usize::MAX,
         tail: [64; 3],
+        trailer: 0,
     };
 
     /// Stream bits frame `seq` carries.
@@ -491,7 +611,7 @@ impl FrameCaps {
                 .filter(|&l| l > 0)
                 .unwrap_or(64)
         };
-        (len - SEGMENT_HEADER) * 8
+        (len - SEGMENT_HEADER - self.trailer) * 8
     }
 }
 
@@ -522,6 +642,22 @@ impl SegmentPacker {
     /// A packer whose frame 0 begins with `start`.
     pub fn new(start: &StartRecord) -> Result<Self, FrameError> {
         Self::with_caps(start, FrameCaps::FULL)
+    }
+
+    /// A packer for the secured mode: every frame ends in `trailer` zero
+    /// bytes for `mdlg-secure` to fill (full frames carry
+    /// `64 − 4 − trailer` bytes of rows) and is marked secured.
+    pub fn with_trailer(start: &StartRecord, trailer: usize) -> Result<Self, FrameError> {
+        if trailer + SEGMENT_HEADER + 8 > 64 {
+            return Err(FrameError::BadLength(trailer));
+        }
+        Self::with_caps(
+            start,
+            FrameCaps {
+                trailer,
+                ..FrameCaps::FULL
+            },
+        )
     }
 
     fn with_caps(start: &StartRecord, caps: FrameCaps) -> Result<Self, FrameError> {
@@ -565,13 +701,16 @@ impl SegmentPacker {
         continues: bool,
         emit: &mut impl FnMut(FdFrame),
     ) -> Result<(), FrameError> {
-        let f = encode(&Message::Segments(Segments {
-            seq: self.seq,
-            has_start: self.has_start,
-            continues,
-            rows: self.ended,
-            bits: &self.buf[..bytes],
-        }))?;
+        let f = encode_with(
+            &Message::Segments(Segments {
+                seq: self.seq,
+                has_start: self.has_start,
+                continues,
+                rows: self.ended,
+                bits: &self.buf[..bytes],
+            }),
+            self.caps.trailer,
+        )?;
         emit(f);
         self.seq = self.seq.wrapping_add(1);
         self.has_start = false;

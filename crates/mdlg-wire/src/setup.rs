@@ -94,7 +94,24 @@ pub enum SetupError {
 
 /// Decodes a setup frame.
 pub fn decode_chunk(f: &FdFrame) -> Result<SetupChunk<'_>, SetupError> {
-    let d = f.data();
+    decode_chunk_with(f, 0)
+}
+
+/// [`decode_chunk`] of a frame whose last `trailer` bytes are the secured
+/// mode's (`mdlg_wire::msg::decode_with`); a secured descriptor is 12 bytes
+/// then zeros up to the trailer.
+pub fn decode_chunk_with(f: &FdFrame, trailer: usize) -> Result<SetupChunk<'_>, SetupError> {
+    let all = f.data();
+    let Some(len) = all.len().checked_sub(trailer) else {
+        return Err(SetupError::BadFrame);
+    };
+    let mut d = &all[..len];
+    if trailer > 0 && d.len() >= 12 && d[1] == 0 && d[2] == 0 {
+        if d[12..].iter().any(|&b| b != 0) {
+            return Err(SetupError::BadFrame);
+        }
+        d = &d[..12];
+    }
     if f.id() != ID_SETUP || d.len() < 4 {
         return Err(SetupError::BadFrame);
     }
@@ -243,7 +260,13 @@ impl<B: AsRef<[u8]> + AsMut<[u8]>> SetupReader<B> {
     /// Feeds one setup frame. On error nothing already accepted changes,
     /// except that a CRC mismatch discards the transfer (it must be sent again).
     pub fn on_frame(&mut self, f: &FdFrame) -> Result<Progress, SetupError> {
-        match decode_chunk(f)? {
+        self.on_frame_with(f, 0)
+    }
+
+    /// [`Self::on_frame`] for a frame whose last `trailer` bytes are the
+    /// secured mode's (already checked).
+    pub fn on_frame_with(&mut self, f: &FdFrame, trailer: usize) -> Result<Progress, SetupError> {
+        match decode_chunk_with(f, trailer)? {
             SetupChunk::Descriptor {
                 transfer,
                 len,

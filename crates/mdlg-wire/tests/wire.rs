@@ -65,6 +65,7 @@ fn messages_round_trip_and_have_stable_bytes() {
             ended: false,
             position_urad: -523_598,
             following_error_nrad: 1500,
+            auth_rejected: 0,
         }),
     ];
     let golden: [&[u8]; 4] = [
@@ -355,6 +356,85 @@ fn the_segment_packer_delivers_every_row_with_or_without_early_flushes() {
                     .unwrap_or_else(|e| panic!("{n_rows} rows, flush {flush_every}: {e}"));
             }
             assert_eq!(got, rows, "{n_rows} rows, flush every {flush_every}");
+        }
+    }
+}
+
+/// Secured packing: every frame leaves its last 8 bytes for the trailer,
+/// is marked secured, and gives back every row with `decode_with`; plain
+/// `decode` refuses it (and `decode_with` a plain frame), so neither reader
+/// misreads the other's frames.
+#[test]
+fn secured_packing_leaves_the_trailer_and_delivers_every_row() {
+    use mdlg_wire::msg::{decode_with, pack_stream_with_trailer, DecodeError, SegmentReader};
+    for n_rows in [0usize, 1, 7, 40] {
+        let (start, rows) = stream_of(n_rows);
+        let mut frames = Vec::new();
+        pack_stream_with_trailer(&start, &rows, 8, |f| frames.push(f)).unwrap();
+        let mut reader = SegmentReader::new();
+        let mut got = Vec::new();
+        for f in &frames {
+            let d = f.data();
+            assert!(d[d.len() - 8..].iter().all(|&b| b == 0));
+            assert!(matches!(
+                decode(f),
+                Err(DecodeError::Secured { secured: true })
+            ));
+            let Message::Segments(s) = decode_with(f, 8).unwrap() else {
+                panic!("not a segment frame")
+            };
+            reader
+                .read(&s, |_| {}, |r| got.push(*r))
+                .unwrap_or_else(|e| panic!("{n_rows} rows: {e}"));
+        }
+        assert_eq!(got, rows, "{n_rows} rows");
+        let mut plain = Vec::new();
+        mdlg_wire::msg::pack_stream(&start, &rows, |f| plain.push(f)).unwrap();
+        assert!(frames.len() >= plain.len());
+        assert!(matches!(
+            decode_with(&plain[0], 8),
+            Err(DecodeError::Secured { secured: false })
+        ));
+    }
+}
+
+/// Fixed-size messages with a trailer: zero-padded up to it, decoded back;
+/// a non-zero pad byte is refused.
+#[test]
+fn fixed_messages_round_trip_with_a_trailer() {
+    use mdlg_wire::msg::{decode_with, encode_with};
+    let msgs = [
+        Message::EmergencyStop { source: 3 },
+        Message::Control {
+            cmd: Command::Start,
+            at_us: 123_456,
+        },
+        Message::TimeSync {
+            seq: 9,
+            time_ns: 987_654_321,
+        },
+        Message::Status(Status {
+            joint: 2,
+            fault: Fault::None,
+            buffer: 4,
+            next_seq: 5,
+            started: true,
+            ended: false,
+            position_urad: -7,
+            following_error_nrad: 11,
+            auth_rejected: 300,
+        }),
+    ];
+    for m in msgs {
+        let f = encode_with(&m, 8).unwrap();
+        assert_eq!(decode_with(&f, 8).unwrap(), m);
+        assert!(decode(&f).is_err(), "{m:?}: a plain reader refuses it");
+        if let Message::EmergencyStop { .. } = m {
+            // 1 byte + pad 3 + trailer 8: byte 1 is padding.
+            let mut d = f.data().to_vec();
+            d[1] = 1;
+            let bad = FdFrame::new(f.id(), &d).unwrap();
+            assert!(decode_with(&bad, 8).is_err());
         }
     }
 }
