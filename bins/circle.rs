@@ -58,6 +58,14 @@ struct Cli {
     /// spike=5ms@2%, drift=200ppm, busoff=j3@4s, ferr=j2@6s, master-silent@6s.
     #[arg(long, default_value = "")]
     faults: String,
+    /// MDLg in the secured mode: every frame authenticated (AES-CMAC,
+    /// 48-bit tag) and fresh; see docs/security.md.
+    #[arg(long)]
+    secure: bool,
+    /// Attacker nodes on the bus, comma-separated: spoof, replay, flood,
+    /// random (seeded by --seed).
+    #[arg(long, value_delimiter = ',')]
+    attack: Vec<String>,
 }
 
 fn phy(s: &str) -> Result<Phy> {
@@ -104,6 +112,14 @@ fn main() -> Result<()> {
         .faults
         .parse()
         .map_err(|e| anyhow::anyhow!("--faults: {e}"))?;
+    let mut attacks = Vec::new();
+    for a in cli.attack.iter().filter(|a| !a.is_empty()) {
+        let k = bus_sim::AttackKind::from_name(a)
+            .with_context(|| format!("--attack {a}: expected spoof, replay, flood or random"))?;
+        if !attacks.contains(&k) {
+            attacks.push(k);
+        }
+    }
     let setup = Setup {
         variant: cli.variant.clone(),
         chain,
@@ -114,6 +130,8 @@ fn main() -> Result<()> {
         seed: cli.seed,
         record: !cli.no_files,
         faults,
+        secure: cli.secure,
+        attacks,
     };
     let bar = ProgressBar::new(methods.len() as u64);
     bar.set_style(ProgressStyle::with_template(

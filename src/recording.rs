@@ -3,7 +3,8 @@
 //! the recorded frame sequence the firmware plays (`assets/frames/`).
 
 use mdlg_core::encoder::{Encoded, EncoderParams};
-use mdlg_wire::msg::{encode, pack_stream, Command, Message};
+use mdlg_secure::{Key, Secure, TRAILER};
+use mdlg_wire::msg::{encode_with, pack_stream_with_trailer, Command, Message};
 use mdlg_wire::FdFrame;
 
 /// Encoder settings of the recorded PVT5 frames: tol 6.98e-5 rad (the
@@ -40,15 +41,28 @@ impl Default for FrameTiming {
 /// `Start` (stream time 0 after the lead), time syncs until the stream's
 /// end + 0.2 s. Sorted by time; ties keep that order.
 pub fn frames(enc: &Encoded, s: &FrameTiming) -> anyhow::Result<Vec<(u64, FdFrame)>> {
+    frames_with(enc, s, 0)
+}
+
+/// [`frames`] with `trailer` bytes left at the end of each (the secured
+/// layout, unsealed).
+fn frames_with(
+    enc: &Encoded,
+    s: &FrameTiming,
+    trailer: usize,
+) -> anyhow::Result<Vec<(u64, FdFrame)>> {
     let mut out = Vec::new();
     let mut k = 0u64;
     if let Some(a) = &enc.atoms {
+        if trailer > 0 {
+            anyhow::bail!("a secured recording of a stream with learned atoms is not supported");
+        }
         for f in crate::learn::atoms_frames(a)? {
             out.push((k * s.frame_gap_us, f));
             k += 1;
         }
     }
-    pack_stream(&enc.start, &enc.rows, |f| {
+    pack_stream_with_trailer(&enc.start, &enc.rows, trailer, |f| {
         out.push((k * s.frame_gap_us, f));
         k += 1;
     })?;
@@ -56,17 +70,23 @@ pub fn frames(enc: &Encoded, s: &FrameTiming) -> anyhow::Result<Vec<(u64, FdFram
     let start_at = last + s.lead_us;
     out.push((
         last,
-        encode(&Message::Control {
-            cmd: Command::End,
-            at_us: last as u32,
-        })?,
+        encode_with(
+            &Message::Control {
+                cmd: Command::End,
+                at_us: last as u32,
+            },
+            trailer,
+        )?,
     ));
     out.push((
         last,
-        encode(&Message::Control {
-            cmd: Command::Start,
-            at_us: start_at as u32,
-        })?,
+        encode_with(
+            &Message::Control {
+                cmd: Command::Start,
+                at_us: start_at as u32,
+            },
+            trailer,
+        )?,
     ));
     let ticks = enc.ticks();
     let end = start_at + ticks * u64::from(enc.start.config.tick_us) + 200_000;
@@ -75,10 +95,13 @@ pub fn frames(enc: &Encoded, s: &FrameTiming) -> anyhow::Result<Vec<(u64, FdFram
     while t <= end && s.sync_period_us > 0 {
         out.push((
             t,
-            encode(&Message::TimeSync {
-                seq,
-                time_ns: t * 1000,
-            })?,
+            encode_with(
+                &Message::TimeSync {
+                    seq,
+                    time_ns: t * 1000,
+                },
+                trailer,
+            )?,
         ));
         seq = seq.wrapping_add(1);
         t += s.sync_period_us;
@@ -90,6 +113,35 @@ pub fn frames(enc: &Encoded, s: &FrameTiming) -> anyhow::Result<Vec<(u64, FdFram
 /// [`frames`] as a candump log on `can0`.
 pub fn log(enc: &Encoded, s: &FrameTiming) -> anyhow::Result<String> {
     let frames = frames(enc, s)?;
+    Ok(mdlg_baselines::tally::candump_timed(
+        frames.iter().map(|(t, f)| (*t, f)),
+        "can0",
+    )?)
+}
+
+/// [`frames`] in the secured mode: session `session`'s announcement at
+/// time 0, then every frame sealed in that session under `key` (in time
+/// order, so each identifier's counter rises with time). A joint holding
+/// `key` with a session floor below `session` plays it as [`frames`].
+pub fn secured_frames(
+    enc: &Encoded,
+    s: &FrameTiming,
+    key: Key,
+    session: u32,
+    nonce: [u8; 8],
+) -> anyhow::Result<Vec<(u64, FdFrame)>> {
+    let mut sec = Secure::new(key, 0);
+    let mut out = vec![(0, sec.announce(session, nonce)?)];
+    for (t, f) in frames_with(enc, s, TRAILER)? {
+        out.push((t, sec.seal(&f)?));
+    }
+    Ok(out)
+}
+
+/// [`secured_frames`] as a candump log on `can0`, under
+/// [`joint_sim::checksum::RECORDING_KEY`], session 1.
+pub fn log_secured(enc: &Encoded, s: &FrameTiming) -> anyhow::Result<String> {
+    let frames = secured_frames(enc, s, joint_sim::checksum::RECORDING_KEY, 1, *b"recorded")?;
     Ok(mdlg_baselines::tally::candump_timed(
         frames.iter().map(|(t, f)| (*t, f)),
         "can0",

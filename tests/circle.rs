@@ -26,6 +26,8 @@ fn shortened_circle_report_invariants_and_outputs() {
         seed: 1,
         record: true,
         faults: Default::default(),
+        secure: false,
+        attacks: Vec::new(),
     };
     let runs: Vec<_> = Method::ALL
         .iter()

@@ -24,6 +24,8 @@ fn run(faults: &str) -> MethodReport {
         seed: 3,
         record: false,
         faults: faults.parse::<FaultSpec>().unwrap(),
+        secure: false,
+        attacks: Vec::new(),
     };
     experiment::run(&setup, Method::Mdlg).unwrap().report
 }

@@ -22,7 +22,7 @@ pub mod output;
 use std::sync::Arc;
 
 use arm_sim::{Arm, ArmConfig, Chain, Circle};
-use bus_sim::{Bus, BusConfig, NodeConfig, NodeId, Phy};
+use bus_sim::{AttackKind, Attacker, Bus, BusConfig, NodeConfig, NodeId, Phy};
 use joint_sim::motor::{Axis, DriveParams, IRB4600_LOAD_INERTIA};
 use joint_sim::Feedback;
 use mdlg_baselines::tally::ErrorStats;
@@ -119,7 +119,20 @@ pub struct Setup {
     pub record: bool,
     /// Injected faults.
     pub faults: FaultSpec,
+    /// MDLg in the secured mode (`mdlg-secure`): the master and joints hold
+    /// [`ARM_KEY`]; the baselines have no secured mode.
+    pub secure: bool,
+    /// Attacker nodes on the bus, one per kind.
+    pub attacks: Vec<AttackKind>,
 }
+
+/// The key the simulated arm's master and joints are provisioned with (a
+/// real arm's comes from its commissioning: `docs/security.md`).
+pub const ARM_KEY: mdlg_secure::Key = mdlg_secure::Key(*b"mdlg-circle-key!");
+/// The session of the simulated run; the joints accepted session
+/// `SESSION - 1` before (yesterday's program, which a replay attacker
+/// recorded).
+pub const SESSION: u32 = 2;
 
 /// One method's row of the report.
 #[derive(Debug, Clone, Serialize, PartialEq)]
@@ -171,6 +184,18 @@ pub struct MethodReport {
     pub stop_time_s: Option<f64>,
     /// Time between the first and the last joint beginning their stops \[ms\].
     pub stop_spread_ms: f64,
+    /// The method ran in the secured mode.
+    pub secure: bool,
+    /// The attacks on the bus, comma-separated ("" for none).
+    pub attack: String,
+    /// Frames the attackers sent (the attempts).
+    pub attack_frames: u64,
+    /// Attacker frames (forged or random) that a joint or the master took.
+    pub forged_accepted: u64,
+    /// Replayed frames that a joint or the master took.
+    pub replayed_accepted: u64,
+    /// Frames the secured mode refused (joints and master).
+    pub auth_rejected: u64,
 }
 
 /// Time series of one run, for plots and MCAP.
@@ -373,8 +398,9 @@ fn baseline_status(j: usize, pos: f64, reference: f64) -> anyhow::Result<FdFrame
     Ok(msg::encode(&Message::Status(s))?)
 }
 
-/// The bus of a run: the master and six joints, with the run's faults.
-fn build_bus(setup: &Setup, start_ns: u64) -> (Bus, NodeId, Vec<NodeId>) {
+/// The bus of a run: the master, six joints and the attackers, with the
+/// run's faults.
+fn build_bus(setup: &Setup, start_ns: u64) -> (Bus, NodeId, Vec<NodeId>, Vec<NodeId>) {
     let mut bus = Bus::new(BusConfig {
         phy: setup.phy,
         seed: setup.seed,
@@ -408,7 +434,17 @@ fn build_bus(setup: &Setup, start_ns: u64) -> (Bus, NodeId, Vec<NodeId>) {
             bus.add_node(c)
         })
         .collect();
-    (bus, master, joints)
+    let attackers = setup
+        .attacks
+        .iter()
+        .map(|&k| {
+            let mut c = NodeConfig::new(format!("attacker {}", k.name()));
+            c.tx_depth = 64;
+            c.rx_depth = 1024;
+            bus.add_node(c)
+        })
+        .collect();
+    (bus, master, joints, attackers)
 }
 
 /// A method ready to run: its master side, what it sends per joint
@@ -538,6 +574,8 @@ struct Tally {
     /// Trajectory-bearing frames each joint accepted.
     accepted: [u64; 6],
     stop_start: [Option<f64>; 6],
+    forged_accepted: u64,
+    replayed_accepted: u64,
 }
 
 /// One run's fixed parts: the bus, its nodes, the clocks and faults.
@@ -547,6 +585,8 @@ struct Rig<'a> {
     joints: Vec<NodeId>,
     clocks: Clocks<'a>,
     start_ns: u64,
+    /// Attacker nodes and what each does.
+    attackers: Vec<(NodeId, Attacker)>,
 }
 
 impl Rig<'_> {
@@ -556,12 +596,39 @@ impl Rig<'_> {
             while let Some(d) = self.bus.recv(node, now) {
                 let t_rx = self.clocks.seen(&sides[j], j, d.at_ns);
                 let ok = sides[j].on_frame(&d.frame, t_rx, j);
+                if ok {
+                    self.count_attack(d.from, tally);
+                }
                 if ok && carries(d.frame.id()) && !matches!(sides[j], Side::Mdlg(_)) {
                     tally.accepted[j] += 1;
                 }
             }
             if let Side::Mdlg(ip) = &sides[j] {
                 tally.accepted[j] = u64::from(ip.next_seq());
+            }
+        }
+    }
+
+    /// Counts a frame from `from` that a node took, if an attacker sent it.
+    fn count_attack(&self, from: NodeId, tally: &mut Tally) {
+        if let Some((_, a)) = self.attackers.iter().find(|(n, _)| *n == from) {
+            if a.kind().replays() {
+                tally.replayed_accepted += 1;
+            } else {
+                tally.forged_accepted += 1;
+            }
+        }
+    }
+
+    /// The attackers: what they heard, then what they send now.
+    fn attack(&mut self, now: u64) {
+        for (node, a) in &mut self.attackers {
+            while let Some(d) = self.bus.recv(*node, now) {
+                a.observe(&d.frame, d.at_ns);
+            }
+            for f in a.poll(now) {
+                // A full queue drops the attacker's frame.
+                let _ = self.bus.send(*node, f, now, None);
             }
         }
     }
@@ -645,7 +712,25 @@ pub fn run(setup: &Setup, method: Method) -> anyhow::Result<MethodRun> {
         start_ns,
         mut sides,
     } = launch(setup, method)?;
-    let (bus, master, joints) = build_bus(setup, start_ns);
+    let (bus, master, joints, attacker_nodes) = build_bus(setup, start_ns);
+    let earlier = if setup.attacks.contains(&AttackKind::Replay) {
+        earlier_session(setup, method)?
+    } else {
+        Vec::new()
+    };
+    let trailer = if setup.secure {
+        mdlg_secure::TRAILER
+    } else {
+        0
+    };
+    let attackers = attacker_nodes
+        .into_iter()
+        .zip(&setup.attacks)
+        .map(|(n, &k)| {
+            let a = Attacker::new(k, setup.seed, trailer).with_earlier(earlier.clone());
+            (n, a)
+        })
+        .collect();
     let mut rig = Rig {
         setup,
         bus,
@@ -654,6 +739,7 @@ pub fn run(setup: &Setup, method: Method) -> anyhow::Result<MethodRun> {
             faults: &setup.faults,
         },
         start_ns,
+        attackers,
     };
     let mut plant = Plant::new(setup);
     let mut tally = Tally::default();
@@ -675,13 +761,16 @@ pub fn run(setup: &Setup, method: Method) -> anyhow::Result<MethodRun> {
         if master_up {
             sender.transmit(&mut rig.bus, master, now, &mut tally.stats);
         }
+        rig.attack(now);
         rig.bus.poll(now);
         rig.deliver(&mut sides, &mut tally, now);
         // Master: status frames carry each joint's acknowledgement and
         // fault; then its timers (halt, go-back-N) and what they made due.
         while let Some(d) = rig.bus.recv(master, now) {
             if let (true, Sender::Master(m)) = (master_up, &mut sender) {
-                let _ = m.on_frame(d.at_ns, &d.frame);
+                if m.on_frame(d.at_ns, &d.frame).is_ok() {
+                    rig.count_attack(d.from, &mut tally);
+                }
             }
         }
         if let (true, Sender::Master(m)) = (master_up, &mut sender) {
@@ -694,12 +783,30 @@ pub fn run(setup: &Setup, method: Method) -> anyhow::Result<MethodRun> {
         Sender::Master(m) => m.stats().retransmissions,
         Sender::Fixed { .. } => 0,
     };
-    let report = tally.report(
+    let mut report = tally.report(
         method,
         (numbers, planned_traj, retransmissions),
         &rig.bus,
         end_ns,
     );
+    report.secure = matches!(&sender, Sender::Master(m) if m.is_secure());
+    report.attack = setup
+        .attacks
+        .iter()
+        .map(|k| k.name())
+        .collect::<Vec<_>>()
+        .join(",");
+    report.attack_frames = rig.attackers.iter().map(|(_, a)| a.sent()).sum();
+    report.auth_rejected = match &sender {
+        Sender::Master(m) => m.stats().auth_rejected,
+        Sender::Fixed { .. } => 0,
+    } + sides
+        .iter()
+        .filter_map(|s| match s {
+            Side::Mdlg(ip) => ip.auth_stats().map(|a| u64::from(a.rejected)),
+            _ => None,
+        })
+        .sum::<u64>();
     Ok(MethodRun {
         report,
         series: tally.motion.series,
@@ -742,8 +849,65 @@ impl Tally {
             stop_time_s: self.stop_start.iter().flatten().copied().reduce(f64::min),
             stop_spread_ms: spread_ms(&self.stop_start),
             max_ref_step_rad: self.motion.max_step,
+            secure: false,
+            attack: String::new(),
+            attack_frames: 0,
+            forged_accepted: self.forged_accepted,
+            replayed_accepted: self.replayed_accepted,
+            auth_rejected: 0,
         }
     }
+}
+
+/// Frames of "yesterday's program", which a replay attacker recorded: the
+/// same method playing this trajectory with joint 1 offset by 0.05 rad,
+/// in the secured mode's previous session (`SESSION - 1`, which the joints
+/// accepted then) when the run is secured. A master's frames as it sends
+/// them over the stream's duration with no joint answering (so its resends
+/// are among them), at most 5,000.
+fn earlier_session(setup: &Setup, method: Method) -> anyhow::Result<Vec<FdFrame>> {
+    let t = setup.traj.times().to_vec();
+    let cols = (0..setup.traj.joints())
+        .map(|j| {
+            let off = if j == 0 { 0.05 } else { 0.0 };
+            setup.traj.joint(j).iter().map(|q| q + off).collect()
+        })
+        .collect();
+    let earlier = Setup {
+        traj: Arc::new(Trajectory::new(t, cols)?),
+        attacks: Vec::new(),
+        ..setup.clone()
+    };
+    let launch = if method == Method::Mdlg {
+        let (m, numbers, sides) = methods::mdlg::plan_session(&earlier, SESSION - 1)?;
+        Launch {
+            sender: Sender::Master(Box::new(m)),
+            numbers,
+            start_ns: methods::BASE_START_NS,
+            sides,
+        }
+    } else {
+        launch(&earlier, method)?
+    };
+    let end = launch.start_ns + (setup.traj.duration() * 1e9) as u64;
+    let mut out = Vec::new();
+    match launch.sender {
+        Sender::Master(mut m) => {
+            for k in 0..=end / DT_NS {
+                let now = k * DT_NS;
+                m.handle_timeout(now);
+                while let Some(tx) = m.poll_transmit(now) {
+                    out.push(tx.frame);
+                }
+                if out.len() >= 5000 {
+                    break;
+                }
+            }
+        }
+        Sender::Fixed { frames, .. } => out.extend(frames.iter().take(5000).map(|p| p.frame)),
+    }
+    out.truncate(5000);
+    Ok(out)
 }
 
 /// The circle trajectory of `circle` for `chain`, at [`DT`].

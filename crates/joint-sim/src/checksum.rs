@@ -42,20 +42,39 @@ pub struct Playback {
 /// Segment queue capacity used by [`play_log`].
 pub const QUEUE: usize = 16;
 
+/// The key of the secured recordings (`assets/frames/*-secured.log`): a
+/// published test key, never one to provision.
+pub const RECORDING_KEY: mdlg_secure::Key = mdlg_secure::Key(*b"mdlg-test-key-01");
+
 /// Plays `log` (frames stamped with their local arrival times) to `J`
 /// joints, ticking every `tick_us` from the first frame until every joint
 /// has finished or stopped, or `max_ticks` ticks.
 pub fn play_log<const J: usize>(log: &str, tick_us: u64, max_ticks: u32) -> Playback {
+    play_log_with::<J>(log, tick_us, max_ticks, None)
+}
+
+/// [`play_log`] with the joints in the secured mode when `key` is given
+/// (session floor 0).
+pub fn play_log_with<const J: usize>(
+    log: &str,
+    tick_us: u64,
+    max_ticks: u32,
+    key: Option<mdlg_secure::Key>,
+) -> Playback {
     // Built in place, one at a time: `core::array::from_fn` builds the
     // whole array beside its destination first, twice the interpreters'
     // RAM on the stack, which a 64 KiB Cortex-M3 does not have for six.
     let mut slots: [Option<Interpreter<QUEUE>>; J] = [const { None }; J];
     for (j, s) in slots.iter_mut().enumerate() {
-        *s = Some(Interpreter::new(Config {
+        let mut ip = Interpreter::new(Config {
             joint: j as u8,
             status_period_us: 0,
             ..Config::default()
-        }));
+        });
+        if let Some(k) = key {
+            ip.secure(k, 0);
+        }
+        *s = Some(ip);
     }
     let mut lines = log.lines().filter(|l| !l.trim().is_empty()).peekable();
     let mut h = Fnv1a::default();

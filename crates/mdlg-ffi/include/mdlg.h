@@ -536,7 +536,7 @@ int32_t mdlg_joint_queued(struct mdlg_joint_t *j);
 /**
  * Turns the secured mode on (`mdlg_secure`, `docs/security.md`): from now
  * on the joint takes only frames sealed in the session the master's
- * announcement (identifier 0x030) opens, and seals its status frames.
+ * announcement (identifier 0x008) opens, and seals its status frames.
  * `key` points to the 16-byte provisioned key; `session_floor` is the last
  * session counter the joint accepted, kept in non-volatile memory (0 when
  * provisioned; read it back with [`mdlg_joint_session_floor`] after each

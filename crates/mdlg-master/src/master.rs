@@ -377,6 +377,9 @@ impl Master {
         for k in 0..3 {
             self.schedule(now_ns + k * 5_000_000, f, None, TxKind::Session);
         }
+        // A sync queued behind the announcement would go out later than
+        // its stamp says: the first one waits 1 ms.
+        self.next_sync_ns = self.next_sync_ns.max(now_ns + 1_000_000);
         self.secure = Some(sec);
         Ok(())
     }
@@ -924,9 +927,15 @@ impl Master {
         let seq = self.sync_seq;
         // Timed at the length it goes out with (a secured sync is longer).
         let trailer = self.trailer();
+        // Sealed as it will go out (the MAC's bits change the stuffing):
+        // no other sync is sealed before this one.
         let enc = |time_ns| {
-            msg::encode_with(&Message::TimeSync { seq, time_ns }, trailer)
-                .expect("a time sync is 8 bytes")
+            let f = msg::encode_with(&Message::TimeSync { seq, time_ns }, trailer)
+                .expect("a time sync is 8 bytes");
+            self.secure
+                .as_ref()
+                .and_then(|s| s.peek_seal(&f).ok())
+                .unwrap_or(f)
         };
         let mut f = enc(t);
         for _ in 0..4 {

@@ -31,7 +31,7 @@
 //! accepted twice.
 //!
 //! **Sessions.** The session key is derived from the provisioned key and a
-//! session announcement (identifier [`ID_SESSION`], 20 bytes: session
+//! session announcement (identifier [`ID_SESSION`], 0x008: after the emergency stop, before every other frame, so it wins arbitration over the frames sealed in its session; 20 bytes: session
 //! counter `u32` LE, an 8-byte nonce, the trailer, MAC'd under the
 //! provisioned key itself) by the NIST SP 800-108 counter-mode KDF with
 //! AES-CMAC as its PRF. A receiver accepts an announcement only with a
@@ -42,8 +42,9 @@
 //! `docs/security.md`.
 //!
 //! **Strength.** A forged frame passes with probability 2⁻⁴⁸ ≈ 3.6·10⁻¹⁵
-//! per attempt; at the bus's full load of the shortest secured frame (about
-//! 16,000 frames/s at 1 / 5 Mbit/s) that is ≈ 2·10⁻⁷ per hour.
+//! per attempt; at the bus's full load of the shortest secured frame (12
+//! bytes, 57.6 µs: 17,400 frames/s at 1 / 5 Mbit/s) that is ≈ 2.2·10⁻⁷ per
+//! hour.
 //!
 //! This crate is the bytes only (no clock, no I/O): [`Secure`] seals what a
 //! node sends and opens what it receives.
@@ -61,7 +62,7 @@ pub const FV_BYTES: usize = 2;
 /// Bytes of the truncated MAC (48 bits).
 pub const MAC_BYTES: usize = 6;
 /// Identifier of the session announcement (master → joints).
-pub const ID_SESSION: u16 = 0x030;
+pub const ID_SESSION: u16 = 0x008;
 /// Payload bytes of a session announcement.
 pub const SESSION_LEN: usize = 20;
 
@@ -273,6 +274,19 @@ impl Secure {
     /// left for it: `mdlg_wire::msg::encode_with`), with the next message
     /// counter of its identifier.
     pub fn seal(&mut self, f: &FdFrame) -> Result<FdFrame, AuthError> {
+        let (g, i, counter) = self.sealed(f)?;
+        self.tx[i] = counter;
+        Ok(g)
+    }
+
+    /// What [`Self::seal`] would send now, without using the counter: for
+    /// a sender that must know a frame's exact bits (its length on the bus
+    /// depends on their stuffing) before it stamps it.
+    pub fn peek_seal(&self, f: &FdFrame) -> Result<FdFrame, AuthError> {
+        self.sealed(f).map(|(g, _, _)| g)
+    }
+
+    fn sealed(&self, f: &FdFrame) -> Result<(FdFrame, usize, u32), AuthError> {
         let s = self.session.as_ref().ok_or(AuthError::NoSession)?;
         let i = slot(f.id()).ok_or(AuthError::UnknownId(f.id()))?;
         let d = f.data();
@@ -288,8 +302,8 @@ impl Secure {
         out[..body].copy_from_slice(&d[..body]);
         out[body..body + FV_BYTES].copy_from_slice(&(counter as u16).to_le_bytes());
         out[body + FV_BYTES..d.len()].copy_from_slice(&t);
-        self.tx[i] = counter;
-        FdFrame::new(f.id(), &out[..d.len()]).map_err(|_| AuthError::Short(d.len()))
+        let g = FdFrame::new(f.id(), &out[..d.len()]).map_err(|_| AuthError::Short(d.len()))?;
+        Ok((g, i, counter))
     }
 
     /// Checks a received frame before anything parses it: a session

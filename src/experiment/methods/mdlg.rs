@@ -13,11 +13,21 @@ use mdlg_core::poly::Continuity;
 use mdlg_master::{Link, Master, MasterConfig, MasterError};
 
 use super::{Side, BASE_START_NS};
-use crate::experiment::{Setup, STATUS_PERIOD_S};
+use crate::experiment::{Setup, ARM_KEY, SESSION, STATUS_PERIOD_S};
 
 /// The MDLg master with the stream loaded, the numbers it carries, and the
-/// joints.
+/// joints; in the secured mode, in session [`SESSION`].
 pub(crate) fn plan(setup: &Setup) -> anyhow::Result<(Master, u64, Vec<Side>)> {
+    plan_session(setup, SESSION)
+}
+
+/// [`plan`] in session `session` when the setup is secured: the master
+/// announces it, the joints hold [`ARM_KEY`] and accepted session
+/// `SESSION - 1` before (their stored floor).
+pub(crate) fn plan_session(
+    setup: &Setup,
+    session: u32,
+) -> anyhow::Result<(Master, u64, Vec<Side>)> {
     let traj = &setup.traj;
     let node = NodeConfig::new("master");
     let cfg = MasterConfig {
@@ -29,6 +39,12 @@ pub(crate) fn plan(setup: &Setup) -> anyhow::Result<(Master, u64, Vec<Side>)> {
         ..MasterConfig::default()
     };
     let mut master = Master::new(cfg, traj.joints() as u8)?;
+    if setup.secure {
+        // A fresh nonce per session (from the run's seed here; a real master
+        // draws it from its random number generator).
+        let nonce = (setup.seed ^ u64::from(session) << 40).to_le_bytes();
+        master.secure(0, ARM_KEY, session, nonce)?;
+    }
     let params = EncoderParams {
         tol: setup.tol,
         continuity: Continuity::C1,
@@ -48,11 +64,15 @@ pub(crate) fn plan(setup: &Setup) -> anyhow::Result<(Master, u64, Vec<Side>)> {
         .sum();
     let sides = (0..6)
         .map(|j| {
-            Side::Mdlg(Box::new(Interpreter::new(JointConfig {
+            let mut ip = Interpreter::new(JointConfig {
                 joint: j as u8,
                 status_period_us: (STATUS_PERIOD_S * 1e6) as u32,
                 ..JointConfig::default()
-            })))
+            });
+            if setup.secure {
+                ip.secure(ARM_KEY, SESSION - 1);
+            }
+            Side::Mdlg(Box::new(ip))
         })
         .collect();
     Ok((master, numbers, sides))

@@ -186,7 +186,12 @@ pub(crate) enum Side {
 impl Side {
     pub(crate) fn on_frame(&mut self, f: &FdFrame, now_ns: u64, joint: usize) -> bool {
         match self {
-            Side::Mdlg(ip) => ip.on_frame(f, now_ns).is_ok(),
+            // Taken: accepted, and not another joint's status (which a
+            // joint ignores).
+            Side::Mdlg(ip) => {
+                ip.on_frame(f, now_ns).is_ok()
+                    && !(msg::ID_STATUS..msg::ID_STATUS + 16).contains(&f.id())
+            }
             Side::Knots {
                 player,
                 pvt,
@@ -248,6 +253,11 @@ impl Side {
                 match f.id() {
                     mdlg_wire::setup::ID_SETUP => *setup_got += 1,
                     ID_PAPER => {
+                        // Too short for a sequence number: not one of its
+                        // frames.
+                        if f.data().len() < 2 {
+                            return false;
+                        }
                         let seq = usize::from(u16::from_le_bytes([f.data()[0], f.data()[1]]));
                         if seq < got.len() {
                             got[seq] = true;

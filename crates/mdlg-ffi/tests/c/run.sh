@@ -9,18 +9,19 @@ here="$(cd "$(dirname "$0")" && pwd)"
 root="$(cd "$here/../../../.." && pwd)"
 out="$root/target/mdlg-ffi-c"
 mkdir -p "$out"
-# The recorded frames as a C string (the M4F image has no file system).
-python3 - "$root/assets/frames/pvt5.log" "$out/pvt5_log.h" <<'PY'
+# The recorded frames as C strings (the M4F image has no file system):
+# the plain recording and the secured one.
+python3 - "$root/assets/frames" "$out/pvt5_log.h" <<'PY'
 import sys
-text = open(sys.argv[1]).read()
 with open(sys.argv[2], "w") as f:
-    f.write("/* Generated from assets/frames/pvt5.log by tests/c/run.sh. */\n")
-    lines = [l for l in text.splitlines() if l.strip()]
-    f.write("static const char *const PVT5_LOG[] = {\n")
-    for line in lines:
-        f.write('    "%s",\n' % line)
-    f.write("};\n")
-    f.write("#define PVT5_LINES %d\n" % len(lines))
+    f.write("/* Generated from assets/frames/pvt5*.log by tests/c/run.sh. */\n")
+    for name, file in (("PVT5", "pvt5.log"), ("PVT5_SECURED", "pvt5-secured.log")):
+        lines = [l for l in open(sys.argv[1] + "/" + file).read().splitlines() if l.strip()]
+        f.write("static const char *const %s_LOG[] = {\n" % name)
+        for line in lines:
+            f.write('    "%s",\n' % line)
+        f.write("};\n")
+        f.write("#define %s_LINES %d\n" % (name, len(lines)))
 PY
 cflags=(-std=c99 -Wall -Wextra -Werror -pedantic -O2 -I "$root/crates/mdlg-ffi/include" -I "$out")
 case "${1:-host}" in

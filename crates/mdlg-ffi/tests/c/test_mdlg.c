@@ -90,8 +90,42 @@ static uint32_t frames_this_tick[JOINTS], period_worst;
 
 static mdlg_joint_t joints[JOINTS];
 
-/* The checksum playback: what joint_sim::checksum::play_log does. */
-static void playback(void) {
+/* The key of the secured recording (joint_sim::checksum::RECORDING_KEY). */
+static const uint8_t RECORDING_KEY[16] = {'m', 'd', 'l', 'g', '-', 't', 'e', 's',
+                                          't', '-', 'k', 'e', 'y', '-', '0', '1'};
+
+#ifdef MDLG_COUNT_INSTRUCTIONS
+/* Prints the instruction figures of the playback just run (`label`) and
+ * clears them for the next. */
+static void report_costs(const char *label) {
+    /* Counts to instructions with the measured scale (one count is 40
+     * instructions if the timer runs at 25 MHz under -icount shift=0). */
+    static uint64_t cal;
+    int j;
+    if (cal == 0) {
+        cal = mdlg_calibrate();
+        printf("counter: %u counts for 200001 instructions\n", (unsigned)cal);
+    }
+    printf("%sinstructions per tick per joint: mean %u, worst %u; per frame per joint: worst %u\n",
+           label, (unsigned)(tick_sum_all * 200001u / cal / ticks_timed),
+           (unsigned)(tick_worst * 200001u / cal), (unsigned)(frame_worst * 200001u / cal));
+    printf("%sper frame per joint, worst: segment %u, time sync %u, control %u\n", label,
+           (unsigned)(seg_worst * 200001u / cal), (unsigned)(sync_worst * 200001u / cal),
+           (unsigned)(other_worst * 200001u / cal));
+    printf("%sper tick period per joint (its frames and its tick), worst: %u; worst tick alone at tick %u, joint %u\n",
+           label, (unsigned)(period_worst * 200001u / cal), (unsigned)tick_worst_at,
+           (unsigned)tick_worst_joint);
+    tick_worst = frame_worst = seg_worst = sync_worst = other_worst = 0;
+    tick_sum_all = 0;
+    ticks_timed = tick_worst_at = tick_worst_joint = period_worst = 0;
+    for (j = 0; j < JOINTS; j++) frames_this_tick[j] = 0;
+}
+#endif
+
+/* The checksum playback: what joint_sim::checksum::play_log does; with
+ * `secure`, the joints hold the recording's key (session floor 0).
+ * Prints `<label>checksum 0x... samples N`. */
+static void playback(const char *const *log, int lines, int secure, const char *label) {
     mdlg_config_t cfg;
     uint32_t h = 0x811C9DC5u, samples = 0, rejected = 0, tick;
     uint64_t now = 0;
@@ -105,12 +139,13 @@ static void playback(void) {
         cfg.joint = (uint8_t)j;
         cfg.status_period_us = 0;
         check(mdlg_joint_init(&joints[j], &cfg) == MDLG_STATUS_OK, "init");
+        if (secure) check(mdlg_joint_secure(&joints[j], RECORDING_KEY, 0) == MDLG_STATUS_OK, "secure");
     }
     for (tick = 0; tick < 60000; tick++) {
         int all_done;
         /* Deliver every frame that arrived by now (as play_log does). */
-        while (line < PVT5_LINES) {
-            if (!parse_line(PVT5_LOG[line], &t_us, &id, data, &len)) {
+        while (line < lines) {
+            if (!parse_line(log[line], &t_us, &id, data, &len)) {
                 rejected++;
                 line++;
                 continue;
@@ -137,7 +172,7 @@ static void playback(void) {
             }
             line++;
         }
-        all_done = (line == PVT5_LINES);
+        all_done = (line == lines);
         for (j = 0; j < JOINTS; j++) {
             mdlg_tick_t out;
             uint8_t b[8];
@@ -172,8 +207,46 @@ static void playback(void) {
 #endif
         now += 1000;
     }
-    printf("checksum 0x%08x samples %u\n", (unsigned)h, (unsigned)samples);
+    printf("%schecksum 0x%08x samples %u\n", label, (unsigned)h, (unsigned)samples);
     check(rejected == 0, "every recorded frame accepted");
+    if (secure) {
+        check(mdlg_joint_session_floor(&joints[0]) == 1, "the recording's session is held");
+    }
+}
+
+/* A secured joint refuses plain frames, replays and frames before a
+ * session with MDLG_STATUS_AUTH and counts them; nothing changes. */
+static void secured_refusals(void) {
+    mdlg_config_t cfg;
+    static mdlg_joint_t sj;
+    uint64_t t_us;
+    uint32_t id;
+    uint8_t data[64];
+    size_t len;
+    mdlg_tick_t out;
+    mdlg_config_default(&cfg);
+    check(mdlg_joint_init(&sj, &cfg) == MDLG_STATUS_OK, "init secured");
+    check(mdlg_joint_secure(&sj, NULL, 0) == MDLG_STATUS_NULL, "secure NULL key");
+    check(mdlg_joint_secure(&sj, RECORDING_KEY, 0) == MDLG_STATUS_OK, "secure");
+    /* A plain segment frame: refused. */
+    check(parse_line(PVT5_LOG[0], &t_us, &id, data, &len), "parse plain");
+    check(mdlg_joint_on_frame(&sj, id, data, len, 0) == MDLG_STATUS_AUTH, "plain frame refused");
+    /* A sealed frame before its session's announcement: refused. */
+    check(parse_line(PVT5_SECURED_LOG[1], &t_us, &id, data, &len), "parse sealed");
+    check(mdlg_joint_on_frame(&sj, id, data, len, 0) == MDLG_STATUS_AUTH, "no session yet");
+    /* The announcement, then the frame: taken; again: refused (replay). */
+    check(parse_line(PVT5_SECURED_LOG[0], &t_us, &id, data, &len), "parse announcement");
+    check(mdlg_joint_on_frame(&sj, id, data, len, 0) == MDLG_STATUS_OK, "announcement");
+    check(mdlg_joint_session_floor(&sj) == 1, "session floor 1");
+    check(mdlg_joint_on_frame(&sj, id, data, len, 0) == MDLG_STATUS_AUTH, "announcement replayed");
+    check(parse_line(PVT5_SECURED_LOG[1], &t_us, &id, data, &len), "parse sealed");
+    check(mdlg_joint_on_frame(&sj, id, data, len, 0) == MDLG_STATUS_OK, "sealed frame");
+    check(mdlg_joint_on_frame(&sj, id, data, len, 0) == MDLG_STATUS_AUTH, "sealed frame replayed");
+    /* One bit of the MAC flipped: refused. */
+    data[len - 1] ^= 1;
+    check(mdlg_joint_on_frame(&sj, id, data, len, 0) == MDLG_STATUS_AUTH, "bit flip refused");
+    check(mdlg_joint_tick(&sj, 0, NULL, &out) == MDLG_STATUS_OK, "tick");
+    check(strcmp(mdlg_strerror(MDLG_STATUS_AUTH), "unknown status") != 0, "strerror auth");
 }
 
 /* Bad input returns codes and changes nothing. */
@@ -328,25 +401,18 @@ static void decoder(void) {
 }
 
 int main(void) {
-    playback();
-    bad_input();
-    decoder();
+    playback(PVT5_LOG, PVT5_LINES, 0, "");
 #ifdef MDLG_COUNT_INSTRUCTIONS
-    {
-        /* Counts to instructions with the measured scale (one count is 40
-         * instructions if the timer runs at 25 MHz under -icount shift=0). */
-        uint64_t cal = mdlg_calibrate();
-        printf("counter: %u counts for 200001 instructions\n", (unsigned)cal);
-        printf("instructions per tick per joint: mean %u, worst %u; per frame per joint: worst %u\n",
-               (unsigned)(tick_sum_all * 200001u / cal / ticks_timed),
-               (unsigned)(tick_worst * 200001u / cal), (unsigned)(frame_worst * 200001u / cal));
-        printf("per frame per joint, worst: segment %u, time sync %u, control %u\n",
-               (unsigned)(seg_worst * 200001u / cal), (unsigned)(sync_worst * 200001u / cal),
-               (unsigned)(other_worst * 200001u / cal));
-        printf("per tick period per joint (its frames and its tick), worst: %u; worst tick alone at tick %u, joint %u\n",
-               (unsigned)(period_worst * 200001u / cal), (unsigned)tick_worst_at, (unsigned)tick_worst_joint);
-    }
+    report_costs("");
 #endif
+    /* On the joints the plain playback left. */
+    bad_input();
+    playback(PVT5_SECURED_LOG, PVT5_SECURED_LINES, 1, "secured ");
+#ifdef MDLG_COUNT_INSTRUCTIONS
+    report_costs("secured ");
+#endif
+    secured_refusals();
+    decoder();
     printf("%u passed, %u failed\n", passed, failed);
     return failed == 0 ? 0 : 1;
 }
