@@ -173,3 +173,31 @@ fn cmac_matches_rfc_4493() {
         ]
     );
 }
+
+proptest::proptest! {
+    #![proptest_config(proptest::prelude::ProptestConfig::with_cases(20_000))]
+
+    /// Any frame a node without the key can make (any identifier, valid
+    /// length, bytes) is refused without a panic, and refusing it changes
+    /// nothing: the session's next real frame still opens.
+    #[test]
+    fn no_frame_without_the_key_opens(id in 0u16..0x800, dlc in 0usize..16, bytes in proptest::collection::vec(proptest::prelude::any::<u8>(), 64)) {
+        let (mut m, mut j) = pair();
+        let len = usize::from(mdlg_wire::frame::DLC_LEN[dlc]);
+        let f = FdFrame::new(id, &bytes[..len]).unwrap();
+        proptest::prop_assert!(j.open(&f).is_err());
+        let real = m.seal(&control(1)).unwrap();
+        proptest::prop_assert_eq!(j.open(&real), Ok(Opened::Frame));
+    }
+
+    /// A sealed frame with any one byte changed is refused.
+    #[test]
+    fn a_changed_byte_is_refused(k in 0usize..16, x in 1u8..=255) {
+        let (mut m, mut j) = pair();
+        let f = m.seal(&control(9)).unwrap();
+        let mut d = [0u8; 16];
+        d.copy_from_slice(f.data());
+        d[k] ^= x;
+        proptest::prop_assert!(j.open(&FdFrame::new(0x010, &d).unwrap()).is_err());
+    }
+}
