@@ -119,8 +119,19 @@ pub fn atoms_bytes(a: &LearnedAtoms) -> Vec<u8> {
 
 /// Setup frames of an alphabet (transfer number = its tag).
 pub fn atoms_frames(a: &LearnedAtoms) -> Result<Vec<mdlg_wire::FdFrame>, mdlg_wire::FrameError> {
+    atoms_frames_with(a, 0)
+}
+
+/// [`atoms_frames`] with `trailer` bytes left at the end of each frame for
+/// the secured mode (unsealed).
+pub fn atoms_frames_with(
+    a: &LearnedAtoms,
+    trailer: usize,
+) -> Result<Vec<mdlg_wire::FdFrame>, mdlg_wire::FrameError> {
     let mut out = Vec::new();
-    mdlg_wire::setup::pack_setup(a.tag, SETUP_LEARNED_ATOMS, &atoms_bytes(a), |f| out.push(f))?;
+    mdlg_wire::setup::pack_setup_with(a.tag, SETUP_LEARNED_ATOMS, &atoms_bytes(a), trailer, |f| {
+        out.push(f)
+    })?;
     Ok(out)
 }
 

@@ -54,10 +54,7 @@ fn frames_with(
     let mut out = Vec::new();
     let mut k = 0u64;
     if let Some(a) = &enc.atoms {
-        if trailer > 0 {
-            anyhow::bail!("a secured recording of a stream with learned atoms is not supported");
-        }
-        for f in crate::learn::atoms_frames(a)? {
+        for f in crate::learn::atoms_frames_with(a, trailer)? {
             out.push((k * s.frame_gap_us, f));
             k += 1;
         }

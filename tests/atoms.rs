@@ -155,10 +155,23 @@ fn play_joint(
     frames: &[(u64, mdlg_wire::FdFrame)],
     ticks: u64,
 ) -> (Vec<f64>, Vec<joint_sim::RxError>) {
+    play_joint_with(j, frames, ticks, None)
+}
+
+/// [`play_joint`] with the joint in the secured mode when `key` is given.
+fn play_joint_with(
+    j: u8,
+    frames: &[(u64, mdlg_wire::FdFrame)],
+    ticks: u64,
+    key: Option<mdlg_secure::Key>,
+) -> (Vec<f64>, Vec<joint_sim::RxError>) {
     let mut ip: joint_sim::Interpreter<16> = joint_sim::Interpreter::new(joint_sim::Config {
         joint: j,
         ..joint_sim::Config::default()
     });
+    if let Some(k) = key {
+        ip.secure(k, 0);
+    }
     let (mut k, mut out, mut errs) = (0, Vec::new(), Vec::new());
     for n in 0..ticks {
         let now = n * 1000;
@@ -257,9 +270,33 @@ fn the_joint_interpreter_takes_the_setup_transfer_and_plays_atom_blocks() {
         f.id() != mdlg_wire::msg::ID_SEGMENTS && f.id() != mdlg_wire::setup::ID_SETUP
     }));
     late.sort_by_key(|&(t, _)| t);
+    // The same stream secured, setup transfer included (53-byte chunks).
+    let key = mdlg_secure::Key(*b"atoms-test-key!!");
+    let secured = mdlg::recording::secured_frames(&enc, &sched, key, 1, [5; 8]).unwrap();
+    // Its frames are more (52 bytes of rows each), so its `Start` is later.
+    let secured_start_us = secured
+        .iter()
+        .find_map(
+            |(_, f)| match mdlg_wire::msg::decode_with(f, mdlg_secure::TRAILER) {
+                Ok(mdlg_wire::msg::Message::Control {
+                    cmd: mdlg_wire::msg::Command::Start,
+                    at_us,
+                }) => Some(u64::from(at_us)),
+                _ => None,
+            },
+        )
+        .unwrap();
+    let shift = ((secured_start_us - start_us) / 1000) as usize;
     for j in 0..test.joints() as u8 {
         let (played, errs) = play_joint(j, &frames, ticks);
         assert!(errs.is_empty(), "joint {j}: {errs:?}");
+        let (sealed, errs) = play_joint_with(j, &secured, ticks + shift as u64, Some(key));
+        assert!(errs.is_empty(), "joint {j} secured: {errs:?}");
+        let same = sealed[first + shift..] == played[first..];
+        assert!(
+            same,
+            "joint {j}: the secured stream plays the same from its start"
+        );
         let end = enc.ticks() as f64 * enc.start.config.tick();
         for (i, &t) in times[first..].iter().enumerate() {
             if t <= end {

@@ -175,27 +175,68 @@ pub fn pack_setup(
     transfer: u8,
     content: u8,
     data: &[u8],
+    emit: impl FnMut(FdFrame),
+) -> Result<usize, FrameError> {
+    pack_setup_with(transfer, content, data, 0, emit)
+}
+
+/// [`pack_setup`] for the secured mode: every frame ends in `trailer` zero
+/// bytes for `mdlg-secure` to fill, so data chunks carry
+/// `CHUNK_DATA − trailer` bytes; read back with
+/// [`SetupReader::on_frame_with`].
+pub fn pack_setup_with(
+    transfer: u8,
+    content: u8,
+    data: &[u8],
+    trailer: usize,
     mut emit: impl FnMut(FdFrame),
 ) -> Result<usize, FrameError> {
-    if data.len() > MAX_SETUP_BYTES {
+    let chunk_len = CHUNK_DATA
+        .checked_sub(trailer)
+        .filter(|&c| c > 0)
+        .ok_or(FrameError::BadLength(trailer))?;
+    if data.len() > chunk_len * 0xFFFF {
         return Err(FrameError::BadLength(data.len()));
     }
-    emit(encode_chunk(&SetupChunk::Descriptor {
-        transfer,
-        len: data.len() as u32,
-        crc: SETUP_CRC.checksum(data),
-        content,
-    })?);
-    let mut n = 1;
-    for (i, chunk) in data.chunks(CHUNK_DATA).enumerate() {
-        emit(encode_chunk(&SetupChunk::Data {
+    emit(encode_chunk_with(
+        &SetupChunk::Descriptor {
             transfer,
-            index: (i + 1) as u16,
-            data: chunk,
-        })?);
+            len: data.len() as u32,
+            crc: SETUP_CRC.checksum(data),
+            content,
+        },
+        trailer,
+    )?);
+    let mut n = 1;
+    for (i, chunk) in data.chunks(chunk_len).enumerate() {
+        emit(encode_chunk_with(
+            &SetupChunk::Data {
+                transfer,
+                index: (i + 1) as u16,
+                data: chunk,
+            },
+            trailer,
+        )?);
         n += 1;
     }
     Ok(n)
+}
+
+/// [`encode_chunk`] followed by `trailer` zero bytes, at the next valid
+/// length.
+pub fn encode_chunk_with(c: &SetupChunk<'_>, trailer: usize) -> Result<FdFrame, FrameError> {
+    let plain = encode_chunk(c)?;
+    if trailer == 0 {
+        return Ok(plain);
+    }
+    let n = match c {
+        SetupChunk::Descriptor { .. } => 12,
+        SetupChunk::Data { data, .. } => 3 + data.len(),
+    };
+    let len = round_up_len(n + trailer).ok_or(FrameError::BadLength(n + trailer))?;
+    let mut d = [0u8; 64];
+    d[..n].copy_from_slice(&plain.data()[..n]);
+    FdFrame::new(ID_SETUP, &d[..len])
 }
 
 /// What [`SetupReader::on_frame`] made of a frame.
@@ -321,10 +362,11 @@ impl<B: AsRef<[u8]> + AsMut<[u8]>> SetupReader<B> {
                         found: index,
                     });
                 }
-                let want = (p.len - p.received).min(CHUNK_DATA);
+                // Secured chunks leave the trailer's bytes: shorter chunks.
+                let want = (p.len - p.received).min(CHUNK_DATA - trailer);
                 // The frame must be the shortest valid length that holds the
-                // chunk, and everything after the data zero.
-                let frame_len = round_up_len(3 + want).unwrap_or(64);
+                // chunk (and the trailer), and everything after the data zero.
+                let frame_len = round_up_len(3 + want + trailer).unwrap_or(64) - trailer;
                 if want == 0 || data.len() + 3 != frame_len || data[want..].iter().any(|&b| b != 0)
                 {
                     return Err(SetupError::BadChunk(index));

@@ -438,3 +438,36 @@ fn fixed_messages_round_trip_with_a_trailer() {
         }
     }
 }
+
+/// A secured setup transfer: every frame keeps its last 8 bytes for the
+/// trailer (chunks of 53 bytes), and the reader told of the trailer takes
+/// back exactly the data; a plain reader takes none of it.
+#[test]
+fn secured_setup_transfers_leave_the_trailer_and_deliver_the_data() {
+    use mdlg_wire::setup::{pack_setup_with, Progress, SetupReader};
+    for n in [0usize, 1, 52, 53, 54, 106, 400] {
+        let data: Vec<u8> = (0..n).map(|i| (i * 7 + 3) as u8).collect();
+        let mut frames = Vec::new();
+        pack_setup_with(4, 2, &data, 8, |f| frames.push(f)).unwrap();
+        assert_eq!(frames.len(), 1 + n.div_ceil(53));
+        let mut buf = [0u8; 512];
+        let mut rd = SetupReader::new(&mut buf);
+        let mut done = false;
+        for f in &frames {
+            let d = f.data();
+            assert!(d.len() >= 12 && d[d.len() - 8..].iter().all(|&b| b == 0));
+            if let Progress::Complete { len, .. } = rd.on_frame_with(f, 8).unwrap() {
+                assert_eq!(len, n);
+                done = true;
+            }
+        }
+        assert!(done, "{n} bytes");
+        assert_eq!(rd.data().unwrap().2, &data[..]);
+        let mut buf = [0u8; 512];
+        let mut plain = SetupReader::new(&mut buf);
+        assert!(
+            plain.on_frame(&frames[0]).is_err(),
+            "a 20-byte descriptor is not a plain one"
+        );
+    }
+}
