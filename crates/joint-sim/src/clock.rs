@@ -97,6 +97,26 @@ impl SyncClock {
         )
     }
 
+    /// Every sample relative to the oldest in i64 into `out`; false (and
+    /// `out` unspecified) if one does not fit.
+    fn rel64(&self, out: &mut [(i64, i64); WINDOW]) -> bool {
+        let (l0, m0) = self.sample(0);
+        for (i, o) in out[..self.len].iter_mut().enumerate() {
+            let (l, m) = self.sample(i);
+            let dl = i64::try_from(l.wrapping_sub(l0)).ok().filter(|_| l >= l0);
+            let dm = if m >= m0 {
+                i64::try_from(m - m0).ok()
+            } else {
+                i64::try_from(m0 - m).ok().map(|d| -d)
+            };
+            match (dl, dm) {
+                (Some(a), Some(b)) => *o = (a, b),
+                _ => return false,
+            }
+        }
+        true
+    }
+
     fn sample(&self, i: usize) -> (u64, u64) {
         self.samples[(self.head + WINDOW - self.len + i) % WINDOW]
     }
@@ -124,35 +144,83 @@ impl SyncClock {
         // samples' upper hull (Andrew's monotone chain; the samples are in
         // time order): O(n) for the hull, O(1) per edge for the gap from
         // the samples' sums.
-        let mut hull = [0usize; WINDOW];
-        let mut h = 0usize;
-        let (mut sum_l, mut sum_m) = (0i128, 0i128);
-        for k in 0..self.len {
-            let (lk, mk) = self.rel(k);
-            sum_l += lk;
-            sum_m += mk;
-            while h >= 2 {
-                let (l1, m1) = self.rel(hull[h - 2]);
-                let (l2, m2) = self.rel(hull[h - 1]);
-                // Drop the middle point unless it turns clockwise (stays
-                // above).
-                if !clockwise((l1, m1), (l2, m2), (lk, mk)) {
-                    h -= 1;
-                } else {
-                    break;
-                }
-            }
-            hull[h] = k;
-            h += 1;
+        // Times relative to the oldest sample: in i64 whenever they fit
+        // (always, unless a corrupt master time is 2⁶³ ns off), so that the
+        // hull's products are 64 × 64 → 128-bit multiplies that cannot
+        // overflow, which a Cortex-M does far cheaper than checked 128-bit
+        // ones; in i128 otherwise.
+        let mut p64 = [(0i64, 0i64); WINDOW];
+        if self.rel64(&mut p64) {
+            self.refit_narrow(&p64);
+        } else {
+            self.fit_wide();
         }
+    }
+
+    /// [`Self::sync`]'s fit from the samples relative to the oldest in i64
+    /// (`p64`, from [`Self::rel64`]).
+    fn refit_narrow(&mut self, p64: &[(i64, i64); WINDOW]) {
+        let mut hull = [0usize; WINDOW];
+        let h = upper_hull(&p64[..self.len], &mut hull, |a, b, c| {
+            let d = |p: i64, q: i64| p.checked_sub(q);
+            match (d(b.0, a.0), d(b.1, a.1), d(c.0, a.0), d(c.1, a.1)) {
+                (Some(x1), Some(y1), Some(x2), Some(y2)) => {
+                    i128::from(x1) * i128::from(y2) < i128::from(y1) * i128::from(x2)
+                }
+                _ => clockwise(
+                    (a.0.into(), a.1.into()),
+                    (b.0.into(), b.1.into()),
+                    (c.0.into(), c.1.into()),
+                ),
+            }
+        });
+        let sum = |f: fn(&(i64, i64)) -> i64| {
+            p64[..self.len]
+                .iter()
+                .map(|p| i128::from(f(p)))
+                .sum::<i128>()
+        };
+        let (sum_l, sum_m) = (sum(|p| p.0), sum(|p| p.1));
+        let at = |i: usize| -> (i128, i128) { (p64[i].0.into(), p64[i].1.into()) };
+        self.fit_hull(&hull[..h], at, sum_l, sum_m);
+    }
+
+    /// [`Self::sync`]'s fit for samples whose relative times do not fit in
+    /// i64 (a corrupt master time): the same, in checked i128.
+    #[cold]
+    fn fit_wide(&mut self) {
+        let mut p128 = [(0i128, 0i128); WINDOW];
+        for (k, r) in p128[..self.len].iter_mut().enumerate() {
+            *r = self.rel(k);
+        }
+        let mut hull = [0usize; WINDOW];
+        let h = upper_hull(&p128[..self.len], &mut hull, |a, b, c| {
+            clockwise(*a, *b, *c)
+        });
+        let sum_l = p128[..self.len].iter().map(|p| p.0).sum::<i128>();
+        let sum_m = p128[..self.len].iter().map(|p| p.1).sum::<i128>();
+        self.fit_hull(&hull[..h], |i| p128[i], sum_l, sum_m);
+    }
+
+    /// The rate from the best edge of the upper hull `hull` (indices of
+    /// samples `at` gives relative to the oldest, whose sums are `sum_l`,
+    /// `sum_m`), then the offset.
+    fn fit_hull(
+        &mut self,
+        hull: &[usize],
+        at: impl Fn(usize) -> (i128, i128),
+        sum_l: i128,
+        sum_m: i128,
+    ) {
+        let h = hull.len();
         let n = self.len as i128;
         // (gap·span, span, rise) of the best edge: the line through it lies
         // on or above every sample, and its total gap Σ (line − m) is
         // n·ma − Σm + (rise/span)·(Σl − n·la).
         let mut best: Option<(i128, i128, i128)> = None;
         for e in 1..h {
-            let (la, ma) = self.rel(hull[e - 1]);
-            let (lb, mb) = self.rel(hull[e]);
+            let (la, ma) = at(hull[e - 1]);
+            let (lb, mb) = at(hull[e]);
             let (span, rise) = (lb - la, mb - ma);
             // At least 1 ms apart, and a rate within ±1000 ppm.
             let in_range = match (
@@ -198,16 +266,40 @@ impl SyncClock {
         // Offset: the upper envelope (least-delayed sample) under that rate,
         // at the newest sample's local time. `m − r·l` is greatest at a
         // vertex of the upper hull, so only those are evaluated.
+        // Relative to the newest sample (the differences in integers: one
+        // u64 → f64 conversion in all instead of two per vertex).
         let r = self.rate;
-        let l0 = local_ns as f64;
-        self.offset = hull[..h]
+        let (ln, mn) = self.sample(self.len - 1);
+        let best = hull[..h]
             .iter()
             .map(|&i| {
                 let (li, mi) = self.sample(i);
-                mi as f64 + (l0 - li as f64) * r
+                let dm = if mi >= mn {
+                    (mi - mn) as f64
+                } else {
+                    -((mn - mi) as f64)
+                };
+                dm + (ln - li) as f64 * r
             })
             .fold(f64::NEG_INFINITY, f64::max);
+        self.offset = mn as f64 + best;
     }
+}
+
+/// The upper hull of points in increasing first coordinate (Andrew's
+/// monotone chain): their indices into `hull`, returning how many;
+/// `turns(a, b, c)`: `b` lies strictly above the chord `a–c`.
+fn upper_hull<T>(p: &[T], hull: &mut [usize; WINDOW], turns: impl Fn(&T, &T, &T) -> bool) -> usize {
+    let mut h = 0usize;
+    for k in 0..p.len() {
+        // Drop the middle point unless it stays above.
+        while h >= 2 && !turns(&p[hull[h - 2]], &p[hull[h - 1]], &p[k]) {
+            h -= 1;
+        }
+        hull[h] = k;
+        h += 1;
+    }
+    h
 }
 
 /// Whether `a → b → c` turns clockwise (`b` lies strictly above the chord
@@ -272,6 +364,41 @@ mod tests {
 
     /// On exact samples (no delay) the fit is exact: the edge chosen in
     /// integers has the master's rate.
+    /// The 64-bit fit (every sync's) and the checked 128-bit one (for
+    /// corrupt times) choose the same edge and offset on the same samples.
+    #[test]
+    fn the_narrow_and_wide_fits_agree() {
+        let mut x = 0x2545_f491_4f6c_dd1du64;
+        let mut next = move || {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            x
+        };
+        for _ in 0..200 {
+            let mut c = SyncClock::new();
+            let (mut local, mut master) = (next() % 1_000_000_000_000, next() % (1 << 50));
+            let ppm = (next() % 400) as f64 - 200.0;
+            for _ in 0..(1 + next() % 30) {
+                let gap = 1_000_000 + next() % 1_000_000_000;
+                local += gap;
+                master += (gap as f64 * (1.0 + ppm * 1e-6)) as u64;
+                // Up to 200 µs late.
+                c.sync(master, local + next() % 200_000);
+                // Both refit from the same state (each low-passes the rate
+                // once more from it).
+                let mut wide = c;
+                wide.fit_wide();
+                let mut narrow = c;
+                let mut p64 = [(0i64, 0i64); WINDOW];
+                assert!(narrow.rel64(&mut p64));
+                narrow.refit_narrow(&p64);
+                assert_eq!(narrow.rate.to_bits(), wide.rate.to_bits());
+                assert_eq!(narrow.offset.to_bits(), wide.offset.to_bits());
+            }
+        }
+    }
+
     #[test]
     fn exact_samples_give_the_exact_rate() {
         let mut c = SyncClock::new();
