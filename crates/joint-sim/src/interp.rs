@@ -31,8 +31,10 @@
 //! arrives (one pass over its bits, integers only: sequence, every row's
 //! syntax, room in the queue, the atoms it needs), accepted or refused with
 //! an [`RxError`], and kept; its rows become segments one per
-//! [`Interpreter::tick`] (this joint's own only), or at once when playback
-//! needs the next segment before that. Accepted means accepted: the
+//! [`Interpreter::tick`] (this joint's own only) in a servo period that
+//! checked no frame (one unit of receive work per period: a frame's check or
+//! a row's decode), or at once when playback needs the next segment before
+//! that. Accepted means accepted: the
 //! status frame acknowledges it, and its rows decode without error.
 //!
 //! Learned atoms: a setup transfer (`0x080`, content
@@ -331,6 +333,9 @@ pub struct Interpreter<const N: usize> {
     pending: Pending,
     /// This joint's segments in `pending`.
     pending_own: usize,
+    /// A segment frame was checked since the last tick: that tick decodes
+    /// no row ahead of need (one unit of receive work per servo period).
+    checked_since_tick: bool,
     /// The row being decoded (reused: a row is about 1 kB).
     row: Row,
     current: Option<Current>,
@@ -387,6 +392,7 @@ impl<const N: usize> Interpreter<N> {
             queue: Deque::new(),
             pending: Pending::new(),
             pending_own: 0,
+            checked_since_tick: false,
             row: Row::default(),
             current: None,
             mode: Mode::Idle,
@@ -732,6 +738,7 @@ impl<const N: usize> Interpreter<N> {
             self.pending.push_free_slot();
             self.pending_own += mine;
         }
+        self.checked_since_tick = true;
         self.underrun_at = self.coverage() - self.stop_margin;
         if self.mode == Mode::Ready && self.start_at_us.is_some() {
             self.mode = Mode::Playing;
@@ -905,10 +912,13 @@ impl<const N: usize> Interpreter<N> {
                 self.have_reference = true;
             }
         }
-        if !self.pending.is_empty() {
-            // One row of an accepted frame per tick.
+        if !self.pending.is_empty() && !self.checked_since_tick {
+            // One row of an accepted frame per tick, ahead of need, unless
+            // this period already checked a frame (playback still decodes
+            // at once what it needs now).
             self.decode_row();
         }
+        self.checked_since_tick = false;
         match self.mode {
             Mode::Playing => self.play(now_ns),
             Mode::Stopping if self.time_stop.is_some() => self.brake(now_ns),
