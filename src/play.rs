@@ -65,8 +65,13 @@ pub fn play(
         let now = clock();
         transmit(master, link, now);
         link.advance(now);
+        let trailer = if master.is_secure() {
+            mdlg_secure::TRAILER
+        } else {
+            0
+        };
         while let Some((at, f)) = link.recv(now) {
-            if let Ok(Message::Status(s)) = msg::decode(&f) {
+            if let Ok(Message::Status(s)) = msg::decode_with(&f, trailer) {
                 let j = usize::from(s.joint);
                 if out.status.len() <= j {
                     out.status.resize(j + 1, None);
@@ -127,6 +132,14 @@ impl EmulatedJoints {
             master,
             joints,
             last_tick_ns: None,
+        }
+    }
+
+    /// Puts every joint in the secured mode with `key`, each having held
+    /// sessions up to `session_floor` before.
+    pub fn secure(&mut self, key: mdlg_secure::Key, session_floor: u32) {
+        for (_, ip) in &mut self.joints {
+            ip.secure(key, session_floor);
         }
     }
 

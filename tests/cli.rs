@@ -228,6 +228,37 @@ fn play_streams_a_move_through_the_master_to_emulated_joints() {
         assert!(l.contains("fault None"), "{l}");
         assert!(l.contains(&format!("acknowledged frame {frames},")), "{l}");
     }
+    // The secured mode: a key file and the master's session counter, which
+    // each run raises before it opens its session.
+    let key = dir.join("arm.key");
+    std::fs::write(&key, "00112233445566778899aabbccddeeff\n").unwrap();
+    let sess = dir.join("session");
+    std::fs::write(&sess, "41\n").unwrap();
+    let (k, s) = (key.to_str().unwrap(), sess.to_str().unwrap());
+    let out = mdlg(&[
+        "play",
+        p,
+        "--tol",
+        "1e-4",
+        "--key-file",
+        k,
+        "--session-file",
+        s,
+    ]);
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{text}{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(text.contains("secured mode: session 42"), "{text}");
+    assert!(text.contains("AllPlayed"), "{text}");
+    assert!(text.contains("(0 failed authentication)"), "{text}");
+    assert_eq!(std::fs::read_to_string(&sess).unwrap().trim(), "42");
+    std::fs::write(&key, "not a key").unwrap();
+    let out = mdlg(&["play", p, "--key-file", k, "--session-file", s]);
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("32 hexadecimal digits"));
     let out = mdlg(&["play", "/nonexistent.csv"]);
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("nonexistent.csv"));

@@ -22,19 +22,96 @@ pub(crate) struct Args {
     /// Stream time 0 this long after the start of the run [ms].
     #[arg(long, default_value_t = 300)]
     pub(crate) start_ms: u64,
+    /// The secured mode (docs/security.md): the arm's provisioned 128-bit
+    /// key, 32 hexadecimal digits in this file.
+    #[arg(long, requires = "session_file")]
+    pub(crate) key_file: Option<PathBuf>,
+    /// The master's last session counter (its non-volatile memory): read,
+    /// incremented for this run's session and written back before the run.
+    /// A missing file starts at session 1.
+    #[arg(long, requires = "key_file")]
+    pub(crate) session_file: Option<PathBuf>,
 }
 
 /// Runs `mdlg play`.
 pub(crate) fn run(a: Args) -> Result<()> {
-    play(&a.traj, a.tol, a.iface.as_deref(), a.start_ms)
+    let secure = match (&a.key_file, &a.session_file) {
+        (Some(k), Some(s)) => Some((read_key(k)?, next_session(s)?)),
+        _ => None,
+    };
+    play(&a.traj, a.tol, a.iface.as_deref(), a.start_ms, secure)
+}
+
+/// A 128-bit key from a file of 32 hexadecimal digits (whitespace ignored).
+fn read_key(path: &std::path::Path) -> Result<mdlg_secure::Key> {
+    let text =
+        std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+    let hex: String = text.chars().filter(|c| !c.is_whitespace()).collect();
+    if hex.len() != 32 || !hex.chars().all(|c| c.is_ascii_hexdigit()) {
+        bail!(
+            "{}: a key is 32 hexadecimal digits (128 bits)",
+            path.display()
+        );
+    }
+    let mut k = [0u8; 16];
+    for (i, b) in k.iter_mut().enumerate() {
+        *b = u8::from_str_radix(&hex[2 * i..2 * i + 2], 16)?;
+    }
+    Ok(mdlg_secure::Key(k))
+}
+
+/// This run's session counter: one above the one stored in `path`, which
+/// is updated first (a session counter is never used twice).
+fn next_session(path: &std::path::Path) -> Result<u32> {
+    let last = match std::fs::read_to_string(path) {
+        Ok(t) => t
+            .trim()
+            .parse::<u32>()
+            .with_context(|| format!("{}: not a session counter", path.display()))?,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => 0,
+        Err(e) => return Err(e).with_context(|| format!("reading {}", path.display())),
+    };
+    let next = last
+        .checked_add(1)
+        .context("session counter exhausted: provision a new key")?;
+    std::fs::write(path, format!("{next}\n"))
+        .with_context(|| format!("writing {}", path.display()))?;
+    Ok(next)
+}
+
+/// A session nonce: 8 bytes from the operating system's random source
+/// (`/dev/urandom`), or where there is none, from the clock and process.
+fn nonce() -> [u8; 8] {
+    use std::io::Read;
+    let mut n = [0u8; 8];
+    if std::fs::File::open("/dev/urandom")
+        .and_then(|mut f| f.read_exact(&mut n))
+        .is_ok()
+    {
+        return n;
+    }
+    let t = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_nanos() as u64);
+    (t ^ u64::from(std::process::id()).rotate_left(32)).to_le_bytes()
 }
 
 /// `mdlg play`: the same loop over the emulated bus or a real interface.
-fn play(path: &std::path::Path, tol: f64, iface: Option<&str>, start_ms: u64) -> Result<()> {
+fn play(
+    path: &std::path::Path,
+    tol: f64,
+    iface: Option<&str>,
+    start_ms: u64,
+    secure: Option<(mdlg_secure::Key, u32)>,
+) -> Result<()> {
     use mdlg::play::{self, EmulatedJoints};
     use mdlg_master::{Master, MasterConfig};
     let tr = read_csv_file(path).with_context(|| format!("reading {}", path.display()))?;
     let mut master = Master::new(MasterConfig::default(), tr.joints() as u8)?;
+    if let Some((key, session)) = secure {
+        master.secure(0, key, session, nonce())?;
+        println!("secured mode: session {session}");
+    }
     let params = EncoderParams {
         tol,
         ..EncoderParams::default()
@@ -54,6 +131,10 @@ fn play(path: &std::path::Path, tol: f64, iface: Option<&str>, start_ms: u64) ->
     let out = match iface {
         None => {
             let mut link = EmulatedJoints::new(tr.joints(), master.config().link.phy);
+            if let Some((key, session)) = secure {
+                // The emulated joints last held the session before this one.
+                link.secure(key, session - 1);
+            }
             let mut t = 0u64;
             let clock = move || {
                 let now = t;
@@ -80,8 +161,8 @@ fn play(path: &std::path::Path, tol: f64, iface: Option<&str>, start_ms: u64) ->
     }
     let st = out.stats;
     println!(
-        "master: {} frames sent ({} segment, {} resent, {} syncs, {} control), {} status frames, {} refused",
-        st.frames_sent, st.segment_frames, st.retransmissions, st.time_syncs, st.controls, st.status_frames, out.refused
+        "master: {} frames sent ({} segment, {} resent, {} syncs, {} control), {} status frames, {} refused ({} failed authentication)",
+        st.frames_sent, st.segment_frames, st.retransmissions, st.time_syncs, st.controls, st.status_frames, out.refused, st.auth_rejected
     );
     if !out.done {
         bail!("the move neither played out nor stopped before the timeout");
