@@ -122,6 +122,73 @@ fn mutated_frames_never_panic_and_lose_nothing_accepted() {
     );
 }
 
+const SECURED: &str = include_str!("../../../assets/frames/pvt5-secured.log");
+
+/// The secured recording's frames, mutated the same ways, to joints holding
+/// its key: every mutation is refused before it is parsed (the MAC covers
+/// every byte, the identifier and the length), nothing changes, and the
+/// unmutated frame is then still taken. 20,000 cases (each costs AES).
+#[test]
+fn mutated_secured_frames_are_all_refused_and_change_nothing() {
+    let fr: Vec<(u64, FdFrame)> = SECURED
+        .lines()
+        .map(|l| {
+            let (t, _, f) = parse_line(l).unwrap();
+            (t * 1000, f)
+        })
+        .collect();
+    let mut rng = Rng(0xD1B5_4A32_D192_ED03);
+    let mut tried = 0u64;
+    for case in 0..20_000u64 {
+        let mut ip: Interpreter<16> = Interpreter::new(Config {
+            joint: (case % 6) as u8,
+            ..Config::default()
+        });
+        ip.secure(joint_sim::checksum::RECORDING_KEY, 0);
+        // The announcement and a prefix of the stream.
+        let cut = 1 + rng.below(fr.len() - 1);
+        for (t, f) in &fr[..cut] {
+            ip.on_frame(f, *t).unwrap();
+        }
+        let before = (
+            ip.queued(),
+            ip.next_seq(),
+            ip.auth_stats().unwrap().accepted,
+        );
+        let (t, f) = fr[cut];
+        let mut d = f.data().to_vec();
+        mutate_bytes(&mut rng, &mut d);
+        let id = if rng.below(8) == 0 {
+            (rng.next() & 0x7FF) as u16
+        } else {
+            f.id()
+        };
+        let Ok(m) = FdFrame::new(id, &d) else {
+            continue;
+        };
+        if m == f {
+            continue;
+        }
+        tried += 1;
+        assert!(
+            matches!(ip.on_frame(&m, t), Err(joint_sim::RxError::Auth(_))),
+            "case {case}: a mutated secured frame was not refused by authentication"
+        );
+        assert_eq!(
+            (
+                ip.queued(),
+                ip.next_seq(),
+                ip.auth_stats().unwrap().accepted
+            ),
+            before,
+            "case {case}"
+        );
+        ip.on_frame(&f, t)
+            .unwrap_or_else(|e| panic!("case {case}: the real frame after it: {e}"));
+    }
+    assert!(tried > 15_000, "{tried}");
+}
+
 fn mutate_text(rng: &mut Rng, s: &str) -> String {
     let mut c: Vec<char> = s.chars().collect();
     for _ in 0..1 + rng.below(3) {
