@@ -567,7 +567,7 @@ impl<const N: usize> Interpreter<N> {
         if let Some(sec) = self.secure.as_mut() {
             // Authenticated before anything parses it.
             match sec.open(f).map_err(RxError::Auth)? {
-                Opened::Session(_) => return Ok(()),
+                Opened::Session(_) | Opened::Repeat => return Ok(()),
                 Opened::Frame => {}
             }
         }

@@ -359,7 +359,7 @@ impl Master {
     /// opens session `session` (above every session the joints accepted
     /// before; keep the last one in non-volatile memory) with a fresh
     /// random `nonce`: its announcement goes out at `now_ns` and twice more
-    /// 5 ms apart (a joint that has it refuses the copies as stale). From
+    /// 5 ms apart (a joint that holds it recognises the copies and changes nothing). From
     /// then on every frame the master sends is sealed (segment frames leave
     /// the trailer's 8 bytes: 52 bytes of rows in a full frame instead of
     /// 60) and it takes only status frames sealed in this session. Call

@@ -128,8 +128,8 @@ fn a_secured_stream_plays_as_the_plain_one() {
         assert_eq!(ip.mode(), Mode::Finished);
         let st = ip.auth_stats().unwrap();
         assert_eq!(st.rejected, 0);
-        // The announcement's two repetitions are stale once it is held.
-        assert_eq!(st.stale_sessions, 2);
+        // The announcement's two repetitions are recognised as such.
+        assert_eq!(st.stale_sessions, 0);
         assert_eq!(ip.session_floor(), Some(1));
     }
     assert_eq!(m.stats().auth_rejected, 0);
@@ -188,7 +188,14 @@ fn unsecured_replayed_and_old_session_frames_are_refused() {
         for (at, f) in down.iter().filter(|(at, _)| *at <= now) {
             d.deliver(*at, f);
             for ip in &mut d.0 {
-                assert!(ip.on_frame(f, *at).is_err(), "a replay is refused");
+                // A copy of the announcement is harmless (its repetition);
+                // a copy of any other frame is a replay.
+                let again = ip.on_frame(f, *at);
+                if f.id() == mdlg_secure::ID_SESSION {
+                    assert!(again.is_ok());
+                } else {
+                    assert!(again.is_err(), "a replay is refused");
+                }
             }
             twice += 1;
         }

@@ -83,6 +83,9 @@ pub enum Opened {
     Frame,
     /// A new session began (counter given): every message counter reset.
     Session(u32),
+    /// A repetition of the open session's own announcement (the master
+    /// sends it more than once against loss): nothing changed.
+    Repeat,
 }
 
 /// Counts of what [`Secure::open`] refused.
@@ -90,10 +93,13 @@ pub enum Opened {
 pub struct AuthStats {
     /// Frames that failed authentication (bad MAC, no session, malformed).
     pub rejected: u32,
-    /// Announcements refused as stale.
+    /// Announcements refused as stale (a counter at or below the last
+    /// accepted one, other than the open session's own repetitions).
     pub stale_sessions: u32,
-    /// Frames accepted.
+    /// Frames accepted (a repeated announcement is not counted).
     pub accepted: u32,
+    /// Repetitions of the open session's announcement.
+    pub repeats: u32,
 }
 
 /// Keys are kept as bytes and expanded per MAC: an expanded AES key is
@@ -102,6 +108,7 @@ pub struct AuthStats {
 #[derive(Clone)]
 struct Session {
     counter: u32,
+    nonce: [u8; 8],
     key: [u8; 16],
 }
 
@@ -215,7 +222,11 @@ impl Secure {
 
     fn begin(&mut self, counter: u32, nonce: &[u8; 8]) {
         let k = session_key(&self.root, counter, nonce);
-        self.session = Some(Session { counter, key: k });
+        self.session = Some(Session {
+            counter,
+            nonce: *nonce,
+            key: k,
+        });
         self.floor = counter;
         self.tx = [0; SLOTS];
         self.rx = [0; SLOTS];
@@ -264,6 +275,7 @@ impl Secure {
     pub fn open(&mut self, f: &FdFrame) -> Result<Opened, AuthError> {
         let r = self.check(f);
         match r {
+            Ok(Opened::Repeat) => self.stats.repeats += 1,
             Ok(_) => self.stats.accepted += 1,
             Err(AuthError::StaleSession { .. }) => self.stats.stale_sessions += 1,
             Err(_) => self.stats.rejected += 1,
@@ -287,14 +299,21 @@ impl Secure {
             if !same(&tag(&self.root, ID_SESSION, &d[..body], counter, 0), mac) {
                 return Err(AuthError::BadMac);
             }
+            let mut nonce = [0u8; 8];
+            nonce.copy_from_slice(&d[4..12]);
+            if self
+                .session
+                .as_ref()
+                .is_some_and(|s| s.counter == counter && s.nonce == nonce)
+            {
+                return Ok(Opened::Repeat);
+            }
             if counter <= self.floor {
                 return Err(AuthError::StaleSession {
                     last: self.floor,
                     found: counter,
                 });
             }
-            let mut nonce = [0u8; 8];
-            nonce.copy_from_slice(&d[4..12]);
             self.begin(counter, &nonce);
             return Ok(Opened::Session(counter));
         }

@@ -95,14 +95,16 @@ fn frames_of_another_session_or_key_or_before_a_session_are_refused() {
     assert_eq!(j.open(&a2), Ok(Opened::Session(2)));
     assert_eq!(j.open(&unseen), Err(AuthError::BadMac));
     assert_eq!(j.open(&old), Err(AuthError::BadMac));
-    // The old announcement is stale now; so is a repetition of this one.
+    // The old announcement is stale now.
     let mut m1 = Secure::new(KEY, 0);
     let a1 = m1.announce(1, *b"noncenon").unwrap();
     assert!(matches!(
         j.open(&a1),
         Err(AuthError::StaleSession { last: 2, found: 1 })
     ));
-    assert!(matches!(j.open(&a2), Err(AuthError::StaleSession { .. })));
+    // A repetition of the open session's own announcement changes nothing.
+    assert_eq!(j.open(&a2), Ok(Opened::Repeat));
+    assert_eq!(j.session(), Some(2));
     // A joint that kept its floor across a reboot refuses it too.
     let mut rebooted = Secure::new(KEY, j.floor());
     assert!(matches!(

@@ -188,9 +188,13 @@ impl Side {
         match self {
             // Taken: accepted, and not another joint's status (which a
             // joint ignores).
+            // In the secured mode, also new to it: a repetition of the
+            // session's announcement is accepted and changes nothing.
             Side::Mdlg(ip) => {
-                ip.on_frame(f, now_ns).is_ok()
-                    && !(msg::ID_STATUS..msg::ID_STATUS + 16).contains(&f.id())
+                let before = ip.auth_stats().map(|a| a.accepted);
+                let ok = ip.on_frame(f, now_ns).is_ok();
+                let fresh = before.is_none_or(|b| ip.auth_stats().is_some_and(|a| a.accepted > b));
+                ok && fresh && !(msg::ID_STATUS..msg::ID_STATUS + 16).contains(&f.id())
             }
             Side::Knots {
                 player,

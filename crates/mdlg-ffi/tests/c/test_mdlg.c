@@ -238,7 +238,9 @@ static void secured_refusals(void) {
     check(parse_line(PVT5_SECURED_LOG[0], &t_us, &id, data, &len), "parse announcement");
     check(mdlg_joint_on_frame(&sj, id, data, len, 0) == MDLG_STATUS_OK, "announcement");
     check(mdlg_joint_session_floor(&sj) == 1, "session floor 1");
-    check(mdlg_joint_on_frame(&sj, id, data, len, 0) == MDLG_STATUS_AUTH, "announcement replayed");
+    /* Its repetition (the master sends three) changes nothing. */
+    check(mdlg_joint_on_frame(&sj, id, data, len, 0) == MDLG_STATUS_OK, "announcement repeated");
+    check(mdlg_joint_session_floor(&sj) == 1, "still session 1");
     check(parse_line(PVT5_SECURED_LOG[1], &t_us, &id, data, &len), "parse sealed");
     check(mdlg_joint_on_frame(&sj, id, data, len, 0) == MDLG_STATUS_OK, "sealed frame");
     check(mdlg_joint_on_frame(&sj, id, data, len, 0) == MDLG_STATUS_AUTH, "sealed frame replayed");
