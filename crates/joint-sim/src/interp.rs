@@ -689,7 +689,6 @@ impl<const N: usize> Interpreter<N> {
             // A repetition of a frame already accepted.
             return Ok(());
         }
-        let stream_cfg = self.stream_config(s)?;
         // One pass over the frame: its syntax, this joint's segments in it
         // (rows carry only the joints whose segments end at their start),
         // and whether every atom block is playable.
@@ -705,14 +704,19 @@ impl<const N: usize> Interpreter<N> {
         }
         let held = self.atoms.as_ref();
         let slot = self.pending.free_slot();
-        let checked = self.reader.check_into(s, &mut self.row, slot, |row| {
+        let checked = self.reader.check_into(s, &mut self.row, slot, |c, row| {
             mine += usize::from(row.members >> joint & 1);
-            if let Some(c) = &stream_cfg {
-                if let Err(e) = usable_atoms(c, row, held) {
-                    atoms_err = atoms_err.or(Some(e));
-                }
+            if let Err(e) = usable_atoms(c, row, held) {
+                atoms_err = atoms_err.or(Some(e));
             }
         })?;
+        let joints = checked.config().joints;
+        if joints <= self.cfg.joint {
+            return Err(RxError::NoSuchJoint {
+                joints,
+                joint: self.cfg.joint,
+            });
+        }
         if let Some(e) = atoms_err {
             return Err(RxError::Decode(DecodeError::Stream(e)));
         }
@@ -744,34 +748,6 @@ impl<const N: usize> Interpreter<N> {
             self.mode = Mode::Playing;
         }
         Ok(())
-    }
-
-    /// The stream's configuration: the one read, or the start record's in
-    /// this frame (peeked at before reading), if either; an error if the
-    /// stream has no segment for this joint.
-    fn stream_config(
-        &self,
-        s: &mdlg_wire::msg::Segments<'_>,
-    ) -> Result<Option<mdlg_core::stream::StreamConfig>, RxError> {
-        let stream_cfg = self.reader.config().copied().or_else(|| {
-            let mut r = mdlg_core::bits::BitReader::new(s.bits);
-            if s.has_start {
-                mdlg_core::stream::StartRecord::read(&mut r)
-                    .ok()
-                    .map(|x| x.config)
-            } else {
-                None
-            }
-        });
-        if let Some(st) = stream_cfg {
-            if st.joints <= self.cfg.joint {
-                return Err(RxError::NoSuchJoint {
-                    joints: st.joints,
-                    joint: self.cfg.joint,
-                });
-            }
-        }
-        Ok(stream_cfg)
     }
 
     /// Decodes the next row of the oldest pending frame, queueing this

@@ -936,30 +936,22 @@ pub unsafe extern "C" fn mdlg_decoder_on_frame(
         unsafe { count.write(0) };
         return MdlgStatus::Ok;
     }
-    // The stream's configuration: the one read, or this frame's start
-    // record's; a stream without this joint is refused.
-    let cfg = s.reader.config().copied().or_else(|| {
-        let mut r = mdlg_core::bits::BitReader::new(seg.bits);
-        seg.has_start
-            .then(|| mdlg_core::stream::StartRecord::read(&mut r).ok())
-            .flatten()
-            .map(|st| st.config)
-    });
-    if cfg.is_some_and(|c| c.joints <= s.joint) {
-        return MdlgStatus::Decode;
-    }
     let joint = usize::from(s.joint);
     let (mut mine, mut atoms) = (0usize, false);
     let mut rows = mdlg_wire::msg::FrameRows::default();
     let mut row = mdlg_core::stream::Row::default();
-    let checked = s.reader.check_into(&seg, &mut row, &mut rows, |r| {
+    let checked = s.reader.check_into(&seg, &mut row, &mut rows, |c, r| {
         mine += usize::from(r.members >> joint & 1);
         // Atom blocks need the interpreter's alphabet.
-        atoms |= cfg.is_some_and(|c| mdlg_core::stream::usable_atoms(&c, r, None).is_err());
+        atoms |= mdlg_core::stream::usable_atoms(c, r, None).is_err();
     });
     let Ok(checked) = checked else {
         return MdlgStatus::Decode;
     };
+    // A stream without this joint is refused.
+    if checked.config().joints <= s.joint {
+        return MdlgStatus::Decode;
+    }
     if atoms {
         return MdlgStatus::Decode;
     }

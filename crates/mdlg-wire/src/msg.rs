@@ -800,6 +800,14 @@ pub struct Checked {
     continues: bool,
 }
 
+impl Checked {
+    /// The stream's configuration the frame was checked with (its start
+    /// record's, or the one read before).
+    pub fn config(&self) -> &StreamConfig {
+        &self.cfg
+    }
+}
+
 /// An accepted segment frame's bits (the head of a row carried from the
 /// frame before it, then its own), its start record and a cursor over its
 /// rows: a joint keeps it and reads its rows later, one at a time
@@ -870,12 +878,12 @@ fn for_each_row(
     cfg: &StreamConfig,
     sched: &mut Schedule,
     row: &mut Row,
-    mut on_row: impl FnMut(&Row),
+    mut on_row: impl FnMut(&StreamConfig, &Row),
 ) -> Result<(), StreamError> {
     while let Some(res) = rows.next_row(cfg, sched.members(), row) {
         res?;
         sched.advance(row);
-        on_row(row);
+        on_row(cfg, row);
     }
     Ok(())
 }
@@ -904,7 +912,9 @@ impl SegmentReader {
 
     /// Checks one segment frame against the reader's state in one pass over
     /// its bits, reading its rows into `scratch` (a joint keeps one: a row
-    /// is about 1 kB) and calling `on_row` for each as it is read; the
+    /// is about 1 kB) and calling `on_row` with the stream's configuration
+    /// (this frame's start record's, or the one read before) for each as it
+    /// is read; the
     /// frame's bits go to `out` (valid on `Ok` only: a joint checks into a
     /// free slot of its queue of frames, with no copy). The reader does not
     /// change. On error, `on_row` may have seen the rows before the bad
@@ -914,7 +924,7 @@ impl SegmentReader {
         s: &Segments<'_>,
         scratch: &mut Row,
         out: &mut FrameRows,
-        on_row: impl FnMut(&Row),
+        on_row: impl FnMut(&StreamConfig, &Row),
     ) -> Result<Checked, DecodeError> {
         // A frame from the last 2^15 already accepted is a repetition: it is
         // ignored (retransmission and redundancy make them normal).
@@ -1017,9 +1027,9 @@ impl SegmentReader {
     /// for each of its rows, without changing the reader (a joint counts
     /// its own segments before it commits queue space). On error, `on_row`
     /// may have seen the rows before the bad one.
-    pub fn peek(&self, s: &Segments<'_>, on_row: impl FnMut(&Row)) -> Result<(), DecodeError> {
+    pub fn peek(&self, s: &Segments<'_>, mut on_row: impl FnMut(&Row)) -> Result<(), DecodeError> {
         let mut rows = FrameRows::default();
-        self.check_into(s, &mut Row::default(), &mut rows, on_row)
+        self.check_into(s, &mut Row::default(), &mut rows, |_, r| on_row(r))
             .map(|_| ())
     }
 
@@ -1034,7 +1044,7 @@ impl SegmentReader {
         on_row: impl FnMut(&Row),
     ) -> Result<(), DecodeError> {
         let mut rows = FrameRows::default();
-        let c = self.check_into(s, &mut Row::default(), &mut rows, |_| {})?;
+        let c = self.check_into(s, &mut Row::default(), &mut rows, |_, _| {})?;
         let cfg = c.cfg;
         let mut sched = match rows.start {
             Some(st) => Schedule::new(st.config.joints),
