@@ -158,6 +158,21 @@ fn play_joint(
     play_joint_with(j, frames, ticks, None)
 }
 
+/// The instant of stream time 0 that the `Start` among `frames` names
+/// \[µs\] (frames ending in `trailer` bytes of the secured mode, or 0).
+fn start_of(frames: &[(u64, mdlg_wire::FdFrame)], trailer: usize) -> u64 {
+    frames
+        .iter()
+        .find_map(|(_, f)| match mdlg_wire::msg::decode_with(f, trailer) {
+            Ok(mdlg_wire::msg::Message::Control {
+                cmd: mdlg_wire::msg::Command::Start,
+                at_us,
+            }) => Some(u64::from(at_us)),
+            _ => None,
+        })
+        .unwrap()
+}
+
 /// [`play_joint`] with the joint in the secured mode when `key` is given.
 fn play_joint_with(
     j: u8,
@@ -243,16 +258,7 @@ fn the_joint_interpreter_takes_the_setup_transfer_and_plays_atom_blocks() {
         setup.last().unwrap().0 < segs[0].0,
         "the transfer goes first"
     );
-    let start_us = frames
-        .iter()
-        .find_map(|(_, f)| match mdlg_wire::msg::decode(f) {
-            Ok(mdlg_wire::msg::Message::Control {
-                cmd: mdlg_wire::msg::Command::Start,
-                at_us,
-            }) => Some(u64::from(at_us)),
-            _ => None,
-        })
-        .unwrap();
+    let start_us = start_of(&frames, 0);
     let ticks = start_us / 1000 + enc.ticks() + 50;
     // Stream time of every tick, in the interpreter's own arithmetic.
     let times: Vec<f64> = (0..ticks)
@@ -274,18 +280,7 @@ fn the_joint_interpreter_takes_the_setup_transfer_and_plays_atom_blocks() {
     let key = mdlg_secure::Key(*b"atoms-test-key!!");
     let secured = mdlg::recording::secured_frames(&enc, &sched, key, 1, [5; 8]).unwrap();
     // Its frames are more (52 bytes of rows each), so its `Start` is later.
-    let secured_start_us = secured
-        .iter()
-        .find_map(
-            |(_, f)| match mdlg_wire::msg::decode_with(f, mdlg_secure::TRAILER) {
-                Ok(mdlg_wire::msg::Message::Control {
-                    cmd: mdlg_wire::msg::Command::Start,
-                    at_us,
-                }) => Some(u64::from(at_us)),
-                _ => None,
-            },
-        )
-        .unwrap();
+    let secured_start_us = start_of(&secured, mdlg_secure::TRAILER);
     let shift = ((secured_start_us - start_us) / 1000) as usize;
     for j in 0..test.joints() as u8 {
         let (played, errs) = play_joint(j, &frames, ticks);

@@ -1,33 +1,20 @@
 //! End to end: a shortened circle through every method, bus, joints and
 //! arm; the report's invariants; the outputs read back.
 
-use std::sync::Arc;
-
 use arm_sim::{Chain, Circle};
-use mdlg::experiment::{self, output, Ideal, Method, Setup};
+use mdlg::experiment::{self, output, Method, Setup};
 
 #[test]
 fn shortened_circle_report_invariants_and_outputs() {
-    let chain = Chain::irb4600_40_255();
     let circle = Circle {
         radius: 0.3,
         duration: 6.0,
         ..Circle::default()
     };
-    let traj = experiment::circle_trajectory(&chain, &circle).unwrap();
     let tol = 1e-6;
     let setup = Setup {
-        variant: "40-255".into(),
-        chain,
-        traj: Arc::new(traj),
-        ideal: Ideal::Circle(circle),
-        phy: bus_sim::Phy::FD_1_5,
-        tol,
-        seed: 1,
         record: true,
-        faults: Default::default(),
-        secure: false,
-        attacks: Vec::new(),
+        ..Setup::circle("40-255", Chain::irb4600_40_255(), circle, tol, 1).unwrap()
     };
     let runs: Vec<_> = Method::ALL
         .iter()

@@ -1,31 +1,18 @@
 //! Fault scenarios through the whole system (MDLg): what is kept when the
 //! bus loses frames, a joint's sensor fails, or the master falls silent.
 
-use std::sync::Arc;
-
 use arm_sim::{Chain, Circle};
-use mdlg::experiment::{self, FaultSpec, Ideal, Method, MethodReport, Setup};
+use mdlg::experiment::{self, FaultSpec, Method, MethodReport, Setup};
 
 fn run(faults: &str) -> MethodReport {
-    let chain = Chain::irb4600_40_255();
     let circle = Circle {
         radius: 0.3,
         duration: 5.0,
         ..Circle::default()
     };
-    let traj = experiment::circle_trajectory(&chain, &circle).unwrap();
     let setup = Setup {
-        variant: "40-255".into(),
-        chain,
-        traj: Arc::new(traj),
-        ideal: Ideal::Circle(circle),
-        phy: bus_sim::Phy::FD_1_5,
-        tol: 1e-6,
-        seed: 3,
-        record: false,
         faults: faults.parse::<FaultSpec>().unwrap(),
-        secure: false,
-        attacks: Vec::new(),
+        ..Setup::circle("40-255", Chain::irb4600_40_255(), circle, 1e-6, 3).unwrap()
     };
     experiment::run(&setup, Method::Mdlg).unwrap().report
 }

@@ -3,32 +3,20 @@
 //! over more than 100,000 attempts in all and the tool path is the one
 //! without attack; without it, the same attacks take effect.
 
-use std::sync::Arc;
-
 use arm_sim::{Chain, Circle};
 use bus_sim::AttackKind;
-use mdlg::experiment::{self, Ideal, Method, MethodReport, Setup};
+use mdlg::experiment::{self, Method, MethodReport, Setup};
 
 fn run(secure: bool, attacks: &[AttackKind]) -> MethodReport {
-    let chain = Chain::irb4600_40_255();
     let circle = Circle {
         radius: 0.3,
         duration: 8.0,
         ..Circle::default()
     };
-    let traj = experiment::circle_trajectory(&chain, &circle).unwrap();
     let setup = Setup {
-        variant: "40-255".into(),
-        chain,
-        traj: Arc::new(traj),
-        ideal: Ideal::Circle(circle),
-        phy: bus_sim::Phy::FD_1_5,
-        tol: 1e-6,
-        seed: 5,
-        record: false,
-        faults: Default::default(),
         secure,
         attacks: attacks.to_vec(),
+        ..Setup::circle("40-255", Chain::irb4600_40_255(), circle, 1e-6, 5).unwrap()
     };
     experiment::run(&setup, Method::Mdlg).unwrap().report
 }

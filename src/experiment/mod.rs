@@ -126,6 +126,34 @@ pub struct Setup {
     pub attacks: Vec<AttackKind>,
 }
 
+impl Setup {
+    /// The circle `circle` on `chain` (variant name `variant`) at tolerance
+    /// `tol` on a 1 / 5 Mbit/s bus, seeded by `seed`: no recording, no
+    /// faults, no secured mode, no attackers (set those fields after).
+    pub fn circle(
+        variant: &str,
+        chain: Chain,
+        circle: Circle,
+        tol: f64,
+        seed: u64,
+    ) -> anyhow::Result<Self> {
+        let traj = circle_trajectory(&chain, &circle)?;
+        Ok(Self {
+            variant: variant.into(),
+            chain,
+            traj: Arc::new(traj),
+            ideal: Ideal::Circle(circle),
+            phy: Phy::FD_1_5,
+            tol,
+            seed,
+            record: false,
+            faults: FaultSpec::default(),
+            secure: false,
+            attacks: Vec::new(),
+        })
+    }
+}
+
 /// The key the simulated arm's master and joints are provisioned with (a
 /// real arm's comes from its commissioning: `docs/security.md`).
 pub const ARM_KEY: mdlg_secure::Key = mdlg_secure::Key(*b"mdlg-circle-key!");

@@ -26,8 +26,25 @@ impl Rng {
     }
 }
 
+/// `f` mutated (its bytes by [`mutate_bytes`], one time in eight its
+/// identifier too), if still a valid frame.
+fn mutated(rng: &mut Rng, f: &FdFrame) -> Option<FdFrame> {
+    let mut d = f.data().to_vec();
+    mutate_bytes(rng, &mut d);
+    let id = if rng.below(8) == 0 {
+        (rng.next() & 0x7FF) as u16
+    } else {
+        f.id()
+    };
+    FdFrame::new(id, &d).ok()
+}
+
 fn frames() -> Vec<(u64, FdFrame)> {
-    LOG.lines()
+    frames_of(LOG)
+}
+
+fn frames_of(log: &str) -> Vec<(u64, FdFrame)> {
+    log.lines()
         .map(|l| {
             let (t, _, f) = parse_line(l).unwrap();
             (t * 1000, f)
@@ -87,14 +104,7 @@ fn mutated_frames_never_panic_and_lose_nothing_accepted() {
         }
         let before = (ip.queued(), ip.next_seq());
         let (t, f) = fr[rng.below(fr.len())];
-        let mut d = f.data().to_vec();
-        mutate_bytes(&mut rng, &mut d);
-        let id = if rng.below(8) == 0 {
-            (rng.next() & 0x7FF) as u16
-        } else {
-            f.id()
-        };
-        let Ok(m) = FdFrame::new(id, &d) else {
+        let Some(m) = mutated(&mut rng, &f) else {
             continue;
         };
         match ip.on_frame(&m, t) {
@@ -130,13 +140,7 @@ const SECURED: &str = include_str!("../../../assets/frames/pvt5-secured.log");
 /// unmutated frame is then still taken. 20,000 cases (each costs AES).
 #[test]
 fn mutated_secured_frames_are_all_refused_and_change_nothing() {
-    let fr: Vec<(u64, FdFrame)> = SECURED
-        .lines()
-        .map(|l| {
-            let (t, _, f) = parse_line(l).unwrap();
-            (t * 1000, f)
-        })
-        .collect();
+    let fr = frames_of(SECURED);
     let mut rng = Rng(0xD1B5_4A32_D192_ED03);
     let mut tried = 0u64;
     for case in 0..20_000u64 {
@@ -156,14 +160,7 @@ fn mutated_secured_frames_are_all_refused_and_change_nothing() {
             ip.auth_stats().unwrap().accepted,
         );
         let (t, f) = fr[cut];
-        let mut d = f.data().to_vec();
-        mutate_bytes(&mut rng, &mut d);
-        let id = if rng.below(8) == 0 {
-            (rng.next() & 0x7FF) as u16
-        } else {
-            f.id()
-        };
-        let Ok(m) = FdFrame::new(id, &d) else {
+        let Some(m) = mutated(&mut rng, &f) else {
             continue;
         };
         if m == f {

@@ -323,9 +323,10 @@ pub struct Master {
 
 const URGENT: Key = (0, 0);
 
-fn control(cmd: Command, at_us: u32) -> FdFrame {
-    // An 8-byte control frame always encodes.
-    msg::encode(&Message::Control { cmd, at_us }).expect("a control frame is 8 bytes")
+/// A control frame, with `trailer` bytes left for the secured mode.
+fn control(cmd: Command, at_us: u32, trailer: usize) -> FdFrame {
+    // An 8-byte control frame always encodes (16 bytes with a trailer).
+    msg::encode_with(&Message::Control { cmd, at_us }, trailer).expect("a control frame is 8 bytes")
 }
 
 impl Master {
@@ -397,10 +398,8 @@ impl Master {
         }
     }
 
-    /// `f` in the secured form, sealed: a template built without a
-    /// trailer (control, emergency stop) is re-encoded with one; segment
-    /// frames and syncs were built with it; the announcement is sealed
-    /// already.
+    /// `f` (built with the trailer's bytes) sealed; the announcement is
+    /// sealed already.
     fn seal(&mut self, f: FdFrame) -> FdFrame {
         let Some(sec) = self.secure.as_mut() else {
             return f;
@@ -408,21 +407,9 @@ impl Master {
         if f.id() == ID_SESSION {
             return f;
         }
-        // Segment frames and syncs are built with the trailer; the other
-        // templates are plain frames.
-        let with = if f.id() == msg::ID_SEGMENTS || msg::decode_with(&f, TRAILER).is_ok() {
-            Some(f)
-        } else {
-            msg::decode(&f)
-                .ok()
-                .and_then(|m| msg::encode_with(&m, TRAILER).ok())
-        };
-        match with.map(|g| sec.seal(&g)) {
-            Some(Ok(g)) => g,
-            // Unsealable (counter exhausted): sent as it is, which the
-            // joints refuse; a new session is needed.
-            _ => f,
-        }
+        // Unsealable (counter exhausted): sent as it is, which the joints
+        // refuse; a new session is needed.
+        sec.seal(&f).unwrap_or(f)
     }
 
     /// The configuration.
@@ -650,13 +637,13 @@ impl Master {
     fn plan_start(&mut self) {
         let after_first = self.after_frame(0);
         let start_ns = self.stream.as_ref().map_or(0, |s| s.start_ns);
-        let f = control(Command::Start, self.start_us());
+        let f = control(Command::Start, self.start_us(), self.trailer());
         self.schedule(after_first, f, Some(start_ns), TxKind::Start);
     }
 
     fn plan_start_repeat(&mut self, d: u64) {
         let after_first = self.after_frame(0);
-        let f = control(Command::Start, self.start_us());
+        let f = control(Command::Start, self.start_us(), self.trailer());
         self.schedule(after_first + d, f, None, TxKind::Start);
     }
 
@@ -671,13 +658,13 @@ impl Master {
 
     fn plan_end(&mut self) {
         let last = self.last_end();
-        let f = control(Command::End, (last / 1000) as u32);
+        let f = control(Command::End, (last / 1000) as u32, self.trailer());
         self.schedule(last, f, None, TxKind::End);
     }
 
     fn plan_end_repeat(&mut self, d: u64) {
         let last = self.last_end() + d;
-        let f = control(Command::End, (last / 1000) as u32);
+        let f = control(Command::End, (last / 1000) as u32, self.trailer());
         self.schedule(last, f, None, TxKind::End);
     }
 
@@ -771,7 +758,7 @@ impl Master {
         let last = self.last_end().max(now_ns);
         for i in 0..=u64::from(self.cfg.control_repeats) {
             let at = last + i * self.cfg.control_repeat_ns;
-            let f = control(Command::End, (at / 1000) as u32);
+            let f = control(Command::End, (at / 1000) as u32, self.trailer());
             self.schedule(at, f, None, TxKind::End);
         }
     }
@@ -908,11 +895,11 @@ impl Master {
             s.next_refresh_ns = t - t % self.cfg.control_refresh_ns + self.cfg.control_refresh_ns;
             let end = s.complete && t > s.last_segment_ns && s.ended != all;
             if s.started != all {
-                let f = control(Command::Start, self.start_us());
+                let f = control(Command::Start, self.start_us(), self.trailer());
                 self.schedule(at, f, None, TxKind::Start);
             }
             if end {
-                let f = control(Command::End, (t / 1000) as u32);
+                let f = control(Command::End, (t / 1000) as u32, self.trailer());
                 self.schedule(at, f, None, TxKind::End);
             }
         }
@@ -1184,7 +1171,7 @@ impl Master {
         }
         for _ in 0..self.cfg.halt_repeats {
             self.urgent.push_back(Transmit {
-                frame: control(Command::Resume, (now_ns / 1000) as u32),
+                frame: control(Command::Resume, (now_ns / 1000) as u32, self.trailer()),
                 at_ns: now_ns,
                 deadline_ns: None,
                 kind: TxKind::Resume,
@@ -1195,7 +1182,8 @@ impl Master {
         self.stream = None;
         self.online = None;
         self.faults = [Fault::None; MAX_JOINTS];
-        self.plan.retain(|_, p| p.kind == TxKind::TimeSync);
+        self.plan
+            .retain(|_, p| matches!(p.kind, TxKind::TimeSync | TxKind::Session));
     }
 
     fn begin_halt(&mut self, from_ns: u64, estop: bool) {
@@ -1237,6 +1225,7 @@ impl Master {
     /// by `now_ns`, then drain [`Self::poll_transmit`].
     pub fn handle_timeout(&mut self, now_ns: u64) {
         self.plan_syncs(now_ns);
+        let trailer = self.trailer();
         if let Some(h) = self.halt.as_mut() {
             let due = h
                 .first_ns
@@ -1245,13 +1234,16 @@ impl Master {
                 h.first_ns.get_or_insert(now_ns);
                 h.sent += 1;
                 let (frame, kind) = if h.estop {
-                    let f = msg::encode(&Message::EmergencyStop {
-                        source: self.cfg.node,
-                    })
+                    let f = msg::encode_with(
+                        &Message::EmergencyStop {
+                            source: self.cfg.node,
+                        },
+                        trailer,
+                    )
                     .expect("an emergency stop is 1 byte");
                     (f, TxKind::EmergencyStop)
                 } else {
-                    (control(Command::Halt, h.at_us), TxKind::Halt)
+                    (control(Command::Halt, h.at_us, trailer), TxKind::Halt)
                 };
                 self.urgent.push_back(Transmit {
                     frame,
