@@ -37,6 +37,12 @@
 //! that. Accepted means accepted: the
 //! status frame acknowledges it, and its rows decode without error.
 //!
+//! Secured mode ([`Interpreter::secure`], `mdlg_secure`, `docs/security.md`):
+//! every frame must carry a valid trailer of the session the master's
+//! announcement opened (a fresh counter for its identifier, a MAC under the
+//! session key); anything else is refused with [`RxError::Auth`] before it is
+//! parsed, counted, and reported in the status frame, which goes out sealed.
+//!
 //! Learned atoms: a setup transfer (`0x080`, content
 //! [`SETUP_LEARNED_ATOMS`]) is reassembled, checked (CRC-32, then
 //! [`LearnedAtoms::from_bytes`]) and kept across streams until another
