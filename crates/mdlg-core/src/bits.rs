@@ -283,7 +283,31 @@ impl<'a> BitWriter<'a> {
             let (at, from) = (self.pos / 8, start / 8);
             self.buf[at..at + whole].copy_from_slice(&src[from..from + whole]);
         } else {
-            for i in 0..whole {
+            // Four bytes at a time (a joint shifts every segment frame into
+            // place with this), then the bytes left.
+            let mut i = 0;
+            while i + 4 <= whole {
+                // Source bits start + 8i .. start + 8i + 32, from five bytes.
+                let b = start / 8 + i;
+                let w = u64::from(src.get(b + 4).copied().unwrap_or(0))
+                    | u64::from(u32::from_be_bytes([
+                        src[b],
+                        src[b + 1],
+                        src[b + 2],
+                        src[b + 3],
+                    ])) << 8;
+                let v = (w >> (8 - so)) as u32;
+                // Into the writer's bytes at pos + 8i, over five when unaligned.
+                let at = self.pos / 8 + i;
+                let d = &mut self.buf[at..at + 4];
+                let cur = u32::from_be_bytes([d[0], d[1], d[2], d[3]]) | v >> wo;
+                d.copy_from_slice(&cur.to_be_bytes());
+                if wo > 0 {
+                    self.buf[at + 4] |= (v << (8 - wo)) as u8;
+                }
+                i += 4;
+            }
+            for i in i..whole {
                 // Source byte i: bits start + 8i .. start + 8i + 8.
                 let b = start / 8 + i;
                 let hi = u16::from(src[b]) << 8 | u16::from(src.get(b + 1).copied().unwrap_or(0));

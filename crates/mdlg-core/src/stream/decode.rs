@@ -2,9 +2,10 @@
 //! state), [`predict`] (a predicted joint's base), and [`StreamDecoder`],
 //! which carries each joint's end state into its next segment.
 
+use super::config::scaled;
 use super::{
     member_iter, Block, LearnedAtoms, Predictors, Row, Schedule, StartRecord, StreamConfig,
-    StreamError, MAX_JOINTS, MAX_WARP,
+    StreamError, MAX_COEF_MAGNITUDE, MAX_JOINTS, MAX_STEP_EXP, MAX_WARP,
 };
 use crate::poly::{Law, Segment, State, MAX_BUBBLES, MAX_COEFS};
 
@@ -328,16 +329,37 @@ impl JointDecoder {
                 let t0 = self.time(a);
                 (t0, self.time(a + u64::from(row.ticks[m])) - t0)
             };
-            let mut seg = block_segment(
-                &cfg,
-                &row.blocks[j],
-                atoms,
-                row.law.as_ref(),
-                span(j),
-                self.state,
-            );
-            if row.blocks[j].pred && row.predictable(&cfg, j) {
-                predict_with(&mut seg, &cfg.pred, j, |m| predictor(&cfg, row, atoms, m));
+            let (t0, dur) = span(j);
+            let mut seg = Segment::hold(t0, dur, self.state, cfg.cont);
+            let mut z = [0i64; MAX_COEFS];
+            let predicted = row.blocks[j].pred && row.predictable(&cfg, j);
+            match predicted
+                .then(|| exact_coefs(&cfg, row, j, true, &mut z))
+                .flatten()
+            {
+                Some((n, warp, law)) => {
+                    // A predicted block in integers: the f64 sum would be
+                    // the same number (`exact_coefs`), at a fraction of
+                    // the software f64 on a drive's MCU.
+                    let e = i32::from(cfg.exp) - i32::from(MAX_STEP_EXP);
+                    for (c, &z) in seg.c[..n].iter_mut().zip(&z[..n]) {
+                        *c = scaled(z, e);
+                    }
+                    (seg.n, seg.warp, seg.law) = (n, warp, law);
+                }
+                None => {
+                    seg = block_segment(
+                        &cfg,
+                        &row.blocks[j],
+                        atoms,
+                        row.law.as_ref(),
+                        (t0, dur),
+                        self.state,
+                    );
+                    if predicted {
+                        predict_with(&mut seg, &cfg.pred, j, |m| predictor(&cfg, row, atoms, m));
+                    }
+                }
             }
             self.state = seg.end_state();
             out = Some(seg);
@@ -345,6 +367,73 @@ impl JointDecoder {
         self.sched.advance(row);
         Ok(out)
     }
+}
+
+/// The prediction's integers: a coefficient `z` steps of exponent `s` is
+/// `z · 2^(s_max − s)` units of `2^(exp − s_max)` (`s_max` =
+/// [`MAX_STEP_EXP`]), at most 2⁴⁷ in magnitude.
+const _: () = assert!((MAX_COEF_MAGNITUDE as u64) << MAX_STEP_EXP <= 1 << 47);
+
+/// Member `m`'s coefficients in `row` with its prediction, in units of
+/// `2^(exp − MAX_STEP_EXP)`, into `z` (entries from the returned count on
+/// are zero), with the warp and law its segment runs on: what
+/// [`block_segment`] and [`predict_with`] compute for it (`top`: as
+/// [`JointDecoder::row`] calls [`predictor`]; below it, only earlier joints
+/// predict). `None` if a block involved has atoms, or if a partial sum
+/// reaches 2⁵³ units: otherwise every f64 addition of the float path is
+/// exact (operands and sums are multiples of the unit below 2⁵³ of it), so
+/// the integers converted once give the same numbers bit for bit.
+fn exact_coefs(
+    cfg: &StreamConfig,
+    row: &Row,
+    m: usize,
+    top: bool,
+    z: &mut [i64; MAX_COEFS],
+) -> Option<(usize, f64, Option<Law>)> {
+    const LIMIT: u64 = 1 << 53;
+    let b = &row.blocks[m];
+    if b.atoms {
+        return None;
+    }
+    let n = usize::from(b.n).min(MAX_COEFS);
+    let shift = u32::from(MAX_STEP_EXP.saturating_sub(b.s));
+    for (o, &c) in z.iter_mut().zip(&b.z[..n]) {
+        *o = c << shift;
+    }
+    z[n..].fill(0);
+    let (mut warp, mut law) = (0.0, None);
+    if b.n > 0 {
+        if cfg.laws && row.law.is_some() {
+            law = row.law;
+        } else if cfg.warps {
+            warp = f64::from(b.warp.clamp(-MAX_WARP, MAX_WARP)) / 8.0;
+        }
+    }
+    let mut count = n;
+    if b.pred && row.predictable(cfg, m) {
+        let mut first = true;
+        for k in member_iter(cfg.pred.of(m), MAX_JOINTS as u8) {
+            let mut zk = [0i64; MAX_COEFS];
+            let (nk, wk, lk) = if top || k < m {
+                exact_coefs(cfg, row, k, false, &mut zk)?
+            } else {
+                (0, 0.0, None)
+            };
+            if first {
+                (warp, law) = (wk, lk);
+                first = false;
+            }
+            let plus = cfg.pred.plus[m] >> k & 1 == 1;
+            for (o, &c) in z[..nk].iter_mut().zip(&zk[..nk]) {
+                *o = if plus { *o + c } else { *o - c };
+                if o.unsigned_abs() >= LIMIT {
+                    return None;
+                }
+            }
+            count = count.max(nk);
+        }
+    }
+    Some((count, warp, law))
 }
 
 /// Member `m`'s segment in `row` as far as a prediction reads it (its

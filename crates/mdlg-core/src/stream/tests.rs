@@ -4,7 +4,7 @@ use super::block::{warp_code, warp_from_code};
 use super::law::{read_law, LAW_SPEED_K};
 use super::*;
 use crate::bits::{BitReader, BitWriter};
-use crate::poly::{Continuity, Law, Segment, State};
+use crate::poly::{Continuity, Law, Segment, State, MAX_COEFS};
 
 fn cfg(joints: u8) -> StreamConfig {
     StreamConfig {
@@ -368,5 +368,70 @@ fn law_knots_fit_their_fields() {
             .is_valid(),
             "{ta} {te}"
         );
+    }
+}
+
+proptest::proptest! {
+    /// A joint's own decoder builds the segments of the stream decoder bit
+    /// for bit on predicted rows (which it computes in integers): every
+    /// predictor pattern, nesting, step exponents and coefficients up to
+    /// the largest a stream carries, warps and a time law.
+    #[test]
+    fn joint_decoder_predicts_as_the_stream_decoder_bit_for_bit(
+        joints in 2u8..=6,
+        weights in proptest::collection::vec(0u8..3, 15),
+        blocks in proptest::collection::vec(
+            (0u8..=(MAX_COEFS as u8), 0u8..=MAX_STEP_EXP, -MAX_WARP..=MAX_WARP, proptest::bool::ANY,
+             proptest::collection::vec(-MAX_COEF_MAGNITUDE..=MAX_COEF_MAGNITUDE, MAX_COEFS)),
+            6,
+        ),
+        law in proptest::bool::ANY,
+        small in proptest::bool::ANY,
+    ) {
+        let mut pred = Predictors::default();
+        let mut w = weights.iter();
+        for j in 1..usize::from(joints) {
+            for m in 0..j {
+                match w.next().copied().unwrap_or(0) {
+                    1 => pred.plus[j] |= 1 << m,
+                    2 => pred.minus[j] |= 1 << m,
+                    _ => {}
+                }
+            }
+        }
+        proptest::prop_assume!(pred.is_valid(joints));
+        let c = StreamConfig { warps: true, laws: law, pred, ..cfg(joints) };
+        let st = StartRecord { config: c, p0: [3, -1, 4, -1, 5, -9, 0, 0] };
+        let mut row = Row {
+            members: (1u16 << joints) as u8 - 1,
+            law: law.then_some(Law { ta: 900, te: 1000, s0: 40, s1: 7 }),
+            ..Row::default()
+        };
+        for (j, (n, s, warp, p, z)) in blocks.iter().enumerate().take(usize::from(joints)) {
+            row.ticks[j] = 40;
+            let mut b = Block { n: *n, s: *s, k: 3, kb: 2, warp: *warp, pred: *p, ..Block::default() };
+            for (o, &v) in b.z.iter_mut().zip(z) {
+                // Small coefficients too: the common case, where sums cancel.
+                *o = if small { v % 64 } else { v };
+            }
+            row.blocks[j] = b;
+        }
+        let mut dec = StreamDecoder::new(0.0);
+        dec.start(&st);
+        let mut segs = [Segment::hold(0.0, 1.0, State::default(), c.cont); MAX_JOINTS];
+        dec.row(&row, &mut segs).unwrap();
+        for j in 0..usize::from(joints) {
+            let mut jd = JointDecoder::new(j as u8, 0.0);
+            jd.start(&st).unwrap();
+            let own = jd.row(&row, None).unwrap().unwrap();
+            let want = &segs[j];
+            proptest::prop_assert_eq!(own.n, want.n, "joint {}", j);
+            for i in 0..MAX_COEFS {
+                proptest::prop_assert_eq!(own.c[i].to_bits(), want.c[i].to_bits(), "joint {} coefficient {}", j, i);
+            }
+            proptest::prop_assert_eq!(own.warp.to_bits(), want.warp.to_bits());
+            proptest::prop_assert_eq!(own.law, want.law);
+            proptest::prop_assert_eq!(jd.state(), want.end_state());
+        }
     }
 }

@@ -85,7 +85,7 @@ static uint32_t ticks_timed;
 static uint32_t tick_worst_at, tick_worst_joint;
 /* A joint's frames received in this tick period, and the worst of a tick
  * with them (what a drive's servo period must hold). */
-static uint32_t frames_this_tick[JOINTS], period_worst;
+static uint32_t frames_this_tick[JOINTS], period_worst, period_worst_at, period_worst_joint;
 #endif
 
 static mdlg_joint_t joints[JOINTS];
@@ -112,12 +112,12 @@ static void report_costs(const char *label) {
     printf("%sper frame per joint, worst: segment %u, time sync %u, control %u\n", label,
            (unsigned)(seg_worst * 200001u / cal), (unsigned)(sync_worst * 200001u / cal),
            (unsigned)(other_worst * 200001u / cal));
-    printf("%sper tick period per joint (its frames and its tick), worst: %u; worst tick alone at tick %u, joint %u\n",
-           label, (unsigned)(period_worst * 200001u / cal), (unsigned)tick_worst_at,
-           (unsigned)tick_worst_joint);
+    printf("%sper tick period per joint (its frames and its tick), worst: %u at tick %u, joint %u; worst tick alone at tick %u, joint %u\n",
+           label, (unsigned)(period_worst * 200001u / cal), (unsigned)period_worst_at,
+           (unsigned)period_worst_joint, (unsigned)tick_worst_at, (unsigned)tick_worst_joint);
     tick_worst = frame_worst = seg_worst = sync_worst = other_worst = 0;
     tick_sum_all = 0;
-    ticks_timed = tick_worst_at = tick_worst_joint = period_worst = 0;
+    ticks_timed = tick_worst_at = tick_worst_joint = period_worst = period_worst_at = period_worst_joint = 0;
     for (j = 0; j < JOINTS; j++) frames_this_tick[j] = 0;
 }
 #endif
@@ -191,7 +191,11 @@ static void playback(const char *const *log, int lines, int secure, const char *
                 tick_worst_at = tick;
                 tick_worst_joint = (uint32_t)j;
             }
-            if (c + frames_this_tick[j] > period_worst) period_worst = c + frames_this_tick[j];
+            if (c + frames_this_tick[j] > period_worst) {
+                period_worst = c + frames_this_tick[j];
+                period_worst_at = tick;
+                period_worst_joint = (uint32_t)j;
+            }
             frames_this_tick[j] = 0;
 #endif
             check(st == MDLG_STATUS_OK, "tick");
