@@ -297,6 +297,11 @@ impl Pending {
         }
     }
 
+    /// The slot that is [`Self::free_slot`] once the ring is cleared.
+    fn first_slot(&mut self) -> &mut FrameRows {
+        &mut self.slots[self.head]
+    }
+
     /// The slot the next frame is checked into (the oldest's when full).
     fn free_slot(&mut self) -> &mut FrameRows {
         &mut self.slots[(self.head + self.len) % PENDING_FRAMES]
@@ -312,20 +317,6 @@ impl Pending {
     fn clear(&mut self) {
         self.len = 0;
     }
-}
-
-/// The state a refused first frame of a new stream must leave as it was.
-#[derive(Debug, Clone)]
-struct Snapshot {
-    reader: SegmentReader,
-    dec: JointDecoder,
-    current: Option<Current>,
-    mode: Mode,
-    start_at_us: Option<u32>,
-    ended: bool,
-    stop: Option<Stop>,
-    reference: State,
-    have_reference: bool,
 }
 
 /// The interpreter; `N` is the segment queue capacity.
@@ -625,26 +616,10 @@ impl<const N: usize> Interpreter<N> {
             Message::TimeSync { time_ns, .. } => self.clock.sync(time_ns, now_ns),
             Message::Segments(s) => {
                 // A new stream begins only when none is loaded (a frame 0
-                // while one is loaded is a repetition, handled below); the
-                // reset is undone if the frame turns out bad.
-                let mut backup = None;
-                if s.seq == 0 && s.has_start && matches!(self.mode, Mode::Finished | Mode::Idle) {
-                    backup = Some(self.snapshot());
-                    // A `Start` that came before the stream's first frame
-                    // belongs to this stream.
-                    let start = (self.mode == Mode::Idle).then_some(self.start_at_us);
-                    self.reset_stream();
-                    if let Some(s) = start {
-                        self.set_start(s);
-                    }
-                }
-                let result = self.read_segments(&s);
-                if result.is_err() {
-                    if let Some(b) = backup {
-                        self.restore(b);
-                    }
-                }
-                return result;
+                // while one is loaded is a repetition, handled below).
+                let new =
+                    s.seq == 0 && s.has_start && matches!(self.mode, Mode::Finished | Mode::Idle);
+                return self.read_segments(&s, new);
             }
             Message::Setup(_) => return self.on_setup(f),
             Message::Status(_) => {}
@@ -685,13 +660,20 @@ impl<const N: usize> Interpreter<N> {
     }
 
     /// Checks one segment frame and keeps it for decoding (all or nothing).
-    fn read_segments(&mut self, s: &mdlg_wire::msg::Segments<'_>) -> Result<(), RxError> {
+    /// `new`: the frame 0 of a new stream, checked as a fresh reader would
+    /// and applied (the old stream reset) only once it passed, so a refused
+    /// one changes nothing.
+    fn read_segments(
+        &mut self,
+        s: &mdlg_wire::msg::Segments<'_>,
+        new: bool,
+    ) -> Result<(), RxError> {
         if matches!(self.mode, Mode::Stopping | Mode::Stopped) {
             // A stopped joint ignores the rest of the old stream.
             return Ok(());
         }
         let behind = self.reader.next_seq().wrapping_sub(s.seq);
-        if behind != 0 && behind < 0x8000 {
+        if !new && behind != 0 && behind < 0x8000 {
             // A repetition of a frame already accepted.
             return Ok(());
         }
@@ -701,7 +683,7 @@ impl<const N: usize> Interpreter<N> {
         let joint = usize::from(self.cfg.joint);
         let mut mine = 0usize;
         let mut atoms_err = None;
-        if self.pending.is_full() {
+        if !new && self.pending.is_full() {
             // Make room: decode the oldest frame's rows now.
             let n = self.pending.front_mut().map_or(0, |f| f.rows_left());
             for _ in 0..n {
@@ -709,8 +691,15 @@ impl<const N: usize> Interpreter<N> {
             }
         }
         let held = self.atoms.as_ref();
-        let slot = self.pending.free_slot();
-        let checked = self.reader.check_into(s, &mut self.row, slot, |c, row| {
+        let fresh;
+        let (reader, slot) = if new {
+            fresh = SegmentReader::new();
+            // The slot that is free once the old stream is reset.
+            (&fresh, self.pending.first_slot())
+        } else {
+            (&self.reader, self.pending.free_slot())
+        };
+        let checked = reader.check_into(s, &mut self.row, slot, |c, row| {
             mine += usize::from(row.members >> joint & 1);
             if let Err(e) = usable_atoms(c, row, held) {
                 atoms_err = atoms_err.or(Some(e));
@@ -726,9 +715,18 @@ impl<const N: usize> Interpreter<N> {
         if let Some(e) = atoms_err {
             return Err(RxError::Decode(DecodeError::Stream(e)));
         }
-        let free = N - self.queued();
+        let free = if new { N } else { N - self.queued() };
         if mine > free {
             return Err(RxError::QueueFull { free, rows: mine });
+        }
+        if new {
+            // A `Start` that came before the stream's first frame belongs
+            // to this stream.
+            let start = (self.mode == Mode::Idle).then_some(self.start_at_us);
+            self.reset_stream();
+            if let Some(s) = start {
+                self.set_start(s);
+            }
         }
         let rows = self.pending.free_slot();
         self.reader.commit(checked, rows)?;
@@ -767,7 +765,9 @@ impl<const N: usize> Interpreter<N> {
         let Some(frame) = self.pending.front_mut() else {
             return;
         };
-        let read = frame.next_row(&cfg, members, &mut self.row);
+        // Only the coefficients this joint's segment is built from.
+        let need = cfg.pred.needs(usize::from(self.cfg.joint));
+        let read = frame.next_row_with(&cfg, members, &mut self.row, need);
         if frame.rows_left() == 0 {
             self.pending.pop_front();
         }
@@ -808,40 +808,6 @@ impl<const N: usize> Interpreter<N> {
             }
             self.decode_row();
         }
-    }
-
-    /// What [`Self::reset_stream`] and a frame read change, for a joint
-    /// with an empty queue (idle or finished): a few hundred bytes rather
-    /// than a copy of the interpreter and its queue on the stack.
-    fn snapshot(&self) -> Snapshot {
-        debug_assert!(self.queue.is_empty() && self.pending.is_empty());
-        Snapshot {
-            reader: self.reader.clone(),
-            dec: self.dec.clone(),
-            current: self.current,
-            mode: self.mode,
-            start_at_us: self.start_at_us,
-            ended: self.ended,
-            stop: self.stop,
-            reference: self.reference,
-            have_reference: self.have_reference,
-        }
-    }
-
-    fn restore(&mut self, b: Snapshot) {
-        self.queue.clear();
-        self.pending.clear();
-        self.pending_own = 0;
-        self.reader = b.reader;
-        self.dec = b.dec;
-        self.current = b.current;
-        self.mode = b.mode;
-        self.set_start(b.start_at_us);
-        self.ended = b.ended;
-        self.stop = b.stop;
-        self.reference = b.reference;
-        self.have_reference = b.have_reference;
-        self.underrun_at = self.coverage() - self.stop_margin;
     }
 
     /// What the accepted rows cover: the earliest end among every joint's

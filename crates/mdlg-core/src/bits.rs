@@ -139,6 +139,21 @@ impl<'a> BitReader<'a> {
         self.eg_slow(k)
     }
 
+    /// Skips an exp-Golomb code of order `k` if it is at most 32 bits long
+    /// and fits what is left (then its value is below 2³²): true; else
+    /// reads nothing and returns false (read it with [`Self::eg`]). A
+    /// reader that only checks a code's syntax takes this first.
+    #[inline]
+    pub fn skip_short_eg(&mut self, k: u32) -> bool {
+        let v = self.peek32();
+        let len = 2 * v.leading_zeros() + k + 1;
+        if v != 0 && len <= 32 && len as usize <= self.end - self.pos {
+            self.pos += len as usize;
+            return true;
+        }
+        false
+    }
+
     fn eg_slow(&mut self, k: u32) -> Result<u64, BitError> {
         // The zeros before the first one, a byte at a time: the same result
         // and the same error as reading bit by bit (a zero that makes the

@@ -974,7 +974,8 @@ pub unsafe extern "C" fn mdlg_decoder_on_frame(
     };
     let mut n = 0usize;
     let mut row_err = false;
-    while let Some(read) = rows.next_row(&cfg, s.dec.schedule().members(), &mut row) {
+    let need = cfg.pred.needs(joint);
+    while let Some(read) = rows.next_row_with(&cfg, s.dec.schedule().members(), &mut row, need) {
         // Checked when the frame was accepted: these succeed.
         match read.and_then(|()| s.dec.row(&row, None)) {
             Ok(Some(seg)) if n < cap => {

@@ -859,20 +859,32 @@ impl FrameRows {
         members: u8,
         row: &mut Row,
     ) -> Option<Result<(), StreamError>> {
+        self.next_row_with(cfg, members, row, u8::MAX)
+    }
+
+    /// [`Self::next_row`] with the coefficients of the joints in `coefs`
+    /// only ([`Row::read_some_into`]).
+    pub fn next_row_with(
+        &mut self,
+        cfg: &StreamConfig,
+        members: u8,
+        row: &mut Row,
+        coefs: u8,
+    ) -> Option<Result<(), StreamError>> {
         if self.left == 0 {
             return None;
         }
         let mut r =
             BitReader::starting_at(&self.buf, usize::from(self.total), usize::from(self.pos));
-        let res = Row::read_into(cfg, members, &mut r, row);
+        let res = Row::read_some_into(cfg, members, &mut r, row, coefs);
         self.pos = r.position() as u16;
         self.left = if res.is_ok() { self.left - 1 } else { 0 };
         Some(res)
     }
 }
 
-/// Calls `on_row` for every row of `rows` with the schedule it starts from,
-/// advancing `sched`.
+/// Calls `on_row` for every row of `rows` (without its coefficients) with
+/// the schedule it starts from, advancing `sched`.
 fn for_each_row(
     rows: &mut FrameRows,
     cfg: &StreamConfig,
@@ -880,7 +892,9 @@ fn for_each_row(
     row: &mut Row,
     mut on_row: impl FnMut(&StreamConfig, &Row),
 ) -> Result<(), StreamError> {
-    while let Some(res) = rows.next_row(cfg, sched.members(), row) {
+    // Only the rows' syntax and spans: the coefficients are checked and
+    // skipped, not decoded.
+    while let Some(res) = rows.next_row_with(cfg, sched.members(), row, 0) {
         res?;
         sched.advance(row);
         on_row(cfg, row);
@@ -914,7 +928,8 @@ impl SegmentReader {
     /// its bits, reading its rows into `scratch` (a joint keeps one: a row
     /// is about 1 kB) and calling `on_row` with the stream's configuration
     /// (this frame's start record's, or the one read before) for each as it
-    /// is read; the
+    /// is read (every field but the blocks' coefficients `z`, which are
+    /// checked and skipped: read them later with [`FrameRows::next_row`]); the
     /// frame's bits go to `out` (valid on `Ok` only: a joint checks into a
     /// free slot of its queue of frames, with no copy). The reader does not
     /// change. On error, `on_row` may have seen the rows before the bad
@@ -1007,16 +1022,19 @@ impl SegmentReader {
                 found: c.seq,
             });
         }
-        let mut carry = [0u8; CARRY_BYTES];
-        let mut carry_bits = 0u16;
-        if c.continues {
-            let mut w = BitWriter::new(&mut carry);
-            w.append_range(&rows.buf, c.tail, usize::from(rows.total))
-                .map_err(StreamError::from)?;
-            carry_bits = w.position() as u16;
+        // Into place (the carry is read only as far as `carry_bits`), once
+        // it is sure to fit: a refused commit changes nothing.
+        let total = usize::from(rows.total);
+        if c.continues && (c.tail > total || total - c.tail > CARRY_BYTES * 8) {
+            return Err(DecodeError::Reserved);
         }
-        self.carry = carry;
-        self.carry_bits = carry_bits;
+        self.carry_bits = 0;
+        if c.continues {
+            let mut w = BitWriter::new(&mut self.carry);
+            w.append_range(&rows.buf, c.tail, total)
+                .map_err(StreamError::from)?;
+            self.carry_bits = w.position() as u16;
+        }
         self.cfg = Some(c.cfg);
         self.sched = c.sched;
         self.next_seq = self.next_seq.wrapping_add(1);
@@ -1025,12 +1043,22 @@ impl SegmentReader {
 
     /// Checks one segment frame as [`Self::read`] would and calls `on_row`
     /// for each of its rows, without changing the reader (a joint counts
-    /// its own segments before it commits queue space). On error, `on_row`
-    /// may have seen the rows before the bad one.
+    /// its own segments before it commits queue space). On error `on_row`
+    /// sees no row.
     pub fn peek(&self, s: &Segments<'_>, mut on_row: impl FnMut(&Row)) -> Result<(), DecodeError> {
         let mut rows = FrameRows::default();
-        self.check_into(s, &mut Row::default(), &mut rows, |_, r| on_row(r))
-            .map(|_| ())
+        let c = self.check_into(s, &mut Row::default(), &mut rows, |_, _| {})?;
+        // Checked: the reads succeed; whole rows this time.
+        let mut sched = match rows.start {
+            Some(st) => Schedule::new(st.config.joints),
+            None => self.sched,
+        };
+        let mut row = Row::default();
+        while let Some(Ok(())) = rows.next_row(&c.cfg, sched.members(), &mut row) {
+            sched.advance(&row);
+            on_row(&row);
+        }
+        Ok(())
     }
 
     /// Parses one segment frame, calling `on_start` for its start record and

@@ -122,16 +122,21 @@ impl Block {
         rd: &mut BitReader<'_>,
     ) -> Result<Self, StreamError> {
         let mut b = Block::default();
-        Self::read_into(cfg, law, rd, &mut b)?;
+        Self::read_into(cfg, law, rd, &mut b, true)?;
         Ok(b)
     }
 
-    /// Reads a block into `b`: all of it but the coefficients past `n`.
+    /// Reads a block into `b`: all of it but the coefficients past `n`, and
+    /// without `coefs` not its coefficients either (they are checked and
+    /// skipped, with the same errors: a reader that only checks a row, or
+    /// needs other joints' blocks, spends a few instructions per code
+    /// instead of decoding it).
     pub(super) fn read_into(
         cfg: &StreamConfig,
         law: bool,
         rd: &mut BitReader<'_>,
         b: &mut Block,
+        coefs: bool,
     ) -> Result<(), StreamError> {
         let cont = cfg.cont;
         let r = cont.order();
@@ -165,7 +170,12 @@ impl Block {
                 b.kb = rd.bits(3)? as u8;
             }
             for i in 0..usize::from(b.n) {
-                let z = rd.signed_eg(b.order(r, i))?;
+                let k = b.order(r, i);
+                // A code of at most 32 bits is below 2³², in range.
+                if !coefs && rd.skip_short_eg(k) {
+                    continue;
+                }
+                let z = rd.signed_eg(k)?;
                 if z.unsigned_abs() > MAX_COEF_MAGNITUDE as u64 {
                     return Err(StreamError::CoefficientRange);
                 }

@@ -62,6 +62,19 @@ impl Predictors {
         self.plus[j] | self.minus[j]
     }
 
+    /// The joints whose coefficients joint `j`'s segments are built from
+    /// (bit `m`: joint `m`): `j` and its predictors, theirs, and so on.
+    pub fn needs(&self, j: usize) -> u8 {
+        let mut need = 1u8 << j.min(MAX_JOINTS - 1);
+        // Predictors are earlier joints: one pass from `j` down.
+        for m in (0..=j.min(MAX_JOINTS - 1)).rev() {
+            if need >> m & 1 == 1 {
+                need |= self.of(m);
+            }
+        }
+        need
+    }
+
     /// Weight of predictor `m` for joint `j` (0, 1 or −1).
     pub fn weight(&self, j: usize, m: usize) -> f64 {
         if self.plus[j] & (1 << m) != 0 {

@@ -109,6 +109,21 @@ impl Row {
         r: &mut BitReader<'_>,
         row: &mut Row,
     ) -> Result<(), StreamError> {
+        Self::read_some_into(cfg, members, r, row, u8::MAX)
+    }
+
+    /// [`Self::read_into`] with the coefficients of the joints in `coefs`
+    /// only (bit `j`: joint `j`; see [`Predictors::needs`](super::Predictors::needs)):
+    /// the other members' coefficients are checked and skipped, with the
+    /// same errors, and their `z` keep what they held. A joint's decoder
+    /// needs its own block and its predictors'; a frame check none.
+    pub fn read_some_into(
+        cfg: &StreamConfig,
+        members: u8,
+        r: &mut BitReader<'_>,
+        row: &mut Row,
+        coefs: u8,
+    ) -> Result<(), StreamError> {
         row.members = members;
         row.law = if cfg.laws { read_law(cfg, r)? } else { None };
         let law = row.law.is_some();
@@ -130,7 +145,7 @@ impl Row {
             };
             row.ticks[j] = t;
             let pred = row.predictable(cfg, j) && r.bit()?;
-            Block::read_into(cfg, law || pred, r, &mut row.blocks[j])?;
+            Block::read_into(cfg, law || pred, r, &mut row.blocks[j], coefs >> j & 1 == 1)?;
             row.blocks[j].pred = pred;
             prev = Some(t);
         }

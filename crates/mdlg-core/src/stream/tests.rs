@@ -435,3 +435,19 @@ proptest::proptest! {
         }
     }
 }
+
+/// A joint needs its own coefficients and, through each predictor, the
+/// predictors' own, transitively; nothing of joints that predict it.
+#[test]
+fn a_joint_needs_its_predictors_transitively() {
+    let mut pred = Predictors::default();
+    pred.minus[4] = 0b0110;
+    pred.plus[2] = 0b0001;
+    assert!(pred.is_valid(6));
+    assert_eq!(pred.needs(0), 0b00001);
+    assert_eq!(pred.needs(1), 0b00010);
+    assert_eq!(pred.needs(2), 0b00101);
+    assert_eq!(pred.needs(4), 0b10111);
+    assert_eq!(pred.needs(5), 0b100000);
+    assert_eq!(Predictors::default().needs(7), 1 << 7);
+}
