@@ -823,7 +823,7 @@ impl<const N: usize> Interpreter<N> {
     }
 
     fn reset_stream(&mut self) {
-        self.reader = SegmentReader::new();
+        self.reader.reset();
         self.dec = JointDecoder::new(self.cfg.joint, 0.0);
         self.queue.clear();
         self.pending.clear();

@@ -908,6 +908,16 @@ impl SegmentReader {
         Self::default()
     }
 
+    /// Back to [`Self::new`]'s state, in place (the carried bytes are read
+    /// only as far as their count, which is cleared: a joint starting a
+    /// stream spares the copy of a fresh reader).
+    pub fn reset(&mut self) {
+        self.next_seq = 0;
+        self.cfg = None;
+        self.sched = Schedule::default();
+        self.carry_bits = 0;
+    }
+
     /// The stream configuration, once a start record was read.
     pub fn config(&self) -> Option<&StreamConfig> {
         self.cfg.as_ref()
@@ -1053,10 +1063,16 @@ impl SegmentReader {
             Some(st) => Schedule::new(st.config.joints),
             None => self.sched,
         };
-        let mut row = Row::default();
-        while let Some(Ok(())) = rows.next_row(&c.cfg, sched.members(), &mut row) {
-            sched.advance(&row);
-            on_row(&row);
+        loop {
+            // A fresh row each, as `read` hands them out.
+            let mut row = Row::default();
+            match rows.next_row(&c.cfg, sched.members(), &mut row) {
+                Some(Ok(())) => {
+                    sched.advance(&row);
+                    on_row(&row);
+                }
+                _ => break,
+            }
         }
         Ok(())
     }

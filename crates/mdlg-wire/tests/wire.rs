@@ -471,3 +471,38 @@ fn secured_setup_transfers_leave_the_trailer_and_deliver_the_data() {
         );
     }
 }
+
+/// A reader reset in the middle of a stream (a row's head carried) reads
+/// the stream again from frame 0 as a new one does; `peek` hands out the
+/// rows `read` delivers, coefficients included, and changes nothing.
+#[test]
+fn a_reset_reader_is_a_new_one_and_peek_sees_whole_rows() {
+    use mdlg_wire::msg::{pack_stream, SegmentReader};
+    let (start, rows) = stream_of(40);
+    let mut frames = Vec::new();
+    pack_stream(&start, &rows, |f| frames.push(f)).unwrap();
+    fn seg(f: &mdlg_wire::FdFrame) -> mdlg_wire::msg::Segments<'_> {
+        match decode(f).unwrap() {
+            Message::Segments(s) => s,
+            _ => panic!("not a segment frame"),
+        }
+    }
+    let mut reader = SegmentReader::new();
+    let mut partial = 0;
+    for f in &frames[..2] {
+        reader.read(&seg(f), |_| {}, |_| partial += 1).unwrap();
+    }
+    assert!(partial < rows.len());
+    reader.reset();
+    let mut got = Vec::new();
+    let mut peeked = Vec::new();
+    for f in &frames {
+        let s = seg(f);
+        let next = reader.next_seq();
+        reader.peek(&s, |r| peeked.push(*r)).unwrap();
+        assert_eq!(reader.next_seq(), next, "peek changes nothing");
+        reader.read(&s, |_| {}, |r| got.push(*r)).unwrap();
+    }
+    assert_eq!(got, rows);
+    assert_eq!(peeked, rows);
+}

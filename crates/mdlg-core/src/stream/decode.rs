@@ -259,6 +259,8 @@ pub struct JointDecoder {
     state: State,
     sched: Schedule,
     t0: f64,
+    /// `cfg.tick()`, once (two software f64 products fewer per row).
+    tick_s: f64,
 }
 
 impl JointDecoder {
@@ -270,6 +272,7 @@ impl JointDecoder {
             state: State::default(),
             sched: Schedule::default(),
             t0,
+            tick_s: 0.0,
         }
     }
 
@@ -288,6 +291,7 @@ impl JointDecoder {
             });
         }
         self.cfg = Some(s.config);
+        self.tick_s = s.config.tick();
         self.state = State {
             p: s.p0[j] as f64 * s.config.unit(),
             v: 0.0,
@@ -309,7 +313,11 @@ impl JointDecoder {
 
     /// Stream time of `tick` \[s\].
     pub fn time(&self, tick: u64) -> f64 {
-        tick_time(self.cfg.as_ref(), self.t0, tick)
+        // `tick_time`'s expression, with the tick's length kept.
+        match self.cfg {
+            Some(_) => self.t0 + tick as f64 * self.tick_s,
+            None => self.t0,
+        }
     }
 
     /// Applies a row as [`StreamDecoder::row_with`] does: this joint's
@@ -334,12 +342,12 @@ impl JointDecoder {
             let mut z = [0i64; MAX_COEFS];
             let predicted = row.blocks[j].pred && row.predictable(&cfg, j);
             match predicted
-                .then(|| exact_coefs(&cfg, row, j, true, &mut z))
+                .then(|| add_coefs(&cfg, row, j, true, false, &mut z, &mut 0))
                 .flatten()
             {
                 Some((n, warp, law)) => {
                     // A predicted block in integers: the f64 sum would be
-                    // the same number (`exact_coefs`), at a fraction of
+                    // the same number (`add_coefs`), at a fraction of
                     // the software f64 on a drive's MCU.
                     let e = i32::from(cfg.exp) - i32::from(MAX_STEP_EXP);
                     for (c, &z) in seg.c[..n].iter_mut().zip(&z[..n]) {
@@ -374,33 +382,36 @@ impl JointDecoder {
 /// [`MAX_STEP_EXP`]), at most 2⁴⁷ in magnitude.
 const _: () = assert!((MAX_COEF_MAGNITUDE as u64) << MAX_STEP_EXP <= 1 << 47);
 
-/// Member `m`'s coefficients in `row` with its prediction, in units of
-/// `2^(exp − MAX_STEP_EXP)`, into `z` (entries from the returned count on
-/// are zero), with the warp and law its segment runs on: what
-/// [`block_segment`] and [`predict_with`] compute for it (`top`: as
-/// [`JointDecoder::row`] calls [`predictor`]; below it, only earlier joints
-/// predict). `None` if a block involved has atoms, or if a partial sum
-/// reaches 2⁵³ units: otherwise every f64 addition of the float path is
-/// exact (operands and sums are multiples of the unit below 2⁵³ of it), so
-/// the integers converted once give the same numbers bit for bit.
-fn exact_coefs(
+/// Adds member `m`'s coefficients in `row` with its prediction, negated
+/// if `neg`, to `z`, in units of `2^(exp − MAX_STEP_EXP)`; returns how many
+/// it has and the warp and law its segment runs on: what [`block_segment`]
+/// and [`predict_with`] compute for it (`top`: as [`JointDecoder::row`]
+/// calls [`predictor`]; below it, only earlier joints predict). `None` if a
+/// block involved has atoms, or if 64 blocks or more are involved.
+/// Otherwise every f64 addition of the float path is exact (each operand
+/// and each partial sum is a multiple of the unit and a signed sum of the
+/// blocks' terms, each at most 2⁴⁷ units: below 2⁵³ of them), so the
+/// integers converted once give the same numbers bit for bit.
+fn add_coefs(
     cfg: &StreamConfig,
     row: &Row,
     m: usize,
     top: bool,
+    neg: bool,
     z: &mut [i64; MAX_COEFS],
+    blocks: &mut u32,
 ) -> Option<(usize, f64, Option<Law>)> {
-    const LIMIT: u64 = 1 << 53;
     let b = &row.blocks[m];
-    if b.atoms {
+    *blocks += 1;
+    if b.atoms || *blocks >= 64 {
         return None;
     }
     let n = usize::from(b.n).min(MAX_COEFS);
     let shift = u32::from(MAX_STEP_EXP.saturating_sub(b.s));
     for (o, &c) in z.iter_mut().zip(&b.z[..n]) {
-        *o = c << shift;
+        let v = c << shift;
+        *o = if neg { *o - v } else { *o + v };
     }
-    z[n..].fill(0);
     let (mut warp, mut law) = (0.0, None);
     if b.n > 0 {
         if cfg.laws && row.law.is_some() {
@@ -413,22 +424,15 @@ fn exact_coefs(
     if b.pred && row.predictable(cfg, m) {
         let mut first = true;
         for k in member_iter(cfg.pred.of(m), MAX_JOINTS as u8) {
-            let mut zk = [0i64; MAX_COEFS];
+            let minus = cfg.pred.plus[m] >> k & 1 == 0;
             let (nk, wk, lk) = if top || k < m {
-                exact_coefs(cfg, row, k, false, &mut zk)?
+                add_coefs(cfg, row, k, false, neg ^ minus, z, blocks)?
             } else {
                 (0, 0.0, None)
             };
             if first {
                 (warp, law) = (wk, lk);
                 first = false;
-            }
-            let plus = cfg.pred.plus[m] >> k & 1 == 1;
-            for (o, &c) in z[..nk].iter_mut().zip(&zk[..nk]) {
-                *o = if plus { *o + c } else { *o - c };
-                if o.unsigned_abs() >= LIMIT {
-                    return None;
-                }
             }
             count = count.max(nk);
         }
