@@ -31,6 +31,10 @@ pub fn round_up_len(len: usize) -> Option<usize> {
 
 /// An 11-bit-identifier CAN-FD frame with bit-rate switching.
 #[derive(Clone, Copy, PartialEq, Eq)]
+// Word-aligned: a copy of a frame is then a word copy on a Cortex-M, not
+// the byte loop an align-2 struct gets (a joint's control frame cost 670
+// instructions in copies alone).
+#[repr(align(4))]
 pub struct FdFrame {
     id: u16,
     len: u8,

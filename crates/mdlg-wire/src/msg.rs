@@ -17,7 +17,7 @@
 //! that is not zero all return a [`DecodeError`]; nothing panics.
 
 use crate::frame::{FdFrame, FrameError};
-use mdlg_core::bits::{BitReader, BitWriter};
+use mdlg_core::bits::{BitError, BitReader, BitWriter};
 use mdlg_core::stream::{Row, Schedule, StartRecord, StreamConfig, StreamError};
 
 /// Emergency stop identifier (highest priority).
@@ -966,15 +966,19 @@ impl SegmentReader {
         if s.has_start && self.carry_bits > 0 {
             return Err(DecodeError::Reserved);
         }
-        // The carried head of a row, then this frame's bits.
-        let total = {
-            let mut w = BitWriter::new(&mut out.buf);
-            w.append(&self.carry, usize::from(self.carry_bits))
-                .and_then(|()| w.append(s.bits, s.bits.len() * 8))
-                .map_err(StreamError::from)?;
-            w.position()
-        };
-        let mut r = BitReader::with_bits(&out.buf, total);
+        // The carried head of a row, then this frame's bits: byte copies,
+        // since the carry ends on a byte boundary (`commit`); the bits
+        // before it in its first byte are not read.
+        let carry_bits = usize::from(self.carry_bits);
+        let cb = carry_bits.div_ceil(8);
+        let end = cb + s.bits.len();
+        if end > out.buf.len() {
+            return Err(StreamError::from(BitError::BufferFull).into());
+        }
+        out.buf[..cb].copy_from_slice(&self.carry[..cb]);
+        out.buf[cb..end].copy_from_slice(s.bits);
+        let total = end * 8;
+        let mut r = BitReader::starting_at(&out.buf, total, cb * 8 - carry_bits);
         let start = if s.has_start {
             Some(StartRecord::read(&mut r)?)
         } else {
@@ -1032,18 +1036,21 @@ impl SegmentReader {
                 found: c.seq,
             });
         }
-        // Into place (the carry is read only as far as `carry_bits`), once
-        // it is sure to fit: a refused commit changes nothing.
+        // Into place, ending on a byte boundary (the next frame's bits then
+        // follow it with a byte copy), once it is sure to fit: a refused
+        // commit changes nothing.
         let total = usize::from(rows.total);
         if c.continues && (c.tail > total || total - c.tail > CARRY_BYTES * 8) {
             return Err(DecodeError::Reserved);
         }
         self.carry_bits = 0;
         if c.continues {
+            let bits = total - c.tail;
             let mut w = BitWriter::new(&mut self.carry);
-            w.append_range(&rows.buf, c.tail, total)
+            w.bits(0, ((8 - bits % 8) % 8) as u32)
+                .and_then(|()| w.append_range(&rows.buf, c.tail, total))
                 .map_err(StreamError::from)?;
-            self.carry_bits = w.position() as u16;
+            self.carry_bits = bits as u16;
         }
         self.cfg = Some(c.cfg);
         self.sched = c.sched;
