@@ -98,6 +98,17 @@ pub fn usable_atoms<'a>(
     row: &Row,
     atoms: Option<&'a LearnedAtoms>,
 ) -> Result<Option<&'a LearnedAtoms>, StreamError> {
+    if cfg.atoms.is_none() {
+        // A stream without atoms (its blocks code no atom flag; a row
+        // built by hand may still set one).
+        let joints = usize::from(cfg.joints).min(MAX_JOINTS);
+        let flagged = (0..joints).any(|j| row.members >> j & 1 == 1 && row.blocks[j].atoms);
+        return if flagged {
+            Err(StreamError::NoAtoms(None))
+        } else {
+            Ok(None)
+        };
+    }
     let atoms = atoms.filter(|a| Some(a.tag) == cfg.atoms && usize::from(a.r) == cfg.cont.order());
     let r = cfg.cont.order();
     for j in member_iter(row.members, cfg.joints) {

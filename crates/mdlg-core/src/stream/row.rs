@@ -221,10 +221,17 @@ impl Schedule {
 
     /// The joints the next row carries (bit `j`): those ending at [`Self::start`].
     pub fn members(&self) -> u8 {
-        let s = self.start();
-        (0..usize::from(self.joints))
-            .filter(|&j| self.end[j] == s)
-            .fold(0, |m, j| m | 1 << j)
+        // One pass: the earliest end so far and the joints at it.
+        let mut min = u64::MAX;
+        let mut m = 0u8;
+        for (j, &e) in self.end[..usize::from(self.joints)].iter().enumerate() {
+            if e < min {
+                (min, m) = (e, 1 << j);
+            } else if e == min {
+                m |= 1 << j;
+            }
+        }
+        m
     }
 
     /// Advances the members of `row` by their spans.
