@@ -61,8 +61,8 @@ use mdlg_core::stream::{
 };
 use mdlg_secure::{AuthError, AuthStats, Key, Opened, Secure, TRAILER};
 use mdlg_wire::msg::{
-    decode_with, encode_with, Command, DecodeError, Fault, FrameRows, Message, SegmentReader,
-    Status,
+    decode_with, encode_with, Command, DecodeError, Fault, FrameRows, Message, RowCursor,
+    SegmentReader, Status,
 };
 use mdlg_wire::setup::{Progress, SetupError, SetupReader};
 use mdlg_wire::FdFrame;
@@ -335,6 +335,10 @@ pub struct Interpreter<const N: usize> {
     checked_since_tick: bool,
     /// The row being decoded (reused: a row is about 1 kB).
     row: Row,
+    /// `row` holds the oldest pending frame's next row, parsed by a tick
+    /// and not built yet (the next tick builds it): the frame's cursor
+    /// before it, to take it back if a frame check needs the scratch.
+    parsed: Option<RowCursor>,
     current: Option<Current>,
     mode: Mode,
     fault: Fault,
@@ -391,6 +395,7 @@ impl<const N: usize> Interpreter<N> {
             pending_own: 0,
             checked_since_tick: false,
             row: Row::default(),
+            parsed: None,
             current: None,
             mode: Mode::Idle,
             fault: Fault::None,
@@ -683,6 +688,9 @@ impl<const N: usize> Interpreter<N> {
         let joint = usize::from(self.cfg.joint);
         let mut mine = 0usize;
         let mut atoms_err = None;
+        // The check below reuses the row scratch: a row parsed ahead is
+        // read again later.
+        self.unparse_row();
         if !new && self.pending.is_full() {
             // Make room: decode the oldest frame's rows now.
             let n = self.pending.front_mut().map_or(0, |f| f.rows_left());
@@ -758,43 +766,79 @@ impl<const N: usize> Interpreter<N> {
     /// joint's segment if it is a member (room was counted when the frame
     /// was accepted).
     fn decode_row(&mut self) {
-        let Some(cfg) = self.dec.config().copied() else {
+        if self.parsed.is_none() && !self.parse_row() {
             return;
+        }
+        self.build_row();
+    }
+
+    /// Parses the next row of the oldest pending frame into `row` (true),
+    /// keeping the frame's cursor before it in `parsed`.
+    fn parse_row(&mut self) -> bool {
+        let Some(cfg) = self.dec.config().copied() else {
+            return false;
         };
         let members = self.dec.schedule().members();
         let Some(frame) = self.pending.front_mut() else {
-            return;
+            return false;
         };
+        let before = frame.cursor();
         // Only the coefficients this joint's segment is built from.
         let need = cfg.pred.needs(usize::from(self.cfg.joint));
-        let read = frame.next_row_with(&cfg, members, &mut self.row, need);
-        if frame.rows_left() == 0 {
+        match frame.next_row_with(&cfg, members, &mut self.row, need) {
+            None => {
+                self.pending.pop_front();
+                false
+            }
+            Some(Ok(())) => {
+                self.parsed = Some(before);
+                true
+            }
+            Some(Err(e)) => {
+                self.row_failed(e);
+                false
+            }
+        }
+    }
+
+    /// Takes back a parsed row (its frame reads it again), before a frame
+    /// check reuses the scratch.
+    fn unparse_row(&mut self) {
+        if let (Some(c), Some(frame)) = (self.parsed.take(), self.pending.front_mut()) {
+            frame.rewind(c);
+        }
+    }
+
+    /// Builds the parsed row's segment for this joint and queues it.
+    fn build_row(&mut self) {
+        if self.parsed.take().is_none() {
+            return;
+        }
+        if self.pending.front_mut().is_some_and(|f| f.rows_left() == 0) {
             self.pending.pop_front();
         }
-        let seg = match read {
-            None => return,
-            Some(Ok(())) => self.dec.row(&self.row, self.atoms.as_ref()),
-            Some(Err(e)) => Err(e),
-        };
-        match seg {
+        match self.dec.row(&self.row, self.atoms.as_ref()) {
             Ok(Some(seg)) => {
                 self.pending_own = self.pending_own.saturating_sub(1);
                 let _ = self.queue.push_back(seg);
             }
             Ok(None) => {}
-            Err(_) => {
-                // Cannot happen (the frame was checked with this schedule
-                // and configuration); if it did, what was decoded plays
-                // and an underrun stop follows.
-                self.pending.clear();
-                self.pending_own = 0;
-                let own = self
-                    .queue
-                    .back()
-                    .map_or(f64::NEG_INFINITY, |l| l.t0 + l.dur);
-                self.underrun_at = self.underrun_at.min(own - self.stop_margin);
-            }
+            Err(e) => self.row_failed(e),
         }
+    }
+
+    /// A row that does not decode: cannot happen (its frame was checked
+    /// with this schedule and configuration); if it did, what was decoded
+    /// plays and an underrun stop follows.
+    fn row_failed(&mut self, _: mdlg_core::stream::StreamError) {
+        self.parsed = None;
+        self.pending.clear();
+        self.pending_own = 0;
+        let own = self
+            .queue
+            .back()
+            .map_or(f64::NEG_INFINITY, |l| l.t0 + l.dur);
+        self.underrun_at = self.underrun_at.min(own - self.stop_margin);
     }
 
     /// The next segment to play: queued, or decoded now from a pending frame.
@@ -823,6 +867,7 @@ impl<const N: usize> Interpreter<N> {
     }
 
     fn reset_stream(&mut self) {
+        self.parsed = None;
         self.reader.reset();
         self.dec = JointDecoder::new(self.cfg.joint, 0.0);
         self.queue.clear();
@@ -861,10 +906,14 @@ impl<const N: usize> Interpreter<N> {
             }
         }
         if !self.pending.is_empty() && !self.checked_since_tick {
-            // One row of an accepted frame per tick, ahead of need, unless
-            // this period already checked a frame (playback still decodes
-            // at once what it needs now).
-            self.decode_row();
+            // Half a row of an accepted frame per tick, ahead of need (its
+            // parse, then its segment), unless this period already checked
+            // a frame (playback still decodes at once what it needs now).
+            if self.parsed.is_some() {
+                self.build_row();
+            } else {
+                self.parse_row();
+            }
         }
         self.checked_since_tick = false;
         match self.mode {

@@ -472,8 +472,8 @@ fn host_playback_matches_the_firmware_line() {
 /// A whole stream's frames arriving at once, more than the joint keeps
 /// undecoded ([`joint_sim::interp::PENDING_FRAMES`]): the oldest are
 /// decoded early to make room, and the joint still plays exactly what the
-/// host decoder rebuilds. Then the same frames one per tick: the same
-/// references, bit for bit.
+/// host decoder rebuilds. Then the same frames one per tick, and one every
+/// second and third tick: the same references, bit for bit.
 #[test]
 fn frames_in_a_burst_or_one_per_tick_play_the_host_decoders_segments() {
     let tr = pvt5();
@@ -502,7 +502,11 @@ fn frames_in_a_burst_or_one_per_tick_play_the_host_decoders_segments() {
     let end = enc.ticks() as f64 * enc.start.config.tick();
     for j in 0..tr.joints() {
         let mut played = Vec::new();
-        for burst in [true, false] {
+        // All at once, then one frame every 1, 2 and 3 ticks (a row parsed
+        // ahead in a tick without a frame is taken back when the next
+        // frame's check needs the scratch).
+        for every in [0u64, 1, 2, 3] {
+            let burst = every == 0;
             let mut ip: Interpreter<512> = Interpreter::new(Config {
                 joint: j as u8,
                 status_period_us: 0,
@@ -517,7 +521,11 @@ fn frames_in_a_burst_or_one_per_tick_play_the_host_decoders_segments() {
             let mut out = Vec::new();
             for k in 0..n as u64 {
                 let now = k * 1_000_000;
-                let take = if burst { frames.len() } else { 1 };
+                let take = match every {
+                    0 => frames.len(),
+                    e if k % e == 0 => 1,
+                    _ => 0,
+                };
                 for f in frames.iter().skip(next).take(take) {
                     ip.on_frame(f, now).unwrap();
                 }
@@ -548,6 +556,8 @@ fn frames_in_a_burst_or_one_per_tick_play_the_host_decoders_segments() {
             }
             played.push(out);
         }
-        assert_eq!(played[0], played[1], "joint {j}: burst and trickle differ");
+        for (i, p) in played.iter().enumerate().skip(1) {
+            assert_eq!(&played[0], p, "joint {j}: burst and trickle {i} differ");
+        }
     }
 }

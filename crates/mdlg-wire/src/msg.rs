@@ -838,7 +838,30 @@ impl Default for FrameRows {
     }
 }
 
+/// Where a [`FrameRows`]' next row begins and how many are left: a reader
+/// that parses a row and may have to take it back keeps one
+/// ([`FrameRows::cursor`], [`FrameRows::rewind`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct RowCursor {
+    pos: u16,
+    left: u8,
+}
+
 impl FrameRows {
+    /// The cursor before the next row.
+    pub fn cursor(&self) -> RowCursor {
+        RowCursor {
+            pos: self.pos,
+            left: self.left,
+        }
+    }
+
+    /// Back to `c`, a cursor of this frame taken before rows were read.
+    pub fn rewind(&mut self, c: RowCursor) {
+        self.pos = c.pos;
+        self.left = c.left;
+    }
+
     /// The frame's start record, if it has one.
     pub fn start(&self) -> Option<&StartRecord> {
         self.start.as_ref()
