@@ -699,20 +699,20 @@ impl<const N: usize> Interpreter<N> {
             }
         }
         let held = self.atoms.as_ref();
-        let fresh;
-        let (reader, slot) = if new {
-            fresh = SegmentReader::new();
-            // The slot that is free once the old stream is reset.
-            (&fresh, self.pending.first_slot())
-        } else {
-            (&self.reader, self.pending.free_slot())
-        };
-        let checked = reader.check_into(s, &mut self.row, slot, |c, row| {
+        let on_row = |c: &mdlg_core::stream::StreamConfig, row: &Row| {
             mine += usize::from(row.members >> joint & 1);
             if let Err(e) = usable_atoms(c, row, held) {
                 atoms_err = atoms_err.or(Some(e));
             }
-        })?;
+        };
+        let checked = if new {
+            // Into the slot that is free once the old stream is reset.
+            let slot = self.pending.first_slot();
+            self.reader.check_new_into(s, &mut self.row, slot, on_row)?
+        } else {
+            let slot = self.pending.free_slot();
+            self.reader.check_into(s, &mut self.row, slot, on_row)?
+        };
         let joints = checked.config().joints;
         if joints <= self.cfg.joint {
             return Err(RxError::NoSuchJoint {

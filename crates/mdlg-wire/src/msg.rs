@@ -974,25 +974,54 @@ impl SegmentReader {
         out: &mut FrameRows,
         on_row: impl FnMut(&StreamConfig, &Row),
     ) -> Result<Checked, DecodeError> {
+        self.check(false, s, scratch, out, on_row)
+    }
+
+    /// [`Self::check_into`] as a new reader ([`Self::new`]) would check the
+    /// frame, whatever this one holds: a joint checks the frame 0 of a new
+    /// stream so before it drops the old one. Commit it after
+    /// [`Self::reset`].
+    pub fn check_new_into(
+        &self,
+        s: &Segments<'_>,
+        scratch: &mut Row,
+        out: &mut FrameRows,
+        on_row: impl FnMut(&StreamConfig, &Row),
+    ) -> Result<Checked, DecodeError> {
+        self.check(true, s, scratch, out, on_row)
+    }
+
+    fn check(
+        &self,
+        new: bool,
+        s: &Segments<'_>,
+        scratch: &mut Row,
+        out: &mut FrameRows,
+        on_row: impl FnMut(&StreamConfig, &Row),
+    ) -> Result<Checked, DecodeError> {
+        let (next_seq, carry_bits, held) = if new {
+            (0, 0, None)
+        } else {
+            (self.next_seq, usize::from(self.carry_bits), self.cfg)
+        };
         // A frame from the last 2^15 already accepted is a repetition: it is
         // ignored (retransmission and redundancy make them normal).
-        let behind = self.next_seq.wrapping_sub(s.seq);
+        let behind = next_seq.wrapping_sub(s.seq);
         if behind != 0 && behind < 0x8000 {
             return Err(DecodeError::Duplicate(s.seq));
         }
-        if s.seq != self.next_seq {
+        if s.seq != next_seq {
             return Err(DecodeError::BadSequence {
-                expected: self.next_seq,
+                expected: next_seq,
                 found: s.seq,
             });
         }
-        if s.has_start && self.carry_bits > 0 {
+        if s.has_start && carry_bits > 0 {
             return Err(DecodeError::Reserved);
         }
         // The carried head of a row, then this frame's bits: byte copies,
         // since the carry ends on a byte boundary (`commit`); the bits
         // before it in its first byte are not read.
-        let carry_bits = usize::from(self.carry_bits);
         let cb = carry_bits.div_ceil(8);
         let end = cb + s.bits.len();
         if end > out.buf.len() {
@@ -1009,10 +1038,11 @@ impl SegmentReader {
         };
         let cfg = start
             .map(|st| st.config)
-            .or(self.cfg)
+            .or(held)
             .ok_or(DecodeError::NoConfig)?;
         let mut sched = match start {
             Some(st) => Schedule::new(st.config.joints),
+            None if new => Schedule::default(),
             None => self.sched,
         };
         out.total = total as u16;
@@ -1069,10 +1099,17 @@ impl SegmentReader {
         self.carry_bits = 0;
         if c.continues {
             let bits = total - c.tail;
-            let mut w = BitWriter::new(&mut self.carry);
-            w.bits(0, ((8 - bits % 8) % 8) as u32)
-                .and_then(|()| w.append_range(&rows.buf, c.tail, total))
-                .map_err(StreamError::from)?;
+            if total % 8 == 0 {
+                // The frame ends on a byte boundary (as `check_into` lays
+                // it out): its last bytes are the carry, bit for bit.
+                let (cb, end) = (bits.div_ceil(8), total / 8);
+                self.carry[..cb].copy_from_slice(&rows.buf[end - cb..end]);
+            } else {
+                let mut w = BitWriter::new(&mut self.carry);
+                w.bits(0, ((8 - bits % 8) % 8) as u32)
+                    .and_then(|()| w.append_range(&rows.buf, c.tail, total))
+                    .map_err(StreamError::from)?;
+            }
             self.carry_bits = bits as u16;
         }
         self.cfg = Some(c.cfg);
