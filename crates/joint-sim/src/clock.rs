@@ -140,6 +140,12 @@ impl SyncClock {
         self.head = (self.head + 1) % WINDOW;
         self.len = (self.len + 1).min(WINDOW);
         self.synced = true;
+        if self.len == 1 {
+            // One sample: no edge to fit, and the offset is its master
+            // time (what the fit below computes for it, without it).
+            self.offset = master_ns as f64;
+            return;
+        }
         // The feasible lines with the least total gap are edges of the
         // samples' upper hull (Andrew's monotone chain; the samples are in
         // time order): O(n) for the hull, O(1) per edge for the gap from
@@ -316,6 +322,26 @@ fn clockwise(a: (i128, i128), b: (i128, i128), c: (i128, i128)) -> bool {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The first sync sets the offset to its master time, as the fit does
+    /// for one sample (which its shortcut skips): the same clock either way.
+    #[test]
+    fn one_sample_gives_the_fits_offset() {
+        for (m, l) in [(0u64, 0u64), (1_000_000, 123), (u64::MAX / 3, 77_000_000_001)] {
+            let mut c = SyncClock::new();
+            c.sync(m, l);
+            let mut fitted = SyncClock::new();
+            fitted.samples[0] = (l, m);
+            fitted.newest_local_ns = l;
+            (fitted.head, fitted.len, fitted.synced) = (1, 1, true);
+            let mut p64 = [(0i64, 0i64); WINDOW];
+            assert!(fitted.rel64(&mut p64));
+            fitted.refit_narrow(&p64);
+            assert_eq!(c.offset.to_bits(), fitted.offset.to_bits());
+            assert_eq!(c.rate.to_bits(), fitted.rate.to_bits());
+            assert_eq!(c.master_ns(l + 5_000), fitted.master_ns(l + 5_000));
+        }
+    }
 
     #[test]
     fn tracks_200_ppm_drift_within_a_few_microseconds() {

@@ -869,7 +869,7 @@ impl<const N: usize> Interpreter<N> {
     fn reset_stream(&mut self) {
         self.parsed = None;
         self.reader.reset();
-        self.dec = JointDecoder::new(self.cfg.joint, 0.0);
+        self.dec.reset(0.0);
         self.queue.clear();
         self.pending.clear();
         self.pending_own = 0;

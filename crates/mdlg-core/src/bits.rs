@@ -83,6 +83,15 @@ impl<'a> BitReader<'a> {
         if self.remaining() < n as usize {
             return Err(BitError::UnexpectedEnd);
         }
+        if n == 0 {
+            return Ok(0);
+        }
+        if n <= 32 {
+            // One window (every field of a stream but a few long codes).
+            let v = self.peek32() >> (32 - n);
+            self.pos += n as usize;
+            return Ok(u64::from(v));
+        }
         // A byte at a time: at most 9 steps whatever `n` (a joint on a
         // Cortex-M reads every frame with this).
         let mut v = 0u64;

@@ -287,6 +287,15 @@ impl JointDecoder {
         }
     }
 
+    /// Back to [`Self::new`]'s state for the same joint, in place.
+    pub fn reset(&mut self, t0: f64) {
+        self.cfg = None;
+        self.state = State::default();
+        self.sched = Schedule::default();
+        self.t0 = t0;
+        self.tick_s = 0.0;
+    }
+
     /// The configuration, once started.
     pub fn config(&self) -> Option<&StreamConfig> {
         self.cfg.as_ref()
