@@ -327,7 +327,11 @@ mod tests {
     /// for one sample (which its shortcut skips): the same clock either way.
     #[test]
     fn one_sample_gives_the_fits_offset() {
-        for (m, l) in [(0u64, 0u64), (1_000_000, 123), (u64::MAX / 3, 77_000_000_001)] {
+        for (m, l) in [
+            (0u64, 0u64),
+            (1_000_000, 123),
+            (u64::MAX / 3, 77_000_000_001),
+        ] {
             let mut c = SyncClock::new();
             c.sync(m, l);
             let mut fitted = SyncClock::new();

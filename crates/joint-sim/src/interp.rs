@@ -737,7 +737,7 @@ impl<const N: usize> Interpreter<N> {
             }
         }
         let rows = self.pending.free_slot();
-        self.reader.commit(checked, rows)?;
+        self.reader.commit(&checked, rows)?;
         if let Some(st) = rows.start() {
             // Checked: the stream has this joint.
             self.dec

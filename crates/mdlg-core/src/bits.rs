@@ -112,17 +112,20 @@ impl<'a> BitReader<'a> {
     #[inline]
     fn peek32(&self) -> u32 {
         let at = self.pos / 8;
-        let w = match self.buf.get(at..at + 5) {
-            Some(&[a, b, c, d, e]) => u64::from_be_bytes([0, 0, 0, a, b, c, d, e]),
+        let off = (self.pos % 8) as u32;
+        // Four bytes and the top of a fifth, in 32-bit arithmetic (a
+        // Cortex-M has no 64-bit shifts).
+        let (hi, e) = match self.buf.get(at..at + 5) {
+            Some(&[a, b, c, d, e]) => (u32::from_be_bytes([a, b, c, d]), e),
             _ => {
-                let mut w = 0u64;
-                for i in 0..5 {
-                    w = (w << 8) | u64::from(self.buf.get(at + i).copied().unwrap_or(0));
-                }
-                w
+                let byte = |i: usize| self.buf.get(at + i).copied().unwrap_or(0);
+                (
+                    u32::from_be_bytes([byte(0), byte(1), byte(2), byte(3)]),
+                    byte(4),
+                )
             }
         };
-        let v = ((w << (self.pos % 8)) >> 8) as u32;
+        let v = hi << off | u32::from(e) >> (8 - off);
         let avail = self.end - self.pos;
         if avail >= 32 {
             v

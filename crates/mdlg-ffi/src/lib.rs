@@ -960,7 +960,7 @@ pub unsafe extern "C" fn mdlg_decoder_on_frame(
         unsafe { count.write(mine) };
         return MdlgStatus::QueueFull;
     }
-    if s.reader.commit(checked, &rows).is_err() {
+    if s.reader.commit(&checked, &rows).is_err() {
         return MdlgStatus::Decode;
     }
     if let Some(st) = rows.start() {

@@ -1082,7 +1082,7 @@ impl SegmentReader {
     /// bits it wrote): the reader expects the next frame. A `Checked` from
     /// another state of this reader (a frame checked before another was
     /// committed) is refused.
-    pub fn commit(&mut self, c: Checked, rows: &FrameRows) -> Result<(), DecodeError> {
+    pub fn commit(&mut self, c: &Checked, rows: &FrameRows) -> Result<(), DecodeError> {
         if c.seq != self.next_seq {
             return Err(DecodeError::BadSequence {
                 expected: self.next_seq,
@@ -1161,7 +1161,7 @@ impl SegmentReader {
             Some(st) => Schedule::new(st.config.joints),
             None => self.sched,
         };
-        self.commit(c, &rows)?;
+        self.commit(&c, &rows)?;
         if let Some(st) = rows.start {
             on_start(&st);
         }
