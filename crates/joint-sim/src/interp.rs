@@ -29,12 +29,14 @@
 //!
 //! Frames are cheap to take: a segment frame is checked whole when it
 //! arrives (one pass over its bits, integers only: sequence, every row's
-//! syntax, room in the queue, the atoms it needs), accepted or refused with
-//! an [`RxError`], and kept; its rows become segments one per
-//! [`Interpreter::tick`] (this joint's own only) in a servo period that
-//! checked no frame (one unit of receive work per period: a frame's check or
-//! a row's decode), or at once when playback needs the next segment before
-//! that. Accepted means accepted: the
+//! syntax and spans, room in the queue, the atoms it needs; coefficients
+//! are checked and skipped, not decoded), accepted or refused with an
+//! [`RxError`], and kept; its rows become segments (this joint's own only,
+//! from its own and its predictors' coefficients) over the
+//! [`Interpreter::tick`]s of servo periods that checked no frame, half a
+//! row per tick (one tick parses a row, the next builds the segment; a
+//! frame check in between takes the parse back), or at once when playback
+//! needs the next segment before that. Accepted means accepted: the
 //! status frame acknowledges it, and its rows decode without error.
 //!
 //! Secured mode ([`Interpreter::secure`], `mdlg_secure`, `docs/security.md`):
@@ -331,7 +333,7 @@ pub struct Interpreter<const N: usize> {
     /// This joint's segments in `pending`.
     pending_own: usize,
     /// A segment frame was checked since the last tick: that tick decodes
-    /// no row ahead of need (one unit of receive work per servo period).
+    /// nothing ahead of need (one unit of receive work per servo period).
     checked_since_tick: bool,
     /// The row being decoded (reused: a row is about 1 kB).
     row: Row,

@@ -448,11 +448,12 @@ enum MdlgStatus mdlg_joint_init(struct mdlg_joint_t *j, const struct mdlg_config
  * the joints' protocol return [`MdlgStatus::Decode`] and change nothing;
  * so does every refused frame.
  *
- * Cost: a control frame about a thousand instructions on a Cortex-M4F, a
- * time sync up to about 8,500 (the clock fit over its 16 samples); a
- * segment frame is checked whole (every row's syntax, integers only,
- * about 13,000 for a 22-row frame) and kept, its rows decoded later by
- * [`mdlg_joint_tick`]; see the README for measured counts. May run in the
+ * Cost: a control frame about 520 instructions on a Cortex-M4F, a time
+ * sync up to about 5,700 (the clock fit over its 16 samples); a segment
+ * frame is checked whole (every row's syntax and spans, integers only,
+ * coefficients skipped: about 6,700 for a full 64-byte frame with the
+ * start record) and kept, its rows decoded later by [`mdlg_joint_tick`];
+ * see the README for measured counts. May run in the
  * CAN receive interrupt if no other call on this joint can preempt it or
  * be preempted by it.
  *
@@ -471,11 +472,13 @@ enum MdlgStatus mdlg_joint_on_frame(struct mdlg_joint_t *j,
  * (NULL: none, the predicates are skipped): the reference to follow,
  * written to `out`. Call it at the servo rate.
  *
- * Cost: evaluates one segment (typical: about 1,700 instructions on a
- * Cortex-M4F) and, while accepted frames have rows left, decodes one of
- * them into this joint's segment (up to about 14,000 for a six-joint row);
- * at a segment hand-off it takes the next from the queue. See the README
- * for measured instruction counts. Meant for the servo interrupt or task.
+ * Cost: evaluates one segment (typical: about 1,500 instructions on a
+ * Cortex-M4F) and, while accepted frames have rows left, does half a row's
+ * decode: its parse in one tick, this joint's segment in the next (up to
+ * about 5,600 per tick for a six-joint row); at a segment hand-off it
+ * takes the next from the queue (decoding a row at once only if none is
+ * ready). See the README for measured instruction counts. Meant for the
+ * servo interrupt or task.
  *
  * # Safety
  * `j` is NULL or an initialised joint; `fb` is NULL or readable; `out` is
