@@ -169,26 +169,30 @@ const STUFF_TABLE: [[u8; 256]; 8] = {
 
 /// Exact length: dynamic stuffing counted over this frame's bit stream
 /// (a stuff bit after five equal bits; the stuff bit starts the next run).
-/// The 22 header bits go bit by bit (the rate switch falls inside them), the
-/// payload a byte at a time through a table; `tests` check the two against
-/// each other.
+/// A byte at a time through a table: the 16 arbitration-phase bits after
+/// SOF (identifier, RRS, IDE, FDF, res, BRS: every stuff bit there is at
+/// the nominal rate) as two bytes, then ESI and the DLC bit by bit, then the
+/// payload; `tests` check it against the bit rule.
 pub fn exact_bits(f: &FdFrame) -> FrameBits {
+    // SOF (dominant) starts a run of one after the recessive idle bus.
+    let mut state = Run { bit: false, len: 1 }.index();
+    let mut stuff_nominal = 0u32;
+    let id = f.id();
+    for byte in [(id >> 3) as u8, ((id & 7) as u8) << 5 | 0b0_0101] {
+        let e = STUFF_TABLE[state][usize::from(byte)];
+        stuff_nominal += u32::from(e >> 4);
+        state = usize::from(e & 0x0F);
+    }
     let mut run = Run {
-        bit: true, // the idle bus is recessive; SOF (dominant) starts a run
-        len: 0,
+        bit: state >> 2 == 1,
+        len: (state & 3) as u8 + 1,
     };
-    let (mut stuff_nominal, mut stuff_data) = (0u32, 0u32);
-    let mut pos = 0u32;
-    for_each_header_bit_no_data(f, |b| {
-        pos += 1;
-        if run.push(b) {
-            if pos <= 17 {
-                stuff_nominal += 1;
-            } else {
-                stuff_data += 1;
-            }
-        }
-    });
+    // ESI (dominant), then the DLC, in the data phase.
+    let dlc = f.dlc();
+    let mut stuff_data = u32::from(run.push(false));
+    for i in (0..4).rev() {
+        stuff_data += u32::from(run.push((dlc >> i) & 1 == 1));
+    }
     let mut state = run.index();
     for &byte in f.data() {
         let e = STUFF_TABLE[state][usize::from(byte)];
@@ -502,9 +506,23 @@ impl Phy {
                 data_bps,
             } => {
                 let b = exact_bits(f);
-                let (n, d) = (u128::from(nominal_bps), u128::from(data_bps));
-                let num = (u128::from(b.nominal) * d + u128::from(b.data) * n) * 1_000_000_000;
-                Some((b.total(), num.div_ceil(n * d) as u64))
+                // In u64 whenever it fits (every real bit rate): a u128
+                // division is a library call.
+                let (n, d) = (u64::from(nominal_bps), u64::from(data_bps));
+                let narrow = u64::from(b.nominal)
+                    .checked_mul(d)
+                    .zip(u64::from(b.data).checked_mul(n))
+                    .and_then(|(x, y)| x.checked_add(y))
+                    .and_then(|s| s.checked_mul(1_000_000_000))
+                    .zip(n.checked_mul(d))
+                    .map(|(num, den)| num.div_ceil(den));
+                let ns = narrow.unwrap_or_else(|| {
+                    let (n, d) = (u128::from(n), u128::from(d));
+                    let num =
+                        (u128::from(b.nominal) * d + u128::from(b.data) * n) * 1_000_000_000;
+                    num.div_ceil(n * d) as u64
+                });
+                Some((b.total(), ns))
             }
             Phy::Classic { .. } => Some((self.frame_bits(f)?, self.frame_ns(f)?)),
         }
