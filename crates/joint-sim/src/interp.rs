@@ -707,14 +707,14 @@ impl<const N: usize> Interpreter<N> {
                 atoms_err = atoms_err.or(Some(e));
             }
         };
-        let checked = if new {
-            // Into the slot that is free once the old stream is reset.
-            let slot = self.pending.first_slot();
-            self.reader.check_new_into(s, &mut self.row, slot, on_row)?
+        // A new stream goes into the slot that is free once the old one is
+        // reset.
+        let slot = if new {
+            self.pending.first_slot()
         } else {
-            let slot = self.pending.free_slot();
-            self.reader.check_into(s, &mut self.row, slot, on_row)?
+            self.pending.free_slot()
         };
+        let checked = self.reader.check_as(new, s, &mut self.row, slot, on_row)?;
         let joints = checked.config().joints;
         if joints <= self.cfg.joint {
             return Err(RxError::NoSuchJoint {

@@ -974,24 +974,14 @@ impl SegmentReader {
         out: &mut FrameRows,
         on_row: impl FnMut(&StreamConfig, &Row),
     ) -> Result<Checked, DecodeError> {
-        self.check(false, s, scratch, out, on_row)
+        self.check_as(false, s, scratch, out, on_row)
     }
 
-    /// [`Self::check_into`] as a new reader ([`Self::new`]) would check the
-    /// frame, whatever this one holds: a joint checks the frame 0 of a new
-    /// stream so before it drops the old one. Commit it after
-    /// [`Self::reset`].
-    pub fn check_new_into(
-        &self,
-        s: &Segments<'_>,
-        scratch: &mut Row,
-        out: &mut FrameRows,
-        on_row: impl FnMut(&StreamConfig, &Row),
-    ) -> Result<Checked, DecodeError> {
-        self.check(true, s, scratch, out, on_row)
-    }
-
-    fn check(
+    /// [`Self::check_into`], or with `new` as a new reader ([`Self::new`])
+    /// would check the frame, whatever this one holds: a joint checks the
+    /// frame 0 of a new stream so before it drops the old one (commit it
+    /// after [`Self::reset`]).
+    pub fn check_as(
         &self,
         new: bool,
         s: &Segments<'_>,

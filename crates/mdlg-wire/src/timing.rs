@@ -518,8 +518,7 @@ impl Phy {
                     .map(|(num, den)| num.div_ceil(den));
                 let ns = narrow.unwrap_or_else(|| {
                     let (n, d) = (u128::from(n), u128::from(d));
-                    let num =
-                        (u128::from(b.nominal) * d + u128::from(b.data) * n) * 1_000_000_000;
+                    let num = (u128::from(b.nominal) * d + u128::from(b.data) * n) * 1_000_000_000;
                     num.div_ceil(n * d) as u64
                 });
                 Some((b.total(), ns))
