@@ -407,7 +407,9 @@ const _: () = assert!((MAX_COEF_MAGNITUDE as u64) << MAX_STEP_EXP <= 1 << 47);
 /// it has and the warp and law its segment runs on: what [`block_segment`]
 /// and [`predict_with`] compute for it (`top`: as [`JointDecoder::row`]
 /// calls [`predictor`]; below it, only earlier joints predict). `None` if a
-/// block involved has atoms, or if 64 blocks or more are involved.
+/// block involved has atoms or is out of a stream's range (a step exponent
+/// above [`MAX_STEP_EXP`], a coefficient above [`MAX_COEF_MAGNITUDE`]), or
+/// if 64 blocks or more are involved.
 /// Otherwise every f64 addition of the float path is exact (each operand
 /// and each partial sum is a multiple of the unit and a signed sum of the
 /// blocks' terms, each at most 2⁴⁷ units: below 2⁵³ of them), so the
@@ -423,11 +425,17 @@ fn add_coefs(
 ) -> Option<(usize, f64, Option<Law>)> {
     let b = &row.blocks[m];
     *blocks += 1;
-    if b.atoms || *blocks >= 64 {
+    let n = usize::from(b.n).min(MAX_COEFS);
+    // A row read from a stream is always in range; one built by hand may
+    // not be, and takes the float path.
+    let in_range = b.s <= MAX_STEP_EXP
+        && b.z[..n]
+            .iter()
+            .all(|c| c.unsigned_abs() <= MAX_COEF_MAGNITUDE as u64);
+    if b.atoms || *blocks >= 64 || !in_range {
         return None;
     }
-    let n = usize::from(b.n).min(MAX_COEFS);
-    let shift = u32::from(MAX_STEP_EXP.saturating_sub(b.s));
+    let shift = u32::from(MAX_STEP_EXP - b.s);
     for (o, &c) in z.iter_mut().zip(&b.z[..n]) {
         let v = c << shift;
         *o = if neg { *o - v } else { *o + v };

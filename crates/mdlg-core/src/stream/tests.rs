@@ -387,6 +387,7 @@ proptest::proptest! {
         ),
         law in proptest::bool::ANY,
         small in proptest::bool::ANY,
+        wild in 0u8..8,
     ) {
         let mut pred = Predictors::default();
         let mut w = weights.iter();
@@ -413,6 +414,12 @@ proptest::proptest! {
             for (o, &v) in b.z.iter_mut().zip(z) {
                 // Small coefficients too: the common case, where sums cancel.
                 *o = if small { v % 64 } else { v };
+            }
+            if usize::from(wild) == j {
+                // A row built by hand beyond a stream's range (the float
+                // path then): a huge coefficient and step exponent.
+                b.z[0] = (1 << 60) + 3;
+                b.s = MAX_STEP_EXP + 3;
             }
             row.blocks[j] = b;
         }
