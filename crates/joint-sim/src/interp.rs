@@ -796,8 +796,8 @@ impl<const N: usize> Interpreter<N> {
                 self.parsed = Some(before);
                 true
             }
-            Some(Err(e)) => {
-                self.row_failed(e);
+            Some(Err(_)) => {
+                self.row_failed();
                 false
             }
         }
@@ -825,14 +825,14 @@ impl<const N: usize> Interpreter<N> {
                 let _ = self.queue.push_back(seg);
             }
             Ok(None) => {}
-            Err(e) => self.row_failed(e),
+            Err(_) => self.row_failed(),
         }
     }
 
     /// A row that does not decode: cannot happen (its frame was checked
     /// with this schedule and configuration); if it did, what was decoded
     /// plays and an underrun stop follows.
-    fn row_failed(&mut self, _: mdlg_core::stream::StreamError) {
+    fn row_failed(&mut self) {
         self.parsed = None;
         self.pending.clear();
         self.pending_own = 0;

@@ -140,15 +140,21 @@ impl<'a> BitReader<'a> {
         // A code of at most 32 bits (most of a stream's) from one window:
         // its leading zeros, then `zeros + k + 1` bits that start with the
         // one.
-        let v = self.peek32();
-        let zeros = v.leading_zeros();
-        let len = 2 * zeros + k + 1;
-        if v != 0 && len <= 32 && len as usize <= self.end - self.pos {
-            let code = u64::from(v >> (32 - len));
+        if let Some((v, len)) = self.short_eg(k) {
             self.pos += len as usize;
-            return Ok(code - (1u64 << k));
+            return Ok(u64::from(v >> (32 - len)) - (1u64 << k));
         }
         self.eg_slow(k)
+    }
+
+    /// The next 32-bit window and the length of the exp-Golomb code of
+    /// order `k` it begins with, if that code is at most 32 bits long and
+    /// fits what is left.
+    #[inline]
+    fn short_eg(&self, k: u32) -> Option<(u32, u32)> {
+        let v = self.peek32();
+        let len = 2 * v.leading_zeros() + k + 1;
+        (v != 0 && len <= 32 && len as usize <= self.end - self.pos).then_some((v, len))
     }
 
     /// Skips an exp-Golomb code of order `k` if it is at most 32 bits long
@@ -157,13 +163,11 @@ impl<'a> BitReader<'a> {
     /// reader that only checks a code's syntax takes this first.
     #[inline]
     pub fn skip_short_eg(&mut self, k: u32) -> bool {
-        let v = self.peek32();
-        let len = 2 * v.leading_zeros() + k + 1;
-        if v != 0 && len <= 32 && len as usize <= self.end - self.pos {
+        let short = self.short_eg(k);
+        if let Some((_, len)) = short {
             self.pos += len as usize;
-            return true;
         }
-        false
+        short.is_some()
     }
 
     fn eg_slow(&mut self, k: u32) -> Result<u64, BitError> {

@@ -475,7 +475,7 @@ enum MdlgStatus mdlg_joint_on_frame(struct mdlg_joint_t *j,
  * Cost: evaluates one segment (typical: about 1,500 instructions on a
  * Cortex-M4F) and, while accepted frames have rows left, does half a row's
  * decode: its parse in one tick, this joint's segment in the next (up to
- * about 5,600 per tick for a six-joint row); at a segment hand-off it
+ * about 5,700 per tick for a six-joint row); at a segment hand-off it
  * takes the next from the queue (decoding a row at once only if none is
  * ready). See the README for measured instruction counts. Meant for the
  * servo interrupt or task.

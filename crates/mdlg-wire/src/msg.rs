@@ -1088,18 +1088,11 @@ impl SegmentReader {
         }
         self.carry_bits = 0;
         if c.continues {
+            // A checked frame ends on a byte boundary (`check_as` lays it
+            // out so): its last bytes are the carry, bit for bit.
             let bits = total - c.tail;
-            if total % 8 == 0 {
-                // The frame ends on a byte boundary (as `check_into` lays
-                // it out): its last bytes are the carry, bit for bit.
-                let (cb, end) = (bits.div_ceil(8), total / 8);
-                self.carry[..cb].copy_from_slice(&rows.buf[end - cb..end]);
-            } else {
-                let mut w = BitWriter::new(&mut self.carry);
-                w.bits(0, ((8 - bits % 8) % 8) as u32)
-                    .and_then(|()| w.append_range(&rows.buf, c.tail, total))
-                    .map_err(StreamError::from)?;
-            }
+            let (cb, end) = (bits.div_ceil(8), total / 8);
+            self.carry[..cb].copy_from_slice(&rows.buf[end - cb..end]);
             self.carry_bits = bits as u16;
         }
         self.cfg = Some(c.cfg);
