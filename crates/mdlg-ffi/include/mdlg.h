@@ -448,7 +448,7 @@ enum MdlgStatus mdlg_joint_init(struct mdlg_joint_t *j, const struct mdlg_config
  * the joints' protocol return [`MdlgStatus::Decode`] and change nothing;
  * so does every refused frame.
  *
- * Cost: a control frame about 520 instructions on a Cortex-M4F, a time
+ * Cost: a control frame about 480 instructions on a Cortex-M4F, a time
  * sync up to about 5,700 (the clock fit over its 16 samples); a segment
  * frame is checked whole (every row's syntax and spans, integers only,
  * coefficients skipped: about 6,700 for a full 64-byte frame with the

@@ -441,7 +441,7 @@ pub unsafe extern "C" fn mdlg_joint_init(j: *mut MdlgJoint, cfg: *const MdlgConf
 /// the joints' protocol return [`MdlgStatus::Decode`] and change nothing;
 /// so does every refused frame.
 ///
-/// Cost: a control frame about 520 instructions on a Cortex-M4F, a time
+/// Cost: a control frame about 480 instructions on a Cortex-M4F, a time
 /// sync up to about 5,700 (the clock fit over its 16 samples); a segment
 /// frame is checked whole (every row's syntax and spans, integers only,
 /// coefficients skipped: about 6,700 for a full 64-byte frame with the
