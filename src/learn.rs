@@ -14,7 +14,8 @@
 //! setup transfer would not be shorter than the stream without it.
 
 use mdlg_core::encoder::{encode, EncodeError, Encoded, EncoderParams};
-use mdlg_core::poly::{Continuity, MAX_BUBBLES};
+use mdlg_core::poly::Continuity;
+use mdlg_core::stream::ATOM_BUBBLES as MAX_BUBBLES;
 use mdlg_core::stream::{member_iter, LearnedAtoms, MAX_ATOMS};
 use mdlg_core::Trajectory;
 
@@ -68,7 +69,8 @@ pub fn learn(
             for j in member_iter(row.members, cfg.joints) {
                 let b = &row.blocks[j];
                 let n = usize::from(b.n);
-                if b.atoms || n <= r + 1 {
+                // Atoms live on the first ATOM_BUBBLES bubbles only.
+                if b.atoms || n <= r + 1 || n > r + 1 + MAX_BUBBLES {
                     continue;
                 }
                 let mut v = [0.0; MAX_BUBBLES];

@@ -125,8 +125,8 @@ fn learned_atoms_travel_in_setup_frames_and_keep_the_bound() {
 
 #[test]
 fn malformed_atoms_are_refused() {
-    let mut coef = [[0.0; mdlg_core::poly::MAX_BUBBLES]; MAX_ATOMS];
-    coef[0] = [0.5; mdlg_core::poly::MAX_BUBBLES];
+    let mut coef = [[0.0; mdlg_core::stream::ATOM_BUBBLES]; MAX_ATOMS];
+    coef[0] = [0.5; mdlg_core::stream::ATOM_BUBBLES];
     let ok = LearnedAtoms {
         tag: 1,
         r: 1,

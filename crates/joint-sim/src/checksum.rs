@@ -40,7 +40,7 @@ pub struct Playback {
 }
 
 /// Segment queue capacity used by [`play_log`].
-pub const QUEUE: usize = 16;
+pub const QUEUE: usize = 8;
 
 /// The key of the secured recordings (`assets/frames/*-secured.log`): a
 /// published test key, never one to provision.

@@ -124,7 +124,7 @@ fn arb_stream() -> impl Strategy<Value = (StartRecord, Vec<Row>)> {
                     row
                 })
                 .collect();
-            (StartRecord { config: cfg, p0 }, rows)
+            (StartRecord::at_rest(cfg, p0), rows)
         })
 }
 
@@ -263,13 +263,7 @@ fn ramp_stream() -> (StartRecord, Vec<Row>) {
         ],
         law: None,
     });
-    (
-        StartRecord {
-            config: cfg,
-            p0: [0; MAX_JOINTS],
-        },
-        rows,
-    )
+    (StartRecord::at_rest(cfg, [0; MAX_JOINTS]), rows)
 }
 
 /// A feedback model: stream time, reference → what the drive reports.

@@ -248,7 +248,7 @@ fn mutated_csv_never_panics() {
 /// parse stand between the bus and the atoms).
 #[test]
 fn mutated_setup_transfers_never_install_wrong_atoms() {
-    use mdlg_core::poly::MAX_BUBBLES;
+    use mdlg_core::stream::ATOM_BUBBLES as MAX_BUBBLES;
     use mdlg_core::stream::{LearnedAtoms, MAX_ATOMS, SETUP_LEARNED_ATOMS};
     let mut coef = [[0.0; MAX_BUBBLES]; MAX_ATOMS];
     for (m, a) in coef.iter_mut().enumerate() {

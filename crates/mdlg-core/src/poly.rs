@@ -48,7 +48,7 @@ use crate::poly32::Prepared;
 /// [`MAX_BUBBLES`] bubbles.
 pub const MAX_COEFS: usize = 3 + MAX_BUBBLES;
 /// Most bubble terms in one segment.
-pub const MAX_BUBBLES: usize = 12;
+pub const MAX_BUBBLES: usize = 20;
 
 /// Continuity order at segment joins.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default)]

@@ -357,7 +357,11 @@ impl Prepared {
                 slope += 8.0 * c;
             } else {
                 let m = (i - r - 1) as f64;
-                mag += (12.0 + 3.0 * m) * c;
+                // Beyond P₁₁ the recurrence's amplification grows faster
+                // than linearly (seen on random segments up to P₁₉).
+                let high = (m - 11.0).max(0.0);
+                mag += (12.0 + 3.0 * m) * (1.0 + high) * c;
+                slope += 4.0 * high * (m + 1.0) * (m + 2.0) * c;
                 slope += (4.0 * (r as f64 + 2.0) + (m + 1.0) * (m + 2.0)) * c;
             }
         }

@@ -272,14 +272,19 @@ fn a_dependent_joint_is_predicted_and_keeps_the_bound() {
     let p = EncoderParams {
         tol,
         spans: Spans::Shared,
+        // Row-length limits as for planner output (this one has neither
+        // rests nor switch points, so `encode` would lift them).
+        smooth_segments: false,
         ..Default::default()
     };
     let enc = encode(&traj, &p).unwrap();
     let pred = enc.start.config.pred;
     assert_eq!((pred.plus[3], pred.minus[3]), (0, 0b110));
     let predicted = enc.rows.iter().filter(|r| r.blocks[3].pred).count();
+    // At least half: the first row (every joint leaving its start state)
+    // and the last may go without.
     assert!(
-        predicted * 2 > enc.rows.len(),
+        predicted * 2 >= enc.rows.len() && predicted >= 2,
         "{predicted} of {} rows",
         enc.rows.len()
     );
@@ -329,6 +334,9 @@ fn online_encoder_emits_the_offline_rows_with_bounded_delay() {
     let best = EncoderParams {
         tol: 1e-5,
         max_ticks: 400,
+        // The online encoder cannot judge a whole trajectory's smoothness;
+        // `encode` judges it only with this on.
+        smooth_segments: false,
         ..Default::default()
     };
     // With a fixed span choice and no warps `encode` runs once and the rows

@@ -26,7 +26,7 @@
 /**
  * 64-bit words of an [`MdlgJoint`].
  */
-#define MDLG_JOINT_WORDS 984
+#define MDLG_JOINT_WORDS 1268
 
 /**
  * Bytes of an [`MdlgJoint`] (the interpreter and its queue; checked at
@@ -57,7 +57,7 @@
 /**
  * Coefficients of a segment at most.
  */
-#define MDLG_MAX_COEFS 15
+#define MDLG_MAX_COEFS 23
 
 /**
  * Result of every call.

@@ -52,7 +52,7 @@ use mdlg_wire::FdFrame;
 pub const MDLG_QUEUE: usize = 16;
 
 /// 64-bit words of an [`MdlgJoint`].
-pub const MDLG_JOINT_WORDS: usize = 984;
+pub const MDLG_JOINT_WORDS: usize = 1268;
 
 /// Bytes of an [`MdlgJoint`] (the interpreter and its queue; checked at
 /// compile time on every target).
@@ -703,7 +703,7 @@ pub const MDLG_DECODER_WORDS: usize = 96;
 pub const MDLG_DECODER_SIZE: usize = MDLG_DECODER_WORDS * 8;
 
 /// Coefficients of a segment at most.
-pub const MDLG_MAX_COEFS: usize = 15;
+pub const MDLG_MAX_COEFS: usize = 23;
 
 const _: () = assert!(MDLG_MAX_COEFS == mdlg_core::poly::MAX_COEFS);
 

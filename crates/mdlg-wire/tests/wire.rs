@@ -248,6 +248,7 @@ fn stream_of(n_rows: usize) -> (mdlg_core::stream::StartRecord, Vec<mdlg_core::s
     let start = StartRecord {
         config: cfg,
         p0: [12_345, -678, 9, 0, 0, 0, 0, 0],
+        v0: [0, 0, 4_321, 0, 0, 0, 0, 0],
     };
     let rows: Vec<Row> = (0..n_rows)
         .map(|i| {

@@ -59,7 +59,10 @@ mod search;
 mod session;
 
 pub use online::OnlineEncoder;
-pub use params::{Effort, EncodeError, EncoderParams, Spans, DEFAULT_LOOKAHEAD, END_PULL_SQRT};
+pub use params::{
+    Effort, EncodeError, EncoderParams, Spans, DEFAULT_LOOKAHEAD, DEFAULT_MAX_BUBBLES,
+    END_PULL_SQRT, SMOOTH_MAX_TICKS,
+};
 
 use crate::poly::{Segment, State};
 use crate::stream::{
@@ -67,6 +70,7 @@ use crate::stream::{
 };
 use crate::trajectory::Trajectory;
 use alloc::vec::Vec;
+use params::validate;
 use session::Session;
 
 /// An encoded trajectory: the start record and the rows.
@@ -189,14 +193,12 @@ pub fn play_with(
 /// segment across a rest that shared knots would have cut; joints that move
 /// independently (the `demo` class) gain from their own knots.
 pub fn encode(traj: &Trajectory, p: &EncoderParams) -> Result<Encoded, EncodeError> {
+    let p = &smooth_params(traj, p);
     if p.effort == Effort::Fast {
         return encode_fast(traj, p);
     }
-    let variants = variants(p)?;
-    let results: Vec<_> = variants
-        .iter()
-        .map(|&(sp, w)| run_variant(traj, p, sp, w))
-        .collect();
+    let variants = variants(traj, p)?;
+    let results: Vec<_> = variants.iter().map(|&v| run_variant(traj, p, v)).collect();
     pick(results)
 }
 
@@ -214,7 +216,8 @@ pub fn encode_parallel(
     if p.effort == Effort::Fast || threads <= 1 {
         return encode(traj, p);
     }
-    let variants = variants(p)?;
+    let p = &smooth_params(traj, p);
+    let variants = variants(traj, p)?;
     let next = AtomicUsize::new(0);
     let mut done: Vec<(usize, VariantResult)> = std::thread::scope(|sc| {
         let workers: Vec<_> = (0..threads.min(variants.len()))
@@ -223,10 +226,10 @@ pub fn encode_parallel(
                     let mut mine = Vec::new();
                     loop {
                         let i = next.fetch_add(1, Ordering::Relaxed);
-                        let Some(&(sp, w)) = variants.get(i) else {
+                        let Some(&v) = variants.get(i) else {
                             return mine;
                         };
-                        mine.push((i, run_variant(traj, p, sp, w)));
+                        mine.push((i, run_variant(traj, p, v)));
                     }
                 })
             })
@@ -240,6 +243,46 @@ pub fn encode_parallel(
     pick(done.into_iter().map(|(_, r)| r).collect())
 }
 
+/// `p` with [`EncoderParams::smooth_segments`] applied: the long-segment
+/// limits where `traj` has no phase structure, that is no switch point
+/// (no tick where the third difference of the positions stands out) and
+/// no rest (no [`REST_SAMPLES`] consecutive samples at which every joint
+/// moves by less than tol/1000: a planner's stop between moves, which a
+/// long high-degree segment would smear over).
+fn smooth_params(traj: &Trajectory, p: &EncoderParams) -> EncoderParams {
+    let lifted = EncoderParams {
+        max_bubbles: crate::poly::MAX_BUBBLES,
+        max_ticks: p.max_ticks.max(params::SMOOTH_MAX_TICKS),
+        ..*p
+    };
+    let n = traj.len();
+    if !p.smooth_segments || n < 6 {
+        return *p;
+    }
+    let still = p.tol * 1e-3;
+    let mut run = 0;
+    for k in 1..n {
+        let moves = traj
+            .columns()
+            .iter()
+            .any(|c| crate::math::abs(c[k] - c[k - 1]) > still);
+        run = if moves { 0 } else { run + 1 };
+        if run >= REST_SAMPLES {
+            return *p;
+        }
+    }
+    let cols: Vec<&[f64]> = traj.columns().iter().map(|c| &c[..]).collect();
+    let t = traj.times();
+    let tick = (t[n - 1] - t[0]) / (n - 1) as f64;
+    if !session::kink_ticks(t, &cols, t[0], tick).is_empty() {
+        return *p;
+    }
+    lifted
+}
+
+/// Consecutive still samples that make a rest ([`smooth_params`]).
+const REST_SAMPLES: usize = 10;
+
 /// One search's stream, and the same search without time laws where the
 /// first took a law row.
 type VariantResult = (
@@ -247,9 +290,19 @@ type VariantResult = (
     Option<Result<Encoded, EncodeError>>,
 );
 
+/// One whole-trajectory search: its span search, with or without warps,
+/// with or without start velocities.
+#[derive(Debug, Clone, Copy)]
+struct Variant {
+    spans: Spans,
+    warps: bool,
+    moving: bool,
+}
+
 /// The full search's variants, in the order their streams are compared:
-/// span searches × with and without warps.
-fn variants(p: &EncoderParams) -> Result<Vec<(Spans, bool)>, EncodeError> {
+/// span searches × with and without warps, each with start velocities
+/// (where the first samples move) and from rest.
+fn variants(traj: &Trajectory, p: &EncoderParams) -> Result<Vec<Variant>, EncodeError> {
     let spans: &[Spans] = match p.spans {
         Spans::Best => &[Spans::Shared, Spans::PerJoint],
         Spans::Shared => &[Spans::Shared],
@@ -259,9 +312,27 @@ fn variants(p: &EncoderParams) -> Result<Vec<(Spans, bool)>, EncodeError> {
     // states can make later segments dearer (up to 5 % more bits on some
     // generated files), so a stream without warps is encoded too.
     let warps: &[bool] = if p.warps { &[true, false] } else { &[false] };
+    // A moving start is chosen by bits too: a planner's move that begins
+    // slowly can cost fewer bits from rest (the paper's PVT5, whose data
+    // begin 28 ms into the motion).
+    let cfg = validate(traj, p)?;
+    let moving: &[bool] = if p.start_velocity
+        && session::start_velocities(traj, &cfg, p.tol) != [0; crate::stream::MAX_JOINTS]
+    {
+        &[true, false]
+    } else {
+        &[false]
+    };
     let v: Vec<_> = spans
         .iter()
-        .flat_map(|&sp| warps.iter().map(move |&w| (sp, w)))
+        .flat_map(|&spans| warps.iter().map(move |&warps| (spans, warps)))
+        .flat_map(|(spans, warps)| {
+            moving.iter().map(move |&moving| Variant {
+                spans,
+                warps,
+                moving,
+            })
+        })
         .collect();
     if v.is_empty() {
         return Err(EncodeError::BadParameter("spans"));
@@ -273,16 +344,16 @@ fn variants(p: &EncoderParams) -> Result<Vec<(Spans, bool)>, EncodeError> {
 fn run_with(
     traj: &Trajectory,
     p: &EncoderParams,
-    spans: Spans,
-    warps: bool,
+    v: Variant,
     laws: bool,
 ) -> Result<Encoded, EncodeError> {
     let mut enc = Session::new(
         traj,
         &EncoderParams {
-            spans,
-            warps,
+            spans: v.spans,
+            warps: v.warps,
             laws: laws && p.laws,
+            start_velocity: v.moving,
             ..*p
         },
     )?;
@@ -305,7 +376,12 @@ fn encode_fast(traj: &Trajectory, p: &EncoderParams) -> Result<Encoded, EncodeEr
     // The fast chain of rows can run into a state from which no row
     // passes (seen on sample times jittered by 9 % of the interval);
     // the full search, with its four variants, then encodes it.
-    run_with(traj, p, p.spans, false, true).or_else(|_| {
+    let v = Variant {
+        spans: p.spans,
+        warps: false,
+        moving: p.start_velocity,
+    };
+    run_with(traj, p, v, true).or_else(|_| {
         encode(
             traj,
             &EncoderParams {
@@ -320,10 +396,10 @@ fn encode_fast(traj: &Trajectory, p: &EncoderParams) -> Result<Encoded, EncodeEr
 /// row, the same search without laws (law rows are chosen greedily too, by
 /// bits per tick: `mdlg gen ptp --seed 1` at 1e-4 took 15 907 wire bits
 /// with the laws it took, 15 814 without).
-fn run_variant(traj: &Trajectory, p: &EncoderParams, sp: Spans, w: bool) -> VariantResult {
-    let first = run_with(traj, p, sp, w, true);
+fn run_variant(traj: &Trajectory, p: &EncoderParams, v: Variant) -> VariantResult {
+    let first = run_with(traj, p, v, true);
     let again = match &first {
-        Ok(e) if e.rows.iter().any(|r| r.law.is_some()) => Some(run_with(traj, p, sp, w, false)),
+        Ok(e) if e.rows.iter().any(|r| r.law.is_some()) => Some(run_with(traj, p, v, false)),
         _ => None,
     };
     (first, again)

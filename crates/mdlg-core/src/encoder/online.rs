@@ -2,7 +2,7 @@
 //! [`Session`] as [`encode`](super::encode) as samples arrive.
 
 use super::params::{EncodeError, EncoderParams};
-use super::session::Session;
+use super::session::{Session, START_FIT_SAMPLES};
 use super::Encoded;
 use crate::stream::{Row, StartRecord};
 use crate::trajectory::Trajectory;
@@ -64,7 +64,8 @@ impl OnlineEncoder {
         for (col, &v) in self.q.iter_mut().zip(q) {
             col.push(v);
         }
-        if self.times.len() < 3 {
+        // The start record's velocities are fitted to the first samples.
+        if self.times.len() < START_FIT_SAMPLES {
             return Ok(());
         }
         if self.session.is_none() {

@@ -46,7 +46,29 @@ pub struct EncoderParams {
     /// Predict joints that move as a ±1 sum of earlier joints
     /// ([`Predictors`]; shared spans, offline only). Default true.
     pub predict: bool,
+    /// Declare each joint's start velocity in the start record where the
+    /// first samples move (a lap cut from a cyclic motion, a recording
+    /// begun mid-move) instead of starting at rest and catching up in the
+    /// first segments. The full search then also encodes from rest and
+    /// keeps the shorter stream. Default true.
+    pub start_velocity: bool,
+    /// Where a pilot run of the fast search says it pays ([`encode`](super::encode)
+    /// only), let segments take up to [`MAX_BUBBLES`] bubbles and
+    /// [`SMOOTH_MAX_TICKS`] ticks whatever `max_bubbles` and `max_ticks`
+    /// say: one long high-degree segment per joint is what a smooth lap
+    /// (no phase structure) costs least as. Where a planner switches
+    /// phases such segments cost more (`mdlg gen ptp` at 1e-5: 23 % more
+    /// wire bits with them always on). Default true.
+    pub smooth_segments: bool,
 }
+
+/// Default [`EncoderParams::max_bubbles`]: more bubbles per segment cost
+/// bits on planner output (see [`EncoderParams::smooth_segments`]).
+pub const DEFAULT_MAX_BUBBLES: usize = 12;
+
+/// Longest segment of a smooth trajectory \[ticks\]
+/// ([`EncoderParams::smooth_segments`]).
+pub const SMOOTH_MAX_TICKS: u32 = 16384;
 
 /// Default [`EncoderParams::end_pull_growth`]. Measured with
 /// `mdlg encode --json` on the generated trajectories (`mdlg gen`): against
@@ -108,7 +130,7 @@ impl EncoderParams {
     pub const DEFAULT: Self = Self {
         tol: 1e-4,
         continuity: Continuity::C1,
-        max_bubbles: MAX_BUBBLES,
+        max_bubbles: DEFAULT_MAX_BUBBLES,
         max_ticks: 4096,
         end_pull_growth: END_PULL_SQRT,
         spans: Spans::Best,
@@ -118,6 +140,8 @@ impl EncoderParams {
         atoms: None,
         laws: true,
         predict: true,
+        start_velocity: true,
+        smooth_segments: true,
     };
 }
 

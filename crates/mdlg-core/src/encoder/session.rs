@@ -154,6 +154,66 @@ pub(super) fn kink_ticks(t: &[f64], q: &[&[f64]], t0: f64, tick: f64) -> Vec<u64
     out
 }
 
+/// Samples the start velocity is estimated from (the online encoder waits
+/// for them before it writes the start record).
+pub(super) const START_FIT_SAMPLES: usize = 16;
+
+/// The velocity at the first sample \[rad/s\]: the slope at `t[0]` of the
+/// least-squares cubic through the first [`START_FIT_SAMPLES`] samples
+/// (normal equations on time scaled to 0..1, factored by Cholesky); 0 when
+/// there are too few samples or the fit is singular.
+pub(super) fn start_velocity(t: &[f64], q: &[f64]) -> f64 {
+    use crate::poly::MAX_COEFS;
+    let m = t.len().min(START_FIT_SAMPLES);
+    if m < 3 {
+        return 0.0;
+    }
+    let n = (m - 1).min(4);
+    let span = t[m - 1] - t[0];
+    let mut g = [[0.0; MAX_COEFS]; MAX_COEFS];
+    let mut h = [0.0; MAX_COEFS];
+    for (&tk, &qk) in t[..m].iter().zip(&q[..m]) {
+        let x = (tk - t[0]) / span;
+        let mut b = [1.0; 4];
+        for i in 1..n {
+            b[i] = b[i - 1] * x;
+        }
+        for i in 0..n {
+            h[i] += b[i] * (qk - q[0]);
+            for j in 0..=i {
+                g[i][j] += b[i] * b[j];
+            }
+        }
+    }
+    if !crate::linalg::cholesky_solve(&mut g, &mut h, n) {
+        return 0.0;
+    }
+    h[1] / span
+}
+
+/// Each joint's start velocity in units of [`StartRecord::velocity_unit`]:
+/// 0 where the first samples barely move (below this the first segments
+/// absorb the drift for less than the velocity field costs, and a
+/// planner's rest stays a rest).
+pub(super) fn start_velocities(
+    traj: &Trajectory,
+    cfg: &StreamConfig,
+    tol: f64,
+) -> [i64; MAX_JOINTS] {
+    let vu = StartRecord::velocity_unit(cfg);
+    let mut v0 = [0i64; MAX_JOINTS];
+    for (j, z) in v0.iter_mut().enumerate().take(traj.joints()) {
+        let v = start_velocity(traj.times(), traj.joint(j));
+        let zv = crate::math::round(v / vu);
+        if crate::math::abs(v) * START_FIT_SAMPLES as f64 * cfg.tick() >= 0.5 * tol
+            && crate::math::abs(zv) <= crate::stream::MAX_COEF_MAGNITUDE as f64
+        {
+            *z = zv as i64;
+        }
+    }
+    v0
+}
+
 /// A switch point's score stands this many times above the median score.
 const KINK_OVER_MEDIAN: f64 = 8.0;
 
@@ -162,21 +222,33 @@ impl Session {
         let cfg = validate(traj, p)?;
         let q = cfg.unit();
         let mut p0 = [0i64; MAX_JOINTS];
-        let mut state = [State::default(); MAX_JOINTS];
+        let t0 = traj.times()[0];
         for j in 0..traj.joints() {
             let z = crate::math::round(traj.joint(j)[0] / q);
             if crate::math::abs(z) > crate::stream::MAX_COEF_MAGNITUDE as f64 {
                 return Err(EncodeError::PositionRange { joint: j });
             }
             p0[j] = z as i64;
-            state[j].p = z * q;
         }
-        let t0 = traj.times()[0];
+        let v0 = if p.start_velocity {
+            start_velocities(traj, &cfg, p.tol)
+        } else {
+            [0; MAX_JOINTS]
+        };
+        let start = StartRecord {
+            config: cfg,
+            p0,
+            v0,
+        };
+        let mut state = [State::default(); MAX_JOINTS];
+        for (j, st) in state.iter_mut().enumerate().take(traj.joints()) {
+            *st = start.state(j);
+        }
         let end_tick = Self::end_tick(traj, &cfg);
         Ok(Self {
             cfg,
             p: *p,
-            start: StartRecord { config: cfg, p0 },
+            start,
             rows: Vec::new(),
             state,
             sched: Schedule::new(cfg.joints),

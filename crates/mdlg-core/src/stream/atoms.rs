@@ -3,7 +3,9 @@
 //! bubbles ([`LearnedAtoms`]).
 
 use super::StreamError;
-use crate::poly::MAX_BUBBLES;
+/// Bubbles an atom is defined on (the first 12; the format's `B`).
+pub const ATOM_BUBBLES: usize = 12;
+const _: () = assert!(ATOM_BUBBLES <= crate::poly::MAX_BUBBLES);
 
 /// Most learned atoms in one alphabet.
 pub const MAX_ATOMS: usize = 4;
@@ -27,20 +29,20 @@ pub struct LearnedAtoms {
     /// Atoms in the alphabet, 1 ..= [`MAX_ATOMS`].
     pub k: u8,
     /// Bubble coefficients of each atom (values exactly representable as f32).
-    pub coef: [[f64; MAX_BUBBLES]; MAX_ATOMS],
+    pub coef: [[f64; ATOM_BUBBLES]; MAX_ATOMS],
 }
 
 impl LearnedAtoms {
     /// Bytes of the serialised alphabet.
     pub const fn byte_len(k: usize) -> usize {
-        4 + 4 * k * MAX_BUBBLES
+        4 + 4 * k * ATOM_BUBBLES
     }
 
     /// Bytes of the largest alphabet ([`MAX_ATOMS`] atoms): the buffer a
     /// joint needs for the setup transfer.
     pub const MAX_BYTES: usize = Self::byte_len(MAX_ATOMS);
 
-    /// Serialises: `tag, r, k, MAX_BUBBLES`, then `k × MAX_BUBBLES` f32
+    /// Serialises: `tag, r, k, ATOM_BUBBLES`, then `k × ATOM_BUBBLES` f32
     /// little-endian. Returns the bytes written, or `None` if `out` is short.
     pub fn to_bytes(&self, out: &mut [u8]) -> Option<usize> {
         let k = usize::from(self.k).min(MAX_ATOMS);
@@ -48,10 +50,10 @@ impl LearnedAtoms {
         if out.len() < n {
             return None;
         }
-        out[..4].copy_from_slice(&[self.tag, self.r, k as u8, MAX_BUBBLES as u8]);
+        out[..4].copy_from_slice(&[self.tag, self.r, k as u8, ATOM_BUBBLES as u8]);
         for (m, a) in self.coef[..k].iter().enumerate() {
             for (i, &v) in a.iter().enumerate() {
-                let o = 4 + 4 * (m * MAX_BUBBLES + i);
+                let o = 4 + 4 * (m * ATOM_BUBBLES + i);
                 out[o..o + 4].copy_from_slice(&(v as f32).to_le_bytes());
             }
         }
@@ -67,16 +69,16 @@ impl LearnedAtoms {
         }
         let (tag, r, k, nb) = (b[0], b[1], b[2], b[3]);
         let ku = usize::from(k);
-        if r > 2 || ku == 0 || ku > MAX_ATOMS || usize::from(nb) != MAX_BUBBLES {
+        if r > 2 || ku == 0 || ku > MAX_ATOMS || usize::from(nb) != ATOM_BUBBLES {
             return Err(StreamError::BadAtoms);
         }
         if b.len() != Self::byte_len(ku) {
             return Err(StreamError::BadAtoms);
         }
-        let mut coef = [[0.0; MAX_BUBBLES]; MAX_ATOMS];
+        let mut coef = [[0.0; ATOM_BUBBLES]; MAX_ATOMS];
         for (m, a) in coef[..ku].iter_mut().enumerate() {
             for (i, v) in a.iter_mut().enumerate() {
-                let o = 4 + 4 * (m * MAX_BUBBLES + i);
+                let o = 4 + 4 * (m * ATOM_BUBBLES + i);
                 let x = f32::from_le_bytes([b[o], b[o + 1], b[o + 2], b[o + 3]]);
                 if !x.is_finite() || x.abs() > 1048576.0 {
                     return Err(StreamError::BadAtoms);

@@ -7,7 +7,7 @@ use super::{
     member_iter, Block, LearnedAtoms, Predictors, Row, Schedule, StartRecord, StreamConfig,
     StreamError, MAX_COEF_MAGNITUDE, MAX_JOINTS, MAX_STEP_EXP, MAX_WARP,
 };
-use crate::poly::{Law, Segment, State, MAX_BUBBLES, MAX_COEFS};
+use crate::poly::{Law, Segment, State, MAX_COEFS};
 
 /// Builds the segment a block describes, from the joint's current state.
 /// An atom block's terms are expanded into bubble coefficients with
@@ -44,7 +44,7 @@ pub fn block_segment(
                     seg.c[r + 1 + i] += zq * v;
                 }
             }
-            seg.n = r + 1 + MAX_BUBBLES;
+            seg.n = r + 1 + super::ATOM_BUBBLES;
         }
         return seg;
     }
@@ -176,13 +176,8 @@ impl StreamDecoder {
     /// Applies the start record.
     pub fn start(&mut self, s: &StartRecord) {
         self.cfg = Some(s.config);
-        let q = s.config.unit();
-        for (st, &z) in self.state.iter_mut().zip(&s.p0) {
-            *st = State {
-                p: z as f64 * q,
-                v: 0.0,
-                a: 0.0,
-            };
+        for (j, st) in self.state.iter_mut().enumerate() {
+            *st = s.state(j);
         }
         self.sched = Schedule::new(s.config.joints);
     }
@@ -312,11 +307,7 @@ impl JointDecoder {
         }
         self.cfg = Some(s.config);
         self.tick_s = s.config.tick();
-        self.state = State {
-            p: s.p0[j] as f64 * s.config.unit(),
-            v: 0.0,
-            a: 0.0,
-        };
+        self.state = s.state(j);
         self.sched = Schedule::new(s.config.joints);
         Ok(())
     }

@@ -1,7 +1,7 @@
 //! The MDLg segment stream: what travels from the master to the joints, as a
 //! bit-exact record format (specified in `docs/wire-format.md`, §Segment stream).
 //!
-//! A stream is one [`StartRecord`] (configuration and initial positions),
+//! A stream is one [`StartRecord`] (configuration, initial positions and velocities),
 //! then [`Row`]s. Every joint has its own chain of segments, each with its
 //! own span. A row carries one segment (a span and a [`Block`] of quantised
 //! coefficients) for exactly the joints whose current segments end earliest,
@@ -121,10 +121,10 @@ mod start;
 #[cfg(test)]
 mod tests;
 
-pub use atoms::{LearnedAtoms, MAX_ATOMS, SETUP_LEARNED_ATOMS};
+pub use atoms::{LearnedAtoms, ATOM_BUBBLES, MAX_ATOMS, SETUP_LEARNED_ATOMS};
 pub use block::{Block, MAX_WARP};
 pub use config::{pow2, span_order, Predictors, StreamConfig};
 pub use decode::{block_segment, predict, usable_atoms, JointDecoder, StreamDecoder};
 pub use law::law_len;
 pub use row::{member_iter, span_len, Row, Schedule};
-pub use start::StartRecord;
+pub use start::{StartRecord, VELOCITY_SHIFT};

@@ -7,17 +7,56 @@ use crate::poly::Continuity;
 
 const TICK_US_K: u32 = 8;
 
-/// Configuration plus each joint's start position (in units of Q). The
-/// joints start at rest: velocity and acceleration 0.
+/// Binary places of a start velocity below `Q` per tick: the velocity
+/// unit is `Q·2^−VELOCITY_SHIFT` per tick.
+pub const VELOCITY_SHIFT: i32 = 6;
+
+/// Configuration plus each joint's start position and velocity (in units of
+/// Q and of [`StartRecord::velocity_unit`]). The start acceleration is 0; a
+/// stream whose every `v0` is 0 starts at rest.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct StartRecord {
     /// The configuration.
     pub config: StreamConfig,
     /// Start positions in units of `Q`; entries past `joints` are 0.
     pub p0: [i64; MAX_JOINTS],
+    /// Start velocities in units of `Q·2^−6` per tick; entries past
+    /// `joints` are 0. Nonzero for trajectories that begin in motion (a
+    /// lap of a cyclic motion, a recording cut mid-move).
+    pub v0: [i64; MAX_JOINTS],
 }
 
 impl StartRecord {
+    /// A record whose joints start at rest at `p0`.
+    pub fn at_rest(config: StreamConfig, p0: [i64; MAX_JOINTS]) -> Self {
+        Self {
+            config,
+            p0,
+            v0: [0; MAX_JOINTS],
+        }
+    }
+
+    /// The unit of `v0` \[rad/s\]: `Q·2^−6` per tick.
+    pub fn velocity_unit(config: &StreamConfig) -> f64 {
+        config.unit() * super::pow2(-VELOCITY_SHIFT) / config.tick()
+    }
+
+    /// Joint `j`'s start state: position, velocity, zero acceleration (the
+    /// arithmetic every reader and the encoder share).
+    pub fn state(&self, j: usize) -> crate::poly::State {
+        crate::poly::State {
+            p: self.p0[j] as f64 * self.config.unit(),
+            v: self.v0[j] as f64 * Self::velocity_unit(&self.config),
+            a: 0.0,
+        }
+    }
+
+    fn moving(&self) -> bool {
+        self.v0[..usize::from(self.config.joints)]
+            .iter()
+            .any(|&v| v != 0)
+    }
+
     fn p0_k(z: i64) -> u32 {
         // The order that makes this value's code shortest.
         (0..32u32).min_by_key(|&k| signed_eg_len(z, k)).unwrap_or(0)
@@ -43,10 +82,17 @@ impl StartRecord {
         w.bit(c.warps)?;
         w.bit(c.laws)?;
         c.pred.write(c.joints, w)?;
-        for &z in &self.p0[..usize::from(c.joints)] {
-            let k = Self::p0_k(z);
-            w.bits(u64::from(k), 5)?;
-            w.signed_eg(z, k)?;
+        let moving = self.moving();
+        w.bit(moving)?;
+        let n = usize::from(c.joints);
+        for (&z, &v) in self.p0[..n].iter().zip(&self.v0[..n]) {
+            for (x, on) in [(z, true), (v, moving)] {
+                if on {
+                    let k = Self::p0_k(x);
+                    w.bits(u64::from(k), 5)?;
+                    w.signed_eg(x, k)?;
+                }
+            }
         }
         Ok(())
     }
@@ -84,14 +130,20 @@ impl StartRecord {
             laws,
             pred,
         };
-        let mut p0 = [0i64; MAX_JOINTS];
-        for z in &mut p0[..usize::from(joints)] {
-            let k = r.bits(5)? as u32;
-            *z = r.signed_eg(k)?;
-            if z.unsigned_abs() > MAX_COEF_MAGNITUDE as u64 {
-                return Err(StreamError::CoefficientRange);
+        let moving = r.bit()?;
+        let (mut p0, mut v0) = ([0i64; MAX_JOINTS], [0i64; MAX_JOINTS]);
+        let n = usize::from(joints);
+        for (z, v) in p0[..n].iter_mut().zip(&mut v0[..n]) {
+            for (x, on) in [(z, true), (v, moving)] {
+                if on {
+                    let k = r.bits(5)? as u32;
+                    *x = r.signed_eg(k)?;
+                    if x.unsigned_abs() > MAX_COEF_MAGNITUDE as u64 {
+                        return Err(StreamError::CoefficientRange);
+                    }
+                }
             }
         }
-        Ok(Self { config, p0 })
+        Ok(Self { config, p0, v0 })
     }
 }

@@ -108,10 +108,7 @@ fn law_rows_round_trip_and_bad_laws_are_refused() {
     let mut rd = BitReader::with_bits(&buf, bits);
     assert_eq!(Row::read(&c, 0b11, &mut rd).unwrap(), row);
     let mut dec = StreamDecoder::new(0.0);
-    dec.start(&StartRecord {
-        config: c,
-        p0: [0; MAX_JOINTS],
-    });
+    dec.start(&StartRecord::at_rest(c, [0; MAX_JOINTS]));
     let mut segs = [Segment::hold(0.0, 1.0, State::default(), c.cont); MAX_JOINTS];
     dec.row(&row, &mut segs).unwrap();
     assert_eq!(segs[0].law, Some(law));
@@ -135,12 +132,9 @@ fn law_rows_round_trip_and_bad_laws_are_refused() {
     };
     let mut buf = [0u8; 32];
     let mut w = BitWriter::new(&mut buf);
-    StartRecord {
-        config: c2,
-        p0: [0; MAX_JOINTS],
-    }
-    .write(&mut w)
-    .unwrap();
+    StartRecord::at_rest(c2, [0; MAX_JOINTS])
+        .write(&mut w)
+        .unwrap();
     let n = w.position();
     let mut rd = BitReader::with_bits(&buf, n);
     assert_eq!(StartRecord::read(&mut rd), Err(StreamError::BadLaw));
@@ -163,6 +157,7 @@ fn predicted_blocks_round_trip_and_add_their_predictors() {
     let st = StartRecord {
         config: c,
         p0: [5, -7, 9, 0, 0, 0, 0, 0],
+        v0: [0, 40_000, -3, 0, 0, 0, 0, 0],
     };
     let mut buf = [0u8; 64];
     let mut w = BitWriter::new(&mut buf);
@@ -312,10 +307,7 @@ fn per_joint_spans_round_trip_and_schedule_members() {
 fn decoder_refuses_a_row_with_other_members() {
     let c = cfg(2);
     let mut dec = StreamDecoder::new(0.0);
-    dec.start(&StartRecord {
-        config: c,
-        p0: [0; MAX_JOINTS],
-    });
+    dec.start(&StartRecord::at_rest(c, [0; MAX_JOINTS]));
     let mut segs = [Segment::hold(0.0, 1.0, State::default(), c.cont); MAX_JOINTS];
     let mut r = Row {
         members: 0b11,
@@ -402,7 +394,7 @@ proptest::proptest! {
         }
         proptest::prop_assume!(pred.is_valid(joints));
         let c = StreamConfig { warps: true, laws: law, pred, ..cfg(joints) };
-        let st = StartRecord { config: c, p0: [3, -1, 4, -1, 5, -9, 0, 0] };
+        let st = StartRecord { config: c, p0: [3, -1, 4, -1, 5, -9, 0, 0], v0: [0, 2_000, 0, -77, 0, 1, 0, 0] };
         let mut row = Row {
             members: (1u16 << joints) as u8 - 1,
             law: law.then_some(Law { ta: 900, te: 1000, s0: 40, s1: 7 }),

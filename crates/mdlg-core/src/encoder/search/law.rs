@@ -8,7 +8,6 @@
 use super::super::fit::{add_prediction, set_orders, Choice, Fitter, Shape};
 use super::super::lawfit::LawProblem;
 use super::super::session::{LawPlan, RowChoice, RowSpan, Samples, Session, KNOT_EPS};
-use super::PLAIN_ROW_BITS;
 use crate::linalg::cholesky_solve;
 use crate::poly::{Law, Segment, State, MAX_COEFS};
 use crate::stream::{block_segment, member_iter, predict, Block, Row, MAX_JOINTS, MAX_STEP_EXP};
@@ -171,7 +170,7 @@ impl Session {
             segs[j] = b.seg;
         }
         let bits = row.bit_len(&self.cfg);
-        (bits <= PLAIN_ROW_BITS).then_some(RowChoice { bits, row, ends })
+        (bits <= self.row_budget()).then_some(RowChoice { bits, row, ends })
     }
 
     /// Joint `j`'s shortest lead-in block over `span` (a residual on `p`

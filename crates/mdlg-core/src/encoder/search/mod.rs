@@ -20,3 +20,18 @@ mod shared;
 /// [`crate::stream::MAX_ROW_BITS`]): longer plain rows were measured not to
 /// pay (see there), and the fast search's chains of rows are tuned to it.
 pub(super) const PLAIN_ROW_BITS: u32 = 480;
+
+impl super::session::Session {
+    /// The longest plain row at the current tick: [`PLAIN_ROW_BITS`], but
+    /// the first row may fill [`crate::stream::MAX_ROW_BITS`]. Every joint
+    /// starts a segment there, so a 480-bit first row forces short first
+    /// segments on all of them: a smooth lap's joints then pay for two
+    /// long segments each instead of one.
+    pub(in crate::encoder) fn row_budget(&self) -> u32 {
+        if self.tick() == 0 {
+            crate::stream::MAX_ROW_BITS
+        } else {
+            PLAIN_ROW_BITS
+        }
+    }
+}

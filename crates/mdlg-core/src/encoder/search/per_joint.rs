@@ -7,7 +7,6 @@
 use super::super::fit::{Choice, Fitter, Interval};
 use super::super::params::EncodeError;
 use super::super::session::{kink_ticks, Lengths, Samples, Session, MAX_FAILS};
-use super::PLAIN_ROW_BITS;
 use crate::poly::State;
 use crate::stream::{member_iter, span_len, Row, MAX_JOINTS};
 use alloc::vec::Vec;
@@ -50,7 +49,7 @@ impl Session {
                 Ok(()) => return Ok((row, ends)),
                 // No room left to give: the failing joint cannot be
                 // encoded even alone in the row.
-                Err(e) if n_members <= 1 || reserve * (n_members - 1) >= PLAIN_ROW_BITS => {
+                Err(e) if n_members <= 1 || reserve * (n_members - 1) >= self.row_budget() => {
                     return Err(e)
                 }
                 Err(_) => reserve *= 2,
@@ -76,7 +75,7 @@ impl Session {
         let mut row_bits = 0u32;
         for j in member_iter(members, self.cfg.joints) {
             left -= 1;
-            let budget = PLAIN_ROW_BITS.saturating_sub(reserve * left);
+            let budget = self.row_budget().saturating_sub(reserve * left);
             let room = budget.saturating_sub(row_bits);
             let mut passing = self.passing(fitter, s, lens, j, prev_span, room);
             // Lowest rate first; among equal rates the longest.
@@ -251,7 +250,7 @@ mod tests {
         };
         let (row, _) = sess.per_joint_row(&mut f, s, &lens).unwrap();
         assert_ne!(row.ticks[0], row.ticks[1], "{:?}", &row.ticks[..2]);
-        assert!(row.bit_len(&sess.cfg) <= PLAIN_ROW_BITS);
+        assert!(row.bit_len(&sess.cfg) <= sess.row_budget());
         let e = decoded_error(&traj, &sess, &[row]);
         assert!(e <= p.tol, "decoded error {e}");
     }

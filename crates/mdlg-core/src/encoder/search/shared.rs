@@ -8,7 +8,6 @@
 use super::super::fit::{Choice, Fitter, Shape};
 use super::super::params::EncodeError;
 use super::super::session::{Lengths, RowChoice, Samples, Session, MAX_FAILS};
-use super::PLAIN_ROW_BITS;
 use crate::poly::{Segment, State};
 use crate::stream::{member_iter, predict, Row, MAX_JOINTS};
 use alloc::vec::Vec;
@@ -87,7 +86,7 @@ impl Session {
         }
         // A row must fit one frame.
         let bits = row.bit_len(&self.cfg);
-        (bits <= PLAIN_ROW_BITS).then_some(RowChoice { bits, row, ends })
+        (bits <= self.row_budget()).then_some(RowChoice { bits, row, ends })
     }
 
     /// Member `j`'s block in `row` (the members before `j` chosen, their
@@ -155,7 +154,7 @@ mod tests {
             };
             passed += 1;
             assert_eq!(c.bits, c.row.bit_len(&sess.cfg));
-            assert!(c.bits <= PLAIN_ROW_BITS);
+            assert!(c.bits <= sess.row_budget());
             assert!(member_iter(c.row.members, 3).all(|j| c.row.ticks[j] == len as u32));
             let e = decoded_error(&traj, &sess, &[c.row]);
             assert!(e <= p.tol, "len {len}: decoded error {e}");
