@@ -60,6 +60,7 @@ fn arb_stream() -> impl Strategy<Value = (StartRecord, Vec<Row>)> {
                 warps: true,
                 laws: false,
                 pred: Default::default(),
+                wide: false,
             };
             let mut p0 = [0i64; MAX_JOINTS];
             for (j, p) in p0.iter_mut().enumerate().take(usize::from(joints)) {
@@ -236,6 +237,7 @@ fn ramp_stream() -> (StartRecord, Vec<Row>) {
         warps: false,
         laws: false,
         pred: Default::default(),
+        wide: false,
     };
     // Hermite C1 end-point terms: position change and end velocity (scaled).
     let q = cfg.unit();

@@ -244,6 +244,7 @@ fn stream_of(n_rows: usize) -> (mdlg_core::stream::StartRecord, Vec<mdlg_core::s
         warps: false,
         laws: false,
         pred: Default::default(),
+        wide: false,
     };
     let start = StartRecord {
         config: cfg,

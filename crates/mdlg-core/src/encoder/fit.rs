@@ -905,6 +905,7 @@ mod tests {
             warps: false,
             laws: false,
             pred: crate::stream::Predictors::default(),
+            wide: false,
         };
         let mut z = [0i64; MAX_COEFS];
         z[..6].copy_from_slice(&[900, -1200, 30, -7, 2, 1]);

@@ -364,6 +364,16 @@ fn run_with(
     if !e.rows.iter().any(|r| r.law.is_some()) {
         e.start.config.laws = false;
     }
+    // No block has more bubbles than a narrow stream allows: narrow (a
+    // block with the most is one bit shorter).
+    let narrow = crate::stream::NARROW_BUBBLES + e.start.config.cont.order() + 1;
+    if !e
+        .rows
+        .iter()
+        .any(|r| r.blocks.iter().any(|b| usize::from(b.n) > narrow))
+    {
+        e.start.config.wide = false;
+    }
     // No block was predicted: no predictors (and no prediction bits).
     if !e.rows.iter().any(|r| r.blocks.iter().any(|b| b.pred)) {
         e.start.config.pred = Predictors::default();

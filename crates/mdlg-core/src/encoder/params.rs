@@ -64,7 +64,7 @@ pub struct EncoderParams {
 
 /// Default [`EncoderParams::max_bubbles`]: more bubbles per segment cost
 /// bits on planner output (see [`EncoderParams::smooth_segments`]).
-pub const DEFAULT_MAX_BUBBLES: usize = 12;
+pub const DEFAULT_MAX_BUBBLES: usize = crate::stream::NARROW_BUBBLES;
 
 /// Longest segment of a smooth trajectory \[ticks\]
 /// ([`EncoderParams::smooth_segments`]).
@@ -234,5 +234,6 @@ pub(super) fn validate(traj: &Trajectory, p: &EncoderParams) -> Result<StreamCon
         } else {
             Predictors::default()
         },
+        wide: p.max_bubbles > crate::stream::NARROW_BUBBLES,
     })
 }

@@ -3,7 +3,7 @@
 
 use super::{StreamConfig, StreamError, MAX_ATOMS, MAX_COEF_MAGNITUDE, MAX_STEP_EXP};
 use crate::bits::{BitCounter, BitError, BitReader, BitSink};
-use crate::poly::{Continuity, MAX_BUBBLES, MAX_COEFS};
+use crate::poly::{Continuity, MAX_COEFS};
 
 /// Largest |warp step| of a block: warps are `k/8`, |k| ≤ 8.
 pub const MAX_WARP: i8 = 8;
@@ -12,7 +12,8 @@ pub const MAX_WARP: i8 = 8;
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub struct Block {
     /// Coefficients: 0 (the inherited extrapolation alone), or
-    /// `r + 1 + bubbles` with bubbles ≤ [`MAX_BUBBLES`].
+    /// `r + 1 + bubbles` with bubbles ≤ [`MAX_BUBBLES`](crate::poly::MAX_BUBBLES)
+    /// ([`StreamConfig::max_shape`]).
     pub n: u8,
     /// Step exponent: step = `Q·2^−s`, 0 ..= [`MAX_STEP_EXP`].
     pub s: u8,
@@ -52,9 +53,10 @@ impl Block {
     }
 
     /// Bits of everything but the coefficients.
-    pub fn header_len(&self, cont: Continuity) -> u32 {
+    pub fn header_len(&self, cfg: &StreamConfig) -> u32 {
+        let cont = cfg.cont;
         let code = self.shape_code(cont);
-        let mut bits = u32::from(code) + u32::from(code < 1 + MAX_BUBBLES as u8);
+        let mut bits = u32::from(code) + u32::from(code < cfg.max_shape());
         if self.n > 0 {
             bits += u32::from(self.s) + u32::from(self.s < MAX_STEP_EXP) + 4;
             if usize::from(self.n) > cont.order() + 1 {
@@ -87,7 +89,7 @@ impl Block {
         let r = cont.order();
         let code = self.shape_code(cont);
         w.ones(u32::from(code))?;
-        if code < 1 + MAX_BUBBLES as u8 {
+        if code < cfg.max_shape() {
             w.bit(false)?;
         }
         if self.n > 0 && cfg.atoms.is_some() {
@@ -140,7 +142,7 @@ impl Block {
     ) -> Result<(), StreamError> {
         let cont = cfg.cont;
         let r = cont.order();
-        let code = rd.unary(1 + MAX_BUBBLES as u32)? as u8;
+        let code = rd.unary(u32::from(cfg.max_shape()))? as u8;
         // Every field but the coefficients past `n`, which nothing reads
         // (a fresh block has them zero: `Row::read`); clearing all fifteen
         // would cost a reader that decodes many rows more than the reading.

@@ -32,6 +32,25 @@ pub struct StreamConfig {
     /// Which joints' blocks may be predicted from earlier joints' in the
     /// same row ([`Predictors`]).
     pub pred: Predictors,
+    /// Blocks may have up to [`MAX_BUBBLES`](crate::poly::MAX_BUBBLES)
+    /// bubbles; `false`: up to [`NARROW_BUBBLES`], and a block with that
+    /// many ends its shape code without a zero (one bit shorter).
+    pub wide: bool,
+}
+
+/// Most bubbles of a block in a stream without [`StreamConfig::wide`].
+pub const NARROW_BUBBLES: usize = 12;
+
+impl StreamConfig {
+    /// Largest shape code `u` of a block (one end-point term set plus
+    /// `u − 1` bubbles).
+    pub fn max_shape(&self) -> u8 {
+        1 + if self.wide {
+            crate::poly::MAX_BUBBLES as u8
+        } else {
+            NARROW_BUBBLES as u8
+        }
+    }
 }
 
 /// Inter-joint prediction: a joint whose position is (nearly) a fixed sum

@@ -123,7 +123,7 @@ mod tests;
 
 pub use atoms::{LearnedAtoms, ATOM_BUBBLES, MAX_ATOMS, SETUP_LEARNED_ATOMS};
 pub use block::{Block, MAX_WARP};
-pub use config::{pow2, span_order, Predictors, StreamConfig};
+pub use config::{pow2, span_order, Predictors, StreamConfig, NARROW_BUBBLES};
 pub use decode::{block_segment, predict, usable_atoms, JointDecoder, StreamDecoder};
 pub use law::law_len;
 pub use row::{member_iter, span_len, Row, Schedule};

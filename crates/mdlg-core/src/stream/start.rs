@@ -81,6 +81,7 @@ impl StartRecord {
         }
         w.bit(c.warps)?;
         w.bit(c.laws)?;
+        w.bit(c.wide)?;
         c.pred.write(c.joints, w)?;
         let moving = self.moving();
         w.bit(moving)?;
@@ -115,6 +116,7 @@ impl StartRecord {
         };
         let warps = r.bit()?;
         let laws = r.bit()?;
+        let wide = r.bit()?;
         if laws && cont.order() > 1 {
             return Err(StreamError::BadLaw);
         }
@@ -129,6 +131,7 @@ impl StartRecord {
             warps,
             laws,
             pred,
+            wide,
         };
         let moving = r.bit()?;
         let (mut p0, mut v0) = ([0i64; MAX_JOINTS], [0i64; MAX_JOINTS]);

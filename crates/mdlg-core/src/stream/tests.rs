@@ -17,6 +17,7 @@ fn cfg(joints: u8) -> StreamConfig {
         warps: false,
         laws: false,
         pred: Predictors::default(),
+        wide: false,
     }
 }
 
@@ -393,7 +394,7 @@ proptest::proptest! {
             }
         }
         proptest::prop_assume!(pred.is_valid(joints));
-        let c = StreamConfig { warps: true, laws: law, pred, ..cfg(joints) };
+        let c = StreamConfig { warps: true, laws: law, pred, wide: law, ..cfg(joints) };
         let st = StartRecord { config: c, p0: [3, -1, 4, -1, 5, -9, 0, 0], v0: [0, 2_000, 0, -77, 0, 1, 0, 0] };
         let mut row = Row {
             members: (1u16 << joints) as u8 - 1,
