@@ -15,7 +15,11 @@ const ARRIVAL_EPS: f64 = 1e-9;
 /// Encodes samples as they arrive. Each [`OnlineEncoder::push`] may emit
 /// rows; a row is emitted once `max_ticks` ticks of input beyond its start
 /// are available (the bounded delay), and [`OnlineEncoder::finish`] flushes.
-/// The rows equal those of [`encode`](super::encode) on the whole trajectory.
+/// The rows equal those of [`encode`](super::encode) on the whole trajectory
+/// with [`EncoderParams::smooth_segments`] off (judging a trajectory smooth
+/// takes all of it, so the online encoder keeps the given limits). The
+/// start record, with the start velocities fitted to the first 16 samples,
+/// exists from the 16th sample on.
 pub struct OnlineEncoder {
     times: Vec<f64>,
     q: Vec<Vec<f64>>,
