@@ -714,7 +714,12 @@ impl<const N: usize> Interpreter<N> {
         } else {
             self.pending.free_slot()
         };
-        let checked = self.reader.check_as(new, s, &mut self.row, slot, on_row)?;
+        // Borrowed where it was built (a move is a copy of 120 bytes).
+        let res = self.reader.check_as(new, s, &mut self.row, slot, on_row);
+        let checked = match &res {
+            Ok(c) => c,
+            Err(e) => return Err((*e).into()),
+        };
         let joints = checked.config().joints;
         if joints <= self.cfg.joint {
             return Err(RxError::NoSuchJoint {
@@ -739,7 +744,7 @@ impl<const N: usize> Interpreter<N> {
             }
         }
         let rows = self.pending.free_slot();
-        self.reader.commit(&checked, rows)?;
+        self.reader.commit(checked, rows)?;
         if let Some(st) = rows.start() {
             // Checked: the stream has this joint.
             self.dec

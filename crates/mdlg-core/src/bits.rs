@@ -111,27 +111,9 @@ impl<'a> BitReader<'a> {
     /// The next 32 bits, MSB first, with zeros for bits past the end.
     #[inline]
     fn peek32(&self) -> u32 {
-        let at = self.pos / 8;
-        let off = (self.pos % 8) as u32;
         // Four bytes and the top of a fifth, in 32-bit arithmetic (a
         // Cortex-M has no 64-bit shifts).
-        let (hi, e) = match self.buf.get(at..at + 5) {
-            Some(&[a, b, c, d, e]) => (u32::from_be_bytes([a, b, c, d]), e),
-            _ => {
-                let byte = |i: usize| self.buf.get(at + i).copied().unwrap_or(0);
-                (
-                    u32::from_be_bytes([byte(0), byte(1), byte(2), byte(3)]),
-                    byte(4),
-                )
-            }
-        };
-        let v = hi << off | u32::from(e) >> (8 - off);
-        let avail = self.end - self.pos;
-        if avail >= 32 {
-            v
-        } else {
-            v & !(u32::MAX.checked_shr(avail as u32).unwrap_or(0))
-        }
+        Self::window_at(self.buf, self.pos, self.end - self.pos)
     }
 
     /// Unsigned exp-Golomb code of order `k`.
@@ -168,6 +150,66 @@ impl<'a> BitReader<'a> {
             self.pos += len as usize;
         }
         short.is_some()
+    }
+
+    /// Skips up to `n` exp-Golomb codes of order `k` in a row, each as
+    /// [`Self::skip_short_eg`] would, and returns how many it skipped: `n`,
+    /// or fewer where the next code is longer than 32 bits or does not fit
+    /// what is left (then nothing of that code is read; read it with
+    /// [`Self::eg`]). The position stays in a register over the run and a
+    /// window read once serves as many codes as it holds whole: a drive
+    /// checks every coefficient of every joint in each frame it receives.
+    #[inline]
+    pub fn skip_eg_run(&mut self, k: u32, n: usize) -> usize {
+        let mut pos = self.pos;
+        let mut i = 0;
+        // `v`: the next `have` bits from `pos` at its top, zeros below.
+        let (mut v, mut have) = (0u32, 0u32);
+        while i < n {
+            let avail = self.end - pos;
+            // The code's length if its leading one is in the window: read
+            // a fresh window when the held bits cannot prove it.
+            let mut len = 2 * v.leading_zeros() + k + 1;
+            if v == 0 || len > have {
+                v = Self::window_at(self.buf, pos, avail);
+                have = avail.min(32) as u32;
+                len = 2 * v.leading_zeros() + k + 1;
+                if v == 0 || len > have {
+                    break;
+                }
+            }
+            pos += len as usize;
+            // `len` ≤ `have` ≤ 32: a shift by 32 empties the window.
+            v = v.checked_shl(len).unwrap_or(0);
+            have -= len;
+            i += 1;
+        }
+        self.pos = pos;
+        i
+    }
+
+    /// The 32 bits of `buf` from bit `pos`, MSB first, zeros past the
+    /// `avail` bits left.
+    #[inline]
+    fn window_at(buf: &[u8], pos: usize, avail: usize) -> u32 {
+        let at = pos / 8;
+        let off = (pos % 8) as u32;
+        let (hi, e) = match buf.get(at..at + 5) {
+            Some(&[a, b, c, d, e]) => (u32::from_be_bytes([a, b, c, d]), e),
+            _ => {
+                let byte = |i: usize| buf.get(at + i).copied().unwrap_or(0);
+                (
+                    u32::from_be_bytes([byte(0), byte(1), byte(2), byte(3)]),
+                    byte(4),
+                )
+            }
+        };
+        let v = hi << off | u32::from(e) >> (8 - off);
+        if avail >= 32 {
+            v
+        } else {
+            v & !(u32::MAX.checked_shr(avail as u32).unwrap_or(0))
+        }
     }
 
     fn eg_slow(&mut self, k: u32) -> Result<u64, BitError> {
@@ -567,6 +609,64 @@ mod tests {
                 }
                 prop_assert_eq!(fast.position(), slow.0.position());
             }
+        }
+
+        /// A run of skipped codes stops where code-by-code skipping stops,
+        /// at the same position, on any bytes from any offset; the codes
+        /// it skipped read back as the reference reads them.
+        #[test]
+        fn a_skipped_run_is_code_by_code_skipping(
+            buf in proptest::collection::vec(any::<u8>(), 0..24),
+            cut in 0usize..200,
+            from in 0usize..40,
+            k in 0u32..16,
+            n in 0usize..30,
+        ) {
+            let bits = cut.min(buf.len() * 8);
+            let mut run = BitReader::starting_at(&buf, bits, from);
+            let mut one = run.clone();
+            let mut slow = Reference(run.clone());
+            let skipped = run.skip_eg_run(k, n);
+            let mut expect = 0;
+            while expect < n && one.skip_short_eg(k) {
+                expect += 1;
+                prop_assert!(slow.eg(k).is_ok());
+                prop_assert_eq!(slow.0.position(), one.position());
+            }
+            prop_assert_eq!(skipped, expect);
+            prop_assert_eq!(run.position(), one.position());
+        }
+
+        /// On written codes a run skips exactly the codes before the first
+        /// one longer than 32 bits.
+        #[test]
+        fn a_run_skips_written_codes_up_to_a_long_one(
+            vals in proptest::collection::vec((any::<u64>(), 0u32..40), 0..20),
+            k in 0u32..16,
+            lead in 0u32..9,
+        ) {
+            let mut buf = [0u8; 400];
+            let mut w = BitWriter::new(&mut buf);
+            w.bits(0, lead).unwrap();
+            let mut ends = std::vec::Vec::new();
+            for &(v, shift) in &vals {
+                w.eg(v >> (shift + 24), k).unwrap();
+                ends.push(w.position());
+            }
+            let end = w.position();
+            let mut r = BitReader::starting_at(&buf, end, lead as usize);
+            let skipped = r.skip_eg_run(k, vals.len());
+            let mut at = lead as usize;
+            let mut expect = 0;
+            for &e in &ends {
+                if e - at > 32 {
+                    break;
+                }
+                at = e;
+                expect += 1;
+            }
+            prop_assert_eq!(skipped, expect);
+            prop_assert_eq!(r.position(), at);
         }
 
         /// Writes read back, and the byte-wise writer's bytes are the

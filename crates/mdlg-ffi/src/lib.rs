@@ -479,9 +479,12 @@ pub unsafe extern "C" fn mdlg_joint_on_frame(
         // SAFETY: non-null with `len` ≤ 64 readable bytes (the contract).
         unsafe { core::slice::from_raw_parts(data, len) }
     };
-    let Ok(frame) = FdFrame::new(id as u16, bytes) else {
+    // Filled in place (a frame returned by value is one more copy of 68
+    // bytes per received frame).
+    let mut frame = FdFrame::EMPTY;
+    if frame.set(id as u16, bytes).is_err() {
         return MdlgStatus::BadFrame;
-    };
+    }
     match s.interp.on_frame(&frame, now_ns) {
         Ok(()) => MdlgStatus::Ok,
         Err(e) => status_of(e),
@@ -926,9 +929,10 @@ pub unsafe extern "C" fn mdlg_decoder_on_frame(
         // SAFETY: non-null with `len` ≤ 64 readable bytes (the contract).
         unsafe { core::slice::from_raw_parts(data, len) }
     };
-    let Ok(frame) = FdFrame::new(id as u16, bytes) else {
+    let mut frame = FdFrame::EMPTY;
+    if frame.set(id as u16, bytes).is_err() {
         return MdlgStatus::BadFrame;
-    };
+    }
     let Ok(mdlg_wire::msg::Message::Segments(seg)) = mdlg_wire::msg::decode(&frame) else {
         return MdlgStatus::Decode;
     };

@@ -52,19 +52,37 @@ impl core::fmt::Debug for FdFrame {
 }
 
 impl FdFrame {
+    /// An empty frame (identifier 0, no payload): a buffer for
+    /// [`Self::set`].
+    pub const EMPTY: Self = Self {
+        id: 0,
+        len: 0,
+        data: [0; 64],
+    };
+
     /// A frame; `data.len()` must be a valid CAN-FD length.
     pub fn new(id: u16, data: &[u8]) -> Result<Self, FrameError> {
+        let mut f = Self::EMPTY;
+        f.set(id, data)?;
+        Ok(f)
+    }
+
+    /// Makes this frame [`Self::new`]`(id, data)` in place; on error it is
+    /// unchanged. A drive that takes frames from its CAN controller fills
+    /// one buffer: a frame returned by value is copied at least once more,
+    /// a pass over 68 bytes per received frame on a Cortex-M.
+    pub fn set(&mut self, id: u16, data: &[u8]) -> Result<(), FrameError> {
         if id > 0x7FF {
             return Err(FrameError::BadId(id));
         }
         dlc_for_len(data.len()).ok_or(FrameError::BadLength(data.len()))?;
-        let mut d = [0u8; 64];
-        d[..data.len()].copy_from_slice(data);
-        Ok(Self {
-            id,
-            len: data.len() as u8,
-            data: d,
-        })
+        // Past the length the payload is zero (`PartialEq` compares all
+        // 64 bytes): one aligned clear, then the copy.
+        self.data = [0; 64];
+        self.data[..data.len()].copy_from_slice(data);
+        self.id = id;
+        self.len = data.len() as u8;
+        Ok(())
     }
 
     /// A frame whose payload is `data` zero-padded to the next valid length.

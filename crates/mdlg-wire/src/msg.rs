@@ -1021,26 +1021,33 @@ impl SegmentReader {
         out.buf[cb..end].copy_from_slice(s.bits);
         let total = end * 8;
         let mut r = BitReader::starting_at(&out.buf, total, cb * 8 - carry_bits);
-        let start = if s.has_start {
-            Some(StartRecord::read(&mut r)?)
-        } else {
-            None
+        // Read in place and used by reference: a start record is 160 bytes,
+        // a schedule 72, and each copy costs a drive a pass over them.
+        out.start = None;
+        if s.has_start {
+            out.start = Some(StartRecord::read(&mut r)?);
+        }
+        let cfg = match (&out.start, held) {
+            (Some(st), _) => st.config,
+            (None, Some(c)) => c,
+            (None, None) => return Err(DecodeError::NoConfig),
         };
-        let cfg = start
-            .map(|st| st.config)
-            .or(held)
-            .ok_or(DecodeError::NoConfig)?;
-        let mut sched = match start {
-            Some(st) => Schedule::new(st.config.joints),
-            None if new => Schedule::default(),
-            None => self.sched,
+        let mut checked = Checked {
+            seq: s.seq,
+            cfg,
+            sched: match &out.start {
+                Some(st) => Schedule::new(st.config.joints),
+                None if new => Schedule::default(),
+                None => self.sched,
+            },
+            tail: 0,
+            continues: s.continues,
         };
         out.total = total as u16;
         out.pos = r.position() as u16;
         out.left = s.rows;
-        out.start = start;
         let rows_at = out.pos;
-        for_each_row(out, &cfg, &mut sched, scratch, on_row)?;
+        for_each_row(out, &cfg, &mut checked.sched, scratch, on_row)?;
         let tail = usize::from(out.pos);
         let mut r = BitReader::starting_at(&out.buf, total, tail);
         if s.continues {
@@ -1059,13 +1066,8 @@ impl SegmentReader {
         }
         out.pos = rows_at;
         out.left = s.rows;
-        Ok(Checked {
-            seq: s.seq,
-            cfg,
-            sched,
-            tail,
-            continues: s.continues,
-        })
+        checked.tail = tail;
+        Ok(checked)
     }
 
     /// Applies a frame [`Self::check_into`] accepted (`rows`: the frame

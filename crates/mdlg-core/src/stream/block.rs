@@ -171,17 +171,27 @@ impl Block {
             if usize::from(b.n) > r + 1 {
                 b.kb = rd.bits(3)? as u8;
             }
-            for i in 0..usize::from(b.n) {
+            let n = usize::from(b.n);
+            let mut i = 0;
+            while i < n {
                 let k = b.order(r, i);
-                // A code of at most 32 bits is below 2³², in range.
-                if !coefs && rd.skip_short_eg(k) {
-                    continue;
+                if !coefs {
+                    // The codes of this order in one run; a code of at most
+                    // 32 bits is below 2³², in range.
+                    let run = if i <= r { (r + 1).min(n) } else { n };
+                    i += rd.skip_eg_run(k, run - i);
+                    if i == run {
+                        continue;
+                    }
+                    // A code longer than 32 bits (or past the end): read
+                    // below, with its errors.
                 }
                 let z = rd.signed_eg(k)?;
                 if z.unsigned_abs() > MAX_COEF_MAGNITUDE as u64 {
                     return Err(StreamError::CoefficientRange);
                 }
                 b.z[i] = z;
+                i += 1;
             }
         }
         Ok(())
