@@ -362,6 +362,19 @@ impl<'a> Fitter<'a> {
     fn end_targets(&self, q: &[f64], iv: &Interval, hold: &Segment) -> [f64; 2] {
         let (lo, hi, dur) = (iv.lo, iv.hi, iv.dur);
         let r = self.cfg.cont.order();
+        if r >= 1 && hi == self.t.len() && hi >= 4 && self.window_hi == hi {
+            // The trajectory's last sample: one-sided second-order
+            // differences there. The centred ones at the sample before it
+            // miss the end velocity by about a·h, which the pull then
+            // forces onto the fit: a whole lap's high-degree segment
+            // stalled 1.5× over tol that way.
+            let k = hi - 1;
+            let h = self.t[k] - self.t[k - 1];
+            let v = (3.0 * q[k] - 4.0 * q[k - 1] + q[k - 2]) / (2.0 * h);
+            let a = (2.0 * q[k] - 5.0 * q[k - 1] + 4.0 * q[k - 2] - q[k - 3]) / (h * h);
+            let (_, dq, ddq) = hold.eval_tau(1.0);
+            return [v * dur - dq, a * dur * dur - ddq];
+        }
         let k = if hi < self.window_hi {
             hi.wrapping_sub(1)
         } else {
@@ -841,6 +854,45 @@ mod tests {
             let seg = block_segment(&cfg, &c.block, None, None, (iv.t0, iv.dur), iv.start);
             assert_eq!(seg, c.seg);
         }
+    }
+
+    #[test]
+    fn a_lap_that_ends_in_motion_is_one_block_to_its_last_sample() {
+        // Three harmonics over an 8 s lap, cut mid-motion at both ends: one
+        // high-degree block passes to the trajectory's last sample. With
+        // the end velocity taken at the sample before the last (off by
+        // a·h) the end pull held the fit over tol whatever the degree.
+        let w = core::f64::consts::TAU / 8.0;
+        let f = |t: f64| {
+            0.6 * (w * t + 0.3).sin()
+                + 0.2 * (2.0 * w * t + 1.1).sin()
+                + 0.05 * (3.0 * w * t + 2.0).sin()
+        };
+        let df = |t: f64| {
+            0.6 * w * (w * t + 0.3).cos()
+                + 0.4 * w * (2.0 * w * t + 1.1).cos()
+                + 0.15 * w * (3.0 * w * t + 2.0).cos()
+        };
+        let traj = sampled(8001, 1, |_, t| f(t));
+        let p = EncoderParams {
+            tol: 1e-5,
+            max_bubbles: crate::poly::MAX_BUBBLES,
+            max_ticks: 16_384,
+            ..EncoderParams::DEFAULT
+        };
+        let cfg = validate(&traj, &p).unwrap();
+        let (t, q) = (traj.times(), traj.joint(0));
+        let mut fit = Fitter::new(cfg, &p, t, Pool::default());
+        fit.window_hi = t.len();
+        let start = State {
+            p: q[0],
+            v: df(0.0),
+            a: 0.0,
+        };
+        let iv = interval(t, 0, t.len(), start);
+        let c = fit.best_block(q, iv).expect("one block passes");
+        let e = rebuilt_error(&cfg, &c, t, q, iv);
+        assert!(e <= p.tol, "rebuilt error {e}");
     }
 
     #[test]
