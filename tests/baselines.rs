@@ -43,3 +43,47 @@ fn mdlg_needs_at_most_half_the_bits_of_the_best_baseline() {
         );
     }
 }
+
+/// The planner classes issue 17 names (`assets/weak/`, from Ruckig, TOPP-RA
+/// and sums of sinusoids; `tools/weak_classes.py`), class by class: MDLg's
+/// wire bits against the best baseline's. Smooth laps and TOPP-RA paths
+/// need at most half at 1e-4 and 1e-5 rad, Ruckig's S-curves at 1e-4;
+/// the S-curves at 1e-5 are not there yet (0.58–0.61 when this was
+/// written) and are held to where they are, 0.62.
+#[test]
+fn each_weak_class_against_the_best_baseline() {
+    let dir = concat!(env!("CARGO_MANIFEST_DIR"), "/assets/weak");
+    let mut worst = std::collections::BTreeMap::<(String, String), f64>::new();
+    for entry in std::fs::read_dir(dir).unwrap() {
+        let path = entry.unwrap().path();
+        if path.extension().is_none_or(|x| x != "csv") {
+            continue;
+        }
+        let name = path.file_stem().unwrap().to_str().unwrap().to_string();
+        let class = name.rsplit_once('_').unwrap().0.to_string();
+        let traj = mdlg_core::read_csv_file(&path).unwrap();
+        for tol in [1e-4, 1e-5] {
+            let figs = compare(&traj, tol).unwrap();
+            assert_eq!(figs[0].method, "mdlg");
+            assert!(figs[0].max_err_rad <= tol, "{name} at {tol}");
+            let best = figs[2..].iter().map(|f| f.wire_bits).min().unwrap();
+            let ratio = figs[0].wire_bits as f64 / best as f64;
+            let w = worst
+                .entry((class.clone(), format!("{tol:e}")))
+                .or_insert(0.0);
+            *w = w.max(ratio);
+        }
+    }
+    assert_eq!(worst.len(), 6, "three classes at two tolerances: {worst:?}");
+    for ((class, tol), ratio) in &worst {
+        let limit = if class == "ruckig_scurve" && tol == "1e-5" {
+            0.62
+        } else {
+            0.5
+        };
+        assert!(
+            *ratio <= limit,
+            "{class} at {tol}: {ratio:.3} of the best baseline's wire bits (limit {limit})"
+        );
+    }
+}

@@ -13,7 +13,8 @@ use crate::linalg::cholesky_solve;
 use crate::poly::{Law, Segment, State, MAX_BUBBLES, MAX_COEFS};
 use crate::poly32::Prepared;
 use crate::stream::{
-    block_segment, Block, LearnedAtoms, StreamConfig, MAX_GOLOMB, MAX_STEP_EXP, MAX_WARP,
+    block_segment, decay_shift, Block, LearnedAtoms, StreamConfig, MAX_DECAY, MAX_STEP_EXP,
+    MAX_WARP,
 };
 use alloc::vec::Vec;
 
@@ -679,7 +680,6 @@ fn quantise_and_check(
 ) -> Option<Choice> {
     let (cfg, tol) = (rules.cfg, rules.tol);
     let (h, n, pred, law) = (fit.h, fit.n, fit.pred, fit.shape.law);
-    let r = cfg.cont.order();
     // Rounding bound of the pre-check below against the joint's own
     // arithmetic: far above a few ulp of every term involved.
     let qmax = samples
@@ -693,6 +693,7 @@ fn quantise_and_check(
             s,
             k: 0,
             kb: 0,
+            kd: 0,
             z: [0; MAX_COEFS],
             atoms: fit.atoms,
             // A predicted block's warp is its predictors'.
@@ -751,7 +752,7 @@ fn quantise_and_check(
         if !ok {
             continue;
         }
-        set_orders(&mut blk, r);
+        set_orders(&mut blk, cfg);
         return Some(Choice {
             block: blk,
             bits: blk.bit_len_in(cfg, law.is_some() || pred.is_some()) + u32::from(pred.is_some()),
@@ -780,30 +781,42 @@ pub(super) fn add_prediction(seg: &mut Segment, ps: &Segment) {
     seg.n = seg.n.max(n);
 }
 
-/// Sets a block's Golomb orders to those that code its coefficients in
-/// the fewest bits.
-pub(super) fn set_orders(blk: &mut Block, r: usize) {
+/// Sets the block's Golomb orders to the ones that code its coefficients
+/// in the fewest bits: `k` for the end-point terms, and for the bubbles
+/// `kb` (and, in a wide stream, the decay `kd`).
+pub(super) fn set_orders(blk: &mut Block, cfg: &StreamConfig) {
+    let r = cfg.cont.order();
     let n = usize::from(blk.n);
-    let group = |range: core::ops::Range<usize>, kmax: u8| {
-        (0..=kmax)
-            .map(|k| {
-                let b: u32 = blk.z[range.clone()]
-                    .iter()
-                    .map(|&z| signed_eg_len(z, u32::from(k)))
-                    .sum();
-                (k, b)
-            })
-            .min_by_key(|&(_, b)| b)
-            .map_or(0, |(k, _)| k)
-    };
-    let k = group(0..(r + 1).min(n), 15);
-    let kb = if n > r + 1 {
-        group(r + 1..n, MAX_GOLOMB)
-    } else {
-        0
-    };
-    blk.k = k;
-    blk.kb = kb;
+    let ends = &blk.z[..(r + 1).min(n)];
+    blk.k = (0..=15u8)
+        .min_by_key(|&k| {
+            ends.iter()
+                .map(|&z| signed_eg_len(z, u32::from(k)))
+                .sum::<u32>()
+        })
+        .unwrap_or(0);
+    blk.kb = 0;
+    blk.kd = 0;
+    if n <= r + 1 {
+        return;
+    }
+    let bubbles = &blk.z[r + 1..n];
+    let decays = if cfg.wide { MAX_DECAY } else { 0 };
+    let mut best = (u32::MAX, 0, 0);
+    for kd in 0..=decays {
+        for kb in 0..=cfg.max_bubble_order() {
+            let bits: u32 = bubbles
+                .iter()
+                .enumerate()
+                .map(|(m, &z)| signed_eg_len(z, u32::from(kb).saturating_sub(decay_shift(kd, m))))
+                .sum();
+            if bits < best.0 {
+                best = (bits, kb, kd);
+            }
+        }
+    }
+    blk.kb = best.1;
+    blk.kd = best.2;
 }
 
 #[cfg(test)]
@@ -811,6 +824,7 @@ mod tests {
     use super::super::params::validate;
     use super::super::test_util::{move_, sampled};
     use super::*;
+    use crate::stream::MAX_GOLOMB;
 
     /// The block's segment, rebuilt from the block alone as a joint does,
     /// evaluated at the interval's samples: the largest error.
@@ -967,12 +981,41 @@ mod tests {
             z,
             ..Block::default()
         };
-        set_orders(&mut blk, 1);
+        set_orders(&mut blk, &cfg);
         let best = blk.bit_len(&cfg);
         for k in 0..=15 {
             for kb in 0..=MAX_GOLOMB {
                 let other = Block { k, kb, ..blk };
                 assert!(other.bit_len(&cfg) >= best, "k {k} kb {kb}");
+            }
+        }
+        // Wide: a 4-bit order and a decay, each of the 256 codings no
+        // shorter; on fast-falling bubbles the decay pays.
+        let wide = StreamConfig { wide: true, ..cfg };
+        let mut z = [0i64; MAX_COEFS];
+        z[..12].copy_from_slice(&[
+            9000, -12000, 60000, -30000, 9000, -4000, 1500, -600, 200, -90, 30, 9,
+        ]);
+        let mut blk = Block {
+            n: 12,
+            s: 0,
+            z,
+            ..Block::default()
+        };
+        set_orders(&mut blk, &wide);
+        let best = blk.bit_len(&wide);
+        assert!(
+            blk.kd > 0 && blk.kb > MAX_GOLOMB,
+            "kb {} kd {}",
+            blk.kb,
+            blk.kd
+        );
+        for k in 0..=15 {
+            for kb in 0..=crate::stream::MAX_WIDE_GOLOMB {
+                for kd in 0..=MAX_DECAY {
+                    let other = Block { k, kb, kd, ..blk };
+                    assert!(other.bit_len(&wide) >= best, "k {k} kb {kb} kd {kd}");
+                }
             }
         }
     }

@@ -365,14 +365,35 @@ fn run_with(
         e.start.config.laws = false;
     }
     // No block has more bubbles than a narrow stream allows: narrow (a
-    // block with the most is one bit shorter).
+    // block with the most is one bit shorter, and a block with bubbles
+    // three shorter for its orders) where no row grows with narrow orders
+    // (one 3-bit order for the bubbles).
     let narrow = crate::stream::NARROW_BUBBLES + e.start.config.cont.order() + 1;
-    if !e
-        .rows
-        .iter()
-        .any(|r| r.blocks.iter().any(|b| usize::from(b.n) > narrow))
+    if e.start.config.wide
+        && !e
+            .rows
+            .iter()
+            .any(|r| r.blocks.iter().any(|b| usize::from(b.n) > narrow))
     {
-        e.start.config.wide = false;
+        let wide = e.start.config;
+        let cfg = crate::stream::StreamConfig {
+            wide: false,
+            ..wide
+        };
+        let mut rows = e.rows.clone();
+        for row in &mut rows {
+            for b in row.blocks.iter_mut().filter(|b| b.n > 0) {
+                fit::set_orders(b, &cfg);
+            }
+        }
+        if rows
+            .iter()
+            .zip(&e.rows)
+            .all(|(n, w)| n.bit_len(&cfg) <= w.bit_len(&wide))
+        {
+            e.rows = rows;
+            e.start.config.wide = false;
+        }
     }
     // No block was predicted: no predictors (and no prediction bits).
     if !e.rows.iter().any(|r| r.blocks.iter().any(|b| b.pred)) {

@@ -1,7 +1,7 @@
 //! One joint's block in a row: shape, step, Golomb orders, flags and the
 //! quantised coefficients ([`Block`]).
 
-use super::{StreamConfig, StreamError, MAX_ATOMS, MAX_COEF_MAGNITUDE, MAX_STEP_EXP};
+use super::{StreamConfig, StreamError, MAX_ATOMS, MAX_COEF_MAGNITUDE, MAX_DECAY, MAX_STEP_EXP};
 use crate::bits::{BitCounter, BitError, BitReader, BitSink};
 use crate::poly::{Continuity, MAX_COEFS};
 
@@ -19,8 +19,15 @@ pub struct Block {
     pub s: u8,
     /// Exp-Golomb order of the end-point coefficients, 0 ..= 15.
     pub k: u8,
-    /// Exp-Golomb order of the bubble coefficients, 0 ..= [`MAX_GOLOMB`](crate::stream::MAX_GOLOMB).
+    /// Exp-Golomb order of the first bubble coefficient, 0 ..=
+    /// [`StreamConfig::max_bubble_order`].
     pub kb: u8,
+    /// How the bubble coefficients' order falls with their index m (0 for
+    /// the first bubble), 0 ..= [`MAX_DECAY`]: order `kb − ⌊m·d⌋` (at
+    /// least 0) with d = 0, ¼, ½, 1 ([`decay_shift`]). Only in wide streams,
+    /// where a smooth lap's coefficients fall by orders of magnitude along
+    /// the block; 0 elsewhere.
+    pub kd: u8,
     /// Coefficients in steps.
     pub z: [i64; MAX_COEFS],
     /// The terms after the end-point ones are learned atoms (one per atom,
@@ -41,7 +48,26 @@ impl Block {
     /// Order of the exp-Golomb code of coefficient `i` for continuity `r`.
     #[inline]
     pub fn order(&self, r: usize, i: usize) -> u32 {
-        u32::from(if i <= r { self.k } else { self.kb })
+        if i <= r {
+            u32::from(self.k)
+        } else {
+            u32::from(self.kb).saturating_sub(decay_shift(self.kd, i - r - 1))
+        }
+    }
+
+    /// The first coefficient after `i` whose order differs from `i`'s
+    /// (`n` if none): a run that one order codes.
+    #[inline]
+    fn order_run_end(&self, r: usize, i: usize) -> usize {
+        let n = usize::from(self.n);
+        if i <= r {
+            return (r + 1).min(n);
+        }
+        let k = self.order(r, i);
+        if self.kd == 0 || k == 0 {
+            return n;
+        }
+        (i + 1..n).find(|&j| self.order(r, j) != k).unwrap_or(n)
     }
 
     fn shape_code(&self, cont: Continuity) -> u8 {
@@ -60,7 +86,7 @@ impl Block {
         if self.n > 0 {
             bits += u32::from(self.s) + u32::from(self.s < MAX_STEP_EXP) + 4;
             if usize::from(self.n) > cont.order() + 1 {
-                bits += 3;
+                bits += if cfg.wide { 6 } else { 3 };
             }
         }
         bits
@@ -108,7 +134,12 @@ impl Block {
             }
             w.bits(u64::from(self.k), 4)?;
             if usize::from(self.n) > r + 1 {
-                w.bits(u64::from(self.kb), 3)?;
+                if cfg.wide {
+                    w.bits(u64::from(self.kb), 4)?;
+                    w.bits(u64::from(self.kd.min(MAX_DECAY)), 2)?;
+                } else {
+                    w.bits(u64::from(self.kb), 3)?;
+                }
             }
             for (i, &z) in self.z[..usize::from(self.n)].iter().enumerate() {
                 w.signed_eg(z, self.order(r, i))?;
@@ -150,6 +181,7 @@ impl Block {
         b.s = 0;
         b.k = 0;
         b.kb = 0;
+        b.kd = 0;
         b.atoms = false;
         b.warp = 0;
         b.pred = false;
@@ -169,7 +201,12 @@ impl Block {
             b.s = rd.unary(u32::from(MAX_STEP_EXP))? as u8;
             b.k = rd.bits(4)? as u8;
             if usize::from(b.n) > r + 1 {
-                b.kb = rd.bits(3)? as u8;
+                if cfg.wide {
+                    b.kb = rd.bits(4)? as u8;
+                    b.kd = rd.bits(2)? as u8;
+                } else {
+                    b.kb = rd.bits(3)? as u8;
+                }
             }
             let n = usize::from(b.n);
             let mut i = 0;
@@ -178,7 +215,7 @@ impl Block {
                 if !coefs {
                     // The codes of this order in one run; a code of at most
                     // 32 bits is below 2³², in range.
-                    let run = if i <= r { (r + 1).min(n) } else { n };
+                    let run = b.order_run_end(r, i);
                     i += rd.skip_eg_run(k, run - i);
                     if i == run {
                         continue;
@@ -196,6 +233,20 @@ impl Block {
         }
         Ok(())
     }
+}
+
+/// How far the order of bubble `m` (0 for the first) falls below `kb` for
+/// decay code `kd` ([`Block::kd`]): ⌊m·d⌋ with d = 0, ¼, ½, 1.
+#[inline]
+pub fn decay_shift(kd: u8, m: usize) -> u32 {
+    let quarters: usize = match kd {
+        0 => 0,
+        1 => 1,
+        2 => 2,
+        _ => 4,
+    };
+    // m ≤ 20: no overflow.
+    ((m * quarters) >> 2) as u32
 }
 
 /// The 4-bit code of warp `k` (±1 ..= ±8): 0..=6 for −7..=−1, 7..=13 for

@@ -33,8 +33,10 @@ pub struct StreamConfig {
     /// same row ([`Predictors`]).
     pub pred: Predictors,
     /// Blocks may have up to [`MAX_BUBBLES`](crate::poly::MAX_BUBBLES)
-    /// bubbles; `false`: up to [`NARROW_BUBBLES`], and a block with that
-    /// many ends its shape code without a zero (one bit shorter).
+    /// bubbles and code their bubble coefficients with a 4-bit order and a
+    /// decay ([`Block::kd`](crate::stream::Block::kd)); `false`: up to
+    /// [`NARROW_BUBBLES`], a block with that many ends its shape code
+    /// without a zero (one bit shorter), and one 3-bit order.
     pub wide: bool,
 }
 
@@ -42,6 +44,17 @@ pub struct StreamConfig {
 pub const NARROW_BUBBLES: usize = 12;
 
 impl StreamConfig {
+    /// Largest exp-Golomb order of a block's bubble coefficients:
+    /// [`MAX_GOLOMB`](crate::stream::MAX_GOLOMB), or
+    /// [`MAX_WIDE_GOLOMB`](crate::stream::MAX_WIDE_GOLOMB) in a wide stream.
+    pub fn max_bubble_order(&self) -> u8 {
+        if self.wide {
+            super::MAX_WIDE_GOLOMB
+        } else {
+            super::MAX_GOLOMB
+        }
+    }
+
     /// Largest shape code `u` of a block (one end-point term set plus
     /// `u − 1` bubbles).
     pub fn max_shape(&self) -> u8 {

@@ -39,8 +39,16 @@ pub const MAX_JOINTS: usize = 8;
 /// Largest step exponent `s` (step = Q·2^−s).
 pub const MAX_STEP_EXP: u8 = 7;
 
-/// Largest exp-Golomb order of a block's coefficients.
+/// Largest exp-Golomb order of a block's bubble coefficients in a stream
+/// without [`StreamConfig::wide`].
 pub const MAX_GOLOMB: u8 = 7;
+
+/// Largest exp-Golomb order of a block's bubble coefficients in a wide
+/// stream (a smooth lap's long segments: bubbles of 2¹⁴–2¹⁷ steps).
+pub const MAX_WIDE_GOLOMB: u8 = 15;
+
+/// Largest decay code of a block's bubble orders ([`Block::kd`]).
+pub const MAX_DECAY: u8 = 3;
 
 /// Largest row duration \[ticks\].
 pub const MAX_ROW_TICKS: u32 = 1 << 20;
@@ -122,7 +130,7 @@ mod start;
 mod tests;
 
 pub use atoms::{LearnedAtoms, ATOM_BUBBLES, MAX_ATOMS, SETUP_LEARNED_ATOMS};
-pub use block::{Block, MAX_WARP};
+pub use block::{decay_shift, Block, MAX_WARP};
 pub use config::{pow2, span_order, Predictors, StreamConfig, NARROW_BUBBLES};
 pub use decode::{block_segment, predict, usable_atoms, JointDecoder, StreamDecoder};
 pub use law::law_len;

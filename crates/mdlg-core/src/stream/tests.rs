@@ -65,6 +65,55 @@ fn warps_round_trip_and_cost_what_bit_len_says() {
     assert_eq!(seg.warp, 0.0);
 }
 
+/// In a wide stream a block with bubbles codes a 4-bit order and a 2-bit
+/// decay (three bits more than a narrow one), every order and decay
+/// round-trips, and the orders fall as `decay_shift` says; a check that
+/// skips the coefficients lands where a full read does.
+#[test]
+fn wide_blocks_round_trip_with_their_orders_and_decay() {
+    let narrow = cfg(1);
+    let wide = StreamConfig {
+        wide: true,
+        ..narrow
+    };
+    assert_eq!(decay_shift(0, 20), 0);
+    assert_eq!(decay_shift(1, 7), 1);
+    assert_eq!(decay_shift(2, 7), 3);
+    assert_eq!(decay_shift(3, 7), 7);
+    let mut b = Block {
+        n: 12,
+        s: 0,
+        k: 9,
+        kb: 3,
+        ..Block::default()
+    };
+    b.z[..12].copy_from_slice(&[
+        700, -300, 40_000, -90_000, 25_000, 9_000, -4_000, 1_500, -600, 200, -90, 30,
+    ]);
+    assert_eq!(b.bit_len(&wide), b.bit_len(&narrow) + 3);
+    for kb in 0..=MAX_WIDE_GOLOMB {
+        for kd in 0..=MAX_DECAY {
+            let blk = Block { kb, kd, ..b };
+            assert_eq!(blk.order(1, 2), u32::from(kb));
+            assert_eq!(
+                blk.order(1, 11),
+                u32::from(kb).saturating_sub(decay_shift(kd, 9))
+            );
+            let mut buf = [0u8; 128];
+            let mut w = BitWriter::new(&mut buf);
+            blk.write(&wide, false, &mut w).unwrap();
+            let bits = w.position();
+            assert_eq!(bits as u32, blk.bit_len(&wide));
+            let mut rd = BitReader::with_bits(&buf, bits);
+            assert_eq!(Block::read(&wide, false, &mut rd).unwrap(), blk);
+            let mut rd = BitReader::with_bits(&buf, bits);
+            let mut skipped = Block::default();
+            Block::read_into(&wide, false, &mut rd, &mut skipped, false).unwrap();
+            assert_eq!(rd.position(), bits, "kb {kb} kd {kd}");
+        }
+    }
+}
+
 /// A row with a time law round-trips, costs what `bit_len` says (its
 /// blocks spend no warp bit), and the decoder builds segments on the
 /// law; a law out of range, or in a C2 stream, is a typed error.

@@ -256,7 +256,7 @@ impl Session {
                         ..Block::default()
                     };
                 }
-                set_orders(&mut b, r);
+                set_orders(&mut b, &self.cfg);
                 let seg = seg_of(&b);
                 if within(&seg) {
                     let bits = b.bit_len_in(&self.cfg, p.is_some());
