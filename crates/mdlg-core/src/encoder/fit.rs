@@ -81,6 +81,9 @@ pub(super) struct Fitter<'a> {
     t: &'a [f64],
     /// One past the last sample of the current look-ahead window.
     pub window_hi: usize,
+    /// `t` is the whole trajectory (not the samples an online encoder has
+    /// received so far): its last sample is the trajectory's end.
+    pub complete: bool,
     scratch: Scratch,
     atoms: Option<LearnedAtoms>,
     designs: Vec<Design>,
@@ -157,6 +160,7 @@ impl<'a> Fitter<'a> {
             pull_growth: p.end_pull_growth,
             t,
             window_hi: 0,
+            complete: true,
             scratch: pool.scratch,
             atoms: p.atoms,
             designs: Vec::new(),
@@ -363,7 +367,7 @@ impl<'a> Fitter<'a> {
     fn end_targets(&self, q: &[f64], iv: &Interval, hold: &Segment) -> [f64; 2] {
         let (lo, hi, dur) = (iv.lo, iv.hi, iv.dur);
         let r = self.cfg.cont.order();
-        if r >= 1 && hi == self.t.len() && hi >= 4 && self.window_hi == hi {
+        if r >= 1 && self.complete && hi == self.t.len() && hi >= 4 && self.window_hi == hi {
             // The trajectory's last sample: one-sided second-order
             // differences there. The centred ones at the sample before it
             // miss the end velocity by about a·h, which the pull then

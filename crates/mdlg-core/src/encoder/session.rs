@@ -342,6 +342,9 @@ impl Session {
         // the online encoder (which sees no further) finds the same ones.
         let win_hi = self.end_sample(s.t, tick + max_len);
         fitter.window_hi = win_hi;
+        // An online encoder before `finish` has a prefix of the samples
+        // (its end unknown): the last one it has is no trajectory end.
+        fitter.complete = self.end_tick != u64::MAX;
         if self.p.effort == Effort::Fast {
             let (row, ends) = self.fast_row(fitter, s, max_len)?;
             self.last_len = u64::from(row.ticks[self.first_member(&row)]);
