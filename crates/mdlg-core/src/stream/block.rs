@@ -210,29 +210,42 @@ impl Block {
             }
             let n = usize::from(b.n);
             let mut i = 0;
+            // Run by run of one order (the end-point terms, then the
+            // bubbles: one run, or one per order a decay steps through).
             while i < n {
                 let k = b.order(r, i);
+                let run = b.order_run_end(r, i);
                 if !coefs {
-                    // The codes of this order in one run; a code of at most
-                    // 32 bits is below 2³², in range.
-                    let run = b.order_run_end(r, i);
+                    // Skipped; a code of at most 32 bits is below 2³², in
+                    // range.
                     i += rd.skip_eg_run(k, run - i);
                     if i == run {
                         continue;
                     }
                     // A code longer than 32 bits (or past the end): read
-                    // below, with its errors.
+                    // it, with its errors.
+                    b.z[i] = coefficient(rd, k)?;
+                    i += 1;
+                    continue;
                 }
-                let z = rd.signed_eg(k)?;
-                if z.unsigned_abs() > MAX_COEF_MAGNITUDE as u64 {
-                    return Err(StreamError::CoefficientRange);
+                for z in &mut b.z[i..run] {
+                    *z = coefficient(rd, k)?;
                 }
-                b.z[i] = z;
-                i += 1;
+                i = run;
             }
         }
         Ok(())
     }
+}
+
+/// One coefficient of order `k`, in range.
+#[inline]
+fn coefficient(rd: &mut BitReader<'_>, k: u32) -> Result<i64, StreamError> {
+    let z = rd.signed_eg(k)?;
+    if z.unsigned_abs() > MAX_COEF_MAGNITUDE as u64 {
+        return Err(StreamError::CoefficientRange);
+    }
+    Ok(z)
 }
 
 /// How far the order of bubble `m` (0 for the first) falls below `kb` for
