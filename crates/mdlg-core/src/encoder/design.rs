@@ -86,16 +86,16 @@ impl Design {
         let (warp, law) = (shape.warp_a(), shape.law);
         self.warp = warp;
         self.law = law;
-        self.tau.clear();
+        let m = t.len();
+        emptied(&mut self.tau, m);
         self.tau.extend(t.iter().map(|&x| (x - t0) / dur));
         let d32 = dur as f32;
-        self.tau32.clear();
+        emptied(&mut self.tau32, m);
         self.tau32
             .extend(t.iter().map(|&x| crate::poly32::tau(x - t0, d32)));
-        self.basis.clear();
-        self.leg.clear();
+        emptied(&mut self.basis, m);
+        emptied(&mut self.leg, m);
         self.cols = 0;
-        let m = self.tau.len();
         // No pull under a time law: the end velocity is the path slope
         // times the law's end speed, which may be nearly 0 (a move that
         // brakes), and pulling it would distort the whole fit.
@@ -181,6 +181,18 @@ impl Design {
             }
             self.have += 1;
         }
+    }
+}
+
+/// Empties `v` with room for `m` items: a buffer too small is replaced,
+/// not grown (growing an empty buffer reallocates, and the allocator copies
+/// all of its old contents; that copying was a tenth of the full search's
+/// instructions).
+fn emptied<T>(v: &mut Vec<T>, m: usize) {
+    if v.capacity() < m {
+        *v = Vec::with_capacity(m);
+    } else {
+        v.clear();
     }
 }
 

@@ -16,6 +16,7 @@ use crate::stream::{
     block_segment, decay_shift, Block, LearnedAtoms, StreamConfig, MAX_DECAY, MAX_STEP_EXP,
     MAX_WARP,
 };
+use alloc::boxed::Box;
 use alloc::vec::Vec;
 
 /// Bits a warped block must save over the unwarped one to be taken.
@@ -86,9 +87,9 @@ pub(super) struct Fitter<'a> {
     pub complete: bool,
     scratch: Scratch,
     atoms: Option<LearnedAtoms>,
-    designs: Vec<Design>,
+    designs: Vec<Box<Design>>,
     /// Emptied designs whose buffers are reused.
-    spare: Vec<Design>,
+    spare: Vec<Box<Design>>,
     index: alloc::collections::BTreeMap<DesignKey, usize>,
     design_rows: usize,
     /// [`Effort::Fast`]: take the first passing number of terms.
@@ -106,13 +107,13 @@ pub(super) struct Fitter<'a> {
 /// interval it ever held, so without a bound the pool grows with the
 /// trajectory (the encoder's memory did: 574 MB for a 60 s file, 291 MB
 /// for 10 s).
-fn trim_spare(spare: &mut Vec<Design>) {
+fn trim_spare(spare: &mut Vec<Box<Design>>) {
     let budget = 2 * DESIGN_ROWS;
-    let mut total: usize = spare.iter().map(Design::rows_capacity).sum();
+    let mut total: usize = spare.iter().map(|d| d.rows_capacity()).sum();
     if total <= budget {
         return;
     }
-    spare.sort_by_key(Design::rows_capacity);
+    spare.sort_by_key(|d| d.rows_capacity());
     while total > budget {
         match spare.pop() {
             Some(d) => total -= d.rows_capacity(),
@@ -136,7 +137,7 @@ struct DesignKey {
 /// Buffers a fitter leaves to the next one (the encoder makes one per row).
 #[derive(Default)]
 pub(super) struct Pool {
-    designs: Vec<Design>,
+    designs: Vec<Box<Design>>,
     scratch: Scratch,
 }
 
