@@ -269,30 +269,33 @@ impl Prepared {
             // Legendre values and x-derivatives, two back and one back.
             let (mut p0, mut d0, mut s0) = (1.0f32, 0.0f32, 0.0f32);
             let (mut p1, mut d1, mut s1) = (x, 1.0f32, 0.0f32);
-            for (m, &c) in self.c[r + 1..n].iter().enumerate() {
-                let (pm, dm, sm) = match m {
-                    0 => (p0, d0, s0),
-                    1 => (p1, d1, s1),
-                    _ => {
-                        let k = m - 1;
-                        let (a, b) = LEGENDRE_AB[k];
-                        let p2 = a * x * p1 - b * p0;
-                        let (mut d2, mut s2) = (0.0, 0.0);
-                        if DERIV {
-                            let odd = (2 * k + 1) as f32;
-                            d2 = d0 + odd * p1;
-                            s2 = s0 + odd * d1;
-                        }
-                        (p0, d0, s0, p1, d1, s1) = (p1, d1, s1, p2, d2, s2);
-                        (p1, d1, s1)
-                    }
-                };
+            // One bubble's terms (the same operations for every m).
+            let mut add = |c: f32, pm: f32, dm: f32, sm: f32| {
                 q += c * (w * pm);
                 if DERIV {
                     let (ld, ls) = (2.0 * dm, 4.0 * sm);
                     dq += c * (dw * pm + w * ld);
                     ddq += c * (ddw * pm + 2.0 * dw * ld + w * ls);
                 }
+            };
+            let bubbles = &self.c[r + 1..n];
+            // P₀ and P₁, then the recurrence from P₂ on (no per-term
+            // branch on m).
+            add(bubbles[0], p0, d0, s0);
+            if let Some(&c) = bubbles.get(1) {
+                add(c, p1, d1, s1);
+            }
+            for (k, &c) in bubbles.iter().enumerate().skip(2).map(|(m, c)| (m - 1, c)) {
+                let (a, b) = LEGENDRE_AB[k];
+                let p2 = a * x * p1 - b * p0;
+                let (mut d2, mut s2) = (0.0, 0.0);
+                if DERIV {
+                    let odd = (2 * k + 1) as f32;
+                    d2 = d0 + odd * p1;
+                    s2 = s0 + odd * d1;
+                }
+                (p0, d0, s0, p1, d1, s1) = (p1, d1, s1, p2, d2, s2);
+                add(c, p1, d1, s1);
             }
         }
         if DERIV {
