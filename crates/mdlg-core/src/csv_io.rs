@@ -89,13 +89,15 @@ pub enum CsvError {
 
 /// Reads a trajectory CSV (see the module docs for the format).
 pub fn read_csv<R: Read>(reader: R) -> Result<Trajectory, CsvError> {
+    // One byte record reused for every line, and the fields trimmed here:
+    // csv's own trimming and string records allocated twice per line, which
+    // was a quarter of `mdlg encode --effort fast` on a generated file
+    // (callgrind).
     let mut rdr = csv::ReaderBuilder::new()
         .has_headers(false)
         .flexible(true)
-        .trim(csv::Trim::All)
         .comment(Some(b'#'))
         .from_reader(reader);
-    let mut records = rdr.records();
     let malformed = |e: csv::Error| {
         let line = e.position().map(|p| p.line()).unwrap_or(0);
         match e.into_kind() {
@@ -106,12 +108,14 @@ pub fn read_csv<R: Read>(reader: R) -> Result<Trajectory, CsvError> {
             },
         }
     };
-    let header = match records.next() {
-        None => return Err(CsvError::MissingHeader),
-        Some(r) => r.map_err(malformed)?,
-    };
-    let width = header.len();
-    for (i, name) in header.iter().enumerate() {
+    let mut rec = csv::ByteRecord::new();
+    if !rdr.read_byte_record(&mut rec).map_err(malformed)? {
+        return Err(CsvError::MissingHeader);
+    }
+    let width = rec.len();
+    let line = rec.position().map_or(0, |p| p.line());
+    for (i, name) in rec.iter().enumerate() {
+        let name = field_text(name, line, i)?;
         let expected = if i == 0 {
             String::from("t")
         } else {
@@ -130,9 +134,8 @@ pub fn read_csv<R: Read>(reader: R) -> Result<Trajectory, CsvError> {
     }
     let mut t = Vec::new();
     let mut q: Vec<Vec<f64>> = (1..width).map(|_| Vec::new()).collect();
-    for rec in records {
-        let rec = rec.map_err(malformed)?;
-        let line = rec.position().map(|p| p.line()).unwrap_or(0);
+    while rdr.read_byte_record(&mut rec).map_err(malformed)? {
+        let line = rec.position().map_or(0, |p| p.line());
         if rec.len() != width {
             return Err(CsvError::ColumnCount {
                 line,
@@ -141,6 +144,7 @@ pub fn read_csv<R: Read>(reader: R) -> Result<Trajectory, CsvError> {
             });
         }
         for (c, field) in rec.iter().enumerate() {
+            let field = field_text(field, line, c)?;
             let v: f64 = field.parse().map_err(|_| CsvError::NotANumber {
                 line,
                 column: c + 1,
@@ -176,6 +180,18 @@ pub fn read_csv<R: Read>(reader: R) -> Result<Trajectory, CsvError> {
             message: std::format!("{other}"),
         },
     })
+}
+
+/// A field as text without surrounding whitespace; bytes that are not
+/// UTF-8 are a malformed line.
+fn field_text(field: &[u8], line: u64, column: usize) -> Result<&str, CsvError> {
+    match core::str::from_utf8(field) {
+        Ok(s) => Ok(s.trim()),
+        Err(e) => Err(CsvError::Malformed {
+            line,
+            message: std::format!("column {}: not UTF-8 ({e})", column + 1),
+        }),
+    }
 }
 
 /// Reads a trajectory CSV file.

@@ -13,6 +13,10 @@ fn reads_a_well_formed_file() {
     assert_eq!(tr.joints(), 2);
     assert_eq!(tr.len(), 3);
     assert_eq!(tr.joint(1)[1], 0.21);
+    // Whitespace around header names and fields, tabs and CRLF line ends.
+    let tr = read(" t ,\tQ1\r\n0,\t1.5 \r\n0.5, 2\r\n1 ,3\r\n").unwrap();
+    assert_eq!(tr.times(), &[0.0, 0.5, 1.0]);
+    assert_eq!(tr.joint(0), &[1.5, 2.0, 3.0]);
 }
 
 #[test]
@@ -68,6 +72,12 @@ fn each_malformation_has_its_error() {
         Err(CsvError::TooFewSamples { found: 2 })
     ));
     assert!(read("t,q1\n0,0\n\u{0}\u{ff}").is_err());
+    // Bytes that are not UTF-8 in a field: a malformed line, named.
+    let bytes: &[u8] = b"t,q1\n0,0\n1,\xff\xfe\n2,0\n";
+    assert!(matches!(
+        read_csv(bytes),
+        Err(CsvError::Malformed { line: 3, .. })
+    ));
 }
 
 #[test]
