@@ -61,6 +61,7 @@ fn arb_stream() -> impl Strategy<Value = (StartRecord, Vec<Row>)> {
                 laws: false,
                 pred: Default::default(),
                 wide: false,
+                profiles: false,
             };
             let mut p0 = [0i64; MAX_JOINTS];
             for (j, p) in p0.iter_mut().enumerate().take(usize::from(joints)) {
@@ -238,6 +239,7 @@ fn ramp_stream() -> (StartRecord, Vec<Row>) {
         laws: false,
         pred: Default::default(),
         wide: false,
+        profiles: false,
     };
     // Hermite C1 end-point terms: position change and end velocity (scaled).
     let q = cfg.unit();

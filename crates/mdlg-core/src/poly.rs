@@ -264,6 +264,89 @@ pub struct Segment {
     /// A trapezoidal time law ([`Law`]) the polynomial runs on instead (then
     /// `warp` is 0).
     pub law: Option<Law>,
+    /// A jerk profile instead of the polynomial: then `n`, `c`, `warp` and
+    /// `law` are unused (0, zero, 0, `None`).
+    pub profile: Option<JerkProfile>,
+}
+
+/// Most phases of a [`JerkProfile`].
+pub const MAX_PHASES: usize = 12;
+/// Phase boundaries of a [`JerkProfile`] are in 1/`PHASE_UNIT` of a tick.
+pub const PHASE_UNIT: u32 = 1024;
+
+/// A segment made of phases of constant jerk: `+J`, `0` or `−J`, each
+/// starting at a multiple of 1/[`PHASE_UNIT`] tick, from the inherited
+/// position, velocity and acceleration. It is what a jerk-limited planner
+/// (Ruckig, a drive's S-curve generator) emits: each joint exactly
+/// piecewise cubic with one jerk magnitude, its switches between samples.
+/// A polynomial on the tick grid can follow such a switch only with many
+/// terms; a profile places it to a thousandth of a tick with a handful of
+/// bits. Evaluated as [`crate::poly32`] defines (f64 phase states once,
+/// f32 per instant).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct JerkProfile {
+    /// Jerk magnitude `J` \[rad per tick³\], finite and > 0.
+    pub jerk: f32,
+    /// Phases in use, 1 ..= [`MAX_PHASES`].
+    pub n: u8,
+    /// Each phase's jerk: −1, 0 or +1 times `J`.
+    pub dir: [i8; MAX_PHASES],
+    /// Each phase's start from the segment's start, in 1/[`PHASE_UNIT`]
+    /// tick: `start[0] = 0`, increasing, every start below
+    /// `ticks · PHASE_UNIT`; the last phase runs to the segment's end.
+    pub start: [u32; MAX_PHASES],
+    /// The segment's length \[ticks\] (its duration is `ticks` ticks).
+    pub ticks: u32,
+}
+
+impl JerkProfile {
+    /// Each phase's start state relative to the segment's start position,
+    /// in ticks: deviation \[rad\], velocity \[rad/tick\], acceleration
+    /// \[rad/tick²\], from the inherited velocity `v0` and acceleration `a0`
+    /// in the same units; in f64, phase by phase (what a joint computes once
+    /// per segment, [`crate::poly32`]).
+    pub fn phase_states(&self, v0: f64, a0: f64) -> [(f64, f64, f64); MAX_PHASES] {
+        let mut out = [(0.0, 0.0, 0.0); MAX_PHASES];
+        let (mut d, mut v, mut a) = (0.0, v0, a0);
+        let n = usize::from(self.n).min(MAX_PHASES);
+        for k in 0..n {
+            out[k] = (d, v, a);
+            if k + 1 < n {
+                let l = f64::from(self.start[k + 1] - self.start[k]) / f64::from(PHASE_UNIT);
+                let j = f64::from(self.dir[k]) * f64::from(self.jerk);
+                d += l * (v + l * (0.5 * a + l * (j / 6.0)));
+                v += l * (a + 0.5 * l * j);
+                a += l * j;
+            }
+        }
+        out
+    }
+
+    /// The phase at `x` ticks from the segment's start (the first for
+    /// `x` < 0) and `x` from that phase's start, in f32 as a joint computes
+    /// it.
+    #[inline]
+    pub fn phase_at(&self, x: f32) -> (usize, f32) {
+        let n = usize::from(self.n).clamp(1, MAX_PHASES);
+        let mut k = 0;
+        while k + 1 < n && self.start[k + 1] as f32 / PHASE_UNIT as f32 <= x {
+            k += 1;
+        }
+        (k, x - self.start[k] as f32 / PHASE_UNIT as f32)
+    }
+
+    /// Whether the fields satisfy their stated ranges.
+    pub fn is_valid(&self) -> bool {
+        let n = usize::from(self.n);
+        (1..=MAX_PHASES).contains(&n)
+            && self.jerk.is_finite()
+            && self.jerk > 0.0
+            && self.ticks > 0
+            && self.start[0] == 0
+            && self.start[..n].windows(2).all(|w| w[0] < w[1])
+            && u64::from(self.start[n - 1]) < u64::from(self.ticks) * u64::from(PHASE_UNIT)
+            && self.dir[..n].iter().all(|d| (-1..=1).contains(d))
+    }
 }
 
 /// Units of a [`Law`]'s knots: fractions of the segment in 1/4096.
@@ -422,6 +505,7 @@ impl Segment {
             c: [0.0; MAX_COEFS],
             warp: 0.0,
             law: None,
+            profile: None,
         }
     }
 
@@ -456,6 +540,24 @@ impl Segment {
     /// evaluation against. Not what a joint plays (that is [`Self::eval_tau`]).
     pub fn eval_tau_f64(&self, tau: f64) -> (f64, f64, f64) {
         let t = self.dur;
+        if let Some(pr) = &self.profile {
+            // Exact phase arithmetic in ticks, then per τ.
+            let n = f64::from(pr.ticks);
+            let tick = t / n;
+            let st = pr.phase_states(self.start.v * tick, self.start.a * tick * tick);
+            let x = tau * n;
+            let mut k = 0;
+            while k + 1 < usize::from(pr.n) && f64::from(pr.start[k + 1]) / f64::from(PHASE_UNIT) <= x {
+                k += 1;
+            }
+            let y = x - f64::from(pr.start[k]) / f64::from(PHASE_UNIT);
+            let (d, v, a) = st[k];
+            let j = f64::from(pr.dir[k]) * f64::from(pr.jerk);
+            let q = d + y * (v + y * (0.5 * a + y * (j / 6.0)));
+            let dq = v + y * (a + 0.5 * y * j);
+            let ddq = a + y * j;
+            return (self.start.p + q, dq * n, ddq * n * n);
+        }
         let v0 = self.start.v * t;
         let a0 = self.start.a * t * t;
         if let Some(law) = &self.law {
@@ -521,6 +623,9 @@ impl Segment {
 
     /// The position of [`Self::eval_tau_f64`], by fewer operations.
     pub fn pos_tau_f64(&self, tau: f64) -> f64 {
+        if self.profile.is_some() {
+            return self.eval_tau_f64(tau).0;
+        }
         let t = self.dur;
         let v0 = self.start.v * t;
         let a0 = self.start.a * t * t;

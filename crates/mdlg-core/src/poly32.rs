@@ -37,7 +37,9 @@
 //! the inherited ones and `H₀` is exactly 0 and `H₀(1) = 1` exactly in f32
 //! too, and the next segment starts from the `p₀ + D(1)` this code returns.
 
-use crate::poly::{Law, Segment, State, LAW_KNOT_UNIT, LAW_SPEED_UNIT, MAX_COEFS};
+use crate::poly::{
+    JerkProfile, Law, Segment, State, LAW_KNOT_UNIT, LAW_SPEED_UNIT, MAX_COEFS, MAX_PHASES,
+};
 
 /// The normalised time a joint evaluates `elapsed` seconds into a segment
 /// of duration `dur32` (`T` rounded to f32): `elapsed` rounded to f32 over
@@ -174,6 +176,64 @@ pub struct Prepared {
     r: u8,
     n: u8,
     c: [f32; MAX_COEFS],
+    /// A jerk profile's phases instead of the polynomial.
+    phases: Option<Phases32>,
+}
+
+/// A [`JerkProfile`] ready for f32 evaluation: per phase its start
+/// \[ticks\] and start state (relative to `p₀`, in ticks), from
+/// [`JerkProfile::phase_states`] rounded to f32 once.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Phases32 {
+    profile: JerkProfile,
+    ticks: f32,
+    d: [f32; MAX_PHASES],
+    v: [f32; MAX_PHASES],
+    /// Acceleration / 2.
+    a2: [f32; MAX_PHASES],
+    /// Jerk / 6.
+    j6: [f32; MAX_PHASES],
+}
+
+impl Phases32 {
+    fn new(pr: &JerkProfile, seg: &Segment) -> Self {
+        let n = f64::from(pr.ticks);
+        let tick = seg.dur / n;
+        let st = pr.phase_states(seg.start.v * tick, seg.start.a * tick * tick);
+        let mut p = Self {
+            profile: *pr,
+            ticks: pr.ticks as f32,
+            d: [0.0; MAX_PHASES],
+            v: [0.0; MAX_PHASES],
+            a2: [0.0; MAX_PHASES],
+            j6: [0.0; MAX_PHASES],
+        };
+        let jerk = f64::from(pr.jerk);
+        for (k, &(d, v, a)) in st.iter().enumerate().take(usize::from(pr.n)) {
+            p.d[k] = d as f32;
+            p.v[k] = v as f32;
+            p.a2[k] = (0.5 * a) as f32;
+            p.j6[k] = (f64::from(pr.dir[k]) * jerk / 6.0) as f32;
+        }
+        p
+    }
+
+    /// `D` and its τ-derivatives at τ: the phase at `x = τ·ticks`, then
+    /// `D = d + y(v + y(a/2 + y·j/6))` with `y` ticks into it.
+    #[inline]
+    fn dev<const DERIV: bool>(&self, tau: f32) -> (f32, f32, f32) {
+        let x = tau * self.ticks;
+        let (k, y) = self.profile.phase_at(x);
+        let (v, a2, j6) = (self.v[k], self.a2[k], self.j6[k]);
+        let q = self.d[k] + y * (v + y * (a2 + y * j6));
+        if !DERIV {
+            return (q, 0.0, 0.0);
+        }
+        let dq = v + y * (2.0 * a2 + y * (3.0 * j6));
+        let ddq = 2.0 * a2 + y * (6.0 * j6);
+        let n = self.ticks;
+        (q, dq * n, ddq * n * n)
+    }
 }
 
 impl Prepared {
@@ -226,6 +286,7 @@ impl Prepared {
             r: r as u8,
             n: n as u8,
             c,
+            phases: seg.profile.as_ref().map(|pr| Phases32::new(pr, seg)),
         }
     }
 
@@ -247,6 +308,9 @@ impl Prepared {
     /// position alone, by the same operations).
     #[inline]
     fn dev<const DERIV: bool>(&self, tau: f32) -> (f32, f32, f32) {
+        if let Some(ph) = &self.phases {
+            return ph.dev::<DERIV>(tau);
+        }
         let (u, du, ddu) = self.u(tau);
         let (r, n) = (usize::from(self.r), usize::from(self.n));
         let mut q = u * (self.vu + 0.5 * self.au * u);
@@ -345,6 +409,22 @@ impl Prepared {
     /// segment's exact polynomial (see the module docs).
     pub fn rounding_bound(&self) -> f64 {
         const EPS32: f64 = 1.0 / 16_777_216.0; // 2⁻²⁴: f32's unit roundoff is half of it
+        if let Some(ph) = &self.phases {
+            // Each phase: its rounded start state and terms, summed by
+            // Horner over up to `ticks` ticks (and τ·ticks rounded).
+            let n = f64::from(ph.ticks);
+            let mut worst = 0.0f64;
+            for k in 0..usize::from(ph.profile.n) {
+                let (d, v) = (f64::from(ph.d[k]), f64::from(ph.v[k]));
+                let (a2, j6) = (f64::from(ph.a2[k]), f64::from(ph.j6[k]));
+                let abs = crate::math::abs;
+                let (v, a2, j6) = (abs(v), abs(a2), abs(j6));
+                let terms = abs(d) + n * (v + n * (a2 + n * j6));
+                let slope = v + n * (2.0 * a2 + n * 3.0 * j6);
+                worst = worst.max(terms + slope * n);
+            }
+            return 8.0 * EPS32 * worst + 4.0 * f64::EPSILON * crate::math::abs(self.p0);
+        }
         let (vu, au) = (f64::from(self.vu), f64::from(self.au));
         let r = usize::from(self.r);
         let n = usize::from(self.n);

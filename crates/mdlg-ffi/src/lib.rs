@@ -52,7 +52,7 @@ use mdlg_wire::FdFrame;
 pub const MDLG_QUEUE: usize = 16;
 
 /// 64-bit words of an [`MdlgJoint`].
-pub const MDLG_JOINT_WORDS: usize = 1268;
+pub const MDLG_JOINT_WORDS: usize = 1478;
 
 /// Bytes of an [`MdlgJoint`] (the interpreter and its queue; checked at
 /// compile time on every target).
@@ -88,6 +88,7 @@ struct State {
 const MAGIC: u32 = 0x4D44_4C47; // "MDLG"
 
 const _: () = assert!(core::mem::size_of::<State>() <= MDLG_JOINT_SIZE);
+
 const _: () = assert!(core::mem::align_of::<State>() <= MDLG_JOINT_ALIGN);
 const _: () = assert!(core::mem::align_of::<MdlgJoint>() >= MDLG_JOINT_ALIGN);
 const _: () = assert!(core::mem::size_of::<MdlgJoint>() == MDLG_JOINT_SIZE);
@@ -710,6 +711,10 @@ pub const MDLG_MAX_COEFS: usize = 23;
 
 const _: () = assert!(MDLG_MAX_COEFS == mdlg_core::poly::MAX_COEFS);
 
+/// Most phases of a jerk-profile segment ([`MdlgSegment::has_profile`]).
+pub const MDLG_MAX_PHASES: usize = 12;
+const _: () = assert!(MDLG_MAX_PHASES == mdlg_core::poly::MAX_PHASES);
+
 /// A segment-stream decoder for a drive that runs its own loop: segment
 /// frames in, this joint's segments out ([`MdlgSegment`], evaluated with
 /// [`mdlg_segment_eval`]); the drive handles control, time and stops
@@ -771,6 +776,21 @@ pub struct MdlgSegment {
     pub law_s0: u16,
     /// Law: end speed \[1/16384 of cruise\].
     pub law_s1: u16,
+    /// The segment is a jerk profile (the `jerk` and `phase_` fields; then
+    /// `n` is 0): phases of jerk `phase_dir[i] · jerk` from
+    /// `phase_start[i]` (1/1024 tick from the segment's start) to the next
+    /// start, the last to the end, over `ticks` ticks.
+    pub has_profile: bool,
+    /// Profile: phases in use, 1 ..= [`MDLG_MAX_PHASES`].
+    pub phases: u8,
+    /// Profile: each phase's jerk direction, −1, 0 or +1.
+    pub phase_dir: [i8; MDLG_MAX_PHASES],
+    /// Profile: the jerk magnitude \[rad per tick³\].
+    pub jerk: f32,
+    /// Profile: the segment's length \[ticks\].
+    pub ticks: u32,
+    /// Profile: each phase's start \[1/1024 tick\].
+    pub phase_start: [u32; MDLG_MAX_PHASES],
 }
 
 fn segment_out(s: &mdlg_core::poly::Segment) -> MdlgSegment {
@@ -795,6 +815,12 @@ fn segment_out(s: &mdlg_core::poly::Segment) -> MdlgSegment {
         law_te: law.te,
         law_s0: law.s0,
         law_s1: law.s1,
+        has_profile: s.profile.is_some(),
+        phases: s.profile.map_or(0, |p| p.n),
+        phase_dir: s.profile.map_or([0; MDLG_MAX_PHASES], |p| p.dir),
+        jerk: s.profile.map_or(0.0, |p| p.jerk),
+        ticks: s.profile.map_or(0, |p| p.ticks),
+        phase_start: s.profile.map_or([0; MDLG_MAX_PHASES], |p| p.start),
     }
 }
 
@@ -806,7 +832,15 @@ fn segment_in(m: &MdlgSegment) -> Option<mdlg_core::poly::Segment> {
         s0: m.law_s0,
         s1: m.law_s1,
     });
+    let profile = m.has_profile.then_some(mdlg_core::poly::JerkProfile {
+        jerk: m.jerk,
+        n: m.phases,
+        dir: m.phase_dir,
+        start: m.phase_start,
+        ticks: m.ticks,
+    });
     let ok = usize::from(m.n) <= MDLG_MAX_COEFS
+        && profile.is_none_or(|p| p.is_valid())
         && m.dur.is_finite()
         && m.dur > 0.0
         && m.t0.is_finite()
@@ -825,6 +859,7 @@ fn segment_in(m: &MdlgSegment) -> Option<mdlg_core::poly::Segment> {
         c: m.c,
         warp: m.warp,
         law,
+        profile,
     })
 }
 

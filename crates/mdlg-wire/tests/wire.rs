@@ -245,6 +245,7 @@ fn stream_of(n_rows: usize) -> (mdlg_core::stream::StartRecord, Vec<mdlg_core::s
         laws: false,
         pred: Default::default(),
         wide: false,
+        profiles: false,
     };
     let start = StartRecord {
         config: cfg,

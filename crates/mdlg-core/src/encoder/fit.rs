@@ -704,6 +704,7 @@ fn quantise_and_check(
             // A predicted block's warp is its predictors'.
             warp: if pred.is_some() { 0 } else { fit.shape.warp },
             pred: pred.is_some(),
+            profile: None,
         };
         let mut in_range = true;
         for i in 0..n {
@@ -977,6 +978,7 @@ mod tests {
             laws: false,
             pred: crate::stream::Predictors::default(),
             wide: false,
+            profiles: false,
         };
         let mut z = [0i64; MAX_COEFS];
         z[..6].copy_from_slice(&[900, -1200, 30, -7, 2, 1]);

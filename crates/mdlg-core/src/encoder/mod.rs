@@ -55,6 +55,7 @@ mod lawfit;
 mod online;
 mod params;
 mod predictors;
+mod profile;
 mod search;
 mod session;
 
@@ -199,7 +200,21 @@ pub fn encode(traj: &Trajectory, p: &EncoderParams) -> Result<Encoded, EncodeErr
     }
     let variants = variants(traj, p)?;
     let results: Vec<_> = variants.iter().map(|&v| run_variant(traj, p, v)).collect();
-    pick(results)
+    with_profile(traj, p, pick(results))
+}
+
+/// `best`, or the jerk-profile stream ([`profile`]) where there is one
+/// and it is shorter.
+fn with_profile(
+    traj: &Trajectory,
+    p: &EncoderParams,
+    best: Result<Encoded, EncodeError>,
+) -> Result<Encoded, EncodeError> {
+    match (profile::encode(traj, p), best) {
+        (Some(e), Ok(b)) if e.bits() < b.bits() => Ok(e),
+        (Some(e), Err(_)) => Ok(e),
+        (_, best) => best,
+    }
 }
 
 /// [`encode`] with its searches run on up to `threads` threads (std): the
@@ -240,7 +255,7 @@ pub fn encode_parallel(
             .collect()
     });
     done.sort_by_key(|(i, _)| *i);
-    pick(done.into_iter().map(|(_, r)| r).collect())
+    with_profile(traj, p, pick(done.into_iter().map(|(_, r)| r).collect()))
 }
 
 /// `p` with [`EncoderParams::smooth_segments`] applied: the long-segment

@@ -60,6 +60,12 @@ pub struct EncoderParams {
     /// phases such segments cost more (`mdlg gen ptp` at 1e-5: 23 % more
     /// wire bits with them always on). Default true.
     pub smooth_segments: bool,
+    /// Where every joint is exactly piecewise cubic with one jerk
+    /// magnitude (a jerk-limited planner's S-curves), also code the
+    /// trajectory as jerk profiles ([`crate::poly::JerkProfile`]: per
+    /// phase a direction and a length to 1/1024 tick) and keep that
+    /// stream where it is shorter (full search only). Default true.
+    pub jerk_profiles: bool,
 }
 
 /// Default [`EncoderParams::max_bubbles`]: more bubbles per segment cost
@@ -142,6 +148,7 @@ impl EncoderParams {
         predict: true,
         start_velocity: true,
         smooth_segments: true,
+            jerk_profiles: true,
     };
 }
 
@@ -235,5 +242,6 @@ pub(super) fn validate(traj: &Trajectory, p: &EncoderParams) -> Result<StreamCon
             Predictors::default()
         },
         wide: p.max_bubbles > crate::stream::NARROW_BUBBLES,
+        profiles: false,
     })
 }

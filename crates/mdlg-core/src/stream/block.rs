@@ -3,7 +3,7 @@
 
 use super::{StreamConfig, StreamError, MAX_ATOMS, MAX_COEF_MAGNITUDE, MAX_DECAY, MAX_STEP_EXP};
 use crate::bits::{BitCounter, BitError, BitReader, BitSink};
-use crate::poly::{Continuity, MAX_COEFS};
+use crate::poly::{Continuity, MAX_COEFS, MAX_PHASES, PHASE_UNIT};
 
 /// Largest |warp step| of a block: warps are `k/8`, |k| ≤ 8.
 pub const MAX_WARP: i8 = 8;
@@ -42,7 +42,110 @@ pub struct Block {
     /// earlier joints ([`Predictors`](crate::stream::Predictors)); then no warp field (the
     /// predictors' warp or law applies), and `n` may be 0.
     pub pred: bool,
+    /// A jerk profile instead of coefficients (streams with
+    /// [`StreamConfig::profiles`], blocks not predicted); then every other
+    /// field is 0.
+    pub profile: Option<ProfileBlock>,
 }
+
+/// A jerk-profile block's fields ([`crate::poly::JerkProfile`] is the
+/// segment it describes): the jerk magnitude, and per phase its jerk
+/// direction and (but for the last, which runs to the segment's end) its
+/// length.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct ProfileBlock {
+    /// `J` as IEEE f32 bits \[rad per tick³\], finite and > 0; `None`:
+    /// the J of this joint's previous profile block.
+    pub jerk: Option<u32>,
+    /// Phases, 1 ..= [`MAX_PHASES`].
+    pub n: u8,
+    /// Each phase's jerk direction: −1, 0 or +1.
+    pub dir: [i8; MAX_PHASES],
+    /// The lengths of phases `0 .. n − 1` in 1/[`PHASE_UNIT`] tick, ≥ 1;
+    /// their sum is below the segment's span.
+    pub len: [u32; MAX_PHASES],
+    /// Exp-Golomb order of `len − 1`, 0 ..= 15.
+    pub k: u8,
+}
+
+impl ProfileBlock {
+    /// Sum of the coded phase lengths \[1/[`PHASE_UNIT`] tick\].
+    pub fn coded_len(&self) -> u64 {
+        let n = usize::from(self.n).clamp(1, MAX_PHASES);
+        self.len[..n - 1].iter().map(|&l| u64::from(l)).sum()
+    }
+
+    /// Whether the block fits a segment of `ticks` ticks.
+    pub fn fits(&self, ticks: u32) -> bool {
+        let n = usize::from(self.n);
+        (1..=MAX_PHASES).contains(&n)
+            && self.len[..n - 1].iter().all(|&l| l >= 1)
+            && self.coded_len() < u64::from(ticks) * u64::from(PHASE_UNIT)
+            && self.dir[..n].iter().all(|d| (-1..=1).contains(d))
+            && self.jerk.is_none_or(|b| {
+                let j = f32::from_bits(b);
+                j.is_finite() && j > 0.0
+            })
+    }
+
+    fn write(&self, w: &mut impl BitSink) -> Result<(), BitError> {
+        w.bit(self.jerk.is_none())?;
+        if let Some(b) = self.jerk {
+            w.bits(u64::from(b), 32)?;
+        }
+        let n = usize::from(self.n).clamp(1, MAX_PHASES);
+        w.eg(n as u64 - 1, PHASE_COUNT_K)?;
+        w.bits(u64::from(self.k.min(15)), 4)?;
+        for i in 0..n {
+            match self.dir[i] {
+                0 => w.bit(false)?,
+                d => {
+                    w.bit(true)?;
+                    w.bit(d < 0)?;
+                }
+            }
+            if i + 1 < n {
+                w.eg(u64::from(self.len[i].max(1) - 1), u32::from(self.k))?;
+            }
+        }
+        Ok(())
+    }
+
+    fn read(rd: &mut BitReader<'_>) -> Result<Self, StreamError> {
+        let mut p = ProfileBlock::default();
+        if !rd.bit()? {
+            p.jerk = Some(rd.bits(32)? as u32);
+        }
+        let n = rd.eg(PHASE_COUNT_K)? + 1;
+        if n > MAX_PHASES as u64 {
+            return Err(StreamError::BadProfile);
+        }
+        p.n = n as u8;
+        p.k = rd.bits(4)? as u8;
+        for i in 0..n as usize {
+            p.dir[i] = if rd.bit()? {
+                if rd.bit()? {
+                    -1
+                } else {
+                    1
+                }
+            } else {
+                0
+            };
+            if i + 1 < n as usize {
+                let l = rd.eg(u32::from(p.k))?;
+                if l >= u64::from(u32::MAX) {
+                    return Err(StreamError::BadProfile);
+                }
+                p.len[i] = l as u32 + 1;
+            }
+        }
+        Ok(p)
+    }
+}
+
+/// Exp-Golomb order of a profile block's phase count − 1.
+const PHASE_COUNT_K: u32 = 2;
 
 impl Block {
     /// Order of the exp-Golomb code of coefficient `i` for continuity `r`.
@@ -111,6 +214,12 @@ impl Block {
         law: bool,
         w: &mut impl BitSink,
     ) -> Result<(), BitError> {
+        if cfg.profiles && !law {
+            w.bit(self.profile.is_some())?;
+            if let Some(p) = &self.profile {
+                return p.write(w);
+            }
+        }
         let cont = cfg.cont;
         let r = cont.order();
         let code = self.shape_code(cont);
@@ -173,6 +282,19 @@ impl Block {
     ) -> Result<(), StreamError> {
         let cont = cfg.cont;
         let r = cont.order();
+        b.profile = None;
+        if cfg.profiles && !law && rd.bit()? {
+            b.n = 0;
+            b.s = 0;
+            b.k = 0;
+            b.kb = 0;
+            b.kd = 0;
+            b.atoms = false;
+            b.warp = 0;
+            b.pred = false;
+            b.profile = Some(ProfileBlock::read(rd)?);
+            return Ok(());
+        }
         let code = rd.unary(u32::from(cfg.max_shape()))? as u8;
         // Every field but the coefficients past `n`, which nothing reads
         // (a fresh block has them zero: `Row::read`); clearing all fifteen

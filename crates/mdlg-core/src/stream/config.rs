@@ -38,6 +38,10 @@ pub struct StreamConfig {
     /// [`NARROW_BUBBLES`], a block with that many ends its shape code
     /// without a zero (one bit shorter), and one 3-bit order.
     pub wide: bool,
+    /// Blocks may be jerk profiles ([`Block::profile`](crate::stream::Block::profile)):
+    /// each block not predicted starts with one bit saying whether it is
+    /// one. Only under C2 (the start record's continuity code 3).
+    pub profiles: bool,
 }
 
 /// Most bubbles of a block in a stream without [`StreamConfig::wide`].

@@ -4,10 +4,55 @@
 
 use super::config::scaled;
 use super::{
-    member_iter, Block, LearnedAtoms, Predictors, Row, Schedule, StartRecord, StreamConfig,
-    StreamError, MAX_COEF_MAGNITUDE, MAX_JOINTS, MAX_STEP_EXP, MAX_WARP,
+    member_iter, Block, LearnedAtoms, Predictors, ProfileBlock, Row, Schedule, StartRecord,
+    StreamConfig, StreamError, MAX_COEF_MAGNITUDE, MAX_JOINTS, MAX_STEP_EXP, MAX_WARP,
 };
-use crate::poly::{Law, Segment, State, MAX_COEFS};
+use crate::poly::{JerkProfile, Law, Segment, State, MAX_COEFS, MAX_PHASES};
+
+/// The segment a jerk-profile block describes over `ticks` ticks from the
+/// joint's current state: its own `J`, or `prev`, the `J` of the joint's
+/// previous profile block.
+pub fn profile_segment(
+    cfg: &StreamConfig,
+    pb: &ProfileBlock,
+    prev: Option<f32>,
+    ticks: u32,
+    (t0, dur): (f64, f64),
+    start: State,
+) -> Result<Segment, StreamError> {
+    let jerk = match pb.jerk {
+        Some(b) => f32::from_bits(b),
+        None => prev.ok_or(StreamError::NoJerk)?,
+    };
+    if !pb.fits(ticks) || !(jerk.is_finite() && jerk > 0.0) {
+        return Err(StreamError::BadProfile);
+    }
+    let mut pr = JerkProfile {
+        jerk,
+        n: pb.n,
+        dir: pb.dir,
+        start: [0; MAX_PHASES],
+        ticks,
+    };
+    let mut at = 0u32;
+    for i in 1..usize::from(pb.n) {
+        // Below ticks · PHASE_UNIT ≤ 2³⁰ (`fits`).
+        at += pb.len[i - 1];
+        pr.start[i] = at;
+    }
+    let mut seg = Segment::hold(t0, dur, start, cfg.cont);
+    seg.profile = Some(pr);
+    Ok(seg)
+}
+
+/// The `J` a member's profile block runs on, given the joint's last.
+fn next_jerk(b: &Block, last: Option<f32>) -> Result<Option<f32>, StreamError> {
+    match b.profile {
+        None => Ok(last),
+        Some(ProfileBlock { jerk: Some(bits), .. }) => Ok(Some(f32::from_bits(bits))),
+        Some(_) => last.map(Some).ok_or(StreamError::NoJerk),
+    }
+}
 
 /// Builds the segment a block describes, from the joint's current state.
 /// An atom block's terms are expanded into bubble coefficients with
@@ -153,6 +198,8 @@ fn tick_time(cfg: Option<&StreamConfig>, t0: f64, tick: u64) -> f64 {
 pub struct StreamDecoder {
     cfg: Option<StreamConfig>,
     state: [State; MAX_JOINTS],
+    /// Each joint's last profile jerk (streams with profiles).
+    jerk: [Option<f32>; MAX_JOINTS],
     sched: Schedule,
     t0: f64,
 }
@@ -163,6 +210,7 @@ impl StreamDecoder {
         Self {
             cfg: None,
             state: [State::default(); MAX_JOINTS],
+            jerk: [None; MAX_JOINTS],
             sched: Schedule::default(),
             t0,
         }
@@ -179,6 +227,7 @@ impl StreamDecoder {
         for (j, st) in self.state.iter_mut().enumerate() {
             *st = s.state(j);
         }
+        self.jerk = [None; MAX_JOINTS];
         self.sched = Schedule::new(s.config.joints);
     }
 
@@ -229,9 +278,33 @@ impl StreamDecoder {
             });
         }
         let atoms = row_atoms(&cfg, &self.sched, row, atoms)?;
+        // Every member's profile and jerk checked before any joint moves
+        // on: a refused row changes nothing.
+        let mut jerk = self.jerk;
+        for j in member_iter(row.members, cfg.joints) {
+            let b = &row.blocks[j];
+            if b.profile.is_some_and(|p| !cfg.profiles || !p.fits(row.ticks[j])) {
+                return Err(StreamError::BadProfile);
+            }
+            jerk[j] = next_jerk(b, jerk[j])?;
+        }
         for j in member_iter(row.members, cfg.joints) {
             let a = self.sched.end(j);
             let (t0, t1) = (self.time(a), self.time(a + u64::from(row.ticks[j])));
+            if let Some(pb) = &row.blocks[j].profile {
+                let seg = profile_segment(
+                    &cfg,
+                    pb,
+                    self.jerk[j],
+                    row.ticks[j],
+                    (t0, t1 - t0),
+                    self.state[j],
+                )?;
+                self.jerk[j] = jerk[j];
+                self.state[j] = seg.end_state();
+                out[j] = seg;
+                continue;
+            }
             let mut seg = block_segment(
                 &cfg,
                 &row.blocks[j],
@@ -263,6 +336,8 @@ pub struct JointDecoder {
     cfg: Option<StreamConfig>,
     joint: u8,
     state: State,
+    /// This joint's last profile jerk.
+    jerk: Option<f32>,
     sched: Schedule,
     t0: f64,
     /// `cfg.tick()`, once (two software f64 products fewer per row).
@@ -276,6 +351,7 @@ impl JointDecoder {
             cfg: None,
             joint,
             state: State::default(),
+            jerk: None,
             sched: Schedule::default(),
             t0,
             tick_s: 0.0,
@@ -286,6 +362,7 @@ impl JointDecoder {
     pub fn reset(&mut self, t0: f64) {
         self.cfg = None;
         self.state = State::default();
+        self.jerk = None;
         self.sched = Schedule::default();
         self.t0 = t0;
         self.tick_s = 0.0;
@@ -308,6 +385,7 @@ impl JointDecoder {
         self.cfg = Some(s.config);
         self.tick_s = s.config.tick();
         self.state = s.state(j);
+        self.jerk = None;
         self.sched = Schedule::new(s.config.joints);
         Ok(())
     }
@@ -349,6 +427,17 @@ impl JointDecoder {
                 (t0, self.time(a + u64::from(row.ticks[m])) - t0)
             };
             let (t0, dur) = span(j);
+            if let Some(pb) = &row.blocks[j].profile {
+                if !cfg.profiles {
+                    return Err(StreamError::BadProfile);
+                }
+                let seg =
+                    profile_segment(&cfg, pb, self.jerk, row.ticks[j], (t0, dur), self.state)?;
+                self.jerk = next_jerk(&row.blocks[j], self.jerk)?;
+                self.state = seg.end_state();
+                self.sched.advance(row);
+                return Ok(Some(seg));
+            }
             let mut seg = Segment::hold(t0, dur, self.state, cfg.cont);
             let mut z = [0i64; MAX_COEFS];
             let predicted = row.blocks[j].pred && row.predictable(&cfg, j);

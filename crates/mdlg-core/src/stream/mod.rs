@@ -117,6 +117,16 @@ pub enum StreamError {
     /// A malformed predictor table in the start record.
     #[error("malformed joint predictors")]
     BadPredictor,
+    /// A jerk-profile block out of range: more than
+    /// [`MAX_PHASES`](crate::poly::MAX_PHASES) phases, phases longer than
+    /// its segment, a jerk that is not finite and positive, or a profile in
+    /// a stream without them.
+    #[error("jerk profile out of range")]
+    BadProfile,
+    /// A jerk-profile block reuses the joint's previous jerk, and the joint
+    /// has had no profile block.
+    #[error("jerk profile refers to a previous jerk the joint never had")]
+    NoJerk,
 }
 
 mod atoms;
@@ -130,9 +140,11 @@ mod start;
 mod tests;
 
 pub use atoms::{LearnedAtoms, ATOM_BUBBLES, MAX_ATOMS, SETUP_LEARNED_ATOMS};
-pub use block::{decay_shift, Block, MAX_WARP};
+pub use block::{decay_shift, Block, ProfileBlock, MAX_WARP};
 pub use config::{pow2, span_order, Predictors, StreamConfig, NARROW_BUBBLES};
-pub use decode::{block_segment, predict, usable_atoms, JointDecoder, StreamDecoder};
+pub use decode::{
+    block_segment, predict, profile_segment, usable_atoms, JointDecoder, StreamDecoder,
+};
 pub use law::law_len;
 pub use row::{member_iter, span_len, Row, Schedule};
 pub use start::{StartRecord, VELOCITY_SHIFT};

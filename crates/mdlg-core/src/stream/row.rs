@@ -147,6 +147,9 @@ impl Row {
             let pred = row.predictable(cfg, j) && r.bit()?;
             Block::read_into(cfg, law || pred, r, &mut row.blocks[j], coefs >> j & 1 == 1)?;
             row.blocks[j].pred = pred;
+            if row.blocks[j].profile.is_some_and(|p| !p.fits(t)) {
+                return Err(StreamError::BadProfile);
+            }
             prev = Some(t);
         }
         Ok(())

@@ -70,7 +70,9 @@ impl StartRecord {
     /// Appends the record to `w`.
     pub fn write(&self, w: &mut impl BitSink) -> Result<(), BitError> {
         let c = &self.config;
-        w.bits(c.cont.order() as u64, 2)?;
+        // Code 3: C2 with jerk profiles.
+        let code = if c.profiles { 3 } else { c.cont.order() as u64 };
+        w.bits(code, 2)?;
         w.bits(u64::from(c.joints - 1), 3)?;
         w.bits((i64::from(c.exp) + 64) as u64, 7)?;
         w.eg(u64::from(c.tick_us - 1), TICK_US_K)?;
@@ -100,8 +102,13 @@ impl StartRecord {
 
     /// Reads a start record.
     pub fn read(r: &mut BitReader<'_>) -> Result<Self, StreamError> {
-        let cont = r.bits(2)? as u8;
-        let cont = Continuity::from_order(cont).ok_or(StreamError::BadContinuity(cont))?;
+        let code = r.bits(2)? as u8;
+        let profiles = code == 3;
+        let cont = if profiles {
+            Continuity::C2
+        } else {
+            Continuity::from_order(code).ok_or(StreamError::BadContinuity(code))?
+        };
         let joints = r.bits(3)? as u8 + 1;
         let exp = (r.bits(7)? as i64 - 64) as i8;
         let tick = r.eg(TICK_US_K)? + 1;
@@ -132,6 +139,7 @@ impl StartRecord {
             laws,
             pred,
             wide,
+            profiles,
         };
         let moving = r.bit()?;
         let (mut p0, mut v0) = ([0i64; MAX_JOINTS], [0i64; MAX_JOINTS]);

@@ -18,6 +18,7 @@ fn cfg(joints: u8) -> StreamConfig {
         laws: false,
         pred: Predictors::default(),
         wide: false,
+        profiles: false,
     }
 }
 

@@ -1,0 +1,592 @@
+//! Jerk-profile streams: a trajectory whose every joint is exactly
+//! piecewise cubic with one jerk magnitude — what a jerk-limited planner
+//! (Ruckig, a drive's S-curve generator) emits — coded as the planner built
+//! it: per joint its jerk `J` once, then per phase its direction (+J, 0,
+//! −J) and its length to 1/1024 tick ([`crate::poly::JerkProfile`]).
+//!
+//! A polynomial on the tick grid follows such a trajectory only with a
+//! segment per phase, and the planner's switches fall between samples, so
+//! each segment needs extra terms to bend where the jerk jumps; a profile
+//! places the switch itself.
+//!
+//! **Detection.** Third differences of the samples are the jerk of each
+//! window of four samples; a joint qualifies when every window is `±J`
+//! or 0 within 0.2 % of `J`, but for the few windows a switch falls into.
+//! Each switch is the root of the difference between the cubics on either
+//! side of its windows (a triple root for one switch; two switches closer
+//! than a tick, `−J → 0 → +J`, solve a quadratic), to about 10⁻⁵ tick on
+//! 12-digit data. The detected profile is played back in f64 against the
+//! samples before anything is coded.
+//!
+//! **Coding.** Each joint's timeline is cut into blocks at ticks in its
+//! rests (staggered by joint, so that a row carries one or two joints);
+//! each block starts from the state the joint decoded from the previous
+//! one, so rounding never accumulates: the phase lengths are rounded, then
+//! moved a unit at a time while that lowers the largest error over the
+//! block and the samples after it that its end state runs into. The
+//! stream is then decoded and every sample checked with the joint's
+//! arithmetic, as for every other stream; where any step fails, there is
+//! no profile stream and the other searches' stream stands.
+
+use super::{params::validate, Encoded, EncoderParams};
+use crate::poly::{Continuity, State, MAX_PHASES, PHASE_UNIT};
+use crate::stream::{
+    profile_segment, Block, Predictors, ProfileBlock, Row, Schedule, StartRecord, StreamConfig,
+    MAX_JOINTS, MAX_ROW_BITS,
+};
+use crate::trajectory::Trajectory;
+use alloc::vec::Vec;
+
+/// A window's jerk is a level (−1, 0, +1 times `J`) within this fraction of
+/// `J`.
+const LEVEL_TOL: f64 = 2e-3;
+
+/// Most phases the cuts give a block where a no-jerk phase allows: one
+/// planner move (seven phases and the rest after it); longer blocks
+/// carry more rounding into their later phases.
+const BLOCK_PHASES: usize = 8;
+
+/// Longest plain row (as the other searches).
+const ROW_BITS: u32 = super::search::PLAIN_ROW_BITS;
+
+/// A joint's detected profile: `J` \[rad per tick³\] and its phases as
+/// (start \[ticks from the first sample\], level).
+struct Detected {
+    jerk: f64,
+    phases: Vec<(f64, i8)>,
+}
+
+/// The jerk-profile stream of `traj`, if every joint is one and it passes
+/// the check at every sample; `None` otherwise (and for parameters it does
+/// not serve: the fast search, learned atoms, jittered samples, a start in
+/// motion).
+pub(super) fn encode(traj: &Trajectory, p: &EncoderParams) -> Option<Encoded> {
+    if !p.jerk_profiles || p.atoms.is_some() || traj.len() < 16 {
+        return None;
+    }
+    let base = validate(traj, p).ok()?;
+    let cfg = StreamConfig {
+        cont: Continuity::C2,
+        atoms: None,
+        warps: false,
+        laws: false,
+        pred: Predictors::default(),
+        wide: false,
+        profiles: true,
+        ..base
+    };
+    let t = traj.times();
+    let tick = cfg.tick();
+    // Samples on the tick grid (what the phase arithmetic assumes).
+    if t
+        .iter()
+        .enumerate()
+        .any(|(k, &x)| crate::math::abs(x - t[0] - k as f64 * tick) > 1e-6 * tick)
+    {
+        return None;
+    }
+    let joints = traj.joints();
+    let unit = cfg.unit();
+    let mut p0 = [0i64; MAX_JOINTS];
+    let mut blocks: Vec<Vec<(u32, Block)>> = Vec::with_capacity(joints);
+    for j in 0..joints {
+        let q = traj.joint(j);
+        let Some(det) = detect(q) else { std::eprintln!("PROF detect fail j{j}"); return None; };
+        std::eprintln!("PROF j{j} J {:e} phases {}", det.jerk, det.phases.len());
+        p0[j] = crate::math::round(q[0] / unit) as i64;
+        let start = State {
+            p: p0[j] as f64 * unit,
+            v: 0.0,
+            a: 0.0,
+        };
+        let Some(b) = code_joint(&cfg, &det, q, t[0], start, j, p) else { std::eprintln!("PROF code fail j{j}"); return None; };
+        blocks.push(b);
+    }
+    let start = StartRecord::at_rest(cfg, p0);
+    let Some(rows) = assemble(&cfg, &blocks) else { std::eprintln!("PROF assemble fail"); return None; };
+    let e = Encoded {
+        start,
+        rows,
+        t0: t[0],
+        atoms: None,
+    };
+    // The joint's arithmetic at every sample, as for every stream.
+    let segs = super::segments(&e.start, &e.rows, None, e.t0);
+    for (j, js) in segs.iter().enumerate() {
+        let q = traj.joint(j);
+        let mut i = 0;
+        for (k, &x) in t.iter().enumerate() {
+            while i + 1 < js.len() && x > js[i].t0 + js[i].dur + 1e-9 * tick {
+                i += 1;
+            }
+            let s = js.get(i)?;
+            if !(crate::math::abs(s.pos_at(x) - q[k]) <= p.tol) {
+                std::eprintln!("PROF check fail j{j} k{k} err {:e}", s.pos_at(x) - q[k]);
+                return None;
+            }
+        }
+    }
+    std::eprintln!("PROF ok bits {}", e.bits());
+    Some(e)
+}
+
+/// The cubic through samples `x` at `u0, u0 + 1, u0 + 2, u0 + 3`, as
+/// monomial coefficients in `u`.
+fn cubic(x: [f64; 4], u0: f64) -> [f64; 4] {
+    // Newton's divided differences on unit spacing.
+    let d1 = [x[1] - x[0], x[2] - x[1], x[3] - x[2]];
+    let d2 = [(d1[1] - d1[0]) / 2.0, (d1[2] - d1[1]) / 2.0];
+    let d3 = (d2[1] - d2[0]) / 3.0;
+    // p(u) = x0 + d1₀(u − u0) + d2₀(u − u0)(u − u0 − 1) + d3(u − u0)(u − u0 − 1)(u − u0 − 2)
+    let (a, b, c) = (u0, u0 + 1.0, u0 + 2.0);
+    let mut p = [x[0] - d1[0] * a + d2[0] * a * b - d3 * a * b * c, 0.0, 0.0, 0.0];
+    p[1] = d1[0] - d2[0] * (a + b) + d3 * (a * b + b * c + a * c);
+    p[2] = d2[0] - d3 * (a + b + c);
+    p[3] = d3;
+    p
+}
+
+/// A joint's profile from its samples (see the module docs), `None` if it
+/// is not one.
+fn detect(q: &[f64]) -> Option<Detected> {
+    let n = q.len();
+    let d3: Vec<f64> = (0..n - 3)
+        .map(|i| q[i + 3] - 3.0 * q[i + 2] + 3.0 * q[i + 1] - q[i])
+        .collect();
+    let top = d3.iter().fold(0.0f64, |m, &v| m.max(crate::math::abs(v)));
+    let mag = q.iter().fold(0.0f64, |m, &v| m.max(crate::math::abs(v)));
+    if top <= mag * 1e-13 + 1e-300 {
+        // A joint that never moves: one phase of no jerk.
+        return Some(Detected {
+            jerk: 1.0e-9,
+            phases: alloc::vec![(0.0, 0)],
+        });
+    }
+    let near = |v: f64, l: f64| crate::math::abs(v - l) <= LEVEL_TOL * top;
+    let full: Vec<f64> = d3
+        .iter()
+        .map(|&v| crate::math::abs(v))
+        .filter(|&v| near(v, top))
+        .collect();
+    let jerk = full.iter().sum::<f64>() / full.len() as f64;
+    let tolj = LEVEL_TOL * jerk;
+    let level = |v: f64| -> Option<i8> {
+        [-1i8, 0, 1]
+            .into_iter()
+            .find(|&l| crate::math::abs(v - f64::from(l) * jerk) <= tolj)
+    };
+    let levels: Vec<Option<i8>> = d3.iter().map(|&v| level(v)).collect();
+    let first = levels[0]?;
+    let mut phases = alloc::vec![(0.0, first)];
+    let mut cur = first;
+    let mut i = 1;
+    while i < levels.len() {
+        match levels[i] {
+            Some(l) if l == cur => {
+                i += 1;
+                continue;
+            }
+            // A level change between two clean windows, or windows a
+            // switch falls into.
+            _ => {}
+        }
+        // Transition windows i .. m.
+        let k = i;
+        let mut m = i;
+        while m < levels.len() && levels[m].is_none() {
+            m += 1;
+        }
+        if m >= levels.len() || m + 3 >= n || k < 1 {
+            return None;
+        }
+        let right = levels[m]?;
+        if right == cur {
+            return None;
+        }
+        let w = m - k;
+        let lc = cubic([q[k - 1], q[k], q[k + 1], q[k + 2]], -1.0);
+        let rc = cubic([q[m], q[m + 1], q[m + 2], q[m + 3]], w as f64);
+        let d = [rc[0] - lc[0], rc[1] - lc[1], rc[2] - lc[2], rc[3] - lc[3]];
+        let switches = switches(d, cur, right, jerk, w)?;
+        for (at, l) in switches {
+            let at = at + k as f64;
+            if at <= phases.last().map_or(0.0, |p: &(f64, i8)| p.0) {
+                return None;
+            }
+            phases.push((at, l));
+        }
+        cur = right;
+        i = m;
+    }
+    Some(Detected { jerk, phases })
+}
+
+/// The switches whose cubic difference is `d` (local `u`, the transition
+/// windows at `0 .. w`) from level `l` to `r`: one (a triple root) or two
+/// through a level in between.
+fn switches(d: [f64; 4], l: i8, r: i8, jerk: f64, w: usize) -> Option<Vec<(f64, i8)>> {
+    let lo = -1.0;
+    let hi = w as f64 + 3.0;
+    let fits = |c: f64, want: f64| crate::math::abs(c - want) <= 0.05 * crate::math::abs(want);
+    if w <= 3 {
+        let a = f64::from(r - l) * jerk / 6.0;
+        if !fits(d[3], a) {
+            return None;
+        }
+        let at = -d[2] / (3.0 * d[3]);
+        return (lo..=hi).contains(&at).then(|| alloc::vec![(at, r)]);
+    }
+    // Two switches l → m → r: d = a(u − κ₁)³ + b(u − κ₂)³.
+    let mut best: Option<(f64, Vec<(f64, i8)>)> = None;
+    for m in [-1i8, 0, 1] {
+        if m == l || m == r {
+            continue;
+        }
+        let a = f64::from(m - l) * jerk / 6.0;
+        let b = f64::from(r - m) * jerk / 6.0;
+        let s1 = -d[2] / 3.0;
+        let s2 = d[1] / 3.0;
+        // κ₂ = (s1 − aκ₁)/b; a κ₁² + b κ₂² = s2.
+        let qa = a + a * a / b;
+        let qb = -2.0 * a * s1 / b;
+        let qc = s1 * s1 / b - s2;
+        let disc = qb * qb - 4.0 * qa * qc;
+        if disc < 0.0 || qa == 0.0 {
+            continue;
+        }
+        let sq = crate::math::sqrt(disc);
+        for k1 in [(-qb - sq) / (2.0 * qa), (-qb + sq) / (2.0 * qa)] {
+            let k2 = (s1 - a * k1) / b;
+            if !(lo..=hi).contains(&k1) || !(lo..=hi).contains(&k2) || k2 <= k1 {
+                continue;
+            }
+            let c0 = -(a * k1 * k1 * k1 + b * k2 * k2 * k2);
+            let c3 = a + b;
+            let miss = crate::math::abs(c0 - d[0]) + crate::math::abs(c3 - d[3]);
+            if best.as_ref().is_none_or(|(e, _)| miss < *e) {
+                best = Some((miss, alloc::vec![(k1, m), (k2, r)]));
+            }
+        }
+    }
+    let (miss, s) = best?;
+    (miss <= 1e-3 * jerk).then_some(s)
+}
+
+/// The state after `len` ticks of `level·jerk` from `(v, a)`, deviation
+/// included.
+#[inline]
+fn advance((d, v, a): (f64, f64, f64), j: f64, l: f64) -> (f64, f64, f64) {
+    (
+        d + l * (v + l * (0.5 * a + l * (j / 6.0))),
+        v + l * (a + 0.5 * l * j),
+        a + l * j,
+    )
+}
+
+/// Each joint's blocks: cuts in its rests (see [`cuts`]), each block's
+/// phase lengths fitted from the state the joint decodes.
+fn code_joint(
+    cfg: &StreamConfig,
+    det: &Detected,
+    q: &[f64],
+    t0: f64,
+    start: State,
+    j: usize,
+    p: &EncoderParams,
+) -> Option<Vec<(u32, Block)>> {
+    let last = (q.len() - 1) as u32;
+    let max_span = p.max_ticks.clamp(16, 4096);
+    let cuts = cuts(det, last, j as u32, max_span)?;
+    let jerk32 = det.jerk as f32;
+    let tick = cfg.tick();
+    let mut state = start;
+    let mut out = Vec::with_capacity(cuts.len());
+    let mut a = 0u32;
+    for (bi, &b) in cuts.iter().enumerate() {
+        let pb = fit_block(det, jerk32, q, state, a, b, bi == 0, tick)?;
+        let ticks = b - a;
+        let seg = profile_segment(
+            cfg,
+            &pb,
+            Some(jerk32),
+            ticks,
+            (t0 + f64::from(a) * tick, f64::from(ticks) * tick),
+            state,
+        )
+        .ok()?;
+        state = seg.end_state();
+        out.push((
+            ticks,
+            Block {
+                profile: Some(pb),
+                ..Block::default()
+            },
+        ));
+        a = b;
+    }
+    Some(out)
+}
+
+/// Block ends \[ticks\] for joint `j`: a short first block (every joint is
+/// in the first row), then the middle of each rest (a no-jerk phase of
+/// 16 ticks or more at standstill) plus `j`, so that joints moving together
+/// do not share rows; more cuts where a block would exceed
+/// [`MAX_PHASES`] phases or `max_span` ticks; the last at `last`.
+fn cuts(det: &Detected, last: u32, j: u32, max_span: u32) -> Option<Vec<u32>> {
+    let ph = &det.phases;
+    // The middle of every no-jerk phase of 16 ticks or more (a rest or a
+    // cruise: the state there is smooth), plus j.
+    let mut rests: Vec<u32> = Vec::new();
+    for (i, &(s, l)) in ph.iter().enumerate() {
+        let end = ph.get(i + 1).map_or(f64::from(last), |p| p.0);
+        if l == 0 && end - s >= 16.0 {
+            let mid = crate::math::floor((s + end) / 2.0) as u32 + j;
+            if (mid as f64) < end && mid < last {
+                rests.push(mid);
+            }
+        }
+    }
+    let first = (4 + j).min(last);
+    let mut cuts = alloc::vec![first];
+    let mut a = first;
+    let phases_in = |a: u32, b: u32| {
+        ph.iter()
+            .enumerate()
+            .filter(|&(i, &(s, _))| {
+                let end = ph.get(i + 1).map_or(f64::INFINITY, |p| p.0);
+                end > f64::from(a) && s < f64::from(b)
+            })
+            .count()
+    };
+    while a < last {
+        let mut b = rests
+            .iter()
+            .copied()
+            .filter(|&r| r > a && r - a <= max_span && phases_in(a, r) <= BLOCK_PHASES)
+            .max()
+            .unwrap_or(0);
+        if b == 0 {
+            // No rest in reach: as far as the span and phase limits allow.
+            b = (a + max_span).min(last);
+            while b > a + 1 && phases_in(a, b) > MAX_PHASES {
+                b -= 1;
+            }
+        }
+        if rests.iter().all(|&r| r <= a) || b == 0 {
+            b = b.max((a + max_span).min(last));
+            while b > a + 1 && phases_in(a, b) > MAX_PHASES {
+                b -= 1;
+            }
+        }
+        if b <= a {
+            return None;
+        }
+        cuts.push(b);
+        a = b;
+    }
+    Some(cuts)
+}
+
+/// Block `a .. b`'s phases from `state`: the detected switches inside it
+/// refined by Gauss–Newton (the position is `p₀ + v₀x + a₀x²/2 +
+/// d₀Jx³/6 + Σᵢ ΔJᵢ (x − κᵢ)₊³/6`, linear in nothing but smooth in each
+/// κᵢ) against the block's samples and those after it up to the next
+/// switch (which its end state runs into), rounded to 1/[`PHASE_UNIT`]
+/// tick one at a time with the later ones refitted, then moved a unit at a
+/// time while the largest error falls.
+#[allow(clippy::too_many_arguments)]
+fn fit_block(
+    det: &Detected,
+    jerk32: f32,
+    q: &[f64],
+    state: State,
+    a: u32,
+    b: u32,
+    first: bool,
+    tick: f64,
+) -> Option<ProfileBlock> {
+    let ph = &det.phases;
+    let (af, bf) = (f64::from(a), f64::from(b));
+    // The phase active at a, then the switches inside (a, b).
+    let i0 = ph.iter().rposition(|&(s, _)| s <= af)?;
+    let mut dir = [0i8; MAX_PHASES];
+    let mut kap = [0f64; MAX_PHASES];
+    dir[0] = ph[i0].1;
+    let mut n = 1;
+    for &(s, l) in &ph[i0 + 1..] {
+        if s >= bf {
+            break;
+        }
+        if n == MAX_PHASES {
+            return None;
+        }
+        kap[n] = s - af;
+        dir[n] = l;
+        n += 1;
+    }
+    let unit = f64::from(PHASE_UNIT);
+    let span = bf - af;
+    // The samples the fit answers for: the block's, and those after it up
+    // to the next switch (or 400 ticks), played on its last phase.
+    let next = ph
+        .iter()
+        .map(|p| p.0)
+        .find(|&s| s >= bf)
+        .unwrap_or(f64::INFINITY);
+    let end = (crate::math::floor(next.min(bf + 400.0)) as usize)
+        .min(q.len() - 1)
+        .max(b as usize);
+    let xs = a as usize..=end;
+    let (v0, a0) = (state.v * tick, state.a * tick * tick);
+    let jerk = f64::from(jerk32);
+    let dj: [f64; MAX_PHASES] = core::array::from_fn(|i| {
+        if i == 0 || i >= n {
+            0.0
+        } else {
+            f64::from(dir[i] - dir[i - 1]) * jerk
+        }
+    });
+    let model = |kap: &[f64; MAX_PHASES], x: f64| -> f64 {
+        let mut d = x * (v0 + x * (0.5 * a0 + x * f64::from(dir[0]) * jerk / 6.0));
+        for i in 1..n {
+            let y = x - kap[i];
+            if y > 0.0 {
+                d += dj[i] * y * y * y / 6.0;
+            }
+        }
+        state.p + d
+    };
+    // Gauss–Newton on κ[from..n].
+    let refine = |kap: &mut [f64; MAX_PHASES], from: usize, iters: usize| {
+        let m = n - from;
+        if m == 0 {
+            return;
+        }
+        for _ in 0..iters {
+            let mut g = [[0.0f64; crate::poly::MAX_COEFS]; crate::poly::MAX_COEFS];
+            let mut h = [0.0f64; crate::poly::MAX_COEFS];
+            for k in xs.clone() {
+                let x = (k - a as usize) as f64;
+                let r = model(kap, x) - q[k];
+                let mut jac = [0.0f64; MAX_PHASES];
+                for i in from..n {
+                    let y = x - kap[i];
+                    if y > 0.0 {
+                        jac[i - from] = -dj[i] * y * y / 2.0;
+                    }
+                }
+                for u in 0..m {
+                    h[u] -= jac[u] * r;
+                    for w in 0..=u {
+                        g[u][w] += jac[u] * jac[w];
+                    }
+                }
+            }
+            for (u, row) in g.iter_mut().enumerate().take(m) {
+                row[u] += row[u] * 1e-9 + 1e-300;
+            }
+            if !crate::linalg::cholesky_solve(&mut g, &mut h, m) {
+                return;
+            }
+            for u in 0..m {
+                let i = from + u;
+                kap[i] = (kap[i] + h[u].clamp(-2.0, 2.0)).clamp(0.0, span);
+            }
+        }
+    };
+    refine(&mut kap, 1, 6);
+    // Rounded one at a time, the later ones refitted.
+    let mut at = [0i64; MAX_PHASES];
+    let span_units = i64::from(b - a) * i64::from(PHASE_UNIT);
+    for i in 1..n {
+        at[i] = (crate::math::round(kap[i] * unit) as i64).clamp(at[i - 1] + 1, span_units - 1);
+        kap[i] = at[i] as f64 / unit;
+        refine(&mut kap, i + 1, 2);
+    }
+    if n > 1 && at[n - 1] >= span_units {
+        return None;
+    }
+    let err = |at: &[i64; MAX_PHASES]| -> f64 {
+        let kap: [f64; MAX_PHASES] = core::array::from_fn(|i| at[i] as f64 / unit);
+        xs.clone().fold(0.0f64, |w, k| {
+            let x = (k - a as usize) as f64;
+            w.max(crate::math::abs(model(&kap, x) - q[k]))
+        })
+    };
+    let mut best = err(&at);
+    for _ in 0..4 {
+        let mut improved = false;
+        for i in 1..n {
+            for step in [1i64, -1, 2, -2] {
+                let mut t = at;
+                t[i] += step;
+                let lo = t[i - 1] + 1;
+                let hi = if i + 1 < n { t[i + 1] - 1 } else { span_units - 1 };
+                if t[i] < lo || t[i] > hi {
+                    continue;
+                }
+                let e = err(&t);
+                if e < best {
+                    best = e;
+                    at = t;
+                    improved = true;
+                }
+            }
+        }
+        if !improved {
+            break;
+        }
+    }
+
+    let mut len = [0u32; MAX_PHASES];
+    for i in 0..n - 1 {
+        len[i] = u32::try_from(at[i + 1] - at[i]).ok()?;
+    }
+    let k = (0..16u32)
+        .min_by_key(|&k| {
+            len[..n - 1]
+                .iter()
+                .map(|&l| crate::bits::eg_len(u64::from(l - 1), k))
+                .sum::<u32>()
+        })
+        .unwrap_or(0) as u8;
+    Some(ProfileBlock {
+        jerk: first.then_some(jerk32.to_bits()),
+        n: n as u8,
+        dir,
+        len,
+        k,
+    })
+}
+
+/// The rows the joints' blocks make (the schedule decides the members), or
+/// `None` if a row would exceed its bits.
+fn assemble(cfg: &StreamConfig, blocks: &[Vec<(u32, Block)>]) -> Option<Vec<Row>> {
+    let joints = blocks.len();
+    let mut sched = Schedule::new(cfg.joints);
+    let mut next = alloc::vec![0usize; joints];
+    let mut rows = Vec::new();
+    loop {
+        let members = sched.members();
+        if (0..joints).all(|j| next[j] >= blocks[j].len()) {
+            break;
+        }
+        let mut row = Row {
+            members,
+            ..Row::default()
+        };
+        for j in crate::stream::member_iter(members, cfg.joints) {
+            let (ticks, blk) = *blocks[j].get(next[j])?;
+            row.ticks[j] = ticks;
+            row.blocks[j] = blk;
+            next[j] += 1;
+        }
+        let limit = if rows.is_empty() { MAX_ROW_BITS } else { ROW_BITS };
+        if row.bit_len(cfg) > limit {
+            return None;
+        }
+        sched.advance(&row);
+        rows.push(row);
+    }
+    Some(rows)
+}
