@@ -46,9 +46,10 @@ fn main() -> anyhow::Result<()> {
         worst = worst.max(e);
     }
     println!(
-        "{}: tol {tol:.3e} rad, {:?}: {} rows, start {} bits, total {} bits ({} bytes), max err {worst:.3e} rad, {:.1} ms ({:.2} M joint-samples/s)",
+        "{}: tol {tol:.3e} rad, {:?}{}: {} rows, start {} bits, total {} bits ({} bytes), max err {worst:.3e} rad, {:.1} ms ({:.2} M joint-samples/s)",
         path.display(),
-        continuity,
+        enc.start.config.cont,
+        if enc.start.config.profiles { " with jerk profiles" } else { "" },
         enc.rows.len(),
         enc.start.bit_len(),
         enc.bits(),
@@ -67,7 +68,8 @@ fn main() -> anyhow::Result<()> {
                 format!(
                     "j{j}:{}t/{}/{}b/w{}{}",
                     row.ticks[j],
-                    bl.n,
+                    bl.profile
+                        .map_or(format!("{}", bl.n), |p| format!("{}ph", p.n)),
                     row.block_len(&enc.start.config, j),
                     bl.warp,
                     if bl.pred { "/pred" } else { "" }

@@ -547,7 +547,9 @@ impl Segment {
             let st = pr.phase_states(self.start.v * tick, self.start.a * tick * tick);
             let x = tau * n;
             let mut k = 0;
-            while k + 1 < usize::from(pr.n) && f64::from(pr.start[k + 1]) / f64::from(PHASE_UNIT) <= x {
+            while k + 1 < usize::from(pr.n)
+                && f64::from(pr.start[k + 1]) / f64::from(PHASE_UNIT) <= x
+            {
                 k += 1;
             }
             let y = x - f64::from(pr.start[k]) / f64::from(PHASE_UNIT);

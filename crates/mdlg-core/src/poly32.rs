@@ -650,4 +650,97 @@ mod tests {
             assert_eq!(Prepared::new(&seg).pos(1.0), end.p);
         }
     }
+
+    /// A random jerk profile of up to [`MAX_PHASES`] phases over up to 4096
+    /// 1 ms ticks, from a random start state.
+    fn random_profile(g: &mut Rng) -> Segment {
+        use crate::poly::PHASE_UNIT;
+        let ticks = 1 + (g.f() * 4095.0) as u32;
+        let tick = 1e-3;
+        let mut seg = Segment::hold(
+            2.0 * g.f(),
+            f64::from(ticks) * tick,
+            State {
+                p: 6.0 * (g.f() - 0.5),
+                v: 2.0 * (g.f() - 0.5),
+                a: 8.0 * (g.f() - 0.5),
+            },
+            Continuity::C2,
+        );
+        let n = 1 + (g.f() * MAX_PHASES as f64) as usize;
+        let n = n.min(MAX_PHASES);
+        let total = u64::from(ticks) * u64::from(PHASE_UNIT);
+        let mut start = [0u32; MAX_PHASES];
+        let mut dir = [0i8; MAX_PHASES];
+        let mut pts: alloc::vec::Vec<u32> = (1..n)
+            .map(|_| 1 + (g.f() * (total - 2) as f64) as u32)
+            .collect();
+        pts.sort_unstable();
+        pts.dedup();
+        let n = pts.len() + 1;
+        start[1..n].copy_from_slice(&pts);
+        for d in dir[..n].iter_mut() {
+            *d = (g.f() * 3.0) as i8 - 1;
+        }
+        // 40–80 rad/s³ in rad per tick³.
+        let jerk = ((40.0 + 40.0 * g.f()) * tick * tick * tick) as f32;
+        seg.profile = Some(crate::poly::JerkProfile {
+            jerk,
+            n: n as u8,
+            dir,
+            start,
+            ticks,
+        });
+        seg
+    }
+
+    /// The f32 evaluation of a jerk profile stays within its bound of the
+    /// exact phases (f64), starts at its start position exactly, and its
+    /// position, velocity and acceleration are continuous across every
+    /// phase switch to f32 precision.
+    #[test]
+    fn jerk_profiles_follow_their_exact_phases() {
+        use crate::poly::PHASE_UNIT;
+        let mut g = Rng(0x0BAD_CAFE_F00D_5EED);
+        let mut worst_ratio = 0.0f64;
+        for _ in 0..3_000 {
+            let seg = random_profile(&mut g);
+            let pr = seg.profile.unwrap();
+            assert!(pr.is_valid());
+            let p = Prepared::new(&seg);
+            assert_eq!(p.pos(0.0), seg.start.p);
+            let bound = p.rounding_bound();
+            for _ in 0..16 {
+                let tau = g.f();
+                let exact = seg.pos_tau_f64(tau);
+                let e = crate::math::abs(p.pos(tau as f32) - exact);
+                worst_ratio = worst_ratio.max(e / bound);
+                let (_, dq, ddq) = seg.eval_tau_f64(tau);
+                let st = p.state(tau as f32);
+                let k = 1.0 / seg.dur;
+                let scale = 1.0 + crate::math::abs(dq * k);
+                assert!(crate::math::abs(st.v - dq * k) <= 1e-4 * scale);
+                let ascale = 1.0 + crate::math::abs(ddq * k * k);
+                assert!(crate::math::abs(st.a - ddq * k * k) <= 1e-3 * ascale);
+            }
+            // Across each switch: the two phases' polynomials agree there.
+            for i in 1..usize::from(pr.n) {
+                let x = pr.start[i] as f32 / PHASE_UNIT as f32;
+                let tau = x / pr.ticks as f32;
+                let after = p.state(tau);
+                let eps = 1e-6f32.max(tau * 1e-6);
+                let before = p.state(tau - eps);
+                let dt = f64::from(eps) * seg.dur;
+                let vmag = 1.0 + crate::math::abs(after.v);
+                assert!(crate::math::abs(after.p - before.p) <= vmag * dt * 2.0 + 1e-5);
+                assert!(crate::math::abs(after.v - before.v) <= 1e-3 * vmag + 8.0 * dt);
+            }
+        }
+        // 0.14 seen: the bound is about 7× the worst case.
+        assert!(worst_ratio <= 0.5, "worst error / bound = {worst_ratio}");
+        assert!(
+            worst_ratio > 1e-4,
+            "the bound is not vacuous: {worst_ratio}"
+        );
+    }
 }

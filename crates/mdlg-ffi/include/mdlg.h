@@ -26,7 +26,7 @@
 /**
  * 64-bit words of an [`MdlgJoint`].
  */
-#define MDLG_JOINT_WORDS 1268
+#define MDLG_JOINT_WORDS 1478
 
 /**
  * Bytes of an [`MdlgJoint`] (the interpreter and its queue; checked at
@@ -58,6 +58,11 @@
  * Coefficients of a segment at most.
  */
 #define MDLG_MAX_COEFS 23
+
+/**
+ * Most phases of a jerk-profile segment ([`MdlgSegment::has_profile`]).
+ */
+#define MDLG_MAX_PHASES 12
 
 /**
  * Result of every call.
@@ -410,6 +415,33 @@ typedef struct mdlg_segment_t {
    * Law: end speed \[1/16384 of cruise\].
    */
   uint16_t law_s1;
+  /**
+   * The segment is a jerk profile (the `jerk` and `phase_` fields; then
+   * `n` is 0): phases of jerk `phase_dir[i] · jerk` from
+   * `phase_start[i]` (1/1024 tick from the segment's start) to the next
+   * start, the last to the end, over `ticks` ticks.
+   */
+  bool has_profile;
+  /**
+   * Profile: phases in use, 1 ..= [`MDLG_MAX_PHASES`].
+   */
+  uint8_t phases;
+  /**
+   * Profile: each phase's jerk direction, −1, 0 or +1.
+   */
+  int8_t phase_dir[MDLG_MAX_PHASES];
+  /**
+   * Profile: the jerk magnitude \[rad per tick³\].
+   */
+  float jerk;
+  /**
+   * Profile: the segment's length \[ticks\].
+   */
+  uint32_t ticks;
+  /**
+   * Profile: each phase's start \[1/1024 tick\].
+   */
+  uint32_t phase_start[MDLG_MAX_PHASES];
 } mdlg_segment_t;
 
 #ifdef __cplusplus

@@ -148,7 +148,7 @@ impl EncoderParams {
         predict: true,
         start_velocity: true,
         smooth_segments: true,
-            jerk_profiles: true,
+        jerk_profiles: true,
     };
 }
 

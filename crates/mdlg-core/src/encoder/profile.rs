@@ -78,8 +78,7 @@ pub(super) fn encode(traj: &Trajectory, p: &EncoderParams) -> Option<Encoded> {
     let t = traj.times();
     let tick = cfg.tick();
     // Samples on the tick grid (what the phase arithmetic assumes).
-    if t
-        .iter()
+    if t.iter()
         .enumerate()
         .any(|(k, &x)| crate::math::abs(x - t[0] - k as f64 * tick) > 1e-6 * tick)
     {
@@ -91,19 +90,17 @@ pub(super) fn encode(traj: &Trajectory, p: &EncoderParams) -> Option<Encoded> {
     let mut blocks: Vec<Vec<(u32, Block)>> = Vec::with_capacity(joints);
     for j in 0..joints {
         let q = traj.joint(j);
-        let Some(det) = detect(q) else { std::eprintln!("PROF detect fail j{j}"); return None; };
-        std::eprintln!("PROF j{j} J {:e} phases {}", det.jerk, det.phases.len());
+        let det = detect(q)?;
         p0[j] = crate::math::round(q[0] / unit) as i64;
         let start = State {
             p: p0[j] as f64 * unit,
             v: 0.0,
             a: 0.0,
         };
-        let Some(b) = code_joint(&cfg, &det, q, t[0], start, j, p) else { std::eprintln!("PROF code fail j{j}"); return None; };
-        blocks.push(b);
+        blocks.push(code_joint(&cfg, &det, q, t[0], start, j, p)?);
     }
     let start = StartRecord::at_rest(cfg, p0);
-    let Some(rows) = assemble(&cfg, &blocks) else { std::eprintln!("PROF assemble fail"); return None; };
+    let rows = assemble(&cfg, &blocks)?;
     let e = Encoded {
         start,
         rows,
@@ -121,12 +118,10 @@ pub(super) fn encode(traj: &Trajectory, p: &EncoderParams) -> Option<Encoded> {
             }
             let s = js.get(i)?;
             if !(crate::math::abs(s.pos_at(x) - q[k]) <= p.tol) {
-                std::eprintln!("PROF check fail j{j} k{k} err {:e}", s.pos_at(x) - q[k]);
                 return None;
             }
         }
     }
-    std::eprintln!("PROF ok bits {}", e.bits());
     Some(e)
 }
 
@@ -139,7 +134,12 @@ fn cubic(x: [f64; 4], u0: f64) -> [f64; 4] {
     let d3 = (d2[1] - d2[0]) / 3.0;
     // p(u) = x0 + d1₀(u − u0) + d2₀(u − u0)(u − u0 − 1) + d3(u − u0)(u − u0 − 1)(u − u0 − 2)
     let (a, b, c) = (u0, u0 + 1.0, u0 + 2.0);
-    let mut p = [x[0] - d1[0] * a + d2[0] * a * b - d3 * a * b * c, 0.0, 0.0, 0.0];
+    let mut p = [
+        x[0] - d1[0] * a + d2[0] * a * b - d3 * a * b * c,
+        0.0,
+        0.0,
+        0.0,
+    ];
     p[1] = d1[0] - d2[0] * (a + b) + d3 * (a * b + b * c + a * c);
     p[2] = d2[0] - d3 * (a + b + c);
     p[3] = d3;
@@ -269,18 +269,7 @@ fn switches(d: [f64; 4], l: i8, r: i8, jerk: f64, w: usize) -> Option<Vec<(f64, 
         }
     }
     let (miss, s) = best?;
-    (miss <= 1e-3 * jerk).then_some(s)
-}
-
-/// The state after `len` ticks of `level·jerk` from `(v, a)`, deviation
-/// included.
-#[inline]
-fn advance((d, v, a): (f64, f64, f64), j: f64, l: f64) -> (f64, f64, f64) {
-    (
-        d + l * (v + l * (0.5 * a + l * (j / 6.0))),
-        v + l * (a + 0.5 * l * j),
-        a + l * j,
-    )
+    (miss <= 1e-2 * jerk).then_some(s)
 }
 
 /// Each joint's blocks: cuts in its rests (see [`cuts`]), each block's
@@ -521,7 +510,11 @@ fn fit_block(
                 let mut t = at;
                 t[i] += step;
                 let lo = t[i - 1] + 1;
-                let hi = if i + 1 < n { t[i + 1] - 1 } else { span_units - 1 };
+                let hi = if i + 1 < n {
+                    t[i + 1] - 1
+                } else {
+                    span_units - 1
+                };
                 if t[i] < lo || t[i] > hi {
                     continue;
                 }
@@ -581,7 +574,11 @@ fn assemble(cfg: &StreamConfig, blocks: &[Vec<(u32, Block)>]) -> Option<Vec<Row>
             row.blocks[j] = blk;
             next[j] += 1;
         }
-        let limit = if rows.is_empty() { MAX_ROW_BITS } else { ROW_BITS };
+        let limit = if rows.is_empty() {
+            MAX_ROW_BITS
+        } else {
+            ROW_BITS
+        };
         if row.bit_len(cfg) > limit {
             return None;
         }

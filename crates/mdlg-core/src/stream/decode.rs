@@ -49,7 +49,9 @@ pub fn profile_segment(
 fn next_jerk(b: &Block, last: Option<f32>) -> Result<Option<f32>, StreamError> {
     match b.profile {
         None => Ok(last),
-        Some(ProfileBlock { jerk: Some(bits), .. }) => Ok(Some(f32::from_bits(bits))),
+        Some(ProfileBlock {
+            jerk: Some(bits), ..
+        }) => Ok(Some(f32::from_bits(bits))),
         Some(_) => last.map(Some).ok_or(StreamError::NoJerk),
     }
 }
@@ -283,7 +285,9 @@ impl StreamDecoder {
         let mut jerk = self.jerk;
         for j in member_iter(row.members, cfg.joints) {
             let b = &row.blocks[j];
-            if b.profile.is_some_and(|p| !cfg.profiles || !p.fits(row.ticks[j])) {
+            if b.profile
+                .is_some_and(|p| !cfg.profiles || !p.fits(row.ticks[j]))
+            {
                 return Err(StreamError::BadProfile);
             }
             jerk[j] = next_jerk(b, jerk[j])?;

@@ -501,3 +501,187 @@ fn a_joint_needs_its_predictors_transitively() {
     assert_eq!(pred.needs(5), 0b100000);
     assert_eq!(Predictors::default().needs(7), 1 << 7);
 }
+
+/// A profile stream: the start record's continuity code 3 reads back as C2
+/// with profiles; profile and ordinary blocks round-trip in one row and
+/// cost what `bit_len` says; the decoders build the same segments, the
+/// second block reusing the first one's jerk; and the segment's phases
+/// start where the lengths say.
+#[test]
+fn profile_blocks_round_trip_and_decode_with_the_joints_last_jerk() {
+    use crate::poly::{MAX_PHASES, PHASE_UNIT};
+    let c = StreamConfig {
+        cont: Continuity::C2,
+        profiles: true,
+        ..cfg(2)
+    };
+    let start = StartRecord::at_rest(c, [3, -7, 0, 0, 0, 0, 0, 0]);
+    let mut buf = [0u8; 256];
+    let mut w = BitWriter::new(&mut buf);
+    start.write(&mut w).unwrap();
+    let bits = w.position();
+    let mut rd = BitReader::with_bits(&buf, bits);
+    let back = StartRecord::read(&mut rd).unwrap();
+    assert_eq!(back, start);
+    assert_eq!(back.config.cont, Continuity::C2);
+    let mut dir = [0i8; MAX_PHASES];
+    dir[..4].copy_from_slice(&[1, 0, -1, 0]);
+    let mut len = [0u32; MAX_PHASES];
+    len[..3].copy_from_slice(&[1500, 3000, 1500]);
+    let first = ProfileBlock {
+        jerk: Some(2.5e-8f32.to_bits()),
+        n: 4,
+        dir,
+        len,
+        k: 9,
+    };
+    let again = ProfileBlock {
+        jerk: None,
+        ..first
+    };
+    let mut r0 = Row {
+        members: 0b11,
+        ..Row::default()
+    };
+    r0.ticks[..2].copy_from_slice(&[10, 10]);
+    r0.blocks[0].profile = Some(first);
+    // Joint 1: an ordinary block (its profile bit is 0).
+    r0.blocks[1] = Block {
+        n: 3,
+        s: 0,
+        k: 2,
+        ..Block::default()
+    };
+    r0.blocks[1].z[..3].copy_from_slice(&[4, -1, 2]);
+    let mut r1 = Row {
+        members: 0b11,
+        ..Row::default()
+    };
+    r1.ticks[..2].copy_from_slice(&[8, 8]);
+    r1.blocks[0].profile = Some(again);
+    let mut w = BitWriter::new(&mut buf);
+    for r in [&r0, &r1] {
+        r.write(&c, &mut w).unwrap();
+    }
+    let bits = w.position();
+    assert_eq!(bits as u32, r0.bit_len(&c) + r1.bit_len(&c));
+    // The jerk is coded once: 32 bits and a flag, then the flag alone.
+    assert_eq!(
+        r0.blocks[0].bit_len_in(&c, false),
+        r1.blocks[0].bit_len_in(&c, false) + 32
+    );
+    let mut rd = BitReader::with_bits(&buf, bits);
+    let got0 = Row::read(&c, 0b11, &mut rd).unwrap();
+    let got1 = Row::read(&c, 0b11, &mut rd).unwrap();
+    assert_eq!((got0, got1), (r0, r1));
+    let mut dec = StreamDecoder::new(0.0);
+    dec.start(&start);
+    let mut segs = [Segment::hold(0.0, 1.0, State::default(), c.cont); MAX_JOINTS];
+    dec.row(&r0, &mut segs).unwrap();
+    let p = segs[0].profile.expect("a profile segment");
+    assert_eq!(p.jerk, 2.5e-8);
+    assert_eq!(&p.start[..4], &[0, 1500, 4500, 6000]);
+    assert_eq!(p.ticks, 10);
+    assert!(p.is_valid());
+    assert!(segs[1].profile.is_none());
+    let mut jd = JointDecoder::new(0, 0.0);
+    jd.start(&start).unwrap();
+    assert_eq!(jd.row(&r0, None).unwrap(), Some(segs[0]));
+    dec.row(&r1, &mut segs).unwrap();
+    assert_eq!(segs[0].profile.map(|p| p.jerk), Some(2.5e-8));
+    assert_eq!(jd.row(&r1, None).unwrap(), Some(segs[0]));
+    assert!(u64::from(p.start[3]) < 10 * u64::from(PHASE_UNIT));
+}
+
+/// Profile blocks out of range are refused whole: phases longer than the
+/// segment, a jerk that is not positive, more phases than the format
+/// holds, a previous jerk the joint never had, a profile where the stream
+/// has none.
+#[test]
+fn bad_profile_blocks_are_refused() {
+    use crate::poly::MAX_PHASES;
+    let c = StreamConfig {
+        cont: Continuity::C2,
+        profiles: true,
+        ..cfg(1)
+    };
+    let mut len = [0u32; MAX_PHASES];
+    len[0] = 1024 * 5;
+    let ok = ProfileBlock {
+        jerk: Some(1e-8f32.to_bits()),
+        n: 2,
+        dir: [0; MAX_PHASES],
+        len,
+        k: 4,
+    };
+    let write = |r: &Row, buf: &mut [u8]| {
+        let mut w = BitWriter::new(buf);
+        r.write(&c, &mut w).unwrap();
+        w.position()
+    };
+    let row = |pb: ProfileBlock, ticks: u32| {
+        let mut r = Row {
+            members: 1,
+            ..Row::default()
+        };
+        r.ticks[0] = ticks;
+        r.blocks[0].profile = Some(pb);
+        r
+    };
+    let mut buf = [0u8; 128];
+    // Five ticks of phase in a five-tick segment: the last phase is empty.
+    let n = write(&row(ok, 5), &mut buf);
+    let mut rd = BitReader::with_bits(&buf, n);
+    assert_eq!(Row::read(&c, 1, &mut rd), Err(StreamError::BadProfile));
+    let n = write(&row(ok, 6), &mut buf);
+    let mut rd = BitReader::with_bits(&buf, n);
+    assert!(Row::read(&c, 1, &mut rd).is_ok());
+    for bad in [
+        ProfileBlock {
+            jerk: Some((-1e-8f32).to_bits()),
+            ..ok
+        },
+        ProfileBlock {
+            jerk: Some(f32::NAN.to_bits()),
+            ..ok
+        },
+    ] {
+        let n = write(&row(bad, 6), &mut buf);
+        let mut rd = BitReader::with_bits(&buf, n);
+        assert_eq!(Row::read(&c, 1, &mut rd), Err(StreamError::BadProfile));
+    }
+    // Thirteen phases: a count the reader refuses.
+    let mut w = BitWriter::new(&mut buf);
+    w.eg(9, 8).unwrap(); // span − 1
+    w.bit(true).unwrap(); // profile
+    w.bit(false).unwrap(); // own jerk
+    w.bits(u64::from(1e-8f32.to_bits()), 32).unwrap();
+    w.eg(MAX_PHASES as u64, 2).unwrap();
+    let n = w.position();
+    let mut rd = BitReader::with_bits(&buf, n);
+    assert_eq!(Row::read(&c, 1, &mut rd), Err(StreamError::BadProfile));
+    // The joint's previous jerk, before it had one: the decoders refuse
+    // the row and stay where they were.
+    let start = StartRecord::at_rest(c, [0; MAX_JOINTS]);
+    let mut dec = StreamDecoder::new(0.0);
+    dec.start(&start);
+    let mut segs = [Segment::hold(0.0, 1.0, State::default(), c.cont); MAX_JOINTS];
+    let reuse = row(ProfileBlock { jerk: None, ..ok }, 6);
+    assert_eq!(dec.row(&reuse, &mut segs), Err(StreamError::NoJerk));
+    assert_eq!(dec.next_start(), 0.0);
+    let mut jd = JointDecoder::new(0, 0.0);
+    jd.start(&start).unwrap();
+    assert_eq!(jd.row(&reuse, None), Err(StreamError::NoJerk));
+    assert_eq!(jd.schedule().start(), 0);
+    // A profile in a stream without profiles.
+    let plain = StreamConfig {
+        cont: Continuity::C2,
+        ..cfg(1)
+    };
+    let mut dec = StreamDecoder::new(0.0);
+    dec.start(&StartRecord::at_rest(plain, [0; MAX_JOINTS]));
+    assert_eq!(
+        dec.row(&row(ok, 6), &mut segs),
+        Err(StreamError::BadProfile)
+    );
+}
