@@ -271,8 +271,10 @@ pub struct Segment {
 
 /// Most phases of a [`JerkProfile`].
 pub const MAX_PHASES: usize = 12;
-/// Phase boundaries of a [`JerkProfile`] are in 1/`PHASE_UNIT` of a tick.
-pub const PHASE_UNIT: u32 = 1024;
+/// Phase boundaries of a [`JerkProfile`] are in 1/`PHASE_UNIT` of a tick
+/// (a block codes its lengths in multiples of 2⁰ … 2⁷ of that unit:
+/// [`crate::stream::ProfileBlock::res`]).
+pub const PHASE_UNIT: u32 = 8192;
 
 /// A segment made of phases of constant jerk: `+J`, `0` or `−J`, each
 /// starting at a multiple of 1/[`PHASE_UNIT`] tick, from the inherited
@@ -295,9 +297,14 @@ pub struct JerkProfile {
     /// tick: `start[0] = 0`, increasing, every start below
     /// `ticks · PHASE_UNIT`; the last phase runs to the segment's end.
     pub start: [u32; MAX_PHASES],
-    /// The segment's length \[ticks\] (its duration is `ticks` ticks).
+    /// The segment's length \[ticks\] (its duration is `ticks` ticks),
+    /// below [`MAX_PROFILE_TICKS`].
     pub ticks: u32,
 }
+
+/// A [`JerkProfile`] spans fewer ticks than this (its phase starts in
+/// 1/[`PHASE_UNIT`] tick fit a `u32`).
+pub const MAX_PROFILE_TICKS: u32 = 1 << 19;
 
 impl JerkProfile {
     /// Each phase's start state relative to the segment's start position,
@@ -342,6 +349,7 @@ impl JerkProfile {
             && self.jerk.is_finite()
             && self.jerk > 0.0
             && self.ticks > 0
+            && self.ticks < MAX_PROFILE_TICKS
             && self.start[0] == 0
             && self.start[..n].windows(2).all(|w| w[0] < w[1])
             && u64::from(self.start[n - 1]) < u64::from(self.ticks) * u64::from(PHASE_UNIT)

@@ -34,6 +34,13 @@ fn rebuild_from_bits(enc: &mdlg_core::encoder::Encoded, times: &[f64]) -> Vec<Ve
             r
         })
         .collect();
+    for (i, (a, b)) in rows.iter().zip(&enc.rows).enumerate() {
+        for j in 0..MAX_JOINTS {
+            assert_eq!(a.blocks[j], b.blocks[j], "row {i} joint {j} block");
+            assert_eq!(a.ticks[j], b.ticks[j], "row {i} joint {j} ticks");
+        }
+        assert_eq!(a, b, "row {i}");
+    }
     assert_eq!(rows, enc.rows);
     let n = usize::from(start.config.joints);
     let mut dec = StreamDecoder::new(enc.t0);
@@ -515,4 +522,132 @@ fn threads_give_the_one_thread_stream_bit_for_bit() {
             assert_eq!(many.bits(), one.bits());
         }
     }
+}
+
+/// Jerk-limited S-curve moves with switches between samples (seven phases
+/// of ±J or 0 per move, rests between moves): every joint exactly piecewise
+/// cubic with one jerk magnitude.
+fn s_curves(seed: u64, joints: usize, n: usize) -> Trajectory {
+    let mut x = seed | 1;
+    let mut rnd = move || {
+        x ^= x << 13;
+        x ^= x >> 7;
+        x ^= x << 17;
+        (x >> 11) as f64 / (1u64 << 53) as f64
+    };
+    let dt = 1e-3;
+    let mut q = Vec::with_capacity(joints);
+    for _ in 0..joints {
+        let jerk = 40.0 + 40.0 * rnd();
+        // Phases (start [s], jerk), moves of random sign and shape.
+        let mut phases = vec![(0.0, 0.0)];
+        let mut t = 0.05 + 0.1 * rnd();
+        while t < n as f64 * dt {
+            let (tj, ta, tv) = (0.03 + 0.1 * rnd(), 0.2 * rnd(), 0.3 * rnd());
+            let s = if rnd() < 0.5 { 1.0 } else { -1.0 };
+            for (d, j) in [
+                (tj, s),
+                (ta, 0.0),
+                (tj, -s),
+                (tv, 0.0),
+                (tj, -s),
+                (ta, 0.0),
+                (tj, s),
+            ] {
+                phases.push((t, j * jerk));
+                t += d;
+            }
+            phases.push((t, 0.0));
+            t += 0.1 + 0.3 * rnd();
+        }
+        let p0 = 2.0 * (rnd() - 0.5);
+        let (mut p, mut v, mut a) = (p0, 0.0, 0.0);
+        let mut col = Vec::with_capacity(n);
+        let mut i = 0;
+        let mut at = 0.0;
+        for k in 0..n {
+            let tk = k as f64 * dt;
+            while i + 1 < phases.len() && phases[i + 1].0 <= tk {
+                let (d, j) = (phases[i + 1].0 - at, phases[i].1);
+                p += d * (v + d * (a / 2.0 + d * j / 6.0));
+                v += d * (a + d * j / 2.0);
+                a += d * j;
+                at = phases[i + 1].0;
+                i += 1;
+            }
+            let (d, j) = (tk - at, phases[i].1);
+            col.push(p + d * (v + d * (a / 2.0 + d * j / 6.0)));
+        }
+        q.push(col);
+    }
+    let t = (0..n).map(|k| k as f64 * dt).collect();
+    Trajectory::new(t, q).unwrap()
+}
+
+/// The default encoder codes S-curves as jerk profiles at 1e-5 rad: the
+/// stream says so, every sample rebuilt from the bits (both decoders) is
+/// within tol, the joins are C2, and the stream is at most two thirds of
+/// the best polynomial stream's bits. At 1e-4 the polynomials may be
+/// shorter; the shorter stream is kept.
+#[test]
+fn s_curves_are_coded_as_jerk_profiles_within_tol() {
+    for (seed, tol) in [(3u64, 1e-4), (3, 1e-5), (5, 1e-5)] {
+        let traj = s_curves(seed, 3, 2500);
+        let p = EncoderParams {
+            tol,
+            ..Default::default()
+        };
+        let enc = encode(&traj, &p).unwrap();
+        let r = rebuild_from_bits(&enc, traj.times());
+        let e = max_err(&traj, &r);
+        assert!(e <= tol, "seed {seed}: {e:e} > {tol:e}");
+        let poly = encode(
+            &traj,
+            &EncoderParams {
+                jerk_profiles: false,
+                ..p
+            },
+        )
+        .unwrap();
+        assert!(!poly.start.config.profiles);
+        assert!(enc.bits() <= poly.bits());
+        if tol > 1e-5 {
+            continue;
+        }
+        assert!(enc.start.config.profiles, "seed {seed}: no profile stream");
+        assert_eq!(enc.start.config.cont, Continuity::C2);
+        assert_continuous(&enc, Continuity::C2);
+        assert!(
+            3 * enc.bits() <= 2 * poly.bits(),
+            "seed {seed}: profiles {} bits, polynomials {}",
+            enc.bits(),
+            poly.bits()
+        );
+    }
+}
+
+/// A sampled S-curve that does not start at rest, or whose samples are
+/// rounded far above the jerk's third differences, is no profile: the
+/// encoder keeps its polynomial stream, within tol.
+#[test]
+fn what_is_not_a_jerk_profile_keeps_the_polynomial_stream() {
+    let traj = s_curves(7, 2, 1500);
+    // Rounded to 1e-7 rad: third differences drown in the rounding.
+    let q: Vec<Vec<f64>> = (0..2)
+        .map(|j| {
+            traj.joint(j)
+                .iter()
+                .map(|v| (v * 1e7).round() / 1e7)
+                .collect()
+        })
+        .collect();
+    let rounded = Trajectory::new(traj.times().to_vec(), q).unwrap();
+    let p = EncoderParams {
+        tol: 1e-5,
+        ..Default::default()
+    };
+    let enc = encode(&rounded, &p).unwrap();
+    assert!(!enc.start.config.profiles);
+    let r = rebuild_from_bits(&enc, rounded.times());
+    assert!(max_err(&rounded, &r) <= 1e-5);
 }

@@ -28,11 +28,11 @@
 //! arithmetic, as for every other stream; where any step fails, there is
 //! no profile stream and the other searches' stream stands.
 
-use super::{params::validate, Encoded, EncoderParams};
-use crate::poly::{Continuity, State, MAX_PHASES, PHASE_UNIT};
+use super::{params::validate, Encoded, EncoderParams, Spans};
+use crate::poly::{Continuity, State, MAX_PHASES};
 use crate::stream::{
     profile_segment, Block, Predictors, ProfileBlock, Row, Schedule, StartRecord, StreamConfig,
-    MAX_JOINTS, MAX_ROW_BITS,
+    MAX_JOINTS, MAX_PROFILE_RES, MAX_ROW_BITS,
 };
 use crate::trajectory::Trajectory;
 use alloc::vec::Vec;
@@ -46,6 +46,15 @@ const LEVEL_TOL: f64 = 2e-3;
 /// carry more rounding into their later phases.
 const BLOCK_PHASES: usize = 8;
 
+/// How far past a block its fit looks, at most \[ticks\]: the next block
+/// inherits its end state, and a cruise that follows carries a velocity
+/// error for as long as it lasts.
+const LOOKAHEAD: f64 = 8192.0;
+
+/// Switch times one block fit solves for at most (its own and the next
+/// blocks'): the normal equations' size.
+const ALL: usize = crate::poly::MAX_COEFS;
+
 /// Longest plain row (as the other searches).
 const ROW_BITS: u32 = super::search::PLAIN_ROW_BITS;
 
@@ -58,10 +67,13 @@ struct Detected {
 
 /// The jerk-profile stream of `traj`, if every joint is one and it passes
 /// the check at every sample; `None` otherwise (and for parameters it does
-/// not serve: the fast search, learned atoms, jittered samples, a start in
-/// motion).
+/// not serve: a span search asked for, learned atoms, jittered samples, a
+/// start in motion). The stream is C2 whatever continuity was asked for
+/// (C2 is the strongest).
 pub(super) fn encode(traj: &Trajectory, p: &EncoderParams) -> Option<Encoded> {
-    if !p.jerk_profiles || p.atoms.is_some() || traj.len() < 16 {
+    // The default search only: `Spans::Shared` / `PerJoint` ask for one
+    // span search, and a profile stream is neither.
+    if !p.jerk_profiles || p.spans != Spans::Best || p.atoms.is_some() || traj.len() < 16 {
         return None;
     }
     let base = validate(traj, p).ok()?;
@@ -97,7 +109,7 @@ pub(super) fn encode(traj: &Trajectory, p: &EncoderParams) -> Option<Encoded> {
             v: 0.0,
             a: 0.0,
         };
-        blocks.push(code_joint(&cfg, &det, q, t[0], start, j, p)?);
+        blocks.push(code_joint(&cfg, &det, q, t, start, j, p)?);
     }
     let start = StartRecord::at_rest(cfg, p0);
     let rows = assemble(&cfg, &blocks)?;
@@ -200,9 +212,6 @@ fn detect(q: &[f64]) -> Option<Detected> {
             return None;
         }
         let right = levels[m]?;
-        if right == cur {
-            return None;
-        }
         let w = m - k;
         let lc = cubic([q[k - 1], q[k], q[k + 1], q[k + 2]], -1.0);
         let rc = cubic([q[m], q[m + 1], q[m + 2], q[m + 3]], w as f64);
@@ -228,6 +237,33 @@ fn switches(d: [f64; 4], l: i8, r: i8, jerk: f64, w: usize) -> Option<Vec<(f64, 
     let lo = -1.0;
     let hi = w as f64 + 3.0;
     let fits = |c: f64, want: f64| crate::math::abs(c - want) <= 0.05 * crate::math::abs(want);
+    if l == r {
+        // A short excursion to another level and back (two planner moves
+        // joined between samples): d = a[(u − κ₁)³ − (u − κ₂)³].
+        let mut best: Option<(f64, Vec<(f64, i8)>)> = None;
+        for m in [-1i8, 0, 1] {
+            if m == l {
+                continue;
+            }
+            let a = f64::from(m - l) * jerk / 6.0;
+            let dk = -d[2] / (3.0 * a); // κ₁ − κ₂
+            if dk >= 0.0 {
+                continue;
+            }
+            let sk = d[1] / (3.0 * a * dk); // κ₁ + κ₂
+            let (k1, k2) = ((sk + dk) / 2.0, (sk - dk) / 2.0);
+            if !(lo..=hi).contains(&k1) || !(lo..=hi).contains(&k2) {
+                continue;
+            }
+            let c0 = -a * (k1 * k1 * k1 - k2 * k2 * k2);
+            let miss = crate::math::abs(c0 - d[0]) + crate::math::abs(d[3]);
+            if best.as_ref().is_none_or(|(e, _)| miss < *e) {
+                best = Some((miss, alloc::vec![(k1, m), (k2, r)]));
+            }
+        }
+        let (miss, s) = best?;
+        return (miss <= 1e-2 * jerk).then_some(s);
+    }
     if w <= 3 {
         let a = f64::from(r - l) * jerk / 6.0;
         if !fits(d[3], a) {
@@ -278,7 +314,7 @@ fn code_joint(
     cfg: &StreamConfig,
     det: &Detected,
     q: &[f64],
-    t0: f64,
+    t: &[f64],
     start: State,
     j: usize,
     p: &EncoderParams,
@@ -292,17 +328,24 @@ fn code_joint(
     let mut out = Vec::with_capacity(cuts.len());
     let mut a = 0u32;
     for (bi, &b) in cuts.iter().enumerate() {
-        let pb = fit_block(det, jerk32, q, state, a, b, bi == 0, tick)?;
         let ticks = b - a;
-        let seg = profile_segment(
-            cfg,
-            &pb,
-            Some(jerk32),
-            ticks,
-            (t0 + f64::from(a) * tick, f64::from(ticks) * tick),
-            state,
-        )
-        .ok()?;
+        let span = (t[0] + f64::from(a) * tick, f64::from(ticks) * tick);
+        // The fit's own f64 error aims below 0.7 tol; where the joint's
+        // arithmetic still misses tol on a sample, tighter.
+        let mut target = 0.7 * p.tol;
+        let (pb, seg) = loop {
+            let pb = fit_block(det, jerk32, q, state, a, b, bi == 0, tick, target)?;
+            let seg = profile_segment(cfg, &pb, Some(jerk32), ticks, span, state).ok()?;
+            let ok = (a as usize..=b as usize)
+                .all(|k| crate::math::abs(seg.pos_at(t[k]) - q[k]) <= p.tol);
+            if ok {
+                break (pb, seg);
+            }
+            if target < 0.05 * p.tol {
+                return None;
+            }
+            target *= 0.5;
+        };
         state = seg.end_state();
         out.push((
             ticks,
@@ -376,7 +419,8 @@ fn cuts(det: &Detected, last: u32, j: u32, max_span: u32) -> Option<Vec<u32>> {
     Some(cuts)
 }
 
-/// Block `a .. b`'s phases from `state`: the detected switches inside it
+/// Block `a .. b`'s phases from `state` at the coarsest resolution whose
+/// largest error is within `target`: the detected switches inside it
 /// refined by Gauss–Newton (the position is `p₀ + v₀x + a₀x²/2 +
 /// d₀Jx³/6 + Σᵢ ΔJᵢ (x − κᵢ)₊³/6`, linear in nothing but smooth in each
 /// κᵢ) against the block's samples and those after it up to the next
@@ -393,13 +437,17 @@ fn fit_block(
     b: u32,
     first: bool,
     tick: f64,
+    target: f64,
 ) -> Option<ProfileBlock> {
     let ph = &det.phases;
     let (af, bf) = (f64::from(a), f64::from(b));
-    // The phase active at a, then the switches inside (a, b).
+    // The phase active at a, the switches inside (a, b) (`n` phases, the
+    // block's), then those after it up to LOOKAHEAD ticks (the next
+    // blocks': fitted too, not coded, so that this block's end state is
+    // one the next can continue from).
     let i0 = ph.iter().rposition(|&(s, _)| s <= af)?;
-    let mut dir = [0i8; MAX_PHASES];
-    let mut kap = [0f64; MAX_PHASES];
+    let mut dir = [0i8; ALL];
+    let mut kap = [0f64; ALL];
     dir[0] = ph[i0].1;
     let mut n = 1;
     for &(s, l) in &ph[i0 + 1..] {
@@ -413,31 +461,35 @@ fn fit_block(
         dir[n] = l;
         n += 1;
     }
-    let unit = f64::from(PHASE_UNIT);
+    let mut tot = n;
+    for &(s, l) in &ph[i0 + n..] {
+        if s >= bf + LOOKAHEAD || tot == ALL {
+            break;
+        }
+        kap[tot] = s - af;
+        dir[tot] = l;
+        tot += 1;
+    }
     let span = bf - af;
     // The samples the fit answers for: the block's, and those after it up
-    // to the next switch (or 400 ticks), played on its last phase.
-    let next = ph
-        .iter()
-        .map(|p| p.0)
-        .find(|&s| s >= bf)
-        .unwrap_or(f64::INFINITY);
-    let end = (crate::math::floor(next.min(bf + 400.0)) as usize)
+    // to the first switch it leaves out (or LOOKAHEAD ticks).
+    let stop = ph.get(i0 + tot).map_or(f64::INFINITY, |p| p.0);
+    let end = (crate::math::floor(stop.min(bf + LOOKAHEAD)) as usize)
         .min(q.len() - 1)
         .max(b as usize);
     let xs = a as usize..=end;
     let (v0, a0) = (state.v * tick, state.a * tick * tick);
     let jerk = f64::from(jerk32);
-    let dj: [f64; MAX_PHASES] = core::array::from_fn(|i| {
-        if i == 0 || i >= n {
+    let dj: [f64; ALL] = core::array::from_fn(|i| {
+        if i == 0 || i >= tot {
             0.0
         } else {
             f64::from(dir[i] - dir[i - 1]) * jerk
         }
     });
-    let model = |kap: &[f64; MAX_PHASES], x: f64| -> f64 {
+    let model = |kap: &[f64; ALL], x: f64| -> f64 {
         let mut d = x * (v0 + x * (0.5 * a0 + x * f64::from(dir[0]) * jerk / 6.0));
-        for i in 1..n {
+        for i in 1..tot {
             let y = x - kap[i];
             if y > 0.0 {
                 d += dj[i] * y * y * y / 6.0;
@@ -445,20 +497,20 @@ fn fit_block(
         }
         state.p + d
     };
-    // Gauss–Newton on κ[from..n].
-    let refine = |kap: &mut [f64; MAX_PHASES], from: usize, iters: usize| {
-        let m = n - from;
+    // Gauss–Newton on κ[from..tot].
+    let refine = |kap: &mut [f64; ALL], from: usize, iters: usize| {
+        let m = tot - from;
         if m == 0 {
             return;
         }
         for _ in 0..iters {
-            let mut g = [[0.0f64; crate::poly::MAX_COEFS]; crate::poly::MAX_COEFS];
-            let mut h = [0.0f64; crate::poly::MAX_COEFS];
+            let mut g = [[0.0f64; ALL]; ALL];
+            let mut h = [0.0f64; ALL];
             for k in xs.clone() {
                 let x = (k - a as usize) as f64;
                 let r = model(kap, x) - q[k];
-                let mut jac = [0.0f64; MAX_PHASES];
-                for i in from..n {
+                let mut jac = [0.0f64; ALL];
+                for i in from..tot {
                     let y = x - kap[i];
                     if y > 0.0 {
                         jac[i - from] = -dj[i] * y * y / 2.0;
@@ -479,77 +531,101 @@ fn fit_block(
             }
             for u in 0..m {
                 let i = from + u;
-                kap[i] = (kap[i] + h[u].clamp(-2.0, 2.0)).clamp(0.0, span);
+                let (lo, hi) = if i < n {
+                    (0.0, span)
+                } else {
+                    (span, f64::INFINITY)
+                };
+                kap[i] = (kap[i] + h[u].clamp(-2.0, 2.0)).clamp(lo, hi);
             }
         }
     };
     refine(&mut kap, 1, 6);
-    // Rounded one at a time, the later ones refitted.
-    let mut at = [0i64; MAX_PHASES];
-    let span_units = i64::from(b - a) * i64::from(PHASE_UNIT);
-    for i in 1..n {
-        at[i] = (crate::math::round(kap[i] * unit) as i64).clamp(at[i - 1] + 1, span_units - 1);
-        kap[i] = at[i] as f64 / unit;
-        refine(&mut kap, i + 1, 2);
-    }
-    if n > 1 && at[n - 1] >= span_units {
-        return None;
-    }
-    let err = |at: &[i64; MAX_PHASES]| -> f64 {
-        let kap: [f64; MAX_PHASES] = core::array::from_fn(|i| at[i] as f64 / unit);
-        xs.clone().fold(0.0f64, |w, k| {
-            let x = (k - a as usize) as f64;
-            w.max(crate::math::abs(model(&kap, x) - q[k]))
-        })
-    };
-    let mut best = err(&at);
-    for _ in 0..4 {
-        let mut improved = false;
+    let fitted = kap;
+    // Each resolution from the coarsest: rounded one switch at a time, the
+    // later ones refitted, then polished; the first within `target` wins
+    // (or the closest).
+    let mut chosen: Option<(f64, ProfileBlock)> = None;
+    for res in 0..=MAX_PROFILE_RES {
+        let mut kap = fitted;
+        let per_tick = 64i64 << res;
+        let unit = per_tick as f64;
+        let span_units = i64::from(b - a) * per_tick;
+        let mut at = [0i64; MAX_PHASES];
         for i in 1..n {
-            for step in [1i64, -1, 2, -2] {
-                let mut t = at;
-                t[i] += step;
-                let lo = t[i - 1] + 1;
-                let hi = if i + 1 < n {
-                    t[i + 1] - 1
-                } else {
-                    span_units - 1
-                };
-                if t[i] < lo || t[i] > hi {
-                    continue;
-                }
-                let e = err(&t);
-                if e < best {
-                    best = e;
-                    at = t;
-                    improved = true;
+            at[i] = (crate::math::round(kap[i] * unit) as i64).clamp(at[i - 1] + 1, span_units - 1);
+            kap[i] = at[i] as f64 / unit;
+            refine(&mut kap, i + 1, 2);
+        }
+        if n > 1 && at[n - 1] >= span_units {
+            continue;
+        }
+        let err = |at: &[i64; MAX_PHASES]| -> f64 {
+            let mut kap = kap;
+            for i in 1..n {
+                kap[i] = at[i] as f64 / unit;
+            }
+            xs.clone().fold(0.0f64, |w, k| {
+                let x = (k - a as usize) as f64;
+                w.max(crate::math::abs(model(&kap, x) - q[k]))
+            })
+        };
+        let mut best = err(&at);
+        for _ in 0..4 {
+            let mut improved = false;
+            for i in 1..n {
+                for step in [1i64, -1, 2, -2] {
+                    let mut t = at;
+                    t[i] += step;
+                    let lo = t[i - 1] + 1;
+                    let hi = if i + 1 < n {
+                        t[i + 1] - 1
+                    } else {
+                        span_units - 1
+                    };
+                    if t[i] < lo || t[i] > hi {
+                        continue;
+                    }
+                    let e = err(&t);
+                    if e < best {
+                        best = e;
+                        at = t;
+                        improved = true;
+                    }
                 }
             }
+            if !improved {
+                break;
+            }
         }
-        if !improved {
+        let mut len = [0u32; MAX_PHASES];
+        for i in 0..n - 1 {
+            len[i] = u32::try_from(at[i + 1] - at[i]).ok()?;
+        }
+        let k = (0..16u32)
+            .min_by_key(|&k| {
+                len[..n - 1]
+                    .iter()
+                    .map(|&l| crate::bits::eg_len(u64::from(l - 1), k))
+                    .sum::<u32>()
+            })
+            .unwrap_or(0) as u8;
+        let pb = ProfileBlock {
+            jerk: first.then_some(jerk32.to_bits()),
+            n: n as u8,
+            dir: core::array::from_fn(|i| if i < n { dir[i] } else { 0 }),
+            len,
+            k,
+            res,
+        };
+        if chosen.as_ref().is_none_or(|(e, _)| best < *e) {
+            chosen = Some((best, pb));
+        }
+        if best <= target || n == 1 {
             break;
         }
     }
-
-    let mut len = [0u32; MAX_PHASES];
-    for i in 0..n - 1 {
-        len[i] = u32::try_from(at[i + 1] - at[i]).ok()?;
-    }
-    let k = (0..16u32)
-        .min_by_key(|&k| {
-            len[..n - 1]
-                .iter()
-                .map(|&l| crate::bits::eg_len(u64::from(l - 1), k))
-                .sum::<u32>()
-        })
-        .unwrap_or(0) as u8;
-    Some(ProfileBlock {
-        jerk: first.then_some(jerk32.to_bits()),
-        n: n as u8,
-        dir,
-        len,
-        k,
-    })
+    chosen.map(|(_, pb)| pb)
 }
 
 /// The rows the joints' blocks make (the schedule decides the members), or

@@ -3,7 +3,7 @@
 
 use super::{StreamConfig, StreamError, MAX_ATOMS, MAX_COEF_MAGNITUDE, MAX_DECAY, MAX_STEP_EXP};
 use crate::bits::{BitCounter, BitError, BitReader, BitSink};
-use crate::poly::{Continuity, MAX_COEFS, MAX_PHASES, PHASE_UNIT};
+use crate::poly::{Continuity, MAX_COEFS, MAX_PHASES, MAX_PROFILE_TICKS, PHASE_UNIT};
 
 /// Largest |warp step| of a block: warps are `k/8`, |k| ≤ 8.
 pub const MAX_WARP: i8 = 8;
@@ -61,24 +61,40 @@ pub struct ProfileBlock {
     pub n: u8,
     /// Each phase's jerk direction: −1, 0 or +1.
     pub dir: [i8; MAX_PHASES],
-    /// The lengths of phases `0 .. n − 1` in 1/[`PHASE_UNIT`] tick, ≥ 1;
+    /// The lengths of phases `0 .. n − 1` in units of [`Self::unit`], ≥ 1;
     /// their sum is below the segment's span.
     pub len: [u32; MAX_PHASES],
     /// Exp-Golomb order of `len − 1`, 0 ..= 15.
     pub k: u8,
+    /// Resolution of the lengths, 0 ..= [`MAX_PROFILE_RES`]: units of
+    /// `2^(7 − res)` / [`PHASE_UNIT`] tick, from 1/64 tick (0) to 1/8192
+    /// (7). A looser tolerance takes coarser lengths; a long cruise, whose
+    /// speed the lengths before it set, finer ones.
+    pub res: u8,
 }
 
+/// Finest [`ProfileBlock::res`].
+pub const MAX_PROFILE_RES: u8 = 7;
+
 impl ProfileBlock {
+    /// One length unit in 1/[`PHASE_UNIT`] tick.
+    pub fn unit(&self) -> u32 {
+        1 << (MAX_PROFILE_RES - self.res.min(MAX_PROFILE_RES))
+    }
+
     /// Sum of the coded phase lengths \[1/[`PHASE_UNIT`] tick\].
     pub fn coded_len(&self) -> u64 {
         let n = usize::from(self.n).clamp(1, MAX_PHASES);
-        self.len[..n - 1].iter().map(|&l| u64::from(l)).sum()
+        let u = u64::from(self.unit());
+        self.len[..n - 1].iter().map(|&l| u64::from(l) * u).sum()
     }
 
     /// Whether the block fits a segment of `ticks` ticks.
     pub fn fits(&self, ticks: u32) -> bool {
         let n = usize::from(self.n);
         (1..=MAX_PHASES).contains(&n)
+            && self.res <= MAX_PROFILE_RES
+            && ticks < MAX_PROFILE_TICKS
             && self.len[..n - 1].iter().all(|&l| l >= 1)
             && self.coded_len() < u64::from(ticks) * u64::from(PHASE_UNIT)
             && self.dir[..n].iter().all(|d| (-1..=1).contains(d))
@@ -95,6 +111,7 @@ impl ProfileBlock {
         }
         let n = usize::from(self.n).clamp(1, MAX_PHASES);
         w.eg(n as u64 - 1, PHASE_COUNT_K)?;
+        w.bits(u64::from(self.res.min(MAX_PROFILE_RES)), 3)?;
         w.bits(u64::from(self.k.min(15)), 4)?;
         for i in 0..n {
             match self.dir[i] {
@@ -121,6 +138,7 @@ impl ProfileBlock {
             return Err(StreamError::BadProfile);
         }
         p.n = n as u8;
+        p.res = rd.bits(3)? as u8;
         p.k = rd.bits(4)? as u8;
         for i in 0..n as usize {
             p.dir[i] = if rd.bit()? {

@@ -34,10 +34,10 @@ pub fn profile_segment(
         start: [0; MAX_PHASES],
         ticks,
     };
-    let mut at = 0u32;
+    let (mut at, unit) = (0u32, pb.unit());
     for i in 1..usize::from(pb.n) {
-        // Below ticks · PHASE_UNIT ≤ 2³⁰ (`fits`).
-        at += pb.len[i - 1];
+        // Below ticks · PHASE_UNIT < 2³² (`fits`).
+        at += pb.len[i - 1] * unit;
         pr.start[i] = at;
     }
     let mut seg = Segment::hold(t0, dur, start, cfg.cont);

@@ -140,7 +140,7 @@ mod start;
 mod tests;
 
 pub use atoms::{LearnedAtoms, ATOM_BUBBLES, MAX_ATOMS, SETUP_LEARNED_ATOMS};
-pub use block::{decay_shift, Block, ProfileBlock, MAX_WARP};
+pub use block::{decay_shift, Block, ProfileBlock, MAX_PROFILE_RES, MAX_WARP};
 pub use config::{pow2, span_order, Predictors, StreamConfig, NARROW_BUBBLES};
 pub use decode::{
     block_segment, predict, profile_segment, usable_atoms, JointDecoder, StreamDecoder,

@@ -527,13 +527,14 @@ fn profile_blocks_round_trip_and_decode_with_the_joints_last_jerk() {
     let mut dir = [0i8; MAX_PHASES];
     dir[..4].copy_from_slice(&[1, 0, -1, 0]);
     let mut len = [0u32; MAX_PHASES];
-    len[..3].copy_from_slice(&[1500, 3000, 1500]);
+    len[..3].copy_from_slice(&[1600, 3200, 1600]);
     let first = ProfileBlock {
         jerk: Some(2.5e-8f32.to_bits()),
         n: 4,
         dir,
         len,
         k: 9,
+        res: MAX_PROFILE_RES,
     };
     let again = ProfileBlock {
         jerk: None,
@@ -565,6 +566,13 @@ fn profile_blocks_round_trip_and_decode_with_the_joints_last_jerk() {
     }
     let bits = w.position();
     assert_eq!(bits as u32, r0.bit_len(&c) + r1.bit_len(&c));
+    // Coarser lengths: the same phases at res 4 (units of 8).
+    let coarse = ProfileBlock {
+        len: core::array::from_fn(|i| len[i] / 8),
+        res: 4,
+        ..again
+    };
+    assert_eq!(coarse.coded_len(), again.coded_len());
     // The jerk is coded once: 32 bits and a flag, then the flag alone.
     assert_eq!(
         r0.blocks[0].bit_len_in(&c, false),
@@ -580,7 +588,7 @@ fn profile_blocks_round_trip_and_decode_with_the_joints_last_jerk() {
     dec.row(&r0, &mut segs).unwrap();
     let p = segs[0].profile.expect("a profile segment");
     assert_eq!(p.jerk, 2.5e-8);
-    assert_eq!(&p.start[..4], &[0, 1500, 4500, 6000]);
+    assert_eq!(&p.start[..4], &[0, 1600, 4800, 6400]);
     assert_eq!(p.ticks, 10);
     assert!(p.is_valid());
     assert!(segs[1].profile.is_none());
@@ -606,13 +614,14 @@ fn bad_profile_blocks_are_refused() {
         ..cfg(1)
     };
     let mut len = [0u32; MAX_PHASES];
-    len[0] = 1024 * 5;
+    len[0] = 64 * 5;
     let ok = ProfileBlock {
         jerk: Some(1e-8f32.to_bits()),
         n: 2,
         dir: [0; MAX_PHASES],
         len,
         k: 4,
+        res: 0,
     };
     let write = |r: &Row, buf: &mut [u8]| {
         let mut w = BitWriter::new(buf);
