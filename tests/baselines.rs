@@ -46,10 +46,9 @@ fn mdlg_needs_at_most_half_the_bits_of_the_best_baseline() {
 
 /// The planner classes issue 17 names (`assets/weak/`, from Ruckig, TOPP-RA
 /// and sums of sinusoids; `tools/weak_classes.py`), class by class: MDLg's
-/// wire bits against the best baseline's. Smooth laps and TOPP-RA paths
-/// need at most half at 1e-4 and 1e-5 rad, Ruckig's S-curves at 1e-4;
-/// the S-curves at 1e-5 are not there yet (0.58–0.61 when this was
-/// written) and are held to where they are, 0.62.
+/// wire bits against the best baseline's, at most half at 1e-4 and 1e-5
+/// rad for every class (Ruckig's S-curves at 1e-5 stood at 0.58–0.61
+/// before jerk profiles).
 #[test]
 fn each_weak_class_against_the_best_baseline() {
     let dir = concat!(env!("CARGO_MANIFEST_DIR"), "/assets/weak");
@@ -74,13 +73,9 @@ fn each_weak_class_against_the_best_baseline() {
             *w = w.max(ratio);
         }
     }
-    assert_eq!(worst.len(), 6, "three classes at two tolerances: {worst:?}");
+    assert_eq!(worst.len(), 8, "four classes at two tolerances: {worst:?}");
     for ((class, tol), ratio) in &worst {
-        let limit = if class == "ruckig_scurve" && tol == "1e-5" {
-            0.62
-        } else {
-            0.5
-        };
+        let limit = 0.5;
         assert!(
             *ratio <= limit,
             "{class} at {tol}: {ratio:.3} of the best baseline's wire bits (limit {limit})"

@@ -1,5 +1,6 @@
 //! The planner classes issue 17 names as weak (`assets/weak/`, written by
-//! `tools/weak_classes.py` with Ruckig, TOPP-RA and sums of sinusoids):
+//! `tools/weak_classes.py` with Ruckig (S-curves between rests, fly-by
+//! waypoints), TOPP-RA and sums of sinusoids):
 //! every file encodes, its frames decode (`mdlg encode` reads them back)
 //! and the decoded trajectory is within tol. One of them (a Ruckig
 //! S-curve at 1e-4) once gave a time law whose knot did not fit its field,
@@ -16,7 +17,7 @@ fn real_planner_trajectories_encode_and_decode_within_tol() {
         .filter(|p| p.extension().is_some_and(|x| x == "csv"))
         .collect();
     files.sort();
-    assert_eq!(files.len(), 9);
+    assert_eq!(files.len(), 11);
     let out = std::env::temp_dir().join(format!("mdlg-weak-{}.log", std::process::id()));
     for f in &files {
         for tol in ["1e-4", "1e-5"] {

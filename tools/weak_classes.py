@@ -6,6 +6,8 @@ emit them, into assets/weak/ (1 ms samples, six joints, `t,q1..q6` CSV):
   moves through four seeded waypoints with rests of 0.2–0.6 s between them;
   each joint is piecewise cubic in time with up to seven phases per move,
   and the joints' phase switches differ.
+- ruckig_flyby_{1,2}.csv: Ruckig with `Synchronization.Phase` through five
+  seeded waypoints passed at seeded velocities, at rest only at the end.
 - toppra_path_{1,2,3}.csv: TOPP-RA time-optimal time laws along cubic
   splines through five seeded waypoints (velocity and acceleration limits
   per joint), sampled at 1 ms.
@@ -63,6 +65,32 @@ def ruckig_scurve(seed):
     return np.arange(len(q)) * DT, q
 
 
+def ruckig_flyby(seed):
+    """Ruckig with `Synchronization.Phase` through five waypoints passed at
+    speed (seeded target velocities), a rest only at the end: no standstill
+    between moves, and each joint's phases keep their own lengths."""
+    rng = np.random.default_rng(200 + seed)
+    otg = ruckig.Ruckig(6, DT)
+    inp, out = ruckig.InputParameter(6), ruckig.OutputParameter(6)
+    inp.synchronization = ruckig.Synchronization.Phase
+    inp.current_position = list(HOME)
+    inp.max_velocity = list(rng.uniform(1.0, 2.0, 6))
+    inp.max_acceleration = list(rng.uniform(3.0, 6.0, 6))
+    inp.max_jerk = list(rng.uniform(30.0, 90.0, 6))
+    q = [list(HOME)]
+    for w in range(5):
+        inp.target_position = list(HOME + rng.uniform(-1.0, 1.0, 6))
+        inp.target_velocity = list(rng.uniform(-0.4, 0.4, 6)) if w < 4 else [0.0] * 6
+        res = ruckig.Result.Working
+        while res == ruckig.Result.Working:
+            res = otg.update(inp, out)
+            q.append(list(out.new_position))
+            out.pass_to_input(inp)
+    q.extend([list(inp.current_position)] * 300)
+    q = np.array(q)
+    return np.arange(len(q)) * DT, q
+
+
 def toppra_path(seed):
     rng = np.random.default_rng(100 + seed)
     way = HOME + np.cumsum(rng.uniform(-0.6, 0.6, (5, 6)), axis=0)
@@ -96,4 +124,6 @@ for s in (1, 2, 3):
     write(f"ruckig_scurve_{s}.csv", *ruckig_scurve(s))
     write(f"toppra_path_{s}.csv", *toppra_path(s))
     write(f"sines_{s}.csv", *sines(s))
+for s in (1, 2):
+    write(f"ruckig_flyby_{s}.csv", *ruckig_flyby(s))
 print("wrote", sorted(p.name for p in OUT.glob("*.csv")))

@@ -129,7 +129,9 @@ pub(super) fn encode(traj: &Trajectory, p: &EncoderParams) -> Option<Encoded> {
                 i += 1;
             }
             let s = js.get(i)?;
-            if !(crate::math::abs(s.pos_at(x) - q[k]) <= p.tol) {
+            // NaN fails too.
+            let within = crate::math::abs(s.pos_at(x) - q[k]) <= p.tol;
+            if !within {
                 return None;
             }
         }
@@ -308,8 +310,9 @@ fn switches(d: [f64; 4], l: i8, r: i8, jerk: f64, w: usize) -> Option<Vec<(f64, 
     (miss <= 1e-2 * jerk).then_some(s)
 }
 
-/// Each joint's blocks: cuts in its rests (see [`cuts`]), each block's
-/// phase lengths fitted from the state the joint decodes.
+/// Each joint's blocks ([`cuts`]), each block's phase lengths fitted from
+/// the state the joint decodes from the one before and checked at its
+/// samples with the joint's arithmetic.
 fn code_joint(
     cfg: &StreamConfig,
     det: &Detected,
@@ -360,10 +363,11 @@ fn code_joint(
 }
 
 /// Block ends \[ticks\] for joint `j`: a short first block (every joint is
-/// in the first row), then the middle of each rest (a no-jerk phase of
-/// 16 ticks or more at standstill) plus `j`, so that joints moving together
-/// do not share rows; more cuts where a block would exceed
-/// [`MAX_PHASES`] phases or `max_span` ticks; the last at `last`.
+/// in the first row), then the furthest middle of a no-jerk phase of 16
+/// ticks or more (a rest or a cruise) plus `j` (so that joints moving
+/// together do not share rows) within [`BLOCK_PHASES`] phases and
+/// `max_span` ticks; where there is none, as far as [`MAX_PHASES`] and
+/// `max_span` allow; the last at `last`.
 fn cuts(det: &Detected, last: u32, j: u32, max_span: u32) -> Option<Vec<u32>> {
     let ph = &det.phases;
     // The middle of every no-jerk phase of 16 ticks or more (a rest or a
@@ -398,14 +402,9 @@ fn cuts(det: &Detected, last: u32, j: u32, max_span: u32) -> Option<Vec<u32>> {
             .max()
             .unwrap_or(0);
         if b == 0 {
-            // No rest in reach: as far as the span and phase limits allow.
+            // No rest in reach (or none left): as far as the span and
+            // phase limits allow, the last block to the last sample.
             b = (a + max_span).min(last);
-            while b > a + 1 && phases_in(a, b) > MAX_PHASES {
-                b -= 1;
-            }
-        }
-        if rests.iter().all(|&r| r <= a) || b == 0 {
-            b = b.max((a + max_span).min(last));
             while b > a + 1 && phases_in(a, b) > MAX_PHASES {
                 b -= 1;
             }

@@ -24,7 +24,7 @@ pub fn profile_segment(
         Some(b) => f32::from_bits(b),
         None => prev.ok_or(StreamError::NoJerk)?,
     };
-    if !pb.fits(ticks) || !(jerk.is_finite() && jerk > 0.0) {
+    if !(pb.fits(ticks) && jerk.is_finite() && jerk > 0.0) {
         return Err(StreamError::BadProfile);
     }
     let mut pr = JerkProfile {
