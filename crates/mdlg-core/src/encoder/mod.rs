@@ -31,7 +31,10 @@
 //! the candidate scan by a local search from the previous row's span
 //! (shared spans only): three to five row fits per row instead of
 //! sixty-odd, for more bits (figures in the README). Every joint fitted
-//! over the same interval shares its basis values and Gram matrix.
+//! over the same interval shares its basis values and Gram matrix. Where
+//! every joint is a jerk-limited S-curve (piecewise cubic with one jerk
+//! magnitude), `profile` codes it as jerk profiles too, and [`encode`]
+//! keeps that stream where it is shorter.
 //!
 //! **Delay.** A segment never spans more than `max_ticks` ticks, and the
 //! search at a knot looks at no sample beyond it: [`OnlineEncoder`] emits each
@@ -46,8 +49,9 @@
 //! the state between rows and the shared-knot row search; `search/`: the
 //! other searches (per-joint spans, fast, time laws with lead-ins);
 //! `lawfit`: the law a row's joints share; `online`: the bounded-delay
-//! driver. Every search ends in `fit`, so every emitted block has passed
-//! the same check.
+//! driver; `profile`: jerk-profile streams. Every polynomial search ends
+//! in `fit`, so every emitted block has passed the same check; a profile
+//! stream is checked at every sample with the joint's arithmetic too.
 
 mod design;
 mod fit;

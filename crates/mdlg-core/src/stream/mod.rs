@@ -25,7 +25,7 @@
 //! **Where things are.** `config`: the stream's configuration and the
 //! predictor declaration; `atoms`: learned atoms (setup traffic); `start`:
 //! the start record; `row`: rows, the member schedule and span codes;
-//! `block`: one joint's block of coefficients; `law`: a row's time law
+//! `block`: one joint's block of coefficients (or a jerk profile); `law`: a row's time law
 //! field; `decode`: blocks to segments and [`StreamDecoder`]. Each record
 //! has one `write`, generic over a [`BitSink`](crate::bits::BitSink), and
 //! its `bit_len` runs that `write` on a
