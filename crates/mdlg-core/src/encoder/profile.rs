@@ -58,12 +58,43 @@ const ALL: usize = crate::poly::MAX_COEFS;
 /// Longest plain row (as the other searches).
 const ROW_BITS: u32 = super::search::PLAIN_ROW_BITS;
 
-/// A joint's detected profile: `J` \[rad per tick³\] and its phases as
-/// (start \[ticks from the first sample\], level).
+/// A joint's detected profile: its phases as (start \[ticks from the first
+/// sample\], jerk \[rad per tick³\]); the jerk is 0 or ±J, J per move
+/// (a planner that synchronises joints by scaling each move's jerk).
 struct Detected {
-    jerk: f64,
-    phases: Vec<(f64, i8)>,
+    phases: Vec<(f64, f64)>,
 }
+
+impl Detected {
+    /// The jerk magnitude of the phases overlapping ticks `a .. b`, if
+    /// they share one (within [`SAME_J`]); `Some(None)` if all are no-jerk.
+    fn magnitude(&self, a: f64, b: f64) -> Option<Option<f64>> {
+        let ph = &self.phases;
+        let mut mag: Option<(f64, f64)> = None; // (first, sum / count)
+        let mut count = 0.0;
+        for (i, &(s, v)) in ph.iter().enumerate() {
+            let end = ph.get(i + 1).map_or(f64::INFINITY, |p| p.0);
+            if end <= a || s >= b || v == 0.0 {
+                continue;
+            }
+            let m = crate::math::abs(v);
+            match &mut mag {
+                None => mag = Some((m, m)),
+                Some((first, sum)) => {
+                    if crate::math::abs(m - *first) > SAME_J * *first {
+                        return None;
+                    }
+                    *sum += m;
+                }
+            }
+            count += 1.0;
+        }
+        Some(mag.map(|(_, sum)| sum / count))
+    }
+}
+
+/// Phases of one block share one jerk magnitude within this fraction.
+const SAME_J: f64 = 1e-3;
 
 /// The jerk-profile stream of `traj`, if every joint is one and it passes
 /// the check at every sample; `None` otherwise (and for parameters it does
@@ -172,82 +203,101 @@ fn detect(q: &[f64]) -> Option<Detected> {
     if top <= mag * 1e-13 + 1e-300 {
         // A joint that never moves: one phase of no jerk.
         return Some(Detected {
-            jerk: 1.0e-9,
-            phases: alloc::vec![(0.0, 0)],
+            phases: alloc::vec![(0.0, 0.0)],
         });
     }
-    let near = |v: f64, l: f64| crate::math::abs(v - l) <= LEVEL_TOL * top;
-    let full: Vec<f64> = d3
+    // Clean runs: two windows or more whose jerk stays within LEVEL_TOL of
+    // the largest of the run's first; no jerk below it.
+    let tolv = LEVEL_TOL * top;
+    let mut runs: Vec<(usize, usize, f64)> = Vec::new(); // [from, to), jerk
+    let mut i = 0;
+    while i < d3.len() {
+        let mut e = i + 1;
+        while e < d3.len() && crate::math::abs(d3[e] - d3[i]) <= tolv {
+            e += 1;
+        }
+        if e - i >= 2 {
+            let v = d3[i..e].iter().sum::<f64>() / (e - i) as f64;
+            let v = if crate::math::abs(v) <= tolv { 0.0 } else { v };
+            runs.push((i, e, v));
+            i = e;
+        } else {
+            i += 1;
+        }
+    }
+    // One J per group of runs whose magnitudes agree within SAME_J (a
+    // planner's J, or one per move where it scales them), the mean over
+    // all their windows: every block of the group then reuses one J.
+    let mut mags: Vec<(f64, f64)> = runs
         .iter()
-        .map(|&v| crate::math::abs(v))
-        .filter(|&v| near(v, top))
+        .filter(|r| r.2 != 0.0)
+        .map(|r| (crate::math::abs(r.2), (r.1 - r.0) as f64))
         .collect();
-    let jerk = full.iter().sum::<f64>() / full.len() as f64;
-    let tolj = LEVEL_TOL * jerk;
-    let level = |v: f64| -> Option<i8> {
-        [-1i8, 0, 1]
-            .into_iter()
-            .find(|&l| crate::math::abs(v - f64::from(l) * jerk) <= tolj)
-    };
-    let levels: Vec<Option<i8>> = d3.iter().map(|&v| level(v)).collect();
-    let first = levels[0]?;
+    mags.sort_unstable_by(|a, b| a.0.total_cmp(&b.0));
+    let mut groups: Vec<(f64, f64, f64)> = Vec::new(); // (first, Σw·m, Σw)
+    for (m, w) in mags {
+        match groups.last_mut() {
+            Some(g) if m - g.0 <= SAME_J * g.0 => {
+                g.1 += w * m;
+                g.2 += w;
+            }
+            _ => groups.push((m, w * m, w)),
+        }
+    }
+    for r in &mut runs {
+        if r.2 != 0.0 {
+            let m = crate::math::abs(r.2);
+            let g = groups.iter().rev().find(|g| g.0 <= m).unwrap_or(&groups[0]);
+            r.2 = if r.2 > 0.0 { g.1 / g.2 } else { -g.1 / g.2 };
+        }
+    }
+    let &(from, _, first) = runs.first()?;
+    if from != 0 {
+        return None;
+    }
     let mut phases = alloc::vec![(0.0, first)];
-    let mut cur = first;
-    let mut i = 1;
-    while i < levels.len() {
-        match levels[i] {
-            Some(l) if l == cur => {
-                i += 1;
+    for w in runs.windows(2) {
+        let ((_, k, cur), (m, _, right)) = (w[0], w[1]);
+        if crate::math::abs(right - cur) <= tolv {
+            // A run split by one stray window: the same phase.
+            if m - k <= 1 {
                 continue;
             }
-            // A level change between two clean windows, or windows a
-            // switch falls into.
-            _ => {}
         }
-        // Transition windows i .. m.
-        let k = i;
-        let mut m = i;
-        while m < levels.len() && levels[m].is_none() {
-            m += 1;
-        }
-        if m >= levels.len() || m + 3 >= n || k < 1 {
+        if k < 1 || m + 3 >= n {
             return None;
         }
-        let right = levels[m]?;
-        let w = m - k;
         let lc = cubic([q[k - 1], q[k], q[k + 1], q[k + 2]], -1.0);
-        let rc = cubic([q[m], q[m + 1], q[m + 2], q[m + 3]], w as f64);
+        let rc = cubic([q[m], q[m + 1], q[m + 2], q[m + 3]], (m - k) as f64);
         let d = [rc[0] - lc[0], rc[1] - lc[1], rc[2] - lc[2], rc[3] - lc[3]];
-        let switches = switches(d, cur, right, jerk, w)?;
-        for (at, l) in switches {
+        for (at, v) in switches(d, cur, right, tolv, m - k)? {
             let at = at + k as f64;
-            if at <= phases.last().map_or(0.0, |p: &(f64, i8)| p.0) {
+            if at <= phases.last().map_or(0.0, |p: &(f64, f64)| p.0) {
                 return None;
             }
-            phases.push((at, l));
+            phases.push((at, v));
         }
-        cur = right;
-        i = m;
     }
-    Some(Detected { jerk, phases })
+    Some(Detected { phases })
 }
 
 /// The switches whose cubic difference is `d` (local `u`, the transition
-/// windows at `0 .. w`) from level `l` to `r`: one (a triple root) or two
-/// through a level in between.
-fn switches(d: [f64; 4], l: i8, r: i8, jerk: f64, w: usize) -> Option<Vec<(f64, i8)>> {
+/// windows at `0 .. w`) from jerk `l` to `r` (equal within `tolv`: an
+/// excursion and back): one (a triple root) or two through a jerk in
+/// between (0, or either side's jerk or its opposite).
+fn switches(d: [f64; 4], l: f64, r: f64, tolv: f64, w: usize) -> Option<Vec<(f64, f64)>> {
     let lo = -1.0;
     let hi = w as f64 + 3.0;
-    let fits = |c: f64, want: f64| crate::math::abs(c - want) <= 0.05 * crate::math::abs(want);
-    if l == r {
-        // A short excursion to another level and back (two planner moves
-        // joined between samples): d = a[(u − κ₁)³ − (u − κ₂)³].
-        let mut best: Option<(f64, Vec<(f64, i8)>)> = None;
-        for m in [-1i8, 0, 1] {
-            if m == l {
+    let scale = crate::math::abs(l).max(crate::math::abs(r));
+    let same = crate::math::abs(l - r) <= tolv;
+    if same {
+        // d = a[(u − κ₁)³ − (u − κ₂)³], through 0 or the opposite jerk.
+        let mut best: Option<(f64, Vec<(f64, f64)>)> = None;
+        for m in [0.0, -l] {
+            if crate::math::abs(m - l) <= tolv {
                 continue;
             }
-            let a = f64::from(m - l) * jerk / 6.0;
+            let a = (m - l) / 6.0;
             let dk = -d[2] / (3.0 * a); // κ₁ − κ₂
             if dk >= 0.0 {
                 continue;
@@ -264,24 +314,24 @@ fn switches(d: [f64; 4], l: i8, r: i8, jerk: f64, w: usize) -> Option<Vec<(f64, 
             }
         }
         let (miss, s) = best?;
-        return (miss <= 1e-2 * jerk).then_some(s);
+        return (miss <= 1e-2 * scale).then_some(s);
     }
     if w <= 3 {
-        let a = f64::from(r - l) * jerk / 6.0;
-        if !fits(d[3], a) {
+        let a = (r - l) / 6.0;
+        if crate::math::abs(d[3] - a) > 0.05 * crate::math::abs(a) {
             return None;
         }
         let at = -d[2] / (3.0 * d[3]);
         return (lo..=hi).contains(&at).then(|| alloc::vec![(at, r)]);
     }
     // Two switches l → m → r: d = a(u − κ₁)³ + b(u − κ₂)³.
-    let mut best: Option<(f64, Vec<(f64, i8)>)> = None;
-    for m in [-1i8, 0, 1] {
-        if m == l || m == r {
+    let mut best: Option<(f64, Vec<(f64, f64)>)> = None;
+    for m in [0.0, l, r, -l, -r] {
+        if crate::math::abs(m - l) <= tolv || crate::math::abs(m - r) <= tolv {
             continue;
         }
-        let a = f64::from(m - l) * jerk / 6.0;
-        let b = f64::from(r - m) * jerk / 6.0;
+        let a = (m - l) / 6.0;
+        let b = (r - m) / 6.0;
         let s1 = -d[2] / 3.0;
         let s2 = d[1] / 3.0;
         // κ₂ = (s1 − aκ₁)/b; a κ₁² + b κ₂² = s2.
@@ -299,15 +349,14 @@ fn switches(d: [f64; 4], l: i8, r: i8, jerk: f64, w: usize) -> Option<Vec<(f64, 
                 continue;
             }
             let c0 = -(a * k1 * k1 * k1 + b * k2 * k2 * k2);
-            let c3 = a + b;
-            let miss = crate::math::abs(c0 - d[0]) + crate::math::abs(c3 - d[3]);
+            let miss = crate::math::abs(c0 - d[0]) + crate::math::abs(a + b - d[3]);
             if best.as_ref().is_none_or(|(e, _)| miss < *e) {
                 best = Some((miss, alloc::vec![(k1, m), (k2, r)]));
             }
         }
     }
     let (miss, s) = best?;
-    (miss <= 1e-2 * jerk).then_some(s)
+    (miss <= 1e-2 * scale).then_some(s)
 }
 
 /// Each joint's blocks ([`cuts`]), each block's phase lengths fitted from
@@ -325,20 +374,28 @@ fn code_joint(
     let last = (q.len() - 1) as u32;
     let max_span = p.max_ticks.clamp(16, 4096);
     let cuts = cuts(det, last, j as u32, max_span)?;
-    let jerk32 = det.jerk as f32;
     let tick = cfg.tick();
     let mut state = start;
     let mut out = Vec::with_capacity(cuts.len());
     let mut a = 0u32;
-    for (bi, &b) in cuts.iter().enumerate() {
+    // The jerk the joint holds (its last profile block's).
+    let mut held: Option<f32> = None;
+    for &b in &cuts {
         let ticks = b - a;
         let span = (t[0] + f64::from(a) * tick, f64::from(ticks) * tick);
+        // This block's J: its phases' (they share one, `cuts`), or the one
+        // held where it has no jerk at all.
+        let jerk32 = match det.magnitude(f64::from(a), f64::from(b))? {
+            Some(m) => m as f32,
+            None => held.unwrap_or(1.0e-9),
+        };
+        let new_jerk = held != Some(jerk32);
         // The fit's own f64 error aims below 0.7 tol; where the joint's
         // arithmetic still misses tol on a sample, tighter.
         let mut target = 0.7 * p.tol;
         let (pb, seg) = loop {
-            let pb = fit_block(det, jerk32, q, state, a, b, bi == 0, tick, target)?;
-            let seg = profile_segment(cfg, &pb, Some(jerk32), ticks, span, state).ok()?;
+            let pb = fit_block(det, jerk32, q, state, a, b, new_jerk, tick, target)?;
+            let seg = profile_segment(cfg, &pb, held, ticks, span, state).ok()?;
             let ok = (a as usize..=b as usize)
                 .all(|k| crate::math::abs(seg.pos_at(t[k]) - q[k]) <= p.tol);
             if ok {
@@ -349,6 +406,7 @@ fn code_joint(
             }
             target *= 0.5;
         };
+        held = Some(jerk32);
         state = seg.end_state();
         out.push((
             ticks,
@@ -375,7 +433,7 @@ fn cuts(det: &Detected, last: u32, j: u32, max_span: u32) -> Option<Vec<u32>> {
     let mut rests: Vec<u32> = Vec::new();
     for (i, &(s, l)) in ph.iter().enumerate() {
         let end = ph.get(i + 1).map_or(f64::from(last), |p| p.0);
-        if l == 0 && end - s >= 16.0 {
+        if l == 0.0 && end - s >= 16.0 {
             let mid = crate::math::floor((s + end) / 2.0) as u32 + j;
             if (mid as f64) < end && mid < last {
                 rests.push(mid);
@@ -398,14 +456,22 @@ fn cuts(det: &Detected, last: u32, j: u32, max_span: u32) -> Option<Vec<u32>> {
         let mut b = rests
             .iter()
             .copied()
-            .filter(|&r| r > a && r - a <= max_span && phases_in(a, r) <= BLOCK_PHASES)
+            .filter(|&r| {
+                r > a
+                    && r - a <= max_span
+                    && phases_in(a, r) <= BLOCK_PHASES
+                    && det.magnitude(f64::from(a), f64::from(r)).is_some()
+            })
             .max()
             .unwrap_or(0);
         if b == 0 {
             // No rest in reach (or none left): as far as the span and
             // phase limits allow, the last block to the last sample.
             b = (a + max_span).min(last);
-            while b > a + 1 && phases_in(a, b) > MAX_PHASES {
+            while b > a + 1
+                && (phases_in(a, b) > MAX_PHASES
+                    || det.magnitude(f64::from(a), f64::from(b)).is_none())
+            {
                 b -= 1;
             }
         }
@@ -434,7 +500,7 @@ fn fit_block(
     state: State,
     a: u32,
     b: u32,
-    first: bool,
+    new_jerk: bool,
     tick: f64,
     target: f64,
 ) -> Option<ProfileBlock> {
@@ -445,11 +511,25 @@ fn fit_block(
     // blocks': fitted too, not coded, so that this block's end state is
     // one the next can continue from).
     let i0 = ph.iter().rposition(|&(s, _)| s <= af)?;
-    let mut dir = [0i8; ALL];
+    let jerk = f64::from(jerk32);
+    // The block's phases run on ±`jerk32`; the later ones on the jerk
+    // detected for them.
+    let sign = |v: f64| -> i8 {
+        if v > 0.0 {
+            1
+        } else if v < 0.0 {
+            -1
+        } else {
+            0
+        }
+    };
+    let mut dir = [0i8; MAX_PHASES];
+    let mut jv = [0f64; ALL];
     let mut kap = [0f64; ALL];
-    dir[0] = ph[i0].1;
+    dir[0] = sign(ph[i0].1);
+    jv[0] = f64::from(dir[0]) * jerk;
     let mut n = 1;
-    for &(s, l) in &ph[i0 + 1..] {
+    for &(s, v) in &ph[i0 + 1..] {
         if s >= bf {
             break;
         }
@@ -457,16 +537,17 @@ fn fit_block(
             return None;
         }
         kap[n] = s - af;
-        dir[n] = l;
+        dir[n] = sign(v);
+        jv[n] = f64::from(dir[n]) * jerk;
         n += 1;
     }
     let mut tot = n;
-    for &(s, l) in &ph[i0 + n..] {
+    for &(s, v) in &ph[i0 + n..] {
         if s >= bf + LOOKAHEAD || tot == ALL {
             break;
         }
         kap[tot] = s - af;
-        dir[tot] = l;
+        jv[tot] = v;
         tot += 1;
     }
     let span = bf - af;
@@ -478,16 +559,15 @@ fn fit_block(
         .max(b as usize);
     let xs = a as usize..=end;
     let (v0, a0) = (state.v * tick, state.a * tick * tick);
-    let jerk = f64::from(jerk32);
     let dj: [f64; ALL] = core::array::from_fn(|i| {
         if i == 0 || i >= tot {
             0.0
         } else {
-            f64::from(dir[i] - dir[i - 1]) * jerk
+            jv[i] - jv[i - 1]
         }
     });
     let model = |kap: &[f64; ALL], x: f64| -> f64 {
-        let mut d = x * (v0 + x * (0.5 * a0 + x * f64::from(dir[0]) * jerk / 6.0));
+        let mut d = x * (v0 + x * (0.5 * a0 + x * jv[0] / 6.0));
         for i in 1..tot {
             let y = x - kap[i];
             if y > 0.0 {
@@ -610,9 +690,9 @@ fn fit_block(
             })
             .unwrap_or(0) as u8;
         let pb = ProfileBlock {
-            jerk: first.then_some(jerk32.to_bits()),
+            jerk: new_jerk.then_some(jerk32.to_bits()),
             n: n as u8,
-            dir: core::array::from_fn(|i| if i < n { dir[i] } else { 0 }),
+            dir,
             len,
             k,
             res,
