@@ -214,7 +214,15 @@ fn with_profile(
     p: &EncoderParams,
     best: Result<Encoded, EncodeError>,
 ) -> Result<Encoded, EncodeError> {
-    match (profile::encode(traj, p), best) {
+    shorter(profile::encode(traj, p), best)
+}
+
+/// The profile stream where there is one and it is shorter than `best`.
+fn shorter(
+    profile: Option<Encoded>,
+    best: Result<Encoded, EncodeError>,
+) -> Result<Encoded, EncodeError> {
+    match (profile, best) {
         (Some(e), Ok(b)) if e.bits() < b.bits() => Ok(e),
         (Some(e), Err(_)) => Ok(e),
         (_, best) => best,
@@ -238,7 +246,11 @@ pub fn encode_parallel(
     let p = &smooth_params(traj, p);
     let variants = variants(traj, p)?;
     let next = AtomicUsize::new(0);
+    let mut profile = None;
     let mut done: Vec<(usize, VariantResult)> = std::thread::scope(|sc| {
+        // The jerk-profile search beside the others (it is one more job,
+        // and run after them it would cost the second core's gain).
+        let prof = sc.spawn(|| profile::encode(traj, p));
         let workers: Vec<_> = (0..threads.min(variants.len()))
             .map(|_| {
                 sc.spawn(|| {
@@ -253,13 +265,15 @@ pub fn encode_parallel(
                 })
             })
             .collect();
-        workers
+        let done = workers
             .into_iter()
             .flat_map(|h| h.join().expect("an encoder search panicked"))
-            .collect()
+            .collect();
+        profile = prof.join().expect("the profile search panicked");
+        done
     });
     done.sort_by_key(|(i, _)| *i);
-    with_profile(traj, p, pick(done.into_iter().map(|(_, r)| r).collect()))
+    shorter(profile, pick(done.into_iter().map(|(_, r)| r).collect()))
 }
 
 /// `p` with [`EncoderParams::smooth_segments`] applied: the long-segment
