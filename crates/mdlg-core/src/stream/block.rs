@@ -300,20 +300,6 @@ impl Block {
     ) -> Result<(), StreamError> {
         let cont = cfg.cont;
         let r = cont.order();
-        b.profile = None;
-        if cfg.profiles && !law && rd.bit()? {
-            b.n = 0;
-            b.s = 0;
-            b.k = 0;
-            b.kb = 0;
-            b.kd = 0;
-            b.atoms = false;
-            b.warp = 0;
-            b.pred = false;
-            b.profile = Some(ProfileBlock::read(rd)?);
-            return Ok(());
-        }
-        let code = rd.unary(u32::from(cfg.max_shape()))? as u8;
         // Every field but the coefficients past `n`, which nothing reads
         // (a fresh block has them zero: `Row::read`); clearing all fifteen
         // would cost a reader that decodes many rows more than the reading.
@@ -325,6 +311,12 @@ impl Block {
         b.atoms = false;
         b.warp = 0;
         b.pred = false;
+        b.profile = None;
+        if cfg.profiles && !law && rd.bit()? {
+            b.profile = Some(ProfileBlock::read(rd)?);
+            return Ok(());
+        }
+        let code = rd.unary(u32::from(cfg.max_shape()))? as u8;
         if code > 0 {
             b.n = code + r as u8;
             if cfg.atoms.is_some() {
