@@ -39,8 +39,11 @@ pub struct Playback {
     pub rejected: u32,
 }
 
-/// Segment queue capacity used by [`play_log`].
-pub const QUEUE: usize = 8;
+/// Segment queue capacity used by [`play_log`]: the recordings' streams
+/// queue at most two segments per joint, and six interpreters with this
+/// queue must fit a 64 KiB Cortex-M3's stack (`firmware/joint-fw`; 8 no
+/// longer did once segments could carry a jerk profile).
+pub const QUEUE: usize = 4;
 
 /// The key of the secured recordings (`assets/frames/*-secured.log`): a
 /// published test key, never one to provision.
