@@ -41,24 +41,38 @@ def write(name, t, q):
     np.savetxt(OUT / name, data, delimiter=",", header=",".join(cols), comments="", fmt="%.12g")
 
 
-def ruckig_scurve(seed):
-    rng = np.random.default_rng(seed)
+def ruckig_planner(rng, sync, vmax, amax, jmax):
+    """A six-joint Ruckig generator at HOME with seeded limits (drawn in
+    this order: velocity, acceleration, jerk)."""
     otg = ruckig.Ruckig(6, DT)
     inp, out = ruckig.InputParameter(6), ruckig.OutputParameter(6)
-    inp.synchronization = ruckig.Synchronization.Time
+    inp.synchronization = sync
     inp.current_position = list(HOME)
-    inp.max_velocity = list(rng.uniform(1.5, 2.5, 6))
-    inp.max_acceleration = list(rng.uniform(4.0, 8.0, 6))
-    inp.max_jerk = list(rng.uniform(40.0, 80.0, 6))
+    inp.max_velocity = list(rng.uniform(*vmax, 6))
+    inp.max_acceleration = list(rng.uniform(*amax, 6))
+    inp.max_jerk = list(rng.uniform(*jmax, 6))
+    return otg, inp, out
+
+
+def ruckig_move(otg, inp, out, q):
+    """Plays one move to the input's target, appending each sample to q."""
+    res = ruckig.Result.Working
+    while res == ruckig.Result.Working:
+        res = otg.update(inp, out)
+        q.append(list(out.new_position))
+        out.pass_to_input(inp)
+
+
+def ruckig_scurve(seed):
+    rng = np.random.default_rng(seed)
+    otg, inp, out = ruckig_planner(
+        rng, ruckig.Synchronization.Time, (1.5, 2.5), (4.0, 8.0), (40.0, 80.0)
+    )
     q = [list(HOME)]
     for _ in range(4):
         inp.target_position = list(HOME + rng.uniform(-1.0, 1.0, 6))
         inp.target_velocity = [0.0] * 6
-        res = ruckig.Result.Working
-        while res == ruckig.Result.Working:
-            res = otg.update(inp, out)
-            q.append(list(out.new_position))
-            out.pass_to_input(inp)
+        ruckig_move(otg, inp, out, q)
         # A rest at the waypoint.
         q.extend([list(inp.current_position)] * int(rng.uniform(200, 600)))
     q = np.array(q)
@@ -70,22 +84,14 @@ def ruckig_flyby(seed):
     speed (seeded target velocities), a rest only at the end: no standstill
     between moves, and each joint's phases keep their own lengths."""
     rng = np.random.default_rng(200 + seed)
-    otg = ruckig.Ruckig(6, DT)
-    inp, out = ruckig.InputParameter(6), ruckig.OutputParameter(6)
-    inp.synchronization = ruckig.Synchronization.Phase
-    inp.current_position = list(HOME)
-    inp.max_velocity = list(rng.uniform(1.0, 2.0, 6))
-    inp.max_acceleration = list(rng.uniform(3.0, 6.0, 6))
-    inp.max_jerk = list(rng.uniform(30.0, 90.0, 6))
+    otg, inp, out = ruckig_planner(
+        rng, ruckig.Synchronization.Phase, (1.0, 2.0), (3.0, 6.0), (30.0, 90.0)
+    )
     q = [list(HOME)]
     for w in range(5):
         inp.target_position = list(HOME + rng.uniform(-1.0, 1.0, 6))
         inp.target_velocity = list(rng.uniform(-0.4, 0.4, 6)) if w < 4 else [0.0] * 6
-        res = ruckig.Result.Working
-        while res == ruckig.Result.Working:
-            res = otg.update(inp, out)
-            q.append(list(out.new_position))
-            out.pass_to_input(inp)
+        ruckig_move(otg, inp, out, q)
     q.extend([list(inp.current_position)] * 300)
     q = np.array(q)
     return np.arange(len(q)) * DT, q
