@@ -76,6 +76,9 @@ const LEGENDRE_AB: [(f32, f32); MAX_COEFS] = {
     t
 };
 
+/// 2⁻²⁴: f32's unit roundoff is half of it.
+const EPS32: f64 = 1.0 / 16_777_216.0;
+
 /// A [`Law`] in the f32 form a joint evaluates: its knots, end speeds,
 /// slopes and area, rounded once.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -169,6 +172,22 @@ pub struct Prepared {
     p0: f64,
     inv_dur: f32,
     dur32: f32,
+    shape: Shape,
+}
+
+/// What a prepared segment evaluates: its polynomial, or its jerk
+/// profile's phases (one or the other, so a joint moves only the one it
+/// has when a segment starts).
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Shape {
+    Poly(Poly32),
+    Profile(Phases32),
+}
+
+/// A segment's polynomial in f32: its clock, inherited start terms and
+/// coefficients.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Poly32 {
     clock: Clock,
     /// Inherited start terms in `u`: `V` and `A/2`.
     vu: f32,
@@ -176,8 +195,6 @@ pub struct Prepared {
     r: u8,
     n: u8,
     c: [f32; MAX_COEFS],
-    /// A jerk profile's phases instead of the polynomial.
-    phases: Option<Phases32>,
 }
 
 /// A [`JerkProfile`] ready for f32 evaluation: per phase its start
@@ -236,10 +253,10 @@ impl Phases32 {
     }
 }
 
-impl Prepared {
-    /// Rounds `seg`'s terms to f32 (once per segment: three f64
-    /// multiplications, the rest in f32).
-    pub fn new(seg: &Segment) -> Self {
+impl Poly32 {
+    /// `seg`'s polynomial terms rounded to f32 (three f64 multiplications,
+    /// the rest in f32).
+    fn new(seg: &Segment) -> Self {
         let n = seg.n.min(MAX_COEFS);
         let mut c = [0.0f32; MAX_COEFS];
         for (d, s) in c.iter_mut().zip(&seg.c[..n]) {
@@ -277,16 +294,12 @@ impl Prepared {
             }
         };
         Self {
-            p0: seg.start.p,
-            inv_dur: 1.0 / dur as f32,
-            dur32: dur as f32,
             clock,
             vu,
             au,
             r: r as u8,
             n: n as u8,
             c,
-            phases: seg.profile.as_ref().map(|pr| Phases32::new(pr, seg)),
         }
     }
 
@@ -308,9 +321,6 @@ impl Prepared {
     /// position alone, by the same operations).
     #[inline]
     fn dev<const DERIV: bool>(&self, tau: f32) -> (f32, f32, f32) {
-        if let Some(ph) = &self.phases {
-            return ph.dev::<DERIV>(tau);
-        }
         let (u, du, ddu) = self.u(tau);
         let (r, n) = (usize::from(self.r), usize::from(self.n));
         let mut q = u * (self.vu + 0.5 * self.au * u);
@@ -369,6 +379,88 @@ impl Prepared {
         }
     }
 
+    /// The f32 part of [`Prepared::rounding_bound`] for a polynomial.
+    fn rounding_bound(&self) -> f64 {
+        let (vu, au) = (f64::from(self.vu), f64::from(self.au));
+        let r = usize::from(self.r);
+        let n = usize::from(self.n);
+        // Σ |term| with each basis function's rounding amplification
+        // (endpoint polynomials up to 31 ulp; P_m's recurrence about m),
+        // and a bound on |dQ/du| for the rounding of τ and of u(τ).
+        let mut mag = 4.0 * (crate::math::abs(vu) + crate::math::abs(au));
+        let mut slope = crate::math::abs(vu) + crate::math::abs(au);
+        for (i, &c) in self.c[..n].iter().enumerate() {
+            let c = crate::math::abs(f64::from(c));
+            if i <= r {
+                mag += 40.0 * c;
+                slope += 8.0 * c;
+            } else {
+                let m = (i - r - 1) as f64;
+                // Beyond P₁₁ the recurrence's amplification grows faster
+                // than linearly (seen on random segments up to P₁₉).
+                let high = (m - 11.0).max(0.0);
+                mag += (12.0 + 3.0 * m) * (1.0 + high) * c;
+                slope += 4.0 * high * (m + 1.0) * (m + 2.0) * c;
+                slope += (4.0 * (r as f64 + 2.0) + (m + 1.0) * (m + 2.0)) * c;
+            }
+        }
+        // du/dτ: ≤ 1 + |a| for a warp, ≤ 1/area for a law (speeds ≤ 1).
+        let du = match &self.clock {
+            Clock::Plain => 1.0,
+            Clock::Warp(a) => 1.0 + crate::math::abs(f64::from(*a)),
+            Clock::Law(l) => f64::from(l.inv_area) * 1.001,
+        };
+        let tau_and_u = slope * (du + 8.0);
+        4.0 * EPS32 * (mag + tau_and_u)
+    }
+}
+
+impl Phases32 {
+    /// The f32 part of [`Prepared::rounding_bound`] for a jerk profile:
+    /// each phase's rounded start state and terms, summed by Horner over
+    /// up to `ticks` ticks (and τ·ticks rounded).
+    fn rounding_bound(&self) -> f64 {
+        let n = f64::from(self.ticks);
+        let mut worst = 0.0f64;
+        for k in 0..usize::from(self.profile.n) {
+            let (d, v) = (f64::from(self.d[k]), f64::from(self.v[k]));
+            let (a2, j6) = (f64::from(self.a2[k]), f64::from(self.j6[k]));
+            let abs = crate::math::abs;
+            let (v, a2, j6) = (abs(v), abs(a2), abs(j6));
+            let terms = abs(d) + n * (v + n * (a2 + n * j6));
+            let slope = v + n * (2.0 * a2 + n * 3.0 * j6);
+            worst = worst.max(terms + slope * n);
+        }
+        8.0 * EPS32 * worst
+    }
+}
+
+impl Prepared {
+    /// Rounds `seg`'s terms to f32 (once per segment): its polynomial's,
+    /// or its jerk profile's phase states.
+    pub fn new(seg: &Segment) -> Self {
+        let shape = match &seg.profile {
+            Some(pr) => Shape::Profile(Phases32::new(pr, seg)),
+            None => Shape::Poly(Poly32::new(seg)),
+        };
+        Self {
+            p0: seg.start.p,
+            inv_dur: 1.0 / seg.dur as f32,
+            dur32: seg.dur as f32,
+            shape,
+        }
+    }
+
+    /// `D` and its first two τ-derivatives at τ (`DERIV` false: the
+    /// position alone, by the same operations).
+    #[inline]
+    fn dev<const DERIV: bool>(&self, tau: f32) -> (f32, f32, f32) {
+        match &self.shape {
+            Shape::Poly(p) => p.dev::<DERIV>(tau),
+            Shape::Profile(ph) => ph.dev::<DERIV>(tau),
+        }
+    }
+
     /// Position at τ: `p₀ + D(τ)`.
     #[inline]
     pub fn pos(&self, tau: f32) -> f64 {
@@ -408,54 +500,11 @@ impl Prepared {
     /// A bound on `|pos(τ as f32) − Q(τ)|` over τ ∈ [0, 1] against the
     /// segment's exact polynomial (see the module docs).
     pub fn rounding_bound(&self) -> f64 {
-        const EPS32: f64 = 1.0 / 16_777_216.0; // 2⁻²⁴: f32's unit roundoff is half of it
-        if let Some(ph) = &self.phases {
-            // Each phase: its rounded start state and terms, summed by
-            // Horner over up to `ticks` ticks (and τ·ticks rounded).
-            let n = f64::from(ph.ticks);
-            let mut worst = 0.0f64;
-            for k in 0..usize::from(ph.profile.n) {
-                let (d, v) = (f64::from(ph.d[k]), f64::from(ph.v[k]));
-                let (a2, j6) = (f64::from(ph.a2[k]), f64::from(ph.j6[k]));
-                let abs = crate::math::abs;
-                let (v, a2, j6) = (abs(v), abs(a2), abs(j6));
-                let terms = abs(d) + n * (v + n * (a2 + n * j6));
-                let slope = v + n * (2.0 * a2 + n * 3.0 * j6);
-                worst = worst.max(terms + slope * n);
-            }
-            return 8.0 * EPS32 * worst + 4.0 * f64::EPSILON * crate::math::abs(self.p0);
-        }
-        let (vu, au) = (f64::from(self.vu), f64::from(self.au));
-        let r = usize::from(self.r);
-        let n = usize::from(self.n);
-        // Σ |term| with each basis function's rounding amplification
-        // (endpoint polynomials up to 31 ulp; P_m's recurrence about m),
-        // and a bound on |dQ/du| for the rounding of τ and of u(τ).
-        let mut mag = 4.0 * (crate::math::abs(vu) + crate::math::abs(au));
-        let mut slope = crate::math::abs(vu) + crate::math::abs(au);
-        for (i, &c) in self.c[..n].iter().enumerate() {
-            let c = crate::math::abs(f64::from(c));
-            if i <= r {
-                mag += 40.0 * c;
-                slope += 8.0 * c;
-            } else {
-                let m = (i - r - 1) as f64;
-                // Beyond P₁₁ the recurrence's amplification grows faster
-                // than linearly (seen on random segments up to P₁₉).
-                let high = (m - 11.0).max(0.0);
-                mag += (12.0 + 3.0 * m) * (1.0 + high) * c;
-                slope += 4.0 * high * (m + 1.0) * (m + 2.0) * c;
-                slope += (4.0 * (r as f64 + 2.0) + (m + 1.0) * (m + 2.0)) * c;
-            }
-        }
-        // du/dτ: ≤ 1 + |a| for a warp, ≤ 1/area for a law (speeds ≤ 1).
-        let du = match &self.clock {
-            Clock::Plain => 1.0,
-            Clock::Warp(a) => 1.0 + crate::math::abs(f64::from(*a)),
-            Clock::Law(l) => f64::from(l.inv_area) * 1.001,
+        let f32_part = match &self.shape {
+            Shape::Poly(p) => p.rounding_bound(),
+            Shape::Profile(ph) => ph.rounding_bound(),
         };
-        let tau_and_u = slope * (du + 8.0);
-        4.0 * EPS32 * (mag + tau_and_u) + 4.0 * f64::EPSILON * crate::math::abs(self.p0)
+        f32_part + 4.0 * f64::EPSILON * crate::math::abs(self.p0)
     }
 }
 
