@@ -95,7 +95,7 @@ type D3 = (f64, f64, f64);
 
 /// End-point term `e` for continuity `r`, scaled (value, d/dτ, d²/dτ²).
 #[inline]
-fn endpoint(r: usize, e: usize, t: f64) -> D3 {
+pub(crate) fn endpoint(r: usize, e: usize, t: f64) -> D3 {
     let (t2, t3) = (t * t, t * t * t);
     match (r, e) {
         (0, _) => (t, 1.0, 0.0),
@@ -165,7 +165,7 @@ pub fn basis(r: usize, i: usize, tau: f64) -> (f64, f64, f64) {
 }
 
 /// Legendre recurrence factors `(2n+1)/(n+1)` and `n/(n+1)` for n = 1 … .
-const LEGENDRE_AB: [(f64, f64); MAX_BUBBLES] = {
+pub(crate) const LEGENDRE_AB: [(f64, f64); MAX_BUBBLES] = {
     let mut t = [(0.0, 0.0); MAX_BUBBLES];
     let mut n = 1;
     while n < MAX_BUBBLES {
@@ -226,7 +226,7 @@ pub fn basis_values_from(r: usize, tau: f64, out: &mut [f64], from: usize, st: &
 /// The bubbles' weight `w = 4^{r+1} u^{r+1}`, `u = τ − τ²`, with its first
 /// two τ-derivatives.
 #[inline]
-fn bubble_weight(r: usize, tau: f64) -> (f64, f64, f64) {
+pub(crate) fn bubble_weight(r: usize, tau: f64) -> (f64, f64, f64) {
     let u = tau - tau * tau;
     let (du, ddu) = (1.0 - 2.0 * tau, -2.0);
     let k = (r + 1) as u32;

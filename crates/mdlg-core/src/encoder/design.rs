@@ -11,29 +11,77 @@ use alloc::vec::Vec;
 /// (before [`super::EncoderParams::end_pull_growth`]).
 const END_PULL: f64 = 0.05;
 
-/// `Σₛ basis[s][i] · f(basis[s], s)` over the samples, in four interleaved
-/// partial sums.
+/// `Σₛ x[s] · y[s]` in four interleaved partial sums (independent
+/// additions pipeline, and the compiler vectorises them: one chain is
+/// latency-bound), then the rest in order. `x` and `y` are as long.
 #[inline(always)]
-pub(super) fn dot4(
-    basis: &[[f64; MAX_COEFS]],
-    i: usize,
-    f: impl Fn(&[f64; MAX_COEFS], usize) -> f64,
-) -> f64 {
+pub(super) fn dot4(x: &[f64], y: &[f64]) -> f64 {
     let mut a = [0.0f64; 4];
-    let mut chunks = basis.chunks_exact(4);
-    let mut s = 0usize;
-    for c in &mut chunks {
-        a[0] += c[0][i] * f(&c[0], s);
-        a[1] += c[1][i] * f(&c[1], s + 1);
-        a[2] += c[2][i] * f(&c[2], s + 2);
-        a[3] += c[3][i] * f(&c[3], s + 3);
-        s += 4;
+    let (xc, yc) = (x.chunks_exact(4), y.chunks_exact(4));
+    let (xr, yr) = (xc.remainder(), yc.remainder());
+    for (p, q) in xc.zip(yc) {
+        a[0] += p[0] * q[0];
+        a[1] += p[1] * q[1];
+        a[2] += p[2] * q[2];
+        a[3] += p[3] * q[3];
     }
     let mut r = (a[0] + a[1]) + (a[2] + a[3]);
-    for (o, b) in chunks.remainder().iter().enumerate() {
-        r += b[i] * f(b, s + o);
+    for (p, q) in xr.iter().zip(yr) {
+        r += p * q;
     }
     r
+}
+
+/// Basis values column by column: term `i`'s values at the `m` samples
+/// are `v[i·m .. (i + 1)·m]`, contiguous, so that the loops over samples
+/// (Gram entries, right-hand sides, fitted values) vectorise.
+#[derive(Clone, Copy)]
+pub(super) struct Cols<'a> {
+    pub v: &'a [f64],
+    pub m: usize,
+}
+
+impl<'a> Cols<'a> {
+    /// Term `i` at every sample.
+    #[inline]
+    pub fn col(&self, i: usize) -> &'a [f64] {
+        &self.v[i * self.m..(i + 1) * self.m]
+    }
+
+    /// Whether `ok(s, f[s])` holds at every sample in order, where
+    /// `f[s] = Σᵢ c[i]·col(i)[s]` over `c`'s terms, summed in the order of
+    /// `i` (as a per-sample `Iterator::sum` would: the same value bit for
+    /// bit); stops at the first sample that fails. The fitted values are
+    /// formed a chunk of samples at a time, term by term.
+    pub fn all_fitted(&self, c: &[f64], mut ok: impl FnMut(usize, f64) -> bool) -> bool {
+        const CHUNK: usize = 64;
+        let mut buf = [0.0f64; CHUNK];
+        let mut from = 0;
+        while from < self.m {
+            let len = CHUNK.min(self.m - from);
+            let f = &mut buf[..len];
+            match c.split_first() {
+                None => f.fill(0.0),
+                Some((&c0, rest)) => {
+                    for (o, &b) in f.iter_mut().zip(&self.col(0)[from..]) {
+                        *o = c0 * b;
+                    }
+                    for (i, &ci) in rest.iter().enumerate() {
+                        for (o, &b) in f.iter_mut().zip(&self.col(i + 1)[from..]) {
+                            *o += ci * b;
+                        }
+                    }
+                }
+            }
+            for (k, &fk) in f.iter().enumerate() {
+                if !ok(from + k, fk) {
+                    return false;
+                }
+            }
+            from += len;
+        }
+        true
+    }
 }
 
 /// Scratch buffers reused across fits.
@@ -41,6 +89,8 @@ pub(super) fn dot4(
 pub(super) struct Scratch {
     pub y: Vec<f64>,
     pub abasis: Vec<[f64; MAX_COEFS]>,
+    /// `abasis` column by column ([`Cols`]).
+    pub acols: Vec<f64>,
 }
 
 /// What every joint's fit over one interval shares: the samples'
@@ -56,12 +106,19 @@ pub(super) struct Design {
     /// The same samples' τ as a joint computes it
     /// ([`crate::poly32::tau`]): what the check evaluates at.
     pub tau32: Vec<f32>,
-    /// Basis values per sample (`nmax` terms); empty until a joint needs them.
-    pub basis: Vec<[f64; MAX_COEFS]>,
-    /// Basis values computed per sample (the leading columns of `basis`).
+    /// Basis values column by column ([`Cols`]): the first `cols` terms;
+    /// empty until a joint needs them.
+    basis: Vec<f64>,
+    /// Terms computed so far.
     cols: usize,
-    /// Per sample, the recurrence state after the last column computed.
-    leg: Vec<[f64; 4]>,
+    /// Per sample, the basis's variable `u(τ)`, the bubbles' weight,
+    /// `2u − 1` and the last two Legendre values of the recurrence (the
+    /// state after the last column computed).
+    u: Vec<f64>,
+    bw: Vec<f64>,
+    x: Vec<f64>,
+    p0: Vec<f64>,
+    p1: Vec<f64>,
     /// The blocks' time warp `a` (the basis runs on `u(τ)`).
     warp: f64,
     /// Or the row's time law.
@@ -93,8 +150,16 @@ impl Design {
         emptied(&mut self.tau32, m);
         self.tau32
             .extend(t.iter().map(|&x| crate::poly32::tau(x - t0, d32)));
-        emptied(&mut self.basis, m);
-        emptied(&mut self.leg, m);
+        emptied(&mut self.basis, m * nmax);
+        for v in [
+            &mut self.u,
+            &mut self.bw,
+            &mut self.x,
+            &mut self.p0,
+            &mut self.p1,
+        ] {
+            emptied(v, m);
+        }
         self.cols = 0;
         // No pull under a time law: the end velocity is the path slope
         // times the law's end speed, which may be nearly 0 (a move that
@@ -129,16 +194,26 @@ impl Design {
 
     /// Samples its buffers have room for (the largest of them).
     pub fn rows_capacity(&self) -> usize {
-        self.basis
-            .capacity()
+        (self.basis.capacity() / MAX_COEFS)
             .max(self.tau.capacity())
-            .max(self.leg.capacity())
+            .max(self.u.capacity())
+    }
+
+    /// The basis values computed so far.
+    #[inline]
+    pub fn cols(&self) -> Cols<'_> {
+        Cols {
+            v: &self.basis,
+            m: self.tau.len(),
+        }
     }
 
     /// Makes the first `n` basis values of every sample available: at
     /// first at least [`FIRST_COLS`], later at least three more at a time
     /// (most blocks need few terms; the recurrence resumes where it
-    /// stopped, so no value is computed twice).
+    /// stopped, so no value is computed twice). Column by column, each
+    /// value by the operations of [`crate::poly::basis_values_from`] on
+    /// its sample, so the values are its values bit for bit.
     pub fn ensure_basis(&mut self, r: usize, n: usize, nmax: usize) {
         if self.cols >= n {
             return;
@@ -150,17 +225,56 @@ impl Design {
         }
         .min(nmax);
         let from = self.cols;
-        self.basis.resize(self.tau.len(), [0.0; MAX_COEFS]);
-        self.leg.resize(self.tau.len(), [0.0; 4]);
-        let (a, law) = (self.warp, self.law);
-        for ((row, st), &tau) in self.basis.iter_mut().zip(&mut self.leg).zip(&self.tau) {
-            let u = match &law {
+        let m = self.tau.len();
+        // Each column appended in turn (no zero fill before it).
+        if from == 0 {
+            self.basis.clear();
+            let (a, law) = (self.warp, self.law);
+            self.u.clear();
+            self.u.extend(self.tau.iter().map(|&tau| match &law {
                 Some(l) => l.at(tau).0,
                 None if a == 0.0 => tau,
                 None => crate::poly::warp(a, tau).0,
-            };
-            crate::poly::basis_values_from(r, u, &mut row[..cols], from, st);
+            }));
+            for e in 0..(r + 1).min(cols) {
+                let u = &self.u;
+                self.basis
+                    .extend(u.iter().map(|&u| crate::poly::endpoint(r, e, u).0));
+            }
+            if cols > r + 1 {
+                let u = &self.u;
+                self.bw.clear();
+                self.bw
+                    .extend(u.iter().map(|&u| crate::poly::bubble_weight(r, u).0));
+                self.x.clear();
+                self.x.extend(u.iter().map(|&u| 2.0 * u - 1.0));
+                self.p0.clear();
+                self.p0.resize(m, 1.0);
+                self.p1.clear();
+                self.p1.extend_from_slice(&self.x);
+            }
         }
+        for k in from.max(r + 1)..cols {
+            if k == r + 1 {
+                self.basis.extend_from_slice(&self.bw);
+            } else if k == r + 2 {
+                let wx = self.bw.iter().zip(&self.x).map(|(&w, &x)| w * x);
+                self.basis.extend(wx);
+            } else {
+                let (a, b) = crate::poly::LEGENDRE_AB[k - r - 2];
+                let it = self
+                    .bw
+                    .iter()
+                    .zip(&self.x)
+                    .zip(self.p0.iter_mut().zip(self.p1.iter_mut()));
+                self.basis.extend(it.map(|((&w, &x), (p0, p1))| {
+                    let p2 = a * x * *p1 - b * *p0;
+                    (*p0, *p1) = (*p1, p2);
+                    w * p2
+                }));
+            }
+        }
+        debug_assert_eq!(self.basis.len(), m * cols);
         self.cols = cols;
     }
 
@@ -169,10 +283,13 @@ impl Design {
         while self.have < n {
             let i = self.have;
             let gi = &mut self.g[i];
-            // One entry at a time, four partial sums (independent
-            // additions pipeline; one chain is latency-bound).
+            let b = Cols {
+                v: &self.basis,
+                m: self.tau.len(),
+            };
+            // One entry at a time, four partial sums.
             for (k, g) in gi.iter_mut().enumerate().take(i + 1) {
-                *g += dot4(&self.basis, i, |b, _| b[k]);
+                *g += dot4(b.col(i), b.col(k));
             }
             for prow in self.pull.iter().take(r) {
                 for k in 0..=i {
@@ -213,4 +330,111 @@ pub(super) struct Terms {
     pub r: usize,
     pub nmax: usize,
     pub pull_growth: f64,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::poly::MAX_BUBBLES;
+
+    /// Uneven sample times on an interval (a few outside it, as a law's
+    /// or a jittered trajectory's may be).
+    fn times() -> Vec<f64> {
+        (0..41)
+            .map(|k| 0.1 + k as f64 * 1e-3 + (k * k) as f64 * 3e-7)
+            .collect()
+    }
+
+    #[test]
+    fn columns_are_the_per_sample_basis_values_bit_for_bit() {
+        let law = Law {
+            ta: 900,
+            te: 1300,
+            s0: 4000,
+            s1: 0,
+        };
+        let shapes = [
+            Shape::PLAIN,
+            Shape { warp: 3, law: None },
+            Shape {
+                warp: -8,
+                law: None,
+            },
+            Shape::law(law),
+        ];
+        let t = times();
+        for r in 0..=2 {
+            let nmax = r + 1 + MAX_BUBBLES;
+            for shape in shapes {
+                let mut d = Design::default();
+                let terms = Terms {
+                    r,
+                    nmax,
+                    pull_growth: 1.0,
+                };
+                d.reset(&t, (0.1, 0.042), terms, shape);
+                // Grown in uneven steps, as fits ask for terms.
+                for n in [r + 1, r + 2, 9, 10, 16, nmax] {
+                    d.ensure_basis(r, n.min(nmax), nmax);
+                    let cols = d.cols();
+                    assert_eq!(cols.v.len(), d.cols * t.len());
+                    for (s, &tau) in d.tau.iter().enumerate() {
+                        let u = match (&shape.law, shape.warp_a()) {
+                            (Some(l), _) => l.at(tau).0,
+                            (None, a) if a == 0.0 => tau,
+                            (None, a) => crate::poly::warp(a, tau).0,
+                        };
+                        let mut row = [0.0; MAX_COEFS];
+                        crate::poly::basis_values(r, u, &mut row[..d.cols]);
+                        for (i, v) in row[..d.cols].iter().enumerate() {
+                            assert_eq!(cols.col(i)[s].to_bits(), v.to_bits(), "r {r} term {i}");
+                        }
+                    }
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn fitted_values_and_dots_sum_in_the_per_sample_order() {
+        let t = times();
+        let mut d = Design::default();
+        let nmax = 2 + MAX_BUBBLES;
+        let terms = Terms {
+            r: 1,
+            nmax,
+            pull_growth: 1.0,
+        };
+        d.reset(&t, (0.1, 0.042), terms, Shape::PLAIN);
+        d.ensure_basis(1, nmax, nmax);
+        let cols = d.cols();
+        let c: Vec<f64> = (0..nmax).map(|i| (i as f64 * 0.37).sin() * 1e-3).collect();
+        let mut seen = 0;
+        assert!(cols.all_fitted(&c, |s, fs| {
+            let each: f64 = (0..nmax).map(|i| c[i] * cols.col(i)[s]).sum();
+            assert_eq!((s, fs.to_bits()), (seen, each.to_bits()));
+            seen += 1;
+            true
+        }));
+        assert_eq!(seen, t.len());
+        // It stops at the first sample that fails.
+        let mut calls = 0;
+        assert!(!cols.all_fitted(&c, |s, _| {
+            calls += 1;
+            s < 20
+        }));
+        assert_eq!(calls, 21);
+        // Four partial sums by sample index mod 4, then the rest in order.
+        let (x, y) = (cols.col(3), cols.col(5));
+        let m4 = x.len() / 4 * 4;
+        let mut a = [0.0f64; 4];
+        for s in 0..m4 {
+            a[s % 4] += x[s] * y[s];
+        }
+        let mut want = (a[0] + a[1]) + (a[2] + a[3]);
+        for s in m4..x.len() {
+            want += x[s] * y[s];
+        }
+        assert_eq!(dot4(x, y).to_bits(), want.to_bits());
+    }
 }

@@ -6,7 +6,7 @@
 //! Bubble blocks, learned-atom blocks, warped blocks, blocks on a row's
 //! time law and residuals on a prediction all pass through the same check.
 
-use super::design::{dot4, Design, Scratch, DESIGN_ROWS};
+use super::design::{dot4, Cols, Design, Scratch, DESIGN_ROWS};
 use super::params::{Effort, EncoderParams};
 use crate::bits::signed_eg_len;
 use crate::linalg::cholesky_solve;
@@ -346,7 +346,15 @@ impl<'a> Fitter<'a> {
                 hold_bound,
             };
             atom_basis(&at, r, samples.tau, &mut sc.abasis);
-            let atoms = atom_blocks(&rules, &iv, samples, (&sc.abasis, &sc.y), &pull, &at);
+            let m = sc.abasis.len();
+            let n = r + 1 + usize::from(at.k).min(crate::stream::MAX_ATOMS);
+            sc.acols.clear();
+            for i in 0..n {
+                sc.acols.extend(sc.abasis.iter().map(|b| b[i]));
+            }
+            let cols = Cols { v: &sc.acols, m };
+            let bases = (&sc.abasis[..], cols, &sc.y[..]);
+            let atoms = atom_blocks(&rules, &iv, samples, bases, &pull, &at);
             if let Some(c) = atoms {
                 if best.is_none_or(|b| c.bits < b.bits) {
                     best = Some(c);
@@ -489,7 +497,7 @@ impl BubbleFit<'_> {
             while have < n {
                 let i = have;
                 let hi = &mut h_acc[i];
-                *hi += dot4(&design.basis, i, |_, s| y[s]);
+                *hi += dot4(design.cols().col(i), y);
                 for (d, prow) in pull.rows.iter().enumerate().take(r) {
                     *hi += prow[i] * (pull.w * pull.targets[d]);
                 }
@@ -499,7 +507,7 @@ impl BubbleFit<'_> {
                 continue;
             };
             // Fit error before quantisation: if it misses, no step can pass.
-            if !fit_within(&design.basis, y, &h, n, self.rules.tol) {
+            if !fit_within(design.cols(), y, &h[..n], self.rules.tol) {
                 continue;
             }
             let fitted = Fitted {
@@ -515,7 +523,8 @@ impl BubbleFit<'_> {
                 q: &q[iv.lo..iv.hi],
                 hold_bound: self.hold_bound,
             };
-            let cand = quantise_and_check(&self.rules, &fitted, samples, (&design.basis, y), iv);
+            let basis = (design.cols(), y);
+            let cand = quantise_and_check(&self.rules, &fitted, samples, basis, iv);
             let passed = cand.is_some();
             if let Some(c) = cand {
                 if best.is_none_or(|b| c.bits < b.bits) {
@@ -591,7 +600,7 @@ fn atom_blocks(
     rules: &Rules<'_>,
     iv: &Interval,
     samples: Samples<'_>,
-    (abasis, y): (&[[f64; MAX_COEFS]], &[f64]),
+    (abasis, acols, y): (&[[f64; MAX_COEFS]], Cols<'_>, &[f64]),
     pull: &EndPull,
     at: &LearnedAtoms,
 ) -> Option<Choice> {
@@ -627,17 +636,17 @@ fn atom_blocks(
         if !cholesky_solve(&mut g, &mut h, n) {
             continue;
         }
-        if !fit_within(abasis, y, &h, n, rules.tol) {
+        if !fit_within(acols, y, &h[..n], rules.tol) {
             continue;
         }
-        let fitted = Fitted {
+        let fit = Fitted {
             h: &h,
             n,
             atoms: true,
             shape: Shape::PLAIN,
             pred: None,
         };
-        if let Some(c) = quantise_and_check(rules, &fitted, samples, (abasis, y), iv) {
+        if let Some(c) = quantise_and_check(rules, &fit, samples, (acols, y), iv) {
             if best.is_none_or(|b| c.bits < b.bits) {
                 best = Some(c);
             }
@@ -646,20 +655,10 @@ fn atom_blocks(
     best
 }
 
-/// Whether the unquantised fit `Σ h[i]·basis[s][i]` (first `n` terms) is
-/// within `tol` of `y` at every sample.
-fn fit_within(
-    basis: &[[f64; MAX_COEFS]],
-    y: &[f64],
-    h: &[f64; MAX_COEFS],
-    n: usize,
-    tol: f64,
-) -> bool {
-    let h = &h[..n];
-    basis.iter().zip(y).all(|(b, &y)| {
-        let f: f64 = h.iter().zip(&b[..n]).map(|(c, v)| c * v).sum();
-        crate::math::abs(f - y) <= tol
-    })
+/// Whether the unquantised fit `Σᵢ h[i]·basis_i[s]` is within `tol` of `y`
+/// at every sample.
+fn fit_within(basis: Cols<'_>, y: &[f64], h: &[f64], tol: f64) -> bool {
+    basis.all_fitted(h, |s, f| crate::math::abs(f - y[s]) <= tol)
 }
 
 /// A fitted block to quantise: coefficients `h[..n]` of bubble or atom
@@ -680,7 +679,7 @@ fn quantise_and_check(
     rules: &Rules<'_>,
     fit: &Fitted<'_>,
     samples: Samples<'_>,
-    (basis, y): (&[[f64; MAX_COEFS]], &[f64]),
+    (basis, y): (Cols<'_>, &[f64]),
     iv: &Interval,
 ) -> Option<Choice> {
     let (cfg, tol) = (rules.cfg, rules.tol);
@@ -745,16 +744,12 @@ fn quantise_and_check(
         let prepared = Prepared::new(&seg);
         let slack =
             ROUNDING_SLACK * (1.0 + csum + qmax) + prepared.rounding_bound() + samples.hold_bound;
-        let ok = basis
-            .iter()
-            .zip(y)
-            .zip(samples.tau32.iter().zip(samples.q))
-            .all(|((b, &yk), (&tau, &qk))| {
-                let f: f64 = c[..n].iter().zip(&b[..n]).map(|(c, v)| c * v).sum();
-                let e = crate::math::abs(f - yk);
-                e <= tol - slack
-                    || (e <= tol + slack && crate::math::abs(prepared.pos(tau) - qk) <= tol)
-            });
+        let ok = basis.all_fitted(&c[..n], |s, f| {
+            let (yk, tau, qk) = (y[s], samples.tau32[s], samples.q[s]);
+            let e = crate::math::abs(f - yk);
+            e <= tol - slack
+                || (e <= tol + slack && crate::math::abs(prepared.pos(tau) - qk) <= tol)
+        });
         if !ok {
             continue;
         }
