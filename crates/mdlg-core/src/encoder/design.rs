@@ -381,7 +381,7 @@ mod tests {
                     for (s, &tau) in d.tau.iter().enumerate() {
                         let u = match (&shape.law, shape.warp_a()) {
                             (Some(l), _) => l.at(tau).0,
-                            (None, a) if a == 0.0 => tau,
+                            (None, 0.0) => tau,
                             (None, a) => crate::poly::warp(a, tau).0,
                         };
                         let mut row = [0.0; MAX_COEFS];
