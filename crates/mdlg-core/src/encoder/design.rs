@@ -48,39 +48,62 @@ impl<'a> Cols<'a> {
         &self.v[i * self.m..(i + 1) * self.m]
     }
 
-    /// Whether `ok(s, f[s])` holds at every sample in order, where
+    /// Whether `ok(s, f[s])` holds at every sample, where
     /// `f[s] = Σᵢ c[i]·col(i)[s]` over `c`'s terms, summed in the order of
     /// `i` (as a per-sample `Iterator::sum` would: the same value bit for
-    /// bit); stops at the first sample that fails. The fitted values are
-    /// formed a chunk of samples at a time, term by term.
-    pub fn all_fitted(&self, c: &[f64], mut ok: impl FnMut(usize, f64) -> bool) -> bool {
+    /// bit); stops at the first sample that fails.
+    #[cfg(test)]
+    pub fn all_fitted(&self, c: &[f64], ok: impl FnMut(usize, f64) -> bool) -> bool {
+        self.first_miss(c, 0, ok).is_none()
+    }
+
+    /// A sample at which `ok(s, f[s])` fails, if any, where
+    /// `f[s] = Σᵢ c[i]·col(i)[s]` over `c`'s terms, summed in the order of
+    /// `i` (as a per-sample `Iterator::sum` would: the same value bit for
+    /// bit): the samples are taken a chunk at a
+    /// time from the chunk that holds sample `from` to the end, then from
+    /// the first, so that a caller who checks similar fits one after the
+    /// other finds a miss where the last one was (the answer, whether one
+    /// fails, does not depend on the order). The fitted values are formed
+    /// a chunk at a time, term by term.
+    pub fn first_miss(
+        &self,
+        c: &[f64],
+        from: usize,
+        mut ok: impl FnMut(usize, f64) -> bool,
+    ) -> Option<usize> {
         const CHUNK: usize = 64;
+        let m = self.m;
+        let first = if from < m { from / CHUNK * CHUNK } else { 0 };
         let mut buf = [0.0f64; CHUNK];
-        let mut from = 0;
-        while from < self.m {
-            let len = CHUNK.min(self.m - from);
+        let mut at = first;
+        for _ in 0..m.div_ceil(CHUNK) {
+            let len = CHUNK.min(m - at);
             let f = &mut buf[..len];
             match c.split_first() {
                 None => f.fill(0.0),
                 Some((&c0, rest)) => {
-                    for (o, &b) in f.iter_mut().zip(&self.col(0)[from..]) {
+                    for (o, &b) in f.iter_mut().zip(&self.col(0)[at..]) {
                         *o = c0 * b;
                     }
                     for (i, &ci) in rest.iter().enumerate() {
-                        for (o, &b) in f.iter_mut().zip(&self.col(i + 1)[from..]) {
+                        for (o, &b) in f.iter_mut().zip(&self.col(i + 1)[at..]) {
                             *o += ci * b;
                         }
                     }
                 }
             }
             for (k, &fk) in f.iter().enumerate() {
-                if !ok(from + k, fk) {
-                    return false;
+                if !ok(at + k, fk) {
+                    return Some(at + k);
                 }
             }
-            from += len;
+            at += len;
+            if at >= m {
+                at = 0;
+            }
         }
-        true
+        None
     }
 }
 
@@ -340,7 +363,11 @@ mod tests {
     /// Uneven sample times on an interval (a few outside it, as a law's
     /// or a jittered trajectory's may be).
     fn times() -> Vec<f64> {
-        (0..41)
+        times_n(41)
+    }
+
+    fn times_n(n: usize) -> Vec<f64> {
+        (0..n)
             .map(|k| 0.1 + k as f64 * 1e-3 + (k * k) as f64 * 3e-7)
             .collect()
     }
@@ -397,7 +424,8 @@ mod tests {
 
     #[test]
     fn fitted_values_and_dots_sum_in_the_per_sample_order() {
-        let t = times();
+        // Four chunks of fitted values, the last one short.
+        let t = times_n(200);
         let mut d = Design::default();
         let nmax = 2 + MAX_BUBBLES;
         let terms = Terms {
@@ -424,6 +452,35 @@ mod tests {
             s < 20
         }));
         assert_eq!(calls, 21);
+        // From a later chunk on: that chunk first, then around; every
+        // sample once when none fails.
+        let mut order = Vec::new();
+        assert_eq!(
+            cols.first_miss(&c, 0, |s, _| {
+                order.push(s);
+                true
+            }),
+            None
+        );
+        let want: Vec<usize> = (0..200).collect();
+        assert_eq!(order, want);
+        order.clear();
+        assert_eq!(
+            cols.first_miss(&c, 150, |s, _| {
+                order.push(s);
+                true
+            }),
+            None
+        );
+        let want: Vec<usize> = (128..200).chain(0..128).collect();
+        assert_eq!(order, want);
+        // The first miss from the hint's chunk on, wrapping around.
+        assert_eq!(
+            cols.first_miss(&c, 70, |s, _| s != 17 && s != 190),
+            Some(190)
+        );
+        assert_eq!(cols.first_miss(&c, 199, |s, _| s != 17), Some(17));
+        assert_eq!(cols.first_miss(&c, 500, |s, _| s != 17), Some(17));
         // Four partial sums by sample index mod 4, then the rest in order.
         let (x, y) = (cols.col(3), cols.col(5));
         let m4 = x.len() / 4 * 4;

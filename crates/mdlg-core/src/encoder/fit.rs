@@ -485,6 +485,9 @@ impl BubbleFit<'_> {
         let mut misses_after_pass = 0;
         let mut h_acc = [0.0; MAX_COEFS];
         let mut have = 0usize;
+        // Where the last fit and the last quantised block missed: the
+        // next number of terms most often misses there too.
+        let (mut miss, mut qmiss) = (0, 0);
         for n in (r + 1)..=nmax {
             if m + 1 < n && best.is_some() {
                 // Under-determined and a block already passed: more terms
@@ -507,7 +510,7 @@ impl BubbleFit<'_> {
                 continue;
             };
             // Fit error before quantisation: if it misses, no step can pass.
-            if !fit_within(design.cols(), y, &h[..n], self.rules.tol) {
+            if !fit_within(design.cols(), y, &h[..n], self.rules.tol, &mut miss) {
                 continue;
             }
             let fitted = Fitted {
@@ -524,7 +527,7 @@ impl BubbleFit<'_> {
                 hold_bound: self.hold_bound,
             };
             let basis = (design.cols(), y);
-            let cand = quantise_and_check(&self.rules, &fitted, samples, basis, iv);
+            let cand = quantise_and_check(&self.rules, &fitted, samples, basis, (iv, &mut qmiss));
             let passed = cand.is_some();
             if let Some(c) = cand {
                 if best.is_none_or(|b| c.bits < b.bits) {
@@ -608,6 +611,7 @@ fn atom_blocks(
     let m = samples.tau.len();
     let ka = usize::from(at.k).min(crate::stream::MAX_ATOMS);
     let mut best: Option<Choice> = None;
+    let (mut miss, mut qmiss) = (0, 0);
     for ma in 1..=ka {
         let n = r + 1 + ma;
         if m < n {
@@ -636,7 +640,7 @@ fn atom_blocks(
         if !cholesky_solve(&mut g, &mut h, n) {
             continue;
         }
-        if !fit_within(acols, y, &h[..n], rules.tol) {
+        if !fit_within(acols, y, &h[..n], rules.tol, &mut miss) {
             continue;
         }
         let fit = Fitted {
@@ -646,7 +650,7 @@ fn atom_blocks(
             shape: Shape::PLAIN,
             pred: None,
         };
-        if let Some(c) = quantise_and_check(rules, &fit, samples, (acols, y), iv) {
+        if let Some(c) = quantise_and_check(rules, &fit, samples, (acols, y), (iv, &mut qmiss)) {
             if best.is_none_or(|b| c.bits < b.bits) {
                 best = Some(c);
             }
@@ -656,9 +660,15 @@ fn atom_blocks(
 }
 
 /// Whether the unquantised fit `Σᵢ h[i]·basis_i[s]` is within `tol` of `y`
-/// at every sample.
-fn fit_within(basis: Cols<'_>, y: &[f64], h: &[f64], tol: f64) -> bool {
-    basis.all_fitted(h, |s, f| crate::math::abs(f - y[s]) <= tol)
+/// at every sample. `hint`: where to look first, and where the miss is.
+fn fit_within(basis: Cols<'_>, y: &[f64], h: &[f64], tol: f64, hint: &mut usize) -> bool {
+    match basis.first_miss(h, *hint, |s, f| crate::math::abs(f - y[s]) <= tol) {
+        Some(s) => {
+            *hint = s;
+            false
+        }
+        None => true,
+    }
 }
 
 /// A fitted block to quantise: coefficients `h[..n]` of bubble or atom
@@ -680,7 +690,7 @@ fn quantise_and_check(
     fit: &Fitted<'_>,
     samples: Samples<'_>,
     (basis, y): (Cols<'_>, &[f64]),
-    iv: &Interval,
+    (iv, miss): (&Interval, &mut usize),
 ) -> Option<Choice> {
     let (cfg, tol) = (rules.cfg, rules.tol);
     let (h, n, pred, law) = (fit.h, fit.n, fit.pred, fit.shape.law);
@@ -744,13 +754,16 @@ fn quantise_and_check(
         let prepared = Prepared::new(&seg);
         let slack =
             ROUNDING_SLACK * (1.0 + csum + qmax) + prepared.rounding_bound() + samples.hold_bound;
-        let ok = basis.all_fitted(&c[..n], |s, f| {
+        // Looked for first where the previous step missed (whether one
+        // misses does not depend on the order).
+        let first_miss = basis.first_miss(&c[..n], *miss, |s, f| {
             let (yk, tau, qk) = (y[s], samples.tau32[s], samples.q[s]);
             let e = crate::math::abs(f - yk);
             e <= tol - slack
                 || (e <= tol + slack && crate::math::abs(prepared.pos(tau) - qk) <= tol)
         });
-        if !ok {
+        if let Some(s) = first_miss {
+            *miss = s;
             continue;
         }
         set_orders(&mut blk, cfg);
