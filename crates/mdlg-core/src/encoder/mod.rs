@@ -70,6 +70,7 @@ pub use params::{
 };
 
 use crate::poly::{Segment, State};
+use crate::poly32::Prepared;
 use crate::stream::{
     member_iter, LearnedAtoms, Predictors, Row, Schedule, StartRecord, MAX_JOINTS,
 };
@@ -173,12 +174,19 @@ pub fn play_with(
             );
             per[j].push(hold);
         }
+        // Each segment prepared once ([`Segment::eval`]'s position, bit
+        // for bit).
         let mut i = 0;
+        let mut prep = Prepared::new(&per[j][0]);
         for &t in times {
-            while i + 1 < per[j].len() && t > per[j][i].t0 + per[j][i].dur + 1e-9 {
-                i += 1;
+            if i + 1 < per[j].len() && t > per[j][i].t0 + per[j][i].dur + 1e-9 {
+                while i + 1 < per[j].len() && t > per[j][i].t0 + per[j][i].dur + 1e-9 {
+                    i += 1;
+                }
+                prep = Prepared::new(&per[j][i]);
             }
-            out[j].push(per[j][i].eval(t).p);
+            let tau = crate::poly32::tau_clamped(t - per[j][i].t0, prep.dur32());
+            out[j].push(prep.pos(tau));
         }
     }
     out

@@ -155,13 +155,19 @@ pub(super) fn encode(traj: &Trajectory, p: &EncoderParams) -> Option<Encoded> {
     for (j, js) in segs.iter().enumerate() {
         let q = traj.joint(j);
         let mut i = 0;
+        // Each segment prepared once ([`crate::poly::Segment::pos_at`]
+        // bit for bit).
+        let mut prep = crate::poly32::Prepared::new(js.first()?);
         for (k, &x) in t.iter().enumerate() {
-            while i + 1 < js.len() && x > js[i].t0 + js[i].dur + 1e-9 * tick {
-                i += 1;
+            if i + 1 < js.len() && x > js[i].t0 + js[i].dur + 1e-9 * tick {
+                while i + 1 < js.len() && x > js[i].t0 + js[i].dur + 1e-9 * tick {
+                    i += 1;
+                }
+                prep = crate::poly32::Prepared::new(&js[i]);
             }
-            let s = js.get(i)?;
+            let tau = crate::poly32::tau(x - js[i].t0, prep.dur32());
             // NaN fails too.
-            let within = crate::math::abs(s.pos_at(x) - q[k]) <= p.tol;
+            let within = crate::math::abs(prep.pos(tau) - q[k]) <= p.tol;
             if !within {
                 return None;
             }
