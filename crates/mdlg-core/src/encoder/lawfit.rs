@@ -12,6 +12,7 @@
 
 use crate::linalg::{cholesky, cholesky_back as solve};
 use crate::poly::{basis_values, Law, Segment, State, LAW_KNOT_UNIT, LAW_SPEED_UNIT, MAX_COEFS};
+use crate::poly32::Prepared;
 use alloc::vec::Vec;
 
 /// Most samples a trial law is scored on.
@@ -107,6 +108,8 @@ impl LawProblem<'_> {
         for (jn, &(q, start)) in self.joints.iter().enumerate() {
             let mut hold = Segment::hold(self.t0, self.dur, start, cont);
             hold.law = Some(*law);
+            // Prepared once ([`Segment::pos_tau`] bit for bit).
+            let hold = Prepared::new(&hold);
             let mut h = [0.0; MAX_COEFS];
             let mut yy = 0.0;
             let ys: Vec<f64> = idx
@@ -116,7 +119,7 @@ impl LawProblem<'_> {
                     if self.free_start {
                         q[i]
                     } else {
-                        q[i] - hold.pos_tau(tk)
+                        q[i] - hold.pos(tk as f32)
                     }
                 })
                 .collect();
