@@ -594,16 +594,24 @@ fn fit_block(
             for k in xs.clone() {
                 let x = (k - a as usize) as f64;
                 let r = model(kap, x) - q[k];
+                // Only switches before x move the model at x: the other
+                // terms of the sums are exact zeros, which change no sum,
+                // so they are skipped (the same sums bit for bit).
                 let mut jac = [0.0f64; ALL];
+                let mut act = [0usize; ALL];
+                let mut na = 0;
                 for i in from..tot {
                     let y = x - kap[i];
                     if y > 0.0 {
                         jac[i - from] = -dj[i] * y * y / 2.0;
+                        act[na] = i - from;
+                        na += 1;
                     }
                 }
-                for u in 0..m {
+                let act = &act[..na];
+                for (ai, &u) in act.iter().enumerate() {
                     h[u] -= jac[u] * r;
-                    for w in 0..=u {
+                    for &w in &act[..=ai] {
                         g[u][w] += jac[u] * jac[w];
                     }
                 }
