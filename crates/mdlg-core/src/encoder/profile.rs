@@ -402,8 +402,12 @@ fn code_joint(
         let (pb, seg) = loop {
             let pb = fit_block(det, jerk32, q, state, a, b, new_jerk, tick, target)?;
             let seg = profile_segment(cfg, &pb, held, ticks, span, state).ok()?;
-            let ok = (a as usize..=b as usize)
-                .all(|k| crate::math::abs(seg.pos_at(t[k]) - q[k]) <= p.tol);
+            // Prepared once ([`crate::poly::Segment::pos_at`] bit for bit).
+            let prep = crate::poly32::Prepared::new(&seg);
+            let ok = (a as usize..=b as usize).all(|k| {
+                let tau = crate::poly32::tau(t[k] - seg.t0, prep.dur32());
+                crate::math::abs(prep.pos(tau) - q[k]) <= p.tol
+            });
             if ok {
                 break (pb, seg);
             }
