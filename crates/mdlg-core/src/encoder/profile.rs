@@ -23,7 +23,12 @@
 //! each block starts from the state the joint decoded from the previous
 //! one, so rounding never accumulates: the phase lengths are rounded, then
 //! moved a unit at a time while that lowers the largest error over the
-//! block and the samples after it that its end state runs into. The
+//! block and the samples after it that its end state runs into. A block
+//! that still misses tol (switches placed to 1/8192 tick leave an
+//! acceleration error that grows quadratically over a long no-jerk phase
+//! after them) gives its longest no-jerk phase to a polynomial block of the
+//! encoder's own fit, whose end terms take the state back onto the data,
+//! and codes the parts before and after it the same way. The
 //! stream is then decoded and every sample checked with the joint's
 //! arithmetic, as for every other stream; where any step fails, there is
 //! no profile stream and the other searches' stream stands.
@@ -380,54 +385,207 @@ fn code_joint(
     let last = (q.len() - 1) as u32;
     let max_span = p.max_ticks.clamp(16, 4096);
     let cuts = cuts(det, last, j as u32, max_span)?;
-    let tick = cfg.tick();
-    let mut state = start;
-    let mut out = Vec::with_capacity(cuts.len());
+    let mut coder = Coder {
+        det,
+        q,
+        t,
+        cfg,
+        p,
+        tail: PolyTail::new(cfg, p, t),
+        out: Vec::with_capacity(cuts.len()),
+        state: start,
+        held: None,
+    };
     let mut a = 0u32;
-    // The jerk the joint holds (its last profile block's).
-    let mut held: Option<f32> = None;
     for &b in &cuts {
-        let ticks = b - a;
-        let span = (t[0] + f64::from(a) * tick, f64::from(ticks) * tick);
-        // This block's J: its phases' (they share one, `cuts`), or the one
-        // held where it has no jerk at all.
-        let jerk32 = match det.magnitude(f64::from(a), f64::from(b))? {
-            Some(m) => m as f32,
-            None => held.unwrap_or(1.0e-9),
-        };
-        let new_jerk = held != Some(jerk32);
-        // The fit's own f64 error aims below 0.7 tol; where the joint's
-        // arithmetic still misses tol on a sample, tighter.
-        let mut target = 0.7 * p.tol;
-        let (pb, seg) = loop {
-            let pb = fit_block(det, jerk32, q, state, a, b, new_jerk, tick, target)?;
-            let seg = profile_segment(cfg, &pb, held, ticks, span, state).ok()?;
-            // Prepared once ([`crate::poly::Segment::pos_at`] bit for bit).
-            let prep = crate::poly32::Prepared::new(&seg);
-            let ok = (a as usize..=b as usize).all(|k| {
-                let tau = crate::poly32::tau(t[k] - seg.t0, prep.dur32());
-                crate::math::abs(prep.pos(tau) - q[k]) <= p.tol
-            });
-            if ok {
-                break (pb, seg);
-            }
-            if target < 0.05 * p.tol {
-                return None;
-            }
-            target *= 0.5;
-        };
-        held = Some(jerk32);
-        state = seg.end_state();
-        out.push((
-            ticks,
-            Block {
-                profile: Some(pb),
-                ..Block::default()
-            },
-        ));
+        coder.span(a, b, 0)?;
         a = b;
     }
+    let out = coder.out;
     Some(out)
+}
+
+/// Ticks a profile block runs past a switch before a polynomial block
+/// takes a long no-jerk phase over, and stops before the next
+/// ([`code_joint`]).
+const TAIL_MARGIN: u32 = 2;
+/// Shortest no-jerk phase a polynomial block takes over.
+const MIN_TAIL: u32 = 16;
+
+/// The ticks `(c1, c2)` of the longest no-jerk phase within ticks
+/// `a .. b`, each end [`TAIL_MARGIN`] inside it (whole ticks; `a` and `b`
+/// where the phase runs past them), if it spans [`MIN_TAIL`] ticks or more.
+fn longest_still(det: &Detected, a: u32, b: u32) -> Option<(u32, u32)> {
+    let ph = &det.phases;
+    let (fa, fb) = (f64::from(a), f64::from(b));
+    let mut best: Option<(u32, u32)> = None;
+    for (i, &(s, v)) in ph.iter().enumerate() {
+        let e = ph.get(i + 1).map_or(f64::INFINITY, |p| p.0);
+        if v != 0.0 || e <= fa || s >= fb {
+            continue;
+        }
+        let c1 = if s <= fa {
+            a
+        } else {
+            crate::math::floor(s) as u32 + 1 + TAIL_MARGIN
+        };
+        let c2 = if e >= fb {
+            b
+        } else {
+            (crate::math::floor(e) as u32).saturating_sub(TAIL_MARGIN)
+        };
+        if c2 >= c1 + MIN_TAIL && best.is_none_or(|(x, y)| c2 - c1 > y - x) {
+            best = Some((c1, c2));
+        }
+    }
+    best
+}
+
+/// A block of profile `pb`.
+fn profile_block_of(pb: ProfileBlock) -> Block {
+    Block {
+        profile: Some(pb),
+        ..Block::default()
+    }
+}
+
+/// Joint samples `q` over ticks `a ..= b` as one profile block from
+/// `state` (the jerk the joint holds: `held`), checked at every sample
+/// with the joint's arithmetic: the block, its end state and the jerk
+/// the joint holds after it.
+fn profile_block(
+    det: &Detected,
+    q: &[f64],
+    t: &[f64],
+    (state, held): (State, Option<f32>),
+    (a, b): (u32, u32),
+    cfg: &StreamConfig,
+    p: &EncoderParams,
+) -> Option<(ProfileBlock, State, f32)> {
+    let tick = cfg.tick();
+    let ticks = b - a;
+    let span = (t[0] + f64::from(a) * tick, f64::from(ticks) * tick);
+    // This block's J: its phases' (they share one, `cuts`), or the one
+    // held where it has no jerk at all.
+    let jerk32 = match det.magnitude(f64::from(a), f64::from(b))? {
+        Some(m) => m as f32,
+        None => held.unwrap_or(1.0e-9),
+    };
+    let new_jerk = held != Some(jerk32);
+    // The fit's own f64 error aims below 0.7 tol; where the joint's
+    // arithmetic still misses tol on a sample, tighter.
+    let mut target = 0.7 * p.tol;
+    loop {
+        let pb = fit_block(det, jerk32, q, state, a, b, new_jerk, tick, target)?;
+        let seg = profile_segment(cfg, &pb, held, ticks, span, state).ok()?;
+        // Prepared once ([`crate::poly::Segment::pos_at`] bit for bit).
+        let prep = crate::poly32::Prepared::new(&seg);
+        let ok = (a as usize..=b as usize).all(|k| {
+            let tau = crate::poly32::tau(t[k] - seg.t0, prep.dur32());
+            crate::math::abs(prep.pos(tau) - q[k]) <= p.tol
+        });
+        if ok {
+            return Some((pb, seg.end_state(), jerk32));
+        }
+        if target < 0.05 * p.tol {
+            return None;
+        }
+        target *= 0.5;
+    }
+}
+
+/// One joint's blocks as [`code_joint`] codes them, in order.
+struct Coder<'a> {
+    det: &'a Detected,
+    q: &'a [f64],
+    t: &'a [f64],
+    cfg: &'a StreamConfig,
+    p: &'a EncoderParams,
+    tail: PolyTail<'a>,
+    out: Vec<(u32, Block)>,
+    /// The state the joint decodes at the end of the last block.
+    state: State,
+    /// The jerk the joint holds (its last profile block's).
+    held: Option<f32>,
+}
+
+impl Coder<'_> {
+    /// Ticks `a ..= b` as one profile block; where that misses tol, the
+    /// span's longest no-jerk phase as a polynomial block and the parts
+    /// before and after it the same way (at most [`MAX_SPLITS`] deep).
+    /// The phases' switch times, rounded to 1/8192 tick, leave an
+    /// acceleration error that grows quadratically over a long phase after
+    /// them (a cruise between two ramps); a polynomial block's end terms
+    /// take the state back onto the data.
+    fn span(&mut self, a: u32, b: u32, depth: u32) -> Option<()> {
+        let (det, q, t, cfg, p) = (self.det, self.q, self.t, self.cfg, self.p);
+        if let Some((pb, end, jerk)) =
+            profile_block(det, q, t, (self.state, self.held), (a, b), cfg, p)
+        {
+            self.held = Some(jerk);
+            self.state = end;
+            self.out.push((b - a, profile_block_of(pb)));
+            return Some(());
+        }
+        if depth >= MAX_SPLITS {
+            return None;
+        }
+        let (c1, c2) = longest_still(det, a, b)?;
+        if c1 > a {
+            self.span(a, c1, depth + 1)?;
+        }
+        let (blk, end) = self.tail.block(q, (c1, c2), self.state)?;
+        self.out.push((c2 - c1, blk));
+        self.state = end;
+        if c2 < b {
+            self.span(c2, b, depth + 1)?;
+        }
+        Some(())
+    }
+}
+
+/// How deep [`Coder::span`] splits a block.
+const MAX_SPLITS: u32 = 4;
+
+/// The polynomial blocks of a profile stream ([`code_joint`]): the
+/// encoder's own block fit on the stream's C2 configuration.
+struct PolyTail<'a> {
+    fitter: super::fit::Fitter<'a>,
+    cfg: StreamConfig,
+    t0: f64,
+}
+
+impl<'a> PolyTail<'a> {
+    fn new(cfg: &StreamConfig, p: &EncoderParams, t: &'a [f64]) -> Self {
+        let p = EncoderParams {
+            max_bubbles: p.max_bubbles.min(crate::stream::NARROW_BUBBLES),
+            atoms: None,
+            ..*p
+        };
+        let mut fitter = super::fit::Fitter::new(*cfg, &p, t, Default::default());
+        fitter.window_hi = t.len();
+        fitter.try_warps = false;
+        Self {
+            fitter,
+            cfg: *cfg,
+            t0: t[0],
+        }
+    }
+
+    /// The cheapest block over ticks `a ..= b` from `start`, and its end
+    /// state.
+    fn block(&mut self, q: &[f64], (a, b): (u32, u32), start: State) -> Option<(Block, State)> {
+        let tick = self.cfg.tick();
+        let iv = super::fit::Interval {
+            lo: a as usize,
+            hi: (b as usize + 1).min(q.len()),
+            t0: self.t0 + f64::from(a) * tick,
+            dur: f64::from(b - a) * tick,
+            start,
+        };
+        let c = self.fitter.best_block(q, iv)?;
+        Some((c.block, c.end))
+    }
 }
 
 /// Block ends \[ticks\] for joint `j`: a short first block (every joint is
