@@ -162,6 +162,16 @@ pub(crate) fn run(a: Args) -> Result<()> {
         .sum();
     let rt = FrameTally::of(&frames);
     let st = FrameTally::of(&setup);
+    // What kind of stream the search kept: its continuity, and in a
+    // jerk-profile stream how many blocks are profiles.
+    let cfg = start.config;
+    let (mut profile_blocks, mut blocks) = (0usize, 0usize);
+    for r in &rows {
+        for j in mdlg_core::stream::member_iter(r.members, cfg.joints) {
+            blocks += 1;
+            profile_blocks += usize::from(r.blocks[j].profile.is_some());
+        }
+    }
     let summary = serde_json::json!({
         "joints": tr.joints(),
         "samples": tr.len(),
@@ -171,6 +181,12 @@ pub(crate) fn run(a: Args) -> Result<()> {
         "realtime": rt,
         "setup": setup_json(&st),
         "atoms": {"offered": atoms.is_some(), "used": enc.atoms.is_some(), "atom_blocks": atom_blocks},
+        "stream": {
+            "continuity": format!("C{}", cfg.cont.order()),
+            "jerk_profiles": cfg.profiles,
+            "blocks": blocks,
+            "profile_blocks": profile_blocks,
+        },
         "stream_bits": enc.bits(),
         "max_abs_err_rad": err.max(),
         "rms_err_rad": err.rms(),
