@@ -48,15 +48,6 @@ impl<'a> Cols<'a> {
         &self.v[i * self.m..(i + 1) * self.m]
     }
 
-    /// Whether `ok(s, f[s])` holds at every sample, where
-    /// `f[s] = Σᵢ c[i]·col(i)[s]` over `c`'s terms, summed in the order of
-    /// `i` (as a per-sample `Iterator::sum` would: the same value bit for
-    /// bit); stops at the first sample that fails.
-    #[cfg(test)]
-    pub fn all_fitted(&self, c: &[f64], ok: impl FnMut(usize, f64) -> bool) -> bool {
-        self.first_miss(c, 0, ok).is_none()
-    }
-
     /// A sample at which `ok(s, f[s])` fails, if any, where
     /// `f[s] = Σᵢ c[i]·col(i)[s]` over `c`'s terms, summed in the order of
     /// `i` (as a per-sample `Iterator::sum` would: the same value bit for
@@ -438,19 +429,22 @@ mod tests {
         let cols = d.cols();
         let c: Vec<f64> = (0..nmax).map(|i| (i as f64 * 0.37).sin() * 1e-3).collect();
         let mut seen = 0;
-        assert!(cols.all_fitted(&c, |s, fs| {
-            let each: f64 = (0..nmax).map(|i| c[i] * cols.col(i)[s]).sum();
-            assert_eq!((s, fs.to_bits()), (seen, each.to_bits()));
-            seen += 1;
-            true
-        }));
+        assert!(cols
+            .first_miss(&c, 0, |s, fs| {
+                let each: f64 = (0..nmax).map(|i| c[i] * cols.col(i)[s]).sum();
+                assert_eq!((s, fs.to_bits()), (seen, each.to_bits()));
+                seen += 1;
+                true
+            })
+            .is_none());
         assert_eq!(seen, t.len());
         // It stops at the first sample that fails.
         let mut calls = 0;
-        assert!(!cols.all_fitted(&c, |s, _| {
+        let miss = cols.first_miss(&c, 0, |s, _| {
             calls += 1;
             s < 20
-        }));
+        });
+        assert_eq!(miss, Some(20));
         assert_eq!(calls, 21);
         // From a later chunk on: that chunk first, then around; every
         // sample once when none fails.

@@ -401,8 +401,7 @@ fn code_joint(
         coder.span(a, b, 0)?;
         a = b;
     }
-    let out = coder.out;
-    Some(out)
+    Some(coder.out)
 }
 
 /// Ticks a profile block runs past a switch before a polynomial block
