@@ -62,6 +62,7 @@ mod predictors;
 mod profile;
 mod search;
 mod session;
+mod variants;
 
 pub use online::OnlineEncoder;
 pub use params::{
@@ -71,13 +72,10 @@ pub use params::{
 
 use crate::poly::{Segment, State};
 use crate::poly32::Prepared;
-use crate::stream::{
-    member_iter, LearnedAtoms, Predictors, Row, Schedule, StartRecord, MAX_JOINTS,
-};
+use crate::stream::{member_iter, LearnedAtoms, Row, Schedule, StartRecord, MAX_JOINTS};
 use crate::trajectory::Trajectory;
 use alloc::vec::Vec;
-use params::validate;
-use session::Session;
+use variants::{pick, run_variant, run_with, variants, Bound, Searched, Variant};
 
 /// An encoded trajectory: the start record and the rows.
 #[derive(Debug, Clone, PartialEq)]
@@ -211,18 +209,18 @@ pub fn encode(traj: &Trajectory, p: &EncoderParams) -> Result<Encoded, EncodeErr
         return encode_fast(traj, p);
     }
     let variants = variants(traj, p)?;
-    let results: Vec<_> = variants.iter().map(|&v| run_variant(traj, p, v)).collect();
-    with_profile(traj, p, pick(results))
-}
-
-/// `best`, or the jerk-profile stream ([`profile`]) where there is one
-/// and it is shorter.
-fn with_profile(
-    traj: &Trajectory,
-    p: &EncoderParams,
-    best: Result<Encoded, EncodeError>,
-) -> Result<Encoded, EncodeError> {
-    shorter(profile::encode(traj, p), best)
+    // The profile stream first: where there is one it is often the
+    // shortest, and its bits stop the searches that cannot beat it.
+    let bound = Bound::new();
+    let profile = profile::encode(traj, p);
+    if let Some(e) = &profile {
+        bound.offer(e);
+    }
+    let results: Vec<_> = variants
+        .iter()
+        .map(|&v| run_variant(traj, p, v, &bound))
+        .collect();
+    shorter(profile, pick(results))
 }
 
 /// The profile stream where there is one and it is shorter than `best`.
@@ -239,8 +237,9 @@ fn shorter(
 
 /// [`encode`] with its searches run on up to `threads` threads (std): the
 /// same stream, bit for bit, whatever `threads` is (each search is
-/// deterministic and the shortest is picked in the same order), in about
-/// half the time on two cores when the searches cost alike.
+/// deterministic, a search stops only where it cannot win, and the
+/// shortest is picked in the same order), in about half the time on two
+/// cores when the searches cost alike.
 #[cfg(feature = "std")]
 pub fn encode_parallel(
     traj: &Trajectory,
@@ -254,11 +253,18 @@ pub fn encode_parallel(
     let p = &smooth_params(traj, p);
     let variants = variants(traj, p)?;
     let next = AtomicUsize::new(0);
+    let bound = Bound::new();
     let mut profile = None;
-    let mut done: Vec<(usize, VariantResult)> = std::thread::scope(|sc| {
+    let mut done: Vec<(usize, variants::VariantResult)> = std::thread::scope(|sc| {
         // The jerk-profile search beside the others (it is one more job,
         // and run after them it would cost the second core's gain).
-        let prof = sc.spawn(|| profile::encode(traj, p));
+        let prof = sc.spawn(|| {
+            let e = profile::encode(traj, p);
+            if let Some(e) = &e {
+                bound.offer(e);
+            }
+            e
+        });
         let workers: Vec<_> = (0..threads.min(variants.len()))
             .map(|_| {
                 sc.spawn(|| {
@@ -268,7 +274,7 @@ pub fn encode_parallel(
                         let Some(&v) = variants.get(i) else {
                             return mine;
                         };
-                        mine.push((i, run_variant(traj, p, v)));
+                        mine.push((i, run_variant(traj, p, v, &bound)));
                     }
                 })
             })
@@ -324,125 +330,6 @@ fn smooth_params(traj: &Trajectory, p: &EncoderParams) -> EncoderParams {
 /// Consecutive still samples that make a rest ([`smooth_params`]).
 const REST_SAMPLES: usize = 10;
 
-/// One search's stream, and the same search without time laws where the
-/// first took a law row.
-type VariantResult = (
-    Result<Encoded, EncodeError>,
-    Option<Result<Encoded, EncodeError>>,
-);
-
-/// One whole-trajectory search: its span search, with or without warps,
-/// with or without start velocities.
-#[derive(Debug, Clone, Copy)]
-struct Variant {
-    spans: Spans,
-    warps: bool,
-    moving: bool,
-}
-
-/// The full search's variants, in the order their streams are compared:
-/// span searches × with and without warps, each with start velocities
-/// (where the first samples move) and from rest.
-fn variants(traj: &Trajectory, p: &EncoderParams) -> Result<Vec<Variant>, EncodeError> {
-    let spans: &[Spans] = match p.spans {
-        Spans::Best => &[Spans::Shared, Spans::PerJoint],
-        Spans::Shared => &[Spans::Shared],
-        Spans::PerJoint => &[Spans::PerJoint],
-    };
-    // Warped blocks are chosen greedily, by their own bits; their end
-    // states can make later segments dearer (up to 5 % more bits on some
-    // generated files), so a stream without warps is encoded too.
-    let warps: &[bool] = if p.warps { &[true, false] } else { &[false] };
-    // A moving start is chosen by bits too: a planner's move that begins
-    // slowly can cost fewer bits from rest (the paper's PVT5, whose data
-    // begin 28 ms into the motion).
-    let cfg = validate(traj, p)?;
-    let moving: &[bool] = if p.start_velocity
-        && session::start_velocities(traj, &cfg, p.tol) != [0; crate::stream::MAX_JOINTS]
-    {
-        &[true, false]
-    } else {
-        &[false]
-    };
-    let v: Vec<_> = spans
-        .iter()
-        .flat_map(|&spans| warps.iter().map(move |&warps| (spans, warps)))
-        .flat_map(|(spans, warps)| {
-            moving.iter().map(move |&moving| Variant {
-                spans,
-                warps,
-                moving,
-            })
-        })
-        .collect();
-    if v.is_empty() {
-        return Err(EncodeError::BadParameter("spans"));
-    }
-    Ok(v)
-}
-
-/// One whole-trajectory search.
-fn run_with(
-    traj: &Trajectory,
-    p: &EncoderParams,
-    v: Variant,
-    laws: bool,
-) -> Result<Encoded, EncodeError> {
-    let mut enc = Session::new(
-        traj,
-        &EncoderParams {
-            spans: v.spans,
-            warps: v.warps,
-            laws: laws && p.laws,
-            start_velocity: v.moving,
-            ..*p
-        },
-    )?;
-    while enc.step(traj.times(), traj.columns())? {}
-    let mut e = enc.finish();
-    // No row took a law: drop the per-row law flag (the rows are the
-    // same; each is a bit shorter).
-    if !e.rows.iter().any(|r| r.law.is_some()) {
-        e.start.config.laws = false;
-    }
-    // No block has more bubbles than a narrow stream allows: narrow (a
-    // block with the most is one bit shorter, and a block with bubbles
-    // three shorter for its orders) where no row grows with narrow orders
-    // (one 3-bit order for the bubbles).
-    let narrow = crate::stream::NARROW_BUBBLES + e.start.config.cont.order() + 1;
-    if e.start.config.wide
-        && !e
-            .rows
-            .iter()
-            .any(|r| r.blocks.iter().any(|b| usize::from(b.n) > narrow))
-    {
-        let wide = e.start.config;
-        let cfg = crate::stream::StreamConfig {
-            wide: false,
-            ..wide
-        };
-        let mut rows = e.rows.clone();
-        for row in &mut rows {
-            for b in row.blocks.iter_mut().filter(|b| b.n > 0) {
-                fit::set_orders(b, &cfg);
-            }
-        }
-        if rows
-            .iter()
-            .zip(&e.rows)
-            .all(|(n, w)| n.bit_len(&cfg) <= w.bit_len(&wide))
-        {
-            e.rows = rows;
-            e.start.config.wide = false;
-        }
-    }
-    // No block was predicted: no predictors (and no prediction bits).
-    if !e.rows.iter().any(|r| r.blocks.iter().any(|b| b.pred)) {
-        e.start.config.pred = Predictors::default();
-    }
-    Ok(e)
-}
-
 /// The fast search: one chain of rows.
 fn encode_fast(traj: &Trajectory, p: &EncoderParams) -> Result<Encoded, EncodeError> {
     // The fast chain of rows can run into a state from which no row
@@ -453,52 +340,15 @@ fn encode_fast(traj: &Trajectory, p: &EncoderParams) -> Result<Encoded, EncodeEr
         warps: false,
         moving: p.start_velocity,
     };
-    run_with(traj, p, v, true).or_else(|_| {
-        encode(
+    match run_with(traj, p, v, true, &Bound::new()) {
+        Ok(Searched::Stream(e)) => Ok(*e),
+        _ => encode(
             traj,
             &EncoderParams {
                 effort: Effort::Best,
                 ..*p
             },
-        )
-    })
-}
-
-/// One variant of the full search: its stream, and, where it took a law
-/// row, the same search without laws (law rows are chosen greedily too, by
-/// bits per tick: `mdlg gen ptp --seed 1` at 1e-4 took 15 907 wire bits
-/// with the laws it took, 15 814 without).
-fn run_variant(traj: &Trajectory, p: &EncoderParams, v: Variant) -> VariantResult {
-    let first = run_with(traj, p, v, true);
-    let again = match &first {
-        Ok(e) if e.rows.iter().any(|r| r.law.is_some()) => Some(run_with(traj, p, v, false)),
-        _ => None,
-    };
-    (first, again)
-}
-
-/// The shortest stream that passes, in variant order (a tie keeps the
-/// earlier); any search can fail where another passes (a chain of segments
-/// that runs into a state no segment recovers from).
-fn pick(results: Vec<VariantResult>) -> Result<Encoded, EncodeError> {
-    let mut best: Option<Encoded> = None;
-    let mut err = None;
-    for (first, again) in results {
-        for res in core::iter::once(first).chain(again) {
-            match res {
-                Ok(e) => {
-                    if best.as_ref().is_none_or(|b| e.bits() < b.bits()) {
-                        best = Some(e);
-                    }
-                }
-                Err(e) => err = err.or(Some(e)),
-            }
-        }
-    }
-    match (best, err) {
-        (Some(b), _) => Ok(b),
-        (None, Some(e)) => Err(e),
-        (None, None) => Err(EncodeError::BadParameter("spans")),
+        ),
     }
 }
 

@@ -274,6 +274,13 @@ impl Session {
         Some(found)
     }
 
+    /// Whether a row of this session may yet carry a time law: laws are
+    /// on and its rows are shared (only the shared row search asks
+    /// [`Self::law_candidate`], and a law row carries every joint).
+    pub(in crate::encoder) fn may_take_laws(&self) -> bool {
+        self.cfg.laws && self.p.spans != crate::encoder::Spans::PerJoint
+    }
+
     /// The law row, or a short plain row and the law row after it (found
     /// by [`crate::encoder::lawfit`]), that covers the most ticks at the
     /// fewest bits per tick from the current tick to the end of the
