@@ -752,7 +752,16 @@ fn fit_block(
         for _ in 0..iters {
             let mut g = [[0.0f64; ALL]; ALL];
             let mut h = [0.0f64; ALL];
-            for k in xs.clone() {
+            // No switch being fitted lies before the samples up to the
+            // earliest of them: their terms are all exact zeros, so the
+            // sums start after it (the same sums bit for bit).
+            let first = kap[from..tot].iter().fold(f64::INFINITY, |m, &k| m.min(k));
+            let skip = if first >= 0.0 {
+                (crate::math::floor(first) as usize).saturating_add(1)
+            } else {
+                0
+            };
+            for k in (*xs.start()).saturating_add(skip)..=*xs.end() {
                 let x = (k - a as usize) as f64;
                 let r = model(kap, x) - q[k];
                 // Only switches before x move the model at x: the other
@@ -814,17 +823,31 @@ fn fit_block(
         if n > 1 && at[n - 1] >= span_units {
             continue;
         }
-        let err = |at: &[i64; MAX_PHASES]| -> f64 {
+        // The largest error of switches `at` and a sample where it lies,
+        // or `None` as soon as a sample's error reaches `below`; the
+        // sample `hint` first (where the best so far has its largest
+        // error: a move that does not lower it is refused there). The
+        // maximum does not depend on the order.
+        let err = |at: &[i64; MAX_PHASES], below: f64, hint: usize| -> Option<(f64, usize)> {
             let mut kap = kap;
             for i in 1..n {
                 kap[i] = at[i] as f64 / unit;
             }
-            xs.clone().fold(0.0f64, |w, k| {
-                let x = (k - a as usize) as f64;
-                w.max(crate::math::abs(model(&kap, x) - q[k]))
-            })
+            let e = |k: usize| crate::math::abs(model(&kap, (k - a as usize) as f64) - q[k]);
+            let mut w = (0.0f64, hint);
+            for k in core::iter::once(hint).chain(xs.clone().filter(|&k| k != hint)) {
+                let ek = e(k);
+                if ek >= below {
+                    return None;
+                }
+                if ek > w.0 {
+                    w = (ek, k);
+                }
+            }
+            Some(w)
         };
-        let mut best = err(&at);
+        // (No error reaches NaN: the first call gives the maximum.)
+        let (mut best, mut worst) = err(&at, f64::NAN, a as usize).unwrap_or((f64::NAN, 0));
         for _ in 0..4 {
             let mut improved = false;
             for i in 1..n {
@@ -840,9 +863,8 @@ fn fit_block(
                     if t[i] < lo || t[i] > hi {
                         continue;
                     }
-                    let e = err(&t);
-                    if e < best {
-                        best = e;
+                    if let Some((e, k)) = err(&t, best, worst) {
+                        (best, worst) = (e, k);
                         at = t;
                         improved = true;
                     }
