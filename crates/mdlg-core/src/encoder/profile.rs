@@ -779,10 +779,23 @@ fn fit_block(
                     }
                 }
                 let act = &act[..na];
-                for (ai, &u) in act.iter().enumerate() {
-                    h[u] -= jac[u] * r;
-                    for &w in &act[..=ai] {
-                        g[u][w] += jac[u] * jac[w];
+                if act.last().is_some_and(|&l| l + 1 == na) {
+                    // The active switches are the first `na` (switches in
+                    // time order): the same updates by direct index, which
+                    // vectorise.
+                    for u in 0..na {
+                        h[u] -= jac[u] * r;
+                        let (ju, gu) = (jac[u], &mut g[u][..=u]);
+                        for (gw, &jw) in gu.iter_mut().zip(&jac[..=u]) {
+                            *gw += ju * jw;
+                        }
+                    }
+                } else {
+                    for (ai, &u) in act.iter().enumerate() {
+                        h[u] -= jac[u] * r;
+                        for &w in &act[..=ai] {
+                            g[u][w] += jac[u] * jac[w];
+                        }
                     }
                 }
             }
