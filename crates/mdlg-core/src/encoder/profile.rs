@@ -743,7 +743,7 @@ fn fit_block(
         }
         state.p + d
     };
-    // Gauss–Newton on κ[from..tot].
+    // Gauss–Newton on κ[from..tot] (from ≥ 1: κ[0] is the block's start).
     let refine = |kap: &mut [f64; ALL], from: usize, iters: usize| {
         let m = tot - from;
         if m == 0 {
@@ -763,21 +763,27 @@ fn fit_block(
             };
             for k in (*xs.start()).saturating_add(skip)..=*xs.end() {
                 let x = (k - a as usize) as f64;
-                let r = model(kap, x) - q[k];
-                // Only switches before x move the model at x: the other
-                // terms of the sums are exact zeros, which change no sum,
-                // so they are skipped (the same sums bit for bit).
+                // The model at x (`model`'s operations in its order) and,
+                // in the same pass, the Jacobian: only switches before x
+                // move the model at x; the other terms of the sums are
+                // exact zeros, which change no sum, so they are skipped
+                // (the same sums bit for bit).
+                let mut d = x * (v0 + x * (0.5 * a0 + x * jv[0] / 6.0));
                 let mut jac = [0.0f64; ALL];
                 let mut act = [0usize; ALL];
                 let mut na = 0;
-                for i in from..tot {
+                for i in 1..tot {
                     let y = x - kap[i];
                     if y > 0.0 {
-                        jac[i - from] = -dj[i] * y * y / 2.0;
-                        act[na] = i - from;
-                        na += 1;
+                        d += dj[i] * y * y * y / 6.0;
+                        if i >= from {
+                            jac[i - from] = -dj[i] * y * y / 2.0;
+                            act[na] = i - from;
+                            na += 1;
+                        }
                     }
                 }
+                let r = (state.p + d) - q[k];
                 let act = &act[..na];
                 if act.last().is_some_and(|&l| l + 1 == na) {
                     // The active switches are the first `na` (switches in
