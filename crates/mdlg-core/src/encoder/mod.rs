@@ -203,6 +203,11 @@ pub fn play_with(
 /// The greedy per-joint search lets an easy joint run one long high-degree
 /// segment across a rest that shared knots would have cut; joints that move
 /// independently (the `demo` class) gain from their own knots.
+///
+/// The jerk-profile search runs first; a search whose rows already cost
+/// more than the shortest stream finished so far stops (it could not have
+/// been kept: the stream is the same as with every search run to its end;
+/// see `variants`).
 pub fn encode(traj: &Trajectory, p: &EncoderParams) -> Result<Encoded, EncodeError> {
     let p = &smooth_params(traj, p);
     if p.effort == Effort::Fast {
