@@ -146,19 +146,19 @@ pub(super) fn run_with(
     let mut raw = u64::from(enc.start.bit_len());
     let mut counted = 0;
     let mut next_check = 0;
+    let mut law = false;
     while enc.step(traj.times(), traj.columns())? {
         let cfg = enc.start.config;
-        raw += enc.rows[counted..]
-            .iter()
-            .map(|r| u64::from(r.bit_len(&cfg)))
-            .sum::<u64>();
+        for r in &enc.rows[counted..] {
+            raw += u64::from(r.bit_len(&cfg));
+            law |= r.law.is_some();
+        }
         counted = enc.rows.len();
         // Where a later row may yet take a law and none has, whether the
         // law-free search belongs to the pick ([`run_variant`]) is known
         // only at the end: such a search runs to its end.
         let Some(b) = bound.get() else { continue };
-        let law_known = !enc.may_take_laws() || enc.rows.iter().any(|r| r.law.is_some());
-        if law_known && raw > b && counted >= next_check {
+        if (law || !enc.may_take_laws()) && raw > b && counted >= next_check {
             let prefix = Encoded {
                 start: enc.start,
                 rows: enc.rows.clone(),
@@ -166,7 +166,6 @@ pub(super) fn run_with(
                 atoms: enc.p.atoms,
             };
             if tidy(prefix).bits() > b {
-                let law = enc.rows.iter().any(|r| r.law.is_some());
                 return Ok(Searched::Beaten { law });
             }
             next_check = counted + (counted / 8).max(8);
