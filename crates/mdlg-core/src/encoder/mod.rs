@@ -49,7 +49,9 @@
 //! the state between rows and the shared-knot row search; `search/`: the
 //! other searches (per-joint spans, fast, time laws with lead-ins);
 //! `lawfit`: the law a row's joints share; `online`: the bounded-delay
-//! driver; `profile`: jerk-profile streams. Every polynomial search ends
+//! driver; `profile`: jerk-profile streams; `variants`: the full search's
+//! whole-trajectory searches, the bound that stops those that cannot win,
+//! and the pick. Every polynomial search ends
 //! in `fit`, so every emitted block has passed the same check; a profile
 //! stream is checked at every sample with the joint's arithmetic too.
 
