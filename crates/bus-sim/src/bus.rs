@@ -255,6 +255,67 @@ pub struct Bus {
     records: Vec<Record>,
     /// Scratch list of a frame's receivers, reused across frames.
     scratch: Vec<usize>,
+    /// The physical layer's fixed durations, computed once.
+    dur: Durations,
+}
+
+/// The durations the bus adds per frame, computed once from the physical
+/// layer (each is otherwise a 64-bit division per frame).
+#[derive(Debug, Clone, Copy)]
+struct Durations {
+    /// End of frame to its last bit: 3 nominal bits \[ns\].
+    eof: u64,
+    /// One nominal bit, rounded up \[ns\].
+    bit: u64,
+    /// ACK slot to the end of intermission \[ns\].
+    tail: u64,
+    /// Error flags, delimiter, intermission \[ns\].
+    error_frame: u64,
+    /// Error-passive suspend \[ns\].
+    suspend: u64,
+    /// Bus-off recovery \[ns\].
+    recovery: u64,
+    /// Nanoseconds per nominal and per data-phase bit of a CAN FD layer
+    /// whose bit times are whole nanoseconds (every usual rate): a frame's
+    /// time is then `nominal · a + data · b`, the same as
+    /// [`Phy::frame_bits_ns`]'s rounded-up quotient, which divides exactly.
+    fd_bit_ns: Option<(u64, u64)>,
+}
+
+impl Durations {
+    fn new(phy: Phy) -> Self {
+        let whole = |bps: u32| {
+            (1_000_000_000 % u64::from(bps) == 0).then(|| 1_000_000_000 / u64::from(bps))
+        };
+        let fd_bit_ns = match phy {
+            Phy::Fd {
+                nominal_bps,
+                data_bps,
+            } => whole(nominal_bps).zip(whole(data_bps)),
+            Phy::Classic { .. } => None,
+        };
+        Self {
+            eof: phy.nominal_ns(3),
+            bit: phy.nominal_ns(1),
+            tail: phy.nominal_ns(TAIL_BITS),
+            error_frame: phy.nominal_ns(ERROR_FRAME_BITS),
+            suspend: phy.nominal_ns(SUSPEND_BITS),
+            recovery: phy.nominal_ns(RECOVERY_BITS),
+            fd_bit_ns,
+        }
+    }
+
+    /// A frame's bits on the wire and its time on the bus \[ns\].
+    fn frame(&self, phy: Phy, f: &FdFrame) -> Option<(u32, u64)> {
+        match self.fd_bit_ns {
+            Some((a, b)) => {
+                let bits = mdlg_wire::timing::exact_bits(f);
+                let ns = u64::from(bits.nominal) * a + u64::from(bits.data) * b;
+                Some((bits.total(), ns))
+            }
+            None => phy.frame_bits_ns(f),
+        }
+    }
 }
 
 /// Error frame after the bit that failed: 6-bit flag, up to 6 bits of
@@ -274,6 +335,7 @@ impl Bus {
         Self {
             rng: Pcg64Mcg::seed_from_u64(cfg.seed),
             metrics: Metrics::new(cfg.load_bucket_ns),
+            dur: Durations::new(cfg.phy),
             cfg,
             nodes: Vec::new(),
             now_ns: 0,
@@ -455,7 +517,7 @@ impl Bus {
     }
 
     fn enter_bus_off(&mut self, i: usize, t: u64) {
-        let recovery = self.cfg.phy.nominal_ns(RECOVERY_BITS);
+        let recovery = self.dur.recovery;
         let n = &mut self.nodes[i];
         n.state = ErrorState::BusOff;
         n.tec = 256;
@@ -491,9 +553,9 @@ impl Bus {
             return;
         };
         let pending = self.offered(s, is_babble, t);
-        let phy = self.cfg.phy;
-        let (bits, dur) = phy
-            .frame_bits_ns(&pending.frame)
+        let (bits, dur) = self
+            .dur
+            .frame(self.cfg.phy, &pending.frame)
             .expect("payload checked at send");
         // Receivers: connected nodes other than the sender.
         let mut receivers = core::mem::take(&mut self.scratch);
@@ -643,13 +705,13 @@ impl Bus {
         ack_error: bool,
     ) {
         let (t, s, dur, frame) = (tx.t, tx.sender, tx.dur, tx.pending.frame);
-        let phy = self.cfg.phy;
+        let d = self.dur;
         let upto = if ack_error {
-            dur - phy.nominal_ns(TAIL_BITS) + phy.nominal_ns(1)
+            dur - d.tail + d.bit
         } else {
             error.map_or(dur, |e| e.at_ns)
         };
-        let end = t + upto + phy.nominal_ns(ERROR_FRAME_BITS);
+        let end = t + upto + d.error_frame;
         self.metrics.busy(t, end);
         self.metrics.error_frame(s, frame.id());
         let passive_ack = ack_error && self.nodes[s].state == ErrorState::Passive;
@@ -669,7 +731,7 @@ impl Bus {
         }
         self.update_state(s, end);
         if self.nodes[s].state == ErrorState::Passive {
-            self.nodes[s].suspend_until = end + phy.nominal_ns(SUSPEND_BITS);
+            self.nodes[s].suspend_until = end + d.suspend;
         }
         self.record(tx, end, false);
         self.free_ns = end;
@@ -680,16 +742,15 @@ impl Bus {
     /// receiver that `missed` it, filters it out, loses it, or overruns).
     fn deliver(&mut self, tx: &Transmission, receivers: &[usize], missed: Option<usize>) {
         let (t, s, frame) = (tx.t, tx.sender, tx.pending.frame);
-        let phy = self.cfg.phy;
         let end = t + tx.dur;
-        let eof = end - phy.nominal_ns(3);
+        let eof = end - self.dur.eof;
         if !tx.babble {
             self.nodes[s].ready.pop();
         }
         let n = &mut self.nodes[s];
         n.tec = n.tec.saturating_sub(1);
         if n.state == ErrorState::Passive {
-            n.suspend_until = end + phy.nominal_ns(SUSPEND_BITS);
+            n.suspend_until = end + self.dur.suspend;
         }
         self.update_state(s, end);
         for &r in receivers {

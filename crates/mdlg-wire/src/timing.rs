@@ -131,11 +131,19 @@ impl Run {
     }
 }
 
-/// `STUFF_TABLE[state][byte]`: stuff bits inserted while sending `byte` MSB
-/// first from `state` (bit << 2 | run − 1), in the high nibble, and the state
-/// afterwards in the low nibble. Built at compile time from the bit rule.
-const STUFF_TABLE: [[u8; 256]; 8] = {
-    let mut t = [[0u8; 256]; 8];
+/// The stuffing tables, indexed by `state << 8 | byte` for the state
+/// before `byte` (bit << 2 | run − 1) sent MSB first: [`STUFF_NEXT`] holds
+/// the state after it, already shifted left by 8 (the next index is then
+/// that entry plus the next byte: one load and one add per byte on the
+/// dependency chain), [`STUFF_COUNT`] the stuff bits inserted while sending
+/// it. Built at compile time from the bit rule.
+const STUFF_NEXT: [u16; 8 * 256] = stuff_tables().0;
+/// See [`STUFF_NEXT`].
+const STUFF_COUNT: [u8; 8 * 256] = stuff_tables().1;
+
+const fn stuff_tables() -> ([u16; 8 * 256], [u8; 8 * 256]) {
+    let mut next = [0u16; 8 * 256];
+    let mut count = [0u8; 8 * 256];
     let mut s = 0;
     while s < 8 {
         let mut byte = 0;
@@ -159,13 +167,28 @@ const STUFF_TABLE: [[u8; 256]; 8] = {
                     stuffed += 1;
                 }
             }
-            t[s][byte] = (stuffed << 4 | ((bit as usize) << 2 | (len - 1))) as u8;
+            next[s << 8 | byte] = ((((bit as usize) << 2) | (len - 1)) << 8) as u16;
+            count[s << 8 | byte] = stuffed as u8;
             byte += 1;
         }
         s += 1;
     }
-    t
-};
+    (next, count)
+}
+
+/// Sends `bytes` from stuffing state `state` (bit << 2 | run − 1): the
+/// stuff bits inserted and the state after.
+#[inline]
+fn stuff_bytes(state: usize, bytes: &[u8]) -> (u32, usize) {
+    let mut at = state << 8;
+    let mut stuffed = 0u32;
+    for &byte in bytes {
+        let i = at | usize::from(byte);
+        stuffed += u32::from(STUFF_COUNT[i]);
+        at = usize::from(STUFF_NEXT[i]);
+    }
+    (stuffed, at >> 8)
+}
 
 /// Exact length: dynamic stuffing counted over this frame's bit stream
 /// (a stuff bit after five equal bits; the stuff bit starts the next run).
@@ -175,14 +198,11 @@ const STUFF_TABLE: [[u8; 256]; 8] = {
 /// payload; `tests` check it against the bit rule.
 pub fn exact_bits(f: &FdFrame) -> FrameBits {
     // SOF (dominant) starts a run of one after the recessive idle bus.
-    let mut state = Run { bit: false, len: 1 }.index();
-    let mut stuff_nominal = 0u32;
     let id = f.id();
-    for byte in [(id >> 3) as u8, ((id & 7) as u8) << 5 | 0b0_0101] {
-        let e = STUFF_TABLE[state][usize::from(byte)];
-        stuff_nominal += u32::from(e >> 4);
-        state = usize::from(e & 0x0F);
-    }
+    let (stuff_nominal, state) = stuff_bytes(
+        Run { bit: false, len: 1 }.index(),
+        &[(id >> 3) as u8, ((id & 7) as u8) << 5 | 0b0_0101],
+    );
     let mut run = Run {
         bit: state >> 2 == 1,
         len: (state & 3) as u8 + 1,
@@ -193,12 +213,7 @@ pub fn exact_bits(f: &FdFrame) -> FrameBits {
     for i in (0..4).rev() {
         stuff_data += u32::from(run.push((dlc >> i) & 1 == 1));
     }
-    let mut state = run.index();
-    for &byte in f.data() {
-        let e = STUFF_TABLE[state][usize::from(byte)];
-        stuff_data += u32::from(e >> 4);
-        state = usize::from(e & 0x0F);
-    }
+    stuff_data += stuff_bytes(run.index(), f.data()).0;
     let len = f.data().len();
     FrameBits {
         nominal: 17 + stuff_nominal + TAIL_NOMINAL,
