@@ -1,8 +1,6 @@
 //! What the bus counts: load, per-identifier latency and deadline misses,
 //! refused and lost frames, error frames, bus-off events.
 
-use std::collections::BTreeMap;
-
 /// Per-identifier counters.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct IdStats {
@@ -75,13 +73,57 @@ pub struct NodeStats {
     pub babble: u64,
 }
 
+/// Per-identifier statistics: an 11-bit identifier's slot found by one
+/// load (a map lookup twice per frame was a tenth of the emulator's cost).
+#[derive(Debug, Clone)]
+struct IdTable {
+    /// `slot[id]`: 1 + the index of `id`'s entry in `stats`, 0 if none.
+    slot: Vec<u16>,
+    stats: Vec<(u16, IdStats)>,
+}
+
+impl IdTable {
+    fn new() -> Self {
+        Self {
+            slot: vec![0; 1 << 11],
+            stats: Vec::new(),
+        }
+    }
+
+    fn entry(&mut self, id: u16) -> &mut IdStats {
+        let i = usize::from(id & 0x7FF);
+        if self.slot[i] == 0 {
+            self.stats.push((id, IdStats::default()));
+            self.slot[i] = self.stats.len() as u16;
+        }
+        &mut self.stats[usize::from(self.slot[i]) - 1].1
+    }
+
+    fn get(&self, id: u16) -> Option<&IdStats> {
+        let k = *self.slot.get(usize::from(id))?;
+        (k != 0).then(|| &self.stats[usize::from(k) - 1].1)
+    }
+
+    fn iter(&self) -> impl Iterator<Item = (u16, &IdStats)> {
+        self.slot.iter().filter(|&&k| k != 0).map(|&k| {
+            let (id, s) = &self.stats[usize::from(k) - 1];
+            (*id, s)
+        })
+    }
+}
+
+impl PartialEq for IdTable {
+    fn eq(&self, other: &Self) -> bool {
+        self.iter().eq(other.iter())
+    }
+}
+
 /// All metrics of one run.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Metrics {
     bucket_ns: u64,
     busy_ns: Vec<u64>,
-    /// Per identifier.
-    pub ids: BTreeMap<u16, IdStats>,
+    ids: IdTable,
     /// Per node, by [`crate::NodeId`] index.
     pub nodes: Vec<NodeStats>,
     /// Frames received on the bus.
@@ -95,7 +137,7 @@ impl Metrics {
         Self {
             bucket_ns: bucket_ns.max(1),
             busy_ns: Vec::new(),
-            ids: BTreeMap::new(),
+            ids: IdTable::new(),
             nodes: Vec::new(),
             frames: 0,
             error_frames: 0,
@@ -107,11 +149,11 @@ impl Metrics {
     }
 
     pub(crate) fn queued(&mut self, id: u16) {
-        self.ids.entry(id).or_default().queued += 1;
+        self.ids.entry(id).queued += 1;
     }
 
     pub(crate) fn refused(&mut self, node: usize, id: u16) {
-        self.ids.entry(id).or_default().refused += 1;
+        self.ids.entry(id).refused += 1;
         self.nodes[node].refused += 1;
     }
 
@@ -130,7 +172,7 @@ impl Metrics {
     pub(crate) fn error_frame(&mut self, node: usize, id: u16) {
         self.error_frames += 1;
         self.nodes[node].tx_errors += 1;
-        self.ids.entry(id).or_default().error_frames += 1;
+        self.ids.entry(id).error_frames += 1;
     }
 
     pub(crate) fn delivered(
@@ -147,7 +189,7 @@ impl Metrics {
         } else {
             self.nodes[node].tx_ok += 1;
         }
-        let s = self.ids.entry(id).or_default();
+        let s = self.ids.entry(id);
         s.sent += 1;
         if !babble {
             s.latencies_ns.push(latency_ns);
@@ -210,6 +252,16 @@ impl Metrics {
 
     /// Deadline misses over all identifiers.
     pub fn deadline_misses(&self) -> u64 {
-        self.ids.values().map(|s| s.deadline_misses).sum()
+        self.ids().map(|(_, s)| s.deadline_misses).sum()
+    }
+
+    /// One identifier's statistics, if it was ever queued.
+    pub fn id(&self, id: u16) -> Option<&IdStats> {
+        self.ids.get(id)
+    }
+
+    /// Every identifier's statistics, by identifier.
+    pub fn ids(&self) -> impl Iterator<Item = (u16, &IdStats)> {
+        self.ids.iter()
     }
 }

@@ -96,7 +96,7 @@ fn lowest_identifier_wins_and_delays_the_rest_by_its_frame() {
         );
     }
     // Latency of the loser = winner's frame + its own (to end of frame).
-    let lat = |id: u16| bus.metrics().ids[&id].latencies_ns[0];
+    let lat = |id: u16| bus.metrics().id(id).unwrap().latencies_ns[0];
     let eof = Phy::FD_1_5.nominal_ns(3);
     assert_eq!(lat(0x200), r[1].end_ns - eof - 1000);
     assert_eq!(lat(0x200) - lat(0x100), r[1].end_ns - r[0].end_ns);
@@ -161,7 +161,7 @@ fn periodic_schedule_gives_the_hand_computed_load() {
         got += 1;
     }
     assert_eq!(got, 6 * ms);
-    let l = m.ids[&0x203].latency().unwrap();
+    let l = m.id(0x203).unwrap().latency().unwrap();
     assert_eq!(l.min, l.max, "no queueing: every frame alike");
 }
 
@@ -242,8 +242,8 @@ fn bit_errors_retransmit_and_past_the_limit_go_bus_off() {
     bus.poll(1_000_000_000);
     let m = bus.metrics();
     assert!(m.error_frames > 10, "{}", m.error_frames);
-    assert_eq!(m.ids[&0x100].sent, 500);
-    assert_eq!(m.ids[&0x100].error_frames, m.error_frames);
+    assert_eq!(m.id(0x100).unwrap().sent, 500);
+    assert_eq!(m.id(0x100).unwrap().error_frames, m.error_frames);
     let mut got = 0;
     while bus.recv(b, u64::MAX).is_some() {
         got += 1;
@@ -337,7 +337,7 @@ fn full_queue_refuses_and_hands_the_frame_back() {
     }
     assert_eq!(bus.send(a, f, 0, None), Err(SendError::QueueFull(f)));
     assert_eq!(bus.metrics().nodes[0].refused, 1);
-    assert_eq!(bus.metrics().ids[&0x100].refused, 1);
+    assert_eq!(bus.metrics().id(0x100).unwrap().refused, 1);
     bus.poll(10);
     assert_eq!(
         bus.send(a, f, 5, None),
@@ -371,7 +371,7 @@ fn babbler_starves_lower_priorities_and_offline_node_misses_frames() {
     )
     .unwrap();
     bus.poll(10_000_000);
-    let lat = bus.metrics().ids[&0x100].latencies_ns[0];
+    let lat = bus.metrics().id(0x100).unwrap().latencies_ns[0];
     assert!(lat > 4_000_000, "waited out the babbler: {lat}");
     assert_eq!(bus.metrics().deadline_misses(), 1);
     assert!(bus.metrics().nodes[1].babble > 50);
