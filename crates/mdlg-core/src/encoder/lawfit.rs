@@ -90,9 +90,13 @@ impl LawProblem<'_> {
             let tk = (self.t[i] - self.t0) / self.dur;
             let mut b = [0.0; MAX_COEFS];
             trial_basis(self.r, self.free_start, law.at(tk).0, &mut b, n);
-            for a in 0..n {
-                for c in 0..=a {
-                    g[a][c] += b[a] * b[c];
+            // Row a of the lower triangle: each entry's terms are added in
+            // sample order, as a scalar loop would (the same sums), with
+            // slices the compiler vectorises across the row.
+            for (a, ga) in g.iter_mut().enumerate().take(n) {
+                let ba = b[a];
+                for (gc, &bc) in ga[..a + 1].iter_mut().zip(&b[..a + 1]) {
+                    *gc += ba * bc;
                 }
             }
             rows.push(b);
@@ -125,8 +129,8 @@ impl LawProblem<'_> {
                 .collect();
             for (b, &y) in rows.iter().zip(&ys) {
                 yy += y * y;
-                for a in 0..n {
-                    h[a] += b[a] * y;
+                for (ha, &ba) in h[..n].iter_mut().zip(&b[..n]) {
+                    *ha += ba * y;
                 }
             }
             let mut c = h;
