@@ -13,6 +13,7 @@
 use crate::linalg::{cholesky, cholesky_back as solve};
 use crate::poly::{basis_values, Law, Segment, State, LAW_KNOT_UNIT, LAW_SPEED_UNIT, MAX_COEFS};
 use crate::poly32::Prepared;
+use alloc::collections::BTreeMap;
 use alloc::vec::Vec;
 
 /// Most samples a trial law is scored on.
@@ -25,6 +26,33 @@ const SPEED_PER_KNOT: i32 = 1;
 const LAW_STARTS: usize = 8;
 /// Bubbles of the trial fits (plus the end-point terms).
 const TRIAL_BUBBLES: usize = 10;
+
+/// Scores already computed in one [`LawProblem::solve`], by law: the
+/// pattern search comes back to points it has scored (the point it left,
+/// the grid's laws that [`canonical`] makes equal), and a score depends on
+/// the law alone, so a repeat is looked up, not refitted.
+#[derive(Default)]
+struct Scores {
+    by_law: BTreeMap<u64, Option<f64>>,
+    #[cfg(test)]
+    fits: usize,
+}
+
+impl Scores {
+    fn get(&mut self, p: &LawProblem<'_>, law: &Law, idx: &[usize]) -> Option<f64> {
+        let key = u64::from(law.ta)
+            | u64::from(law.te) << 16
+            | u64::from(law.s0) << 32
+            | u64::from(law.s1) << 48;
+        *self.by_law.entry(key).or_insert_with(|| {
+            #[cfg(test)]
+            {
+                self.fits += 1;
+            }
+            p.score(law, idx)
+        })
+    }
+}
 
 /// The samples and start states a law is fitted to.
 pub(crate) struct LawProblem<'a> {
@@ -173,7 +201,13 @@ impl LawProblem<'_> {
 
     /// Pattern search on the law's integers from `start`: every coordinate
     /// ± step, the step halved when nothing improves.
-    fn descend(&self, start: (Law, f64), step0: i32, from_rest: bool, idx: &[usize]) -> (Law, f64) {
+    fn descend(
+        &self,
+        start: (Law, f64),
+        (step0, from_rest): (i32, bool),
+        idx: &[usize],
+        scores: &mut Scores,
+    ) -> (Law, f64) {
         let mut best = start;
         let mut step = step0;
         while step >= 1 {
@@ -201,7 +235,7 @@ impl LawProblem<'_> {
                     if law == cur || !law.is_valid() {
                         continue;
                     }
-                    if let Some(s) = self.score(&law, idx) {
+                    if let Some(s) = scores.get(self, &law, idx) {
                         if s < best.1 {
                             best = (law, s);
                             improved = true;
@@ -245,7 +279,8 @@ impl LawProblem<'_> {
         } else {
             &[0.01, 0.02, 0.05, 0.1, 0.3, 1.0]
         };
-        let score = |law: &Law| self.score(law, &idx);
+        let mut scores = Scores::default();
+        let mut score = |law: &Law| scores.get(self, law, &idx);
         let mut starts: Vec<(Law, f64)> = Vec::new();
         if let Some(l) = init {
             starts.extend(score(&l).map(|s| (l, s)));
@@ -282,7 +317,7 @@ impl LawProblem<'_> {
         let step0 = if init.is_some() { 32 } else { 256 };
         let best = starts
             .into_iter()
-            .map(|s| self.descend(s, step0, from_rest, &idx))
+            .map(|s| self.descend(s, (step0, from_rest), &idx, &mut scores))
             .min_by(|a, b| a.1.total_cmp(&b.1));
         let count = (self.joints.len() * idx.len()).max(1) as f64;
         best.map(|(l, sc)| (l, crate::math::sqrt(sc / count)))
@@ -300,5 +335,65 @@ fn canonical(ta: u16, te: u16, s0: i32, s1: i32) -> Law {
         te,
         s0: if ta > 0 { clamp(s0) } else { 0 },
         s1: if te > 0 { clamp(s1) } else { 0 },
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Two joints, paths under one trapezoidal law, on 400 samples from
+    /// rest.
+    fn problem<'a>(t: &'a [f64], q: &'a [[f64; 400]; 2]) -> LawProblem<'a> {
+        LawProblem {
+            r: 1,
+            t,
+            joints: q.iter().map(|c| (&c[..], State::default())).collect(),
+            t0: 0.0,
+            dur: 0.4,
+            free_start: false,
+        }
+    }
+
+    #[test]
+    fn a_score_is_fitted_once_per_law_and_looked_up_the_same() {
+        let t: Vec<f64> = (0..400).map(|k| k as f64 * 1e-3).collect();
+        let truth = Law {
+            ta: 1024,
+            te: 1024,
+            s0: 0,
+            s1: 0,
+        };
+        let mut q = [[0.0; 400]; 2];
+        for (k, &tk) in t.iter().enumerate() {
+            let (u, _, _) = truth.at(tk / 0.4);
+            // Paths with no slope at u = 0 (a law from rest starts the
+            // segment at rest in u too).
+            q[0][k] = 0.7 * u * u;
+            q[1][k] = -0.3 * u * u * (3.0 - 2.0 * u);
+        }
+        let p = problem(&t, &q);
+        let idx = p.subsample();
+        let mut scores = Scores::default();
+        let laws = [
+            truth,
+            canonical(900, 1100, 0, 0),
+            // No ramp-up: no start speed, so these two are one law.
+            canonical(0, 1024, 500, 0),
+            canonical(0, 1024, 0, 0),
+            truth,
+        ];
+        let got: Vec<Option<f64>> = laws.iter().map(|l| scores.get(&p, l, &idx)).collect();
+        for (l, g) in laws.iter().zip(&got) {
+            // Bit for bit what a fit gives.
+            assert_eq!(g.map(f64::to_bits), p.score(l, &idx).map(f64::to_bits));
+        }
+        assert_eq!(scores.fits, 3, "three distinct laws, three fits");
+        assert!(got[0].unwrap() < got[1].unwrap(), "{got:?}");
+        // The search's residual is its law's fit, recomputed.
+        let (found, rms) = p.solve(true, None, &[]).unwrap();
+        let direct = p.score(&found, &idx).unwrap();
+        assert_eq!(rms, (direct / (2 * idx.len()) as f64).sqrt());
+        assert!(rms < 1e-3, "rms {rms} for {found:?}");
     }
 }
