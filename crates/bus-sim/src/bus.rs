@@ -845,3 +845,43 @@ struct BitErrorDraw {
     detector: usize,
     at_ns: u64,
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn frame_times_from_whole_bit_times_equal_the_physical_layers() {
+        let phys = [
+            Phy::FD_1_5,
+            Phy::FD_1_2,
+            Phy::FD_1_8,
+            // 1e9 / 3e6 is not whole: the quotient itself.
+            Phy::Fd {
+                nominal_bps: 500_000,
+                data_bps: 3_000_000,
+            },
+            Phy::CLASSIC_1M,
+        ];
+        let mut x = 0x2545_F491_4F6C_DD1Du64;
+        for phy in phys {
+            let d = Durations::new(phy);
+            let lens: Vec<usize> = mdlg_wire::frame::DLC_LEN
+                .iter()
+                .map(|&l| usize::from(l))
+                .filter(|&l| l <= phy.max_payload())
+                .collect();
+            for k in 0..2_000usize {
+                x ^= x << 13;
+                x ^= x >> 7;
+                x ^= x << 17;
+                let len = lens[k % lens.len()];
+                let data: Vec<u8> = (0..len).map(|i| (x >> (i % 57)) as u8).collect();
+                let f = FdFrame::new((x >> 20) as u16 & 0x7FF, &data).unwrap();
+                assert_eq!(d.frame(phy, &f), phy.frame_bits_ns(&f), "{phy:?} {f:?}");
+            }
+            assert_eq!(d.eof, phy.nominal_ns(3));
+            assert_eq!(d.recovery, phy.nominal_ns(RECOVERY_BITS));
+        }
+    }
+}
