@@ -15,8 +15,15 @@
 //! Each switch is the root of the difference between the cubics on either
 //! side of its windows (a triple root for one switch; two switches closer
 //! than a tick, `−J → 0 → +J`, solve a quadratic), to about 10⁻⁵ tick on
-//! 12-digit data. The detected profile is played back in f64 against the
-//! samples before anything is coded.
+//! 12-digit data; where the windows next to the switch fail (a switch a
+//! hair inside a window, its jerk within the level tolerance), the windows
+//! one further out. A transition no switch model explains (a blend, a
+//! glitch) is an unknown phase, which polynomial blocks code, up to four
+//! of them and one per 4,096 samples; more, and the joint is not a
+//! profile. A switch straight from one move's jerk to another's of a
+//! different magnitude is moved to a whole tick, where a block can end (a
+//! block has one `J`): the fraction of a tick on the far side becomes a
+//! phase of the larger magnitude that changes the acceleration as much.
 //!
 //! **Coding.** Each joint's timeline is cut into blocks at ticks in its
 //! rests (staggered by joint, so that a row carries one or two joints);
@@ -28,7 +35,8 @@
 //! acceleration error that grows quadratically over a long no-jerk phase
 //! after them) gives its longest no-jerk phase to a polynomial block of the
 //! encoder's own fit, whose end terms take the state back onto the data,
-//! and codes the parts before and after it the same way. The
+//! and codes the parts before and after it the same way; a span with no
+//! such phase is polynomial blocks (halved where one does not pass). The
 //! stream is then decoded and every sample checked with the joint's
 //! arithmetic, as for every other stream; where any step fails, there is
 //! no profile stream and the other searches' stream stands.
@@ -65,9 +73,13 @@ const ROW_BITS: u32 = super::search::PLAIN_ROW_BITS;
 
 /// A joint's detected profile: its phases as (start \[ticks from the first
 /// sample\], jerk \[rad per tick³\]); the jerk is 0 or ±J, J per move
-/// (a planner that synchronises joints by scaling each move's jerk).
+/// (a planner that synchronises joints by scaling each move's jerk), or NaN
+/// over a transition no switch model explains (polynomial blocks code it).
 struct Detected {
     phases: Vec<(f64, f64)>,
+    /// Per phase: its start is fixed ([`remnants`]: a whole tick, or
+    /// derived from one), not refined by the block fits.
+    fixed: Vec<bool>,
 }
 
 impl Detected {
@@ -81,6 +93,10 @@ impl Detected {
             let end = ph.get(i + 1).map_or(f64::INFINITY, |p| p.0);
             if end <= a || s >= b || v == 0.0 {
                 continue;
+            }
+            if v.is_nan() {
+                // An unknown phase: no profile block covers it.
+                return None;
             }
             let m = crate::math::abs(v);
             match &mut mag {
@@ -215,6 +231,7 @@ fn detect(q: &[f64]) -> Option<Detected> {
         // A joint that never moves: one phase of no jerk.
         return Some(Detected {
             phases: alloc::vec![(0.0, 0.0)],
+            fixed: alloc::vec![false],
         });
     }
     // Clean runs: two windows or more whose jerk stays within LEVEL_TOL of
@@ -267,6 +284,7 @@ fn detect(q: &[f64]) -> Option<Detected> {
         return None;
     }
     let mut phases = alloc::vec![(0.0, first)];
+    let mut unknown = 0usize;
     for w in runs.windows(2) {
         let ((_, k, cur), (m, _, right)) = (w[0], w[1]);
         if crate::math::abs(right - cur) <= tolv {
@@ -275,30 +293,134 @@ fn detect(q: &[f64]) -> Option<Detected> {
                 continue;
             }
         }
-        if k < 1 || m + 3 >= n {
-            return None;
-        }
-        let lc = cubic([q[k - 1], q[k], q[k + 1], q[k + 2]], -1.0);
-        let rc = cubic([q[m], q[m + 1], q[m + 2], q[m + 3]], (m - k) as f64);
-        let d = [rc[0] - lc[0], rc[1] - lc[1], rc[2] - lc[2], rc[3] - lc[3]];
-        for (at, v) in switches(d, cur, right, tolv, m - k)? {
-            let at = at + k as f64;
-            if at <= phases.last().map_or(0.0, |p: &(f64, f64)| p.0) {
-                return None;
+        // (A run has two windows or more: k ≥ 2 and m + 4 < n.)
+        let last = phases.last().map_or(0.0, |p: &(f64, f64)| p.0);
+        match resolve(q, (k, m), (cur, right), tolv).filter(|s| s[0].0 > last) {
+            Some(s) => phases.extend(s),
+            None => {
+                // No switch model explains the transition: its ticks are
+                // an unknown phase, which the coder gives to polynomial
+                // blocks; a joint with more of them is not a profile.
+                unknown += 1;
+                if unknown > MAX_UNKNOWN + n / UNKNOWN_EVERY {
+                    return None;
+                }
+                let s = (k + 1) as f64;
+                match phases.last_mut() {
+                    Some(l) if s <= l.0 => l.1 = f64::NAN,
+                    _ => phases.push((s, f64::NAN)),
+                }
+                let from = phases.last().map_or(0.0, |p| p.0);
+                phases.push(((m as f64).max(from + 1.0), right));
             }
-            phases.push((at, v));
         }
     }
-    Some(Detected { phases })
+    Some(remnants(phases))
+}
+
+/// `phases` with each switch between two jerks of different magnitudes
+/// (two moves' jerks with no no-jerk phase between) moved to a whole tick,
+/// where a block can end: the fraction of a tick of the smaller magnitude
+/// on the tick's far side of the switch becomes a phase of the larger one
+/// that changes the acceleration as much, then no jerk to the tick (the
+/// velocity differs by less than `J`·tick²/2 of the smaller `J`, which the
+/// block fits' switch times take up with the rest). Without
+/// it, a block across the switch has two jerks, and the tick that holds the
+/// switch is a block no profile passes.
+///
+/// The phases it makes are fixed (`Detected::fixed`): a switch a fraction
+/// of a tick from its neighbours makes the block fits' normal equations
+/// near singular, and these are placed by construction.
+fn remnants(phases: Vec<(f64, f64)>) -> Detected {
+    let mut out: Vec<(f64, f64)> = Vec::with_capacity(phases.len());
+    let mut fixed: Vec<bool> = Vec::with_capacity(phases.len());
+    for (i, &(s, v)) in phases.iter().enumerate() {
+        let Some(&(s0, v0)) = (i > 0).then(|| phases[i - 1]).as_ref() else {
+            out.push((s, v));
+            fixed.push(false);
+            continue;
+        };
+        let n0 = out.len();
+        let (m0, m) = (crate::math::abs(v0), crate::math::abs(v));
+        let conflict = v0 != 0.0
+            && v != 0.0
+            && !v0.is_nan()
+            && !v.is_nan()
+            && crate::math::abs(m - m0) > SAME_J * m0.min(m);
+        let (lo, hi) = (crate::math::floor(s), crate::math::floor(s) + 1.0);
+        let next = phases.get(i + 1).map_or(f64::INFINITY, |p| p.0);
+        if !conflict || s == lo || lo <= s0 || hi >= next {
+            out.push((s, v));
+            fixed.push(false);
+            continue;
+        } else if m0 < m {
+            // The smaller jerk before the switch: from `lo` on, the larger
+            // magnitude with its sign, for as long as changes the
+            // acceleration as much.
+            let sign = if v0 > 0.0 { m } else { -m };
+            out.push((lo, sign));
+            out.push((lo + (s - lo) * m0 / m, 0.0));
+            if sign != v {
+                out.push((s, v));
+            }
+        } else {
+            // The smaller after it: the larger magnitude with its sign from
+            // the switch, then no jerk to `hi`.
+            let sign = if v > 0.0 { m0 } else { -m0 };
+            if sign != v0 {
+                out.push((s, sign));
+            }
+            out.push((s + (hi - s) * m / m0, 0.0));
+            out.push((hi, v));
+        }
+        fixed.resize(fixed.len() + out.len() - n0, true);
+    }
+    Detected { phases: out, fixed }
+}
+
+/// Unknown phases a joint may have ([`detect`]): this many, and one more
+/// per this many samples.
+const MAX_UNKNOWN: usize = 4;
+const UNKNOWN_EVERY: usize = 4096;
+
+/// The switches (ticks from the first sample, the jerk after each) of the
+/// transition from the run of jerk `l` ending with window `k − 1` to the
+/// run of jerk `r` starting with window `m`: from the cubics of those two
+/// windows, or where that fails (a switch a hair inside an end window, its
+/// jerk within [`LEVEL_TOL`] of the level), of the windows next to them.
+fn resolve(
+    q: &[f64],
+    (k, m): (usize, usize),
+    (l, r): (f64, f64),
+    tolv: f64,
+) -> Option<Vec<(f64, f64)>> {
+    (0..2).find_map(|shift| {
+        let (lk, rk) = (k - 1 - shift, m + shift);
+        let lc = cubic(
+            [q[lk], q[lk + 1], q[lk + 2], q[lk + 3]],
+            -1.0 - shift as f64,
+        );
+        let rc = cubic(
+            [q[rk], q[rk + 1], q[rk + 2], q[rk + 3]],
+            (m - k + shift) as f64,
+        );
+        let d = [rc[0] - lc[0], rc[1] - lc[1], rc[2] - lc[2], rc[3] - lc[3]];
+        let mut s = switches(d, l, r, tolv, m - k, shift as f64)?;
+        for p in &mut s {
+            p.0 += k as f64;
+        }
+        Some(s)
+    })
 }
 
 /// The switches whose cubic difference is `d` (local `u`, the transition
-/// windows at `0 .. w`) from jerk `l` to `r` (equal within `tolv`: an
-/// excursion and back): one (a triple root) or two through a jerk in
-/// between (0, or either side's jerk or its opposite).
-fn switches(d: [f64; 4], l: f64, r: f64, tolv: f64, w: usize) -> Option<Vec<(f64, f64)>> {
-    let lo = -1.0;
-    let hi = w as f64 + 3.0;
+/// windows at `0 .. w`, the cubics from `pad` windows further out) from
+/// jerk `l` to `r` (equal within `tolv`: an excursion and back): one (a
+/// triple root) or two through a jerk in between (0, or either side's jerk
+/// or its opposite).
+fn switches(d: [f64; 4], l: f64, r: f64, tolv: f64, w: usize, pad: f64) -> Option<Vec<(f64, f64)>> {
+    let lo = -1.0 - pad;
+    let hi = w as f64 + 3.0 + pad;
     let scale = crate::math::abs(l).max(crate::math::abs(r));
     let same = crate::math::abs(l - r) <= tolv;
     if same {
@@ -397,8 +519,12 @@ fn code_joint(
         held: None,
     };
     let mut a = 0u32;
-    for &b in &cuts {
-        coder.span(a, b, 0)?;
+    for &(b, unknown) in &cuts {
+        if unknown {
+            coder.poly(a, b, 0)?;
+        } else {
+            coder.span(a, b, 0)?;
+        }
         a = b;
     }
     Some(coder.out)
@@ -526,10 +652,13 @@ impl Coder<'_> {
             self.out.push((b - a, profile_block_of(pb)));
             return Some(());
         }
-        if depth >= MAX_SPLITS {
-            return None;
-        }
-        let (c1, c2) = longest_still(det, a, b)?;
+        let Some((c1, c2)) = longest_still(det, a, b).filter(|_| depth < MAX_SPLITS) else {
+            // No no-jerk phase to give away: polynomial blocks. (A state
+            // a polynomial block left, its end terms rounded to its own
+            // span's scale, can be off by more than a profile block
+            // absorbs; a rest, where the data is a constant, ends that.)
+            return self.poly(a, b, 0);
+        };
         if c1 > a {
             self.span(a, c1, depth + 1)?;
         }
@@ -541,10 +670,30 @@ impl Coder<'_> {
         }
         Some(())
     }
+
+    /// Ticks `a ..= b` as a polynomial block; where none passes, as two
+    /// halves the same way (at most [`POLY_SPLITS`] deep).
+    fn poly(&mut self, a: u32, b: u32, depth: u32) -> Option<()> {
+        if let Some((blk, end)) = self.tail.block(self.q, (a, b), self.state) {
+            self.out.push((b - a, blk));
+            self.state = end;
+            return Some(());
+        }
+        if depth >= POLY_SPLITS || b - a < 2 {
+            return None;
+        }
+        let mid = a + (b - a) / 2;
+        self.poly(a, mid, depth + 1)?;
+        self.poly(mid, b, depth + 1)
+    }
 }
 
 /// How deep [`Coder::span`] splits a block.
 const MAX_SPLITS: u32 = 4;
+
+/// How deep [`Coder::poly`] halves a span (a 4,096-tick block into
+/// 64-tick ones at most).
+const POLY_SPLITS: u32 = 6;
 
 /// The polynomial blocks of a profile stream ([`code_joint`]): the
 /// encoder's own block fit on the stream's C2 configuration.
@@ -592,9 +741,30 @@ impl<'a> PolyTail<'a> {
 /// ticks or more (a rest or a cruise) plus `j` (so that joints moving
 /// together do not share rows) within [`BLOCK_PHASES`] phases and
 /// `max_span` ticks; where there is none, as far as [`MAX_PHASES`] and
-/// `max_span` allow; the last at `last`.
-fn cuts(det: &Detected, last: u32, j: u32, max_span: u32) -> Option<Vec<u32>> {
+/// `max_span` allow; the last at `last`. Each unknown phase, widened by
+/// [`UNKNOWN_MARGIN`] ticks, is a span of its own, marked `true`
+/// (polynomial blocks code it).
+fn cuts(det: &Detected, last: u32, j: u32, max_span: u32) -> Option<Vec<(u32, bool)>> {
     let ph = &det.phases;
+    let first = (4 + j).min(last);
+    // The unknown phases as whole-tick spans, merged where they touch.
+    let mut unknown: Vec<(u32, u32)> = Vec::new();
+    for (i, &(s, v)) in ph.iter().enumerate() {
+        if !v.is_nan() {
+            continue;
+        }
+        let e = ph.get(i + 1).map_or(f64::from(last), |p| p.0);
+        let lo = (crate::math::floor(s) as u32)
+            .saturating_sub(UNKNOWN_MARGIN)
+            .max(first);
+        let hi = (crate::math::floor(e) as u32 + 1 + UNKNOWN_MARGIN).min(last);
+        match unknown.last_mut() {
+            Some(u) if lo <= u.1 => u.1 = u.1.max(hi),
+            _ if hi > lo => unknown.push((lo, hi)),
+            _ => return None,
+        }
+    }
+    let mut unknown = unknown.into_iter().peekable();
     // The middle of every no-jerk phase of 16 ticks or more (a rest or a
     // cruise: the state there is smooth), plus j.
     let mut rests: Vec<u32> = Vec::new();
@@ -607,8 +777,7 @@ fn cuts(det: &Detected, last: u32, j: u32, max_span: u32) -> Option<Vec<u32>> {
             }
         }
     }
-    let first = (4 + j).min(last);
-    let mut cuts = alloc::vec![first];
+    let mut cuts = alloc::vec![(first, false)];
     let mut a = first;
     let phases_in = |a: u32, b: u32| {
         ph.iter()
@@ -620,11 +789,23 @@ fn cuts(det: &Detected, last: u32, j: u32, max_span: u32) -> Option<Vec<u32>> {
             .count()
     };
     while a < last {
+        // Profile blocks end where the next unknown span starts.
+        let limit = match unknown.peek() {
+            Some(&(lo, hi)) if lo <= a => {
+                cuts.push((hi, true));
+                a = hi;
+                unknown.next();
+                continue;
+            }
+            Some(&(lo, _)) => lo,
+            None => last,
+        };
         let mut b = rests
             .iter()
             .copied()
             .filter(|&r| {
                 r > a
+                    && r <= limit
                     && r - a <= max_span
                     && phases_in(a, r) <= BLOCK_PHASES
                     && det.magnitude(f64::from(a), f64::from(r)).is_some()
@@ -634,7 +815,7 @@ fn cuts(det: &Detected, last: u32, j: u32, max_span: u32) -> Option<Vec<u32>> {
         if b == 0 {
             // No rest in reach (or none left): as far as the span and
             // phase limits allow, the last block to the last sample.
-            b = (a + max_span).min(last);
+            b = (a + max_span).min(limit);
             while b > a + 1
                 && (phases_in(a, b) > MAX_PHASES
                     || det.magnitude(f64::from(a), f64::from(b)).is_none())
@@ -645,11 +826,16 @@ fn cuts(det: &Detected, last: u32, j: u32, max_span: u32) -> Option<Vec<u32>> {
         if b <= a {
             return None;
         }
-        cuts.push(b);
+        cuts.push((b, false));
         a = b;
     }
     Some(cuts)
 }
+
+/// Ticks an unknown phase's polynomial span reaches into the known phases
+/// on either side ([`cuts`]): samples on their cubics pin the state the
+/// next profile block starts from.
+const UNKNOWN_MARGIN: u32 = 16;
 
 /// Block `a .. b`'s phases from `state` at the coarsest resolution whose
 /// largest error is within `target`: the detected switches inside it
@@ -710,7 +896,8 @@ fn fit_block(
     }
     let mut tot = n;
     for &(s, v) in &ph[i0 + n..] {
-        if s >= bf + LOOKAHEAD || tot == ALL {
+        // (An unknown phase ends what the fit can answer for.)
+        if s >= bf + LOOKAHEAD || tot == ALL || v.is_nan() {
             break;
         }
         kap[tot] = s - af;
@@ -718,6 +905,8 @@ fn fit_block(
         tot += 1;
     }
     let span = bf - af;
+    // Which switches the fit refines (not those placed by construction).
+    let free: [bool; ALL] = core::array::from_fn(|i| i < tot && !det.fixed[i0 + i]);
     // The samples the fit answers for: the block's, and those after it up
     // to the first switch it leaves out (or LOOKAHEAD ticks).
     let stop = ph.get(i0 + tot).map_or(f64::INFINITY, |p| p.0);
@@ -776,7 +965,7 @@ fn fit_block(
                     let y = x - kap[i];
                     if y > 0.0 {
                         d += dj[i] * y * y * y / 6.0;
-                        if i >= from {
+                        if i >= from && free[i] {
                             jac[i - from] = -dj[i] * y * y / 2.0;
                             act[na] = i - from;
                             na += 1;
@@ -957,4 +1146,127 @@ fn assemble(cfg: &StreamConfig, blocks: &[Vec<(u32, Block)>]) -> Option<Vec<Row>
         rows.push(row);
     }
     Some(rows)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::encoder::play;
+
+    /// A motion of pieces (jerk \[rad/s³\], snap \[rad/s⁴\], duration
+    /// \[s\]) from rest at `q0`, brought back to rest (acceleration to 0 at
+    /// jerk `jf`, then a pair of 0.15 s jerk phases), sampled exactly every
+    /// millisecond with 0.3 s of rest at each end.
+    fn motion(q0: f64, pieces: &[(f64, f64, f64)], jf: f64) -> (Vec<f64>, Vec<f64>) {
+        let mut all = alloc::vec![(0.0, 0.0, 0.3)];
+        all.extend_from_slice(pieces);
+        // The state after the pieces.
+        let (mut v, mut a) = (0.0f64, 0.0f64);
+        for &(j, s, d) in pieces {
+            v += a * d + j * d * d / 2.0 + s * d * d * d / 6.0;
+            a += j * d + s * d * d / 2.0;
+        }
+        if a != 0.0 {
+            let j = -a.signum() * jf;
+            let d = a.abs() / jf;
+            v += a * d + j * d * d / 2.0;
+            all.push((j, 0.0, d));
+        }
+        let t3 = 0.15;
+        let j3 = -v / (t3 * t3);
+        all.push((j3, 0.0, t3));
+        all.push((-j3, 0.0, t3));
+        all.push((0.0, 0.0, 0.3));
+        let total: f64 = all.iter().map(|p| p.2).sum();
+        let n = (total * 1000.0) as usize;
+        let t: Vec<f64> = (0..n).map(|k| k as f64 * 1e-3).collect();
+        let (mut p, mut v, mut a, mut t0) = (q0, 0.0f64, 0.0f64, 0.0f64);
+        let mut q = Vec::with_capacity(n);
+        let mut i = 0;
+        for &x in &t {
+            while i + 1 < all.len() && x > t0 + all[i].2 {
+                let (j, s, d) = all[i];
+                p += v * d + a * d * d / 2.0 + j * d * d * d / 6.0 + s * d * d * d * d / 24.0;
+                v += a * d + j * d * d / 2.0 + s * d * d * d / 6.0;
+                a += j * d + s * d * d / 2.0;
+                t0 += d;
+                i += 1;
+            }
+            let (j, s, _) = all[i];
+            let u = x - t0;
+            q.push(p + v * u + a * u * u / 2.0 + j * u * u * u / 6.0 + s * u * u * u * u / 24.0);
+        }
+        (t, q)
+    }
+
+    /// The profile stream of one joint's motion at `tol`, checked as the
+    /// joint plays it at every sample; its polynomial blocks.
+    fn coded(t: Vec<f64>, q: Vec<f64>, tol: f64) -> usize {
+        let traj = Trajectory::new(t, alloc::vec![q]).unwrap();
+        let p = EncoderParams {
+            tol,
+            ..Default::default()
+        };
+        let e = encode(&traj, &p).expect("no profile stream");
+        assert!(e.start.config.profiles);
+        let played = play(&e.start, &e.rows, e.t0, traj.times());
+        for (k, (x, y)) in traj.joint(0).iter().zip(&played[0]).enumerate() {
+            assert!((x - y).abs() <= tol, "sample {k}: {:e}", (x - y).abs());
+        }
+        e.rows
+            .iter()
+            .filter(|r| r.members & 1 != 0 && r.blocks[0].profile.is_none())
+            .count()
+    }
+
+    #[test]
+    fn a_switch_between_two_moves_jerks_moves_to_a_whole_tick() {
+        // +100 rad/s³ straight into −150 rad/s³ (no no-jerk phase between),
+        // then −37 rad/s³: a block across a switch would have two jerks;
+        // the remnants ([`remnants`]) let blocks end on whole ticks there,
+        // and the stream is profile blocks only.
+        let (t, q) = motion(
+            0.3,
+            &[(100.0, 0.0, 0.1003), (-150.0, 0.0, 0.1003 / 1.5)],
+            80.0,
+        );
+        let det = detect(&q).unwrap();
+        let mags: Vec<f64> = det.phases.iter().map(|p| p.1.abs()).collect();
+        assert!(mags.iter().any(|&m| (m - 0.1e-6).abs() < 1e-9), "{mags:?}");
+        assert!(mags.iter().any(|&m| (m - 0.15e-6).abs() < 1e-9), "{mags:?}");
+        assert!(det.fixed.iter().any(|&f| f));
+        for tol in [1e-4, 1e-5] {
+            assert_eq!(coded(t.clone(), q.clone(), tol), 0);
+        }
+    }
+
+    #[test]
+    fn a_transition_no_switch_explains_is_coded_by_polynomial_blocks() {
+        // The jerk ramps from +100 rad/s³ to 0 over 12 ms (a blend, not a
+        // switch): detection marks it unknown rather than failing the joint.
+        let (t, q) = motion(
+            -0.2,
+            &[
+                (100.0, 0.0, 0.1003),
+                (100.0, -100.0 / 0.012, 0.012),
+                (0.0, 0.0, 0.2),
+            ],
+            100.0,
+        );
+        let det = detect(&q).unwrap();
+        assert_eq!(det.phases.iter().filter(|p| p.1.is_nan()).count(), 1);
+        for tol in [1e-4, 1e-5] {
+            assert!(coded(t.clone(), q.clone(), tol) >= 1);
+        }
+    }
+
+    #[test]
+    fn a_joint_with_transitions_everywhere_is_no_profile() {
+        // A smooth motion has no jerk levels: its "transitions" exhaust
+        // the unknown phases' allowance.
+        let q: Vec<f64> = (0..3000)
+            .map(|k| (k as f64 * 2e-3).sin() + 0.3 * (k as f64 * 5e-3).cos())
+            .collect();
+        assert!(detect(&q).is_none());
+    }
 }
