@@ -504,19 +504,27 @@ fn extreme_input_meets_tol_or_is_an_error() {
 
 /// The full search on several threads gives the one-thread stream, bit for
 /// bit: every variant (span search × warps, and the law-less rerun), each
-/// deterministic, and the same pick.
+/// deterministic, and the same pick; and a jerk-profile stream, its joints
+/// coded on the threads, sent alone where it takes under
+/// [`mdlg_core::encoder::DECISIVE`] of the fast search's bits.
 #[test]
 fn threads_give_the_one_thread_stream_bit_for_bit() {
     use mdlg_core::encoder::encode_parallel;
-    let tr = planner_like(&[0.9, -0.5, 1.1, 0.2, -0.7, 0.4], 6, 4000, 0.001);
-    for tol in [1e-4, 1e-5] {
+    let planner = planner_like(&[0.9, -0.5, 1.1, 0.2, -0.7, 0.4], 6, 4000, 0.001);
+    let s_curve = s_curves(3, 3, 2500);
+    for (tr, tol) in [
+        (&planner, 1e-4),
+        (&planner, 1e-5),
+        (&s_curve, 1e-4),
+        (&s_curve, 1e-5),
+    ] {
         let p = EncoderParams {
             tol,
             ..Default::default()
         };
-        let one = encode(&tr, &p).unwrap();
+        let one = encode(tr, &p).unwrap();
         for threads in [2, 3, 8] {
-            let many = encode_parallel(&tr, &p, threads).unwrap();
+            let many = encode_parallel(tr, &p, threads).unwrap();
             assert_eq!(many.start, one.start, "{threads} threads at {tol}");
             assert_eq!(many.rows, one.rows, "{threads} threads at {tol}");
             assert_eq!(many.bits(), one.bits());

@@ -34,7 +34,9 @@
 //! over the same interval shares its basis values and Gram matrix. Where
 //! every joint is a jerk-limited S-curve (piecewise cubic with one jerk
 //! magnitude), `profile` codes it as jerk profiles too, and [`encode`]
-//! keeps that stream where it is shorter.
+//! keeps that stream where it is shorter; where it takes at most
+//! [`DECISIVE`] of the fast search's bits, the polynomial searches are not
+//! run.
 //!
 //! **Delay.** A segment never spans more than `max_ticks` ticks, and the
 //! search at a knot looks at no sample beyond it: [`OnlineEncoder`] emits each
@@ -209,7 +211,8 @@ pub fn play_with(
 /// The jerk-profile search runs first; a search whose rows already cost
 /// more than the shortest stream finished so far stops (it could not have
 /// been kept: the stream is the same as with every search run to its end;
-/// see `variants`).
+/// see `variants`). Where the profile stream takes at most [`DECISIVE`] of
+/// the fast search's bits, it is sent without the polynomial searches.
 pub fn encode(traj: &Trajectory, p: &EncoderParams) -> Result<Encoded, EncodeError> {
     let p = &smooth_params(traj, p);
     if p.effort == Effort::Fast {
@@ -220,14 +223,58 @@ pub fn encode(traj: &Trajectory, p: &EncoderParams) -> Result<Encoded, EncodeErr
     // shortest, and its bits stop the searches that cannot beat it.
     let bound = Bound::new();
     let profile = profile::encode(traj, p);
-    if let Some(e) = &profile {
-        bound.offer(e);
+    if let Some(pr) = &profile {
+        if decisive(traj, p, pr) {
+            return Ok(profile.expect("checked").enc);
+        }
+        bound.offer(&pr.enc);
     }
+    let profile = profile.map(|pr| pr.enc);
     let results: Vec<_> = variants
         .iter()
         .map(|&v| run_variant(traj, p, v, &bound))
         .collect();
     shorter(profile, pick(results))
+}
+
+/// The share of the fast search's stream bits at or under which a jerk
+/// profile stream is sent without the polynomial searches ([`encode`], [`encode_parallel`]).
+///
+/// Measured (`mdlg encode --json`, stream bits, 2026-12-24), on the files
+/// whose data are jerk-limited throughout (`mdlg gen ptp` 5 s seeds 1–3
+/// and 60 s seeds 1–2, the five Ruckig files of `assets/weak`; 1e-4 and
+/// 1e-5): the best polynomial stream takes 0.72–0.95 of the fast search's
+/// bits and the profile stream 0.43–0.73; so a profile stream under 0.6
+/// of the fast search's is under 0.84 of the best polynomial one on all
+/// of them, and the searches that cannot win (nine tenths of the time on
+/// those files) are not run. Elsewhere the fast search can send three
+/// times the best stream's bits (time laws on the paper's circles), which
+/// is why data with acceleration jumps (an unknown phase) never qualify.
+pub const DECISIVE: f64 = 0.6;
+
+/// Whether the profile stream `pr` is sent without the polynomial
+/// searches: its data jerk-limited throughout (no unknown phase: data
+/// with acceleration jumps can suit a time law, which the fast search does
+/// not try) and its bits at most [`DECISIVE`] of the fast search's (which
+/// costs about a hundredth of the full search).
+fn decisive(traj: &Trajectory, p: &EncoderParams, pr: &profile::Profiled) -> bool {
+    if !pr.exact {
+        return false;
+    }
+    let e = &pr.enc;
+    let fast = EncoderParams {
+        effort: Effort::Fast,
+        ..*p
+    };
+    let v = Variant {
+        spans: p.spans,
+        warps: false,
+        moving: p.start_velocity,
+    };
+    match run_with(traj, &fast, v, true, &Bound::new()) {
+        Ok(Searched::Stream(f)) => e.bits() as f64 <= DECISIVE * f.bits() as f64,
+        _ => false,
+    }
 }
 
 /// The profile stream where there is one and it is shorter than `best`.
@@ -259,19 +306,20 @@ pub fn encode_parallel(
     }
     let p = &smooth_params(traj, p);
     let variants = variants(traj, p)?;
-    let next = AtomicUsize::new(0);
+    // The jerk-profile search first, its joints on the threads: where it
+    // decides the stream, nothing else runs, and its bits bound the
+    // searches from their first row.
     let bound = Bound::new();
-    let mut profile = None;
+    let profile = profile::encode_on(traj, p, threads);
+    if let Some(pr) = &profile {
+        if decisive(traj, p, pr) {
+            return Ok(profile.expect("checked").enc);
+        }
+        bound.offer(&pr.enc);
+    }
+    let profile = profile.map(|pr| pr.enc);
+    let next = AtomicUsize::new(0);
     let mut done: Vec<(usize, variants::VariantResult)> = std::thread::scope(|sc| {
-        // The jerk-profile search beside the others (it is one more job,
-        // and run after them it would cost the second core's gain).
-        let prof = sc.spawn(|| {
-            let e = profile::encode(traj, p);
-            if let Some(e) = &e {
-                bound.offer(e);
-            }
-            e
-        });
         let workers: Vec<_> = (0..threads.min(variants.len()))
             .map(|_| {
                 sc.spawn(|| {
@@ -286,12 +334,10 @@ pub fn encode_parallel(
                 })
             })
             .collect();
-        let done = workers
+        workers
             .into_iter()
             .flat_map(|h| h.join().expect("an encoder search panicked"))
-            .collect();
-        profile = prof.join().expect("the profile search panicked");
-        done
+            .collect()
     });
     done.sort_by_key(|(i, _)| *i);
     shorter(profile, pick(done.into_iter().map(|(_, r)| r).collect()))

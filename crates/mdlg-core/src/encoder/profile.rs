@@ -117,12 +117,26 @@ impl Detected {
 /// Phases of one block share one jerk magnitude within this fraction.
 const SAME_J: f64 = 1e-3;
 
+/// A jerk-profile stream ([`encode`]).
+pub(super) struct Profiled {
+    pub enc: Encoded,
+    /// Every transition of every joint was a switch (no unknown phase):
+    /// the data are jerk-limited throughout.
+    pub exact: bool,
+}
+
 /// The jerk-profile stream of `traj`, if every joint is one and it passes
 /// the check at every sample; `None` otherwise (and for parameters it does
 /// not serve: a span search asked for, learned atoms, jittered samples, a
 /// start in motion). The stream is C2 whatever continuity was asked for
 /// (C2 is the strongest).
-pub(super) fn encode(traj: &Trajectory, p: &EncoderParams) -> Option<Encoded> {
+pub(super) fn encode(traj: &Trajectory, p: &EncoderParams) -> Option<Profiled> {
+    encode_on(traj, p, 1)
+}
+
+/// [`encode`] with the joints coded on up to `threads` threads (std; the
+/// joints are coded independently, so the stream is the same).
+pub(super) fn encode_on(traj: &Trajectory, p: &EncoderParams, threads: usize) -> Option<Profiled> {
     // The default search only: `Spans::Shared` / `PerJoint` ask for one
     // span search, and a profile stream is neither.
     if !p.jerk_profiles || p.spans != Spans::Best || p.atoms.is_some() || traj.len() < 16 {
@@ -150,18 +164,30 @@ pub(super) fn encode(traj: &Trajectory, p: &EncoderParams) -> Option<Encoded> {
     }
     let joints = traj.joints();
     let unit = cfg.unit();
-    let mut p0 = [0i64; MAX_JOINTS];
-    let mut blocks: Vec<Vec<(u32, Block)>> = Vec::with_capacity(joints);
-    for j in 0..joints {
+    let joint = |j: usize| -> Option<CodedJoint> {
         let q = traj.joint(j);
         let det = detect(q)?;
-        p0[j] = crate::math::round(q[0] / unit) as i64;
+        let exact = !det.phases.iter().any(|p| p.1.is_nan());
+        let p0 = crate::math::round(q[0] / unit) as i64;
         let start = State {
-            p: p0[j] as f64 * unit,
+            p: p0 as f64 * unit,
             v: 0.0,
             a: 0.0,
         };
-        blocks.push(code_joint(&cfg, &det, q, t, start, j, p)?);
+        Some(CodedJoint {
+            p0,
+            blocks: code_joint(&cfg, &det, q, t, start, j, p)?,
+            exact,
+        })
+    };
+    let coded = each_joint(joints, threads, joint)?;
+    let mut p0 = [0i64; MAX_JOINTS];
+    let mut blocks: Vec<Vec<(u32, Block)>> = Vec::with_capacity(joints);
+    let mut exact = true;
+    for (j, c) in coded.into_iter().enumerate() {
+        p0[j] = c.p0;
+        blocks.push(c.blocks);
+        exact &= c.exact;
     }
     let start = StartRecord::at_rest(cfg, p0);
     let rows = assemble(&cfg, &blocks)?;
@@ -194,7 +220,64 @@ pub(super) fn encode(traj: &Trajectory, p: &EncoderParams) -> Option<Encoded> {
             }
         }
     }
-    Some(e)
+    Some(Profiled { enc: e, exact })
+}
+
+/// One joint of a profile stream ([`encode_on`]).
+struct CodedJoint {
+    /// Its start position \[units\].
+    p0: i64,
+    /// Its blocks and their ticks.
+    blocks: Vec<(u32, Block)>,
+    /// It had no unknown phase.
+    exact: bool,
+}
+
+/// `f` of every joint in joint order, `None` if any is; on up to `threads`
+/// threads with std (joints handed out in order; the first `None` stops
+/// the others at their next joint).
+fn each_joint<T: Send>(
+    joints: usize,
+    threads: usize,
+    f: impl Fn(usize) -> Option<T> + Sync,
+) -> Option<Vec<T>> {
+    #[cfg(feature = "std")]
+    if threads > 1 && joints > 1 {
+        use core::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+        let next = AtomicUsize::new(0);
+        let failed = AtomicBool::new(false);
+        let mut done: Vec<(usize, T)> = std::thread::scope(|sc| {
+            let workers: Vec<_> = (0..threads.min(joints))
+                .map(|_| {
+                    sc.spawn(|| {
+                        let mut mine = Vec::new();
+                        while !failed.load(Ordering::Relaxed) {
+                            let j = next.fetch_add(1, Ordering::Relaxed);
+                            if j >= joints {
+                                break;
+                            }
+                            match f(j) {
+                                Some(x) => mine.push((j, x)),
+                                None => failed.store(true, Ordering::Relaxed),
+                            }
+                        }
+                        mine
+                    })
+                })
+                .collect();
+            workers
+                .into_iter()
+                .flat_map(|w| w.join().expect("a profile joint panicked"))
+                .collect()
+        });
+        if failed.load(Ordering::Relaxed) {
+            return None;
+        }
+        done.sort_by_key(|(j, _)| *j);
+        return Some(done.into_iter().map(|(_, x)| x).collect());
+    }
+    let _ = threads;
+    (0..joints).map(f).collect()
 }
 
 /// The cubic through samples `x` at `u0, u0 + 1, u0 + 2, u0 + 3`, as
@@ -1200,23 +1283,26 @@ mod tests {
     }
 
     /// The profile stream of one joint's motion at `tol`, checked as the
-    /// joint plays it at every sample; its polynomial blocks.
-    fn coded(t: Vec<f64>, q: Vec<f64>, tol: f64) -> usize {
+    /// joint plays it at every sample; its polynomial blocks, and whether
+    /// it had no unknown phase.
+    fn coded(t: Vec<f64>, q: Vec<f64>, tol: f64) -> (usize, bool) {
         let traj = Trajectory::new(t, alloc::vec![q]).unwrap();
         let p = EncoderParams {
             tol,
             ..Default::default()
         };
-        let e = encode(&traj, &p).expect("no profile stream");
+        let Profiled { enc: e, exact } = encode(&traj, &p).expect("no profile stream");
         assert!(e.start.config.profiles);
         let played = play(&e.start, &e.rows, e.t0, traj.times());
         for (k, (x, y)) in traj.joint(0).iter().zip(&played[0]).enumerate() {
             assert!((x - y).abs() <= tol, "sample {k}: {:e}", (x - y).abs());
         }
-        e.rows
+        let poly = e
+            .rows
             .iter()
             .filter(|r| r.members & 1 != 0 && r.blocks[0].profile.is_none())
-            .count()
+            .count();
+        (poly, exact)
     }
 
     #[test]
@@ -1236,7 +1322,7 @@ mod tests {
         assert!(mags.iter().any(|&m| (m - 0.15e-6).abs() < 1e-9), "{mags:?}");
         assert!(det.fixed.iter().any(|&f| f));
         for tol in [1e-4, 1e-5] {
-            assert_eq!(coded(t.clone(), q.clone(), tol), 0);
+            assert_eq!(coded(t.clone(), q.clone(), tol), (0, true));
         }
     }
 
@@ -1256,7 +1342,8 @@ mod tests {
         let det = detect(&q).unwrap();
         assert_eq!(det.phases.iter().filter(|p| p.1.is_nan()).count(), 1);
         for tol in [1e-4, 1e-5] {
-            assert!(coded(t.clone(), q.clone(), tol) >= 1);
+            let (poly, exact) = coded(t.clone(), q.clone(), tol);
+            assert!(poly >= 1 && !exact);
         }
     }
 

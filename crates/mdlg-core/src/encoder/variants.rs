@@ -357,7 +357,7 @@ mod tests {
                 .iter()
                 .map(|&v| run_variant(&traj, &p, v, &Bound::new()))
                 .collect();
-            let want = shorter(profile::encode(&traj, &p), pick(free)).unwrap();
+            let want = shorter(profile::encode(&traj, &p).map(|pr| pr.enc), pick(free)).unwrap();
             // Shared: what `encode` does.
             let bound = Bound::new();
             for &v in &vs {
