@@ -1,8 +1,10 @@
-//! A 20 s `mdlg gen ptp` file at 1e-5 rad: some of its profile blocks run
+//! A 60 s `mdlg gen ptp` file at 1e-5 rad: some of its profile blocks run
 //! a long no-jerk phase after switches placed to 1/8192 tick, whose
 //! acceleration error grows past tol over it; the encoder then codes that
 //! phase as a polynomial block between profile blocks (a profile stream
-//! may carry both), and the stream is still a jerk-profile one.
+//! may carry both), and the stream is still a jerk-profile one. (The 20 s
+//! file of seed 1 needed them until the block fits' far look-ahead was
+//! thinned, 2026-12-24.)
 
 use mdlg::gen::{generate, GenParams, Kind};
 use mdlg_core::encoder::{encode_parallel, play, EncoderParams};
@@ -15,7 +17,7 @@ fn long_no_jerk_phases_are_polynomial_blocks_in_a_profile_stream() {
         Kind::Ptp,
         &GenParams {
             seed: 1,
-            duration: 20.0,
+            duration: 60.0,
             ..Default::default()
         },
     );

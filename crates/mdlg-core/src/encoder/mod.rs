@@ -258,10 +258,16 @@ pub const DECISIVE: f64 = 0.6;
 /// not try) and its bits at most [`DECISIVE`] of the fast search's (which
 /// costs about a hundredth of the full search).
 fn decisive(traj: &Trajectory, p: &EncoderParams, pr: &profile::Profiled) -> bool {
-    if !pr.exact {
-        return false;
-    }
-    let e = &pr.enc;
+    pr.exact && decides(pr, fast_bits(traj, p))
+}
+
+/// [`decisive`] with the fast search's bits given.
+fn decides(pr: &profile::Profiled, fast: Option<u64>) -> bool {
+    pr.exact && fast.is_some_and(|f| pr.enc.bits() as f64 <= DECISIVE * f as f64)
+}
+
+/// The fast search's stream bits (`None` where its chain of rows fails).
+fn fast_bits(traj: &Trajectory, p: &EncoderParams) -> Option<u64> {
     let fast = EncoderParams {
         effort: Effort::Fast,
         ..*p
@@ -272,8 +278,8 @@ fn decisive(traj: &Trajectory, p: &EncoderParams, pr: &profile::Profiled) -> boo
         moving: p.start_velocity,
     };
     match run_with(traj, &fast, v, true, &Bound::new()) {
-        Ok(Searched::Stream(f)) => e.bits() as f64 <= DECISIVE * f.bits() as f64,
-        _ => false,
+        Ok(Searched::Stream(f)) => Some(f.bits()),
+        _ => None,
     }
 }
 
@@ -306,13 +312,18 @@ pub fn encode_parallel(
     }
     let p = &smooth_params(traj, p);
     let variants = variants(traj, p)?;
-    // The jerk-profile search first, its joints on the threads: where it
-    // decides the stream, nothing else runs, and its bits bound the
+    // The jerk-profile search first, its joints on the threads (and the
+    // fast search beside them, which [`decisive`] compares it with): where
+    // it decides the stream, nothing else runs, and its bits bound the
     // searches from their first row.
     let bound = Bound::new();
-    let profile = profile::encode_on(traj, p, threads);
+    let (profile, fast) = std::thread::scope(|sc| {
+        let fast = sc.spawn(|| fast_bits(traj, p));
+        let pr = profile::encode_on(traj, p, threads);
+        (pr, fast.join().expect("the fast search panicked"))
+    });
     if let Some(pr) = &profile {
-        if decisive(traj, p, pr) {
+        if decides(pr, fast) {
             return Ok(profile.expect("checked").enc);
         }
         bound.offer(&pr.enc);

@@ -30,7 +30,8 @@
 //! each block starts from the state the joint decoded from the previous
 //! one, so rounding never accumulates: the phase lengths are rounded, then
 //! moved a unit at a time while that lowers the largest error over the
-//! block and the samples after it that its end state runs into. A block
+//! block and the samples after it that its end state runs into (every
+//! one up to 2,048 ticks past it, every eighth beyond). A block
 //! that still misses tol (switches placed to 1/8192 tick leave an
 //! acceleration error that grows quadratically over a long no-jerk phase
 //! after them) gives its longest no-jerk phase to a polynomial block of the
@@ -63,6 +64,12 @@ const BLOCK_PHASES: usize = 8;
 /// inherits its end state, and a cruise that follows carries a velocity
 /// error for as long as it lasts.
 const LOOKAHEAD: f64 = 8192.0;
+
+/// Past a block, its fit answers for every sample up to this many ticks,
+/// then for every [`FAR_STRIDE`]-th (the far ones steer the end state, and
+/// a cruise's error grows smoothly).
+const NEAR: usize = 2048;
+const FAR_STRIDE: usize = 8;
 
 /// Switch times one block fit solves for at most (its own and the next
 /// blocks'): the normal equations' size.
@@ -164,9 +171,14 @@ pub(super) fn encode_on(traj: &Trajectory, p: &EncoderParams, threads: usize) ->
     }
     let joints = traj.joints();
     let unit = cfg.unit();
+    // Detection first (a pass over the samples): a joint that is not a
+    // profile ends the search before any is coded.
+    let dets: Vec<Detected> = (0..joints)
+        .map(|j| detect(traj.joint(j)))
+        .collect::<Option<_>>()?;
     let joint = |j: usize| -> Option<CodedJoint> {
         let q = traj.joint(j);
-        let det = detect(q)?;
+        let det = &dets[j];
         let exact = !det.phases.iter().any(|p| p.1.is_nan());
         let p0 = crate::math::round(q[0] / unit) as i64;
         let start = State {
@@ -176,11 +188,15 @@ pub(super) fn encode_on(traj: &Trajectory, p: &EncoderParams, threads: usize) ->
         };
         Some(CodedJoint {
             p0,
-            blocks: code_joint(&cfg, &det, q, t, start, j, p)?,
+            blocks: code_joint(&cfg, det, q, t, start, j, p)?,
             exact,
         })
     };
-    let coded = each_joint(joints, threads, joint)?;
+    // The costliest joints first (a joint's fits grow with its phases), so
+    // that the threads finish together.
+    let mut order: Vec<usize> = (0..joints).collect();
+    order.sort_by_key(|&j| core::cmp::Reverse(dets[j].phases.len()));
+    let coded = each_joint(&order, threads, joint)?;
     let mut p0 = [0i64; MAX_JOINTS];
     let mut blocks: Vec<Vec<(u32, Block)>> = Vec::with_capacity(joints);
     let mut exact = true;
@@ -233,14 +249,15 @@ struct CodedJoint {
     exact: bool,
 }
 
-/// `f` of every joint in joint order, `None` if any is; on up to `threads`
-/// threads with std (joints handed out in order; the first `None` stops
-/// the others at their next joint).
+/// `f` of every joint (`order`: the joints, in the order to hand them
+/// out), in joint order, `None` if any is; on up to `threads` threads with
+/// std (the first `None` stops the others at their next joint).
 fn each_joint<T: Send>(
-    joints: usize,
+    order: &[usize],
     threads: usize,
     f: impl Fn(usize) -> Option<T> + Sync,
 ) -> Option<Vec<T>> {
+    let joints = order.len();
     #[cfg(feature = "std")]
     if threads > 1 && joints > 1 {
         use core::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
@@ -252,10 +269,9 @@ fn each_joint<T: Send>(
                     sc.spawn(|| {
                         let mut mine = Vec::new();
                         while !failed.load(Ordering::Relaxed) {
-                            let j = next.fetch_add(1, Ordering::Relaxed);
-                            if j >= joints {
+                            let Some(&j) = order.get(next.fetch_add(1, Ordering::Relaxed)) else {
                                 break;
-                            }
+                            };
                             match f(j) {
                                 Some(x) => mine.push((j, x)),
                                 None => failed.store(true, Ordering::Relaxed),
@@ -925,7 +941,7 @@ const UNKNOWN_MARGIN: u32 = 16;
 /// refined by Gauss–Newton (the position is `p₀ + v₀x + a₀x²/2 +
 /// d₀Jx³/6 + Σᵢ ΔJᵢ (x − κᵢ)₊³/6`, linear in nothing but smooth in each
 /// κᵢ) against the block's samples and those after it up to the next
-/// switch (which its end state runs into), rounded to 1/[`PHASE_UNIT`]
+/// switch (which its end state runs into; [`NEAR`], [`FAR_STRIDE`]), rounded to 1/[`PHASE_UNIT`]
 /// tick one at a time with the later ones refitted, then moved a unit at a
 /// time while the largest error falls.
 #[allow(clippy::too_many_arguments)]
@@ -997,6 +1013,16 @@ fn fit_block(
         .min(q.len() - 1)
         .max(b as usize);
     let xs = a as usize..=end;
+    // The samples the fit answers for: every one up to NEAR ticks past the
+    // block, then every FAR_STRIDE-th.
+    let far = (b as usize + NEAR).min(end);
+    let samples = move |from: usize| {
+        (from..=far).chain(
+            (far + FAR_STRIDE..=end)
+                .step_by(FAR_STRIDE)
+                .filter(move |&k| k >= from),
+        )
+    };
     let (v0, a0) = (state.v * tick, state.a * tick * tick);
     let dj: [f64; ALL] = core::array::from_fn(|i| {
         if i == 0 || i >= tot {
@@ -1033,7 +1059,7 @@ fn fit_block(
             } else {
                 0
             };
-            for k in (*xs.start()).saturating_add(skip)..=*xs.end() {
+            for k in samples((*xs.start()).saturating_add(skip)) {
                 let x = (k - a as usize) as f64;
                 // The model at x (`model`'s operations in its order) and,
                 // in the same pass, the Jacobian: only switches before x
@@ -1126,7 +1152,7 @@ fn fit_block(
             }
             let e = |k: usize| crate::math::abs(model(&kap, (k - a as usize) as f64) - q[k]);
             let mut w = (0.0f64, hint);
-            for k in core::iter::once(hint).chain(xs.clone().filter(|&k| k != hint)) {
+            for k in core::iter::once(hint).chain(samples(a as usize).filter(|&k| k != hint)) {
                 let ek = e(k);
                 if ek >= below {
                     return None;
