@@ -276,6 +276,7 @@ fn fast_bits(traj: &Trajectory, p: &EncoderParams) -> Option<u64> {
         spans: p.spans,
         warps: false,
         moving: p.start_velocity,
+        long: false,
     };
     match run_with(traj, &fast, v, true, &Bound::new()) {
         Ok(Searched::Stream(f)) => Some(f.bits()),
@@ -403,6 +404,7 @@ fn encode_fast(traj: &Trajectory, p: &EncoderParams) -> Result<Encoded, EncodeEr
         spans: p.spans,
         warps: false,
         moving: p.start_velocity,
+        long: false,
     };
     match run_with(traj, p, v, true, &Bound::new()) {
         Ok(Searched::Stream(e)) => Ok(*e),

@@ -112,7 +112,26 @@ pub(super) struct Session {
     pub law_plan: Option<LawPlan>,
     /// End ticks a law row was already tried for (each is tried once).
     pub law_tried: Vec<u64>,
+    /// The shared search keeps a longer row whose bits per tick are
+    /// within this fraction of the best's ([`LONG_ROW_BIAS`] in the full
+    /// search's long-row variants, else 0).
+    pub row_bias: f64,
 }
+
+/// [`Session::row_bias`] of the full search's long-row variants. The
+/// greedy row search judges a row by its own bits per tick, blind to what
+/// its end costs the rows after it; a slight preference for longer rows
+/// (fewer knots) takes another path through the same candidates, and
+/// the pick keeps whichever stream is shorter. Measured as the only
+/// rule (`mdlg encode --json` wire bits, the 56 runs of the suite, a
+/// looser form of it): 0.92–0.98 of the plain search's bits on
+/// TOPP-RA-like paths, up to 1.05 on the paper's circles at 1e-5; hence a
+/// variant beside the plain search, not a replacement. As a variant
+/// (README, § The full search on several cores): 0.95–0.98 on six of the
+/// 56 runs (`path` seeds 1–3 and `toppra_path_2` at 1e-4, `toppra_path_1`
+/// and `_3` at 1e-5), the same bits elsewhere, for 12 % more instructions
+/// on `toppra_path_1` and 63 % on PVT5 (callgrind, 1e-5).
+pub(super) const LONG_ROW_BIAS: f64 = 0.02;
 
 /// Ticks at which the motion likely switches (a jump in acceleration: a
 /// planner's phase change): local maxima of the summed third difference that
@@ -259,6 +278,7 @@ impl Session {
             pool: Pool::default(),
             law_plan: None,
             law_tried: Vec::new(),
+            row_bias: 0.0,
         })
     }
 

@@ -71,17 +71,21 @@ pub(super) type VariantResult = (
 );
 
 /// One whole-trajectory search: its span search, with or without warps,
-/// with or without start velocities.
+/// with or without start velocities, and (shared spans) with or without
+/// the long-row bias ([`session::LONG_ROW_BIAS`]).
 #[derive(Debug, Clone, Copy)]
 pub(super) struct Variant {
     pub spans: Spans,
     pub warps: bool,
     pub moving: bool,
+    pub long: bool,
 }
 
 /// The full search's variants, in the order their streams are compared:
 /// span searches × with and without warps, each with start velocities
-/// (where the first samples move) and from rest.
+/// (where the first samples move) and from rest; with both span searches
+/// (`Spans::Best`), then the shared one with the long-row bias the same
+/// ways (last, so that a tie keeps the plain search's stream).
 pub(super) fn variants(traj: &Trajectory, p: &EncoderParams) -> Result<Vec<Variant>, EncodeError> {
     let spans: &[Spans] = match p.spans {
         Spans::Best => &[Spans::Shared, Spans::PerJoint],
@@ -111,9 +115,19 @@ pub(super) fn variants(traj: &Trajectory, p: &EncoderParams) -> Result<Vec<Varia
                 spans,
                 warps,
                 moving,
+                long: false,
             })
         })
         .collect();
+    let mut v = v;
+    if p.spans == Spans::Best {
+        let long: Vec<_> = v
+            .iter()
+            .filter(|x| x.spans == Spans::Shared)
+            .map(|&x| Variant { long: true, ..x })
+            .collect();
+        v.extend(long);
+    }
     if v.is_empty() {
         return Err(EncodeError::BadParameter("spans"));
     }
@@ -139,6 +153,9 @@ pub(super) fn run_with(
             ..*p
         },
     )?;
+    if v.long {
+        enc.row_bias = session::LONG_ROW_BIAS;
+    }
     // Bits of the rows as they stand (tidying only removes bits): the
     // tidied prefix is formed only once they pass the bound, and then
     // again after every eighth more rows (at least 8), so that the checks

@@ -2,8 +2,9 @@
 //! member joint's segment gets the same span. Rows of growing length are
 //! tried (geometric steps and lengths ending on likely switch points); in
 //! each, every member takes its cheapest passing block ([`Fitter`]), and
-//! the row with the fewest bits per tick wins, unless a row on a time law
-//! ([`super::law`]) covers the move for fewer.
+//! the row with the fewest bits per tick wins (or, with a row bias, the
+//! longest within that fraction of the fewest: [`Session::row_bias`]),
+//! unless a row on a time law ([`super::law`]) covers the move for fewer.
 
 use super::super::fit::{Choice, Fitter, Shape};
 use super::super::params::EncodeError;
@@ -28,12 +29,15 @@ impl Session {
         cands.sort_unstable();
         cands.dedup();
         let mut best: Option<(f64, RowChoice)> = None;
+        // The lowest rate seen (the bias is a fraction of it).
+        let mut lowest = f64::INFINITY;
         let mut fails = 0;
         for &len in &cands {
             if let Some(c) = self.try_row(fitter, s, len) {
                 fails = 0;
                 let rate = f64::from(c.bits) / len as f64;
-                if best.as_ref().is_none_or(|b| rate <= b.0) {
+                lowest = lowest.min(rate);
+                if rate <= lowest * (1.0 + self.row_bias) {
                     best = Some((rate, c));
                 }
             } else {
@@ -184,12 +188,35 @@ mod tests {
         let len = row.ticks[0];
         let rate = f64::from(row.bit_len(&sess.cfg)) / f64::from(len);
         // Every length the scan tries (up to three failures in a row).
+        let tried = tried_rates(&sess, &mut f, s, &lens);
+        for &(other, r) in &tried {
+            assert!(rate <= r, "{other}");
+        }
+        // With a row bias: the longest row within that fraction of the
+        // lowest rate (here the bias moves the choice).
+        let lowest = tried.iter().map(|x| x.1).fold(f64::INFINITY, f64::min);
+        sess.row_bias = 0.2;
+        let (biased, _) = sess.shared_row(&mut f, s, &lens, max_len, win_hi).unwrap();
+        let blen = u64::from(biased.ticks[0]);
+        let brate = f64::from(biased.bit_len(&sess.cfg)) / blen as f64;
+        assert!(brate <= lowest * 1.2, "{brate} against {lowest}");
+        assert!(blen > u64::from(len), "{blen} ticks, the plain {len}");
+    }
+
+    /// The lengths the row scan tries and their rates \[bits per tick\].
+    fn tried_rates(
+        sess: &Session,
+        f: &mut Fitter<'_>,
+        s: Samples<'_>,
+        lens: &Lengths,
+    ) -> Vec<(u64, f64)> {
+        let mut out = Vec::new();
         let mut fails = 0;
         for &other in &lens.geo {
-            match sess.try_row(&mut f, s, other) {
+            match sess.try_row(f, s, other) {
                 Some(c) => {
                     fails = 0;
-                    assert!(rate <= f64::from(c.bits) / other as f64, "{other}");
+                    out.push((other, f64::from(c.bits) / other as f64));
                 }
                 None => {
                     fails += 1;
@@ -199,5 +226,6 @@ mod tests {
                 }
             }
         }
+        out
     }
 }
