@@ -112,9 +112,10 @@ pub(super) struct Session {
     pub law_plan: Option<LawPlan>,
     /// End ticks a law row was already tried for (each is tried once).
     pub law_tried: Vec<u64>,
-    /// The shared search keeps a longer row whose bits per tick are
-    /// within this fraction of the best's ([`LONG_ROW_BIAS`] in the full
-    /// search's long-row variants, else 0).
+    /// The shared search keeps the longest row whose bits per tick are
+    /// within this fraction of the lowest rate it has seen
+    /// ([`LONG_ROW_BIAS`] in the full search's long-row variants, else 0:
+    /// the lowest rate, the longest row on a tie).
     pub row_bias: f64,
 }
 
