@@ -434,7 +434,7 @@ fn remnants(phases: Vec<(f64, f64)>) -> Detected {
     let mut out: Vec<(f64, f64)> = Vec::with_capacity(phases.len());
     let mut fixed: Vec<bool> = Vec::with_capacity(phases.len());
     for (i, &(s, v)) in phases.iter().enumerate() {
-        let Some(&(s0, v0)) = (i > 0).then(|| phases[i - 1]).as_ref() else {
+        let Some(&(s0, v0)) = i.checked_sub(1).and_then(|k| phases.get(k)) else {
             out.push((s, v));
             fixed.push(false);
             continue;
