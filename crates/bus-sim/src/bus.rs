@@ -257,6 +257,10 @@ pub struct Bus {
     scratch: Vec<usize>,
     /// The physical layer's fixed durations, computed once.
     dur: Durations,
+    /// The next forced bus-off (instant, node), kept up to date as nodes
+    /// are added and bus-offs happen (a scan of the nodes per frame
+    /// otherwise).
+    next_sched: Option<(u64, usize)>,
 }
 
 /// The durations the bus adds per frame, computed once from the physical
@@ -343,6 +347,7 @@ impl Bus {
             seq: 0,
             records: Vec::new(),
             scratch: Vec::new(),
+            next_sched: None,
         }
     }
 
@@ -368,6 +373,7 @@ impl Bus {
             next_bus_off: 0,
         });
         self.metrics.add_node();
+        self.next_sched = self.scan_scheduled();
         NodeId(self.nodes.len() - 1)
     }
 
@@ -474,7 +480,7 @@ impl Bus {
             .iter()
             .filter_map(|n| n.rx.peek().map(|(RxKey(at, _), _)| at))
             .min();
-        let sched = self.next_scheduled().map(|(t, _)| t);
+        let sched = self.next_sched.map(|(t, _)| t);
         [start, rx, sched].into_iter().flatten().min()
     }
 
@@ -487,7 +493,7 @@ impl Bus {
             .map(|t| (t, ()))
     }
 
-    fn next_scheduled(&self) -> Option<(u64, usize)> {
+    fn scan_scheduled(&self) -> Option<(u64, usize)> {
         self.nodes
             .iter()
             .enumerate()
@@ -503,10 +509,10 @@ impl Bus {
     pub fn poll(&mut self, now_ns: u64) {
         loop {
             let start = self.next_start().map(|(t, _)| t);
-            let sched = self.next_scheduled();
-            match (start, sched) {
+            match (start, self.next_sched) {
                 (_, Some((ts, i))) if ts <= now_ns && start.is_none_or(|s| ts <= s) => {
                     self.nodes[i].next_bus_off += 1;
+                    self.next_sched = self.scan_scheduled();
                     self.enter_bus_off(i, ts);
                 }
                 (Some(t), _) if t <= now_ns => self.transmit_at(t),
@@ -546,8 +552,7 @@ impl Bus {
     /// detector, its place in the frame; then per receiver loss and spike),
     /// so a seed gives one run.
     fn transmit_at(&mut self, t: u64) {
-        self.recover_and_stage(t);
-        let Some((s, is_babble)) = self.arbitrate(t) else {
+        let Some((s, is_babble)) = self.stage_and_arbitrate(t) else {
             // Nothing could start after all (a window opened and closed).
             self.free_ns = t + 1;
             return;
@@ -557,16 +562,27 @@ impl Bus {
             .dur
             .frame(self.cfg.phy, &pending.frame)
             .expect("payload checked at send");
-        // Receivers: connected nodes other than the sender.
+        // Receivers: connected nodes other than the sender; with them, the
+        // chance that no participant's transceiver sees a bit wrong
+        // (receivers in order, then the sender) and the sum of their rates.
+        let bits = f64::from(bits);
         let mut receivers = core::mem::take(&mut self.scratch);
         receivers.clear();
-        receivers.extend((0..self.nodes.len()).filter(|&i| {
-            i != s
-                && self.nodes[i].state != ErrorState::BusOff
-                && self.nodes[i].offline_at(t).is_none()
-        }));
-        let bits = f64::from(bits);
-        let error = self.draw_error(s, &receivers, bits, dur);
+        let (mut p_ok, mut weights) = (1.0, 0.0);
+        let mut odds = |ber: f64| {
+            if ber > 0.0 {
+                p_ok *= (1.0 - ber).powf(bits);
+                weights += ber;
+            }
+        };
+        for (i, n) in self.nodes.iter().enumerate() {
+            if i != s && n.state != ErrorState::BusOff && n.offline_at(t).is_none() {
+                receivers.push(i);
+                odds(n.cfg.faults.bit_error_rate);
+            }
+        }
+        odds(self.nodes[s].cfg.faults.bit_error_rate);
+        let error = self.draw_error(s, &receivers, (p_ok, weights), dur);
         let ack_error = receivers.is_empty();
         let destroyed = match error {
             Some(e) => e.detector == s || self.nodes[e.detector].state == ErrorState::Active,
@@ -588,10 +604,16 @@ impl Bus {
         self.scratch = receivers;
     }
 
-    /// Bus-off recovery completes at the first arbitration after it; frames
-    /// whose transmit delay has passed join their node's ready queue.
-    fn recover_and_stage(&mut self, t: u64) {
-        for n in &mut self.nodes {
+    /// Arbitration at `t`, each node first brought up to `t` (its bus-off
+    /// recovery completes at the first arbitration after it; frames whose
+    /// transmit delay has passed join its ready queue): every node able to
+    /// start at `t` offers its highest-priority frame (or its babbling
+    /// idiot's); the lowest identifier wins bit by bit. Two nodes sending
+    /// one identifier is a configuration error on a real bus; here the
+    /// lower node index wins. The winner and whether it babbles.
+    fn stage_and_arbitrate(&mut self, t: u64) -> Option<(usize, bool)> {
+        let mut winner: Option<(u16, usize, bool)> = None;
+        for (i, n) in self.nodes.iter_mut().enumerate() {
             if n.state == ErrorState::BusOff && n.off_until.is_some_and(|u| u <= t) {
                 n.state = ErrorState::Active;
                 n.tec = 0;
@@ -602,17 +624,6 @@ impl Bus {
                 let p = n.staging.pop_front().expect("front checked");
                 n.ready.push((p.frame.id(), p.seq), p);
             }
-        }
-    }
-
-    /// Arbitration: every node able to start at `t` offers its
-    /// highest-priority frame (or its babbling idiot's); the lowest
-    /// identifier wins bit by bit. Two nodes sending one identifier is a
-    /// configuration error on a real bus; here the lower node index wins.
-    /// The winner and whether it babbles.
-    fn arbitrate(&self, t: u64) -> Option<(usize, bool)> {
-        let mut winner: Option<(u16, usize, bool)> = None;
-        for (i, n) in self.nodes.iter().enumerate() {
             if n.earliest_start(t) != Some(t) {
                 continue;
             }
@@ -654,25 +665,17 @@ impl Bus {
     }
 
     /// Bit errors: each participant's transceiver sees each of the frame's
-    /// `bits` wrong with its own rate; the first detector is drawn in
+    /// bits wrong with its own rate (`p_ok`: the chance that none does;
+    /// `weights`: the sum of the rates); the first detector is drawn in
     /// proportion, and where in the frame (`dur` long) it sees the error,
     /// uniformly.
     fn draw_error(
         &mut self,
         s: usize,
         receivers: &[usize],
-        bits: f64,
+        (p_ok, weights): (f64, f64),
         dur: u64,
     ) -> Option<BitErrorDraw> {
-        let mut p_ok = 1.0;
-        let mut weights = 0.0;
-        for &i in receivers.iter().chain(core::iter::once(&s)) {
-            let ber = self.nodes[i].cfg.faults.bit_error_rate;
-            if ber > 0.0 {
-                p_ok *= (1.0 - ber).powf(bits);
-                weights += ber;
-            }
-        }
         if !(weights > 0.0 && self.rng.random::<f64>() >= p_ok) {
             return None;
         }
@@ -758,6 +761,7 @@ impl Bus {
             if Some(r) == missed {
                 node.rec = node.rec.saturating_add(1);
                 self.metrics.rx_lost(r);
+                self.update_state(r, end);
                 continue;
             }
             node.rec = match node.rec {
@@ -765,6 +769,12 @@ impl Bus {
                 1..=127 => node.rec - 1,
                 _ => 119,
             };
+            // A receive counter only falls here: the node stays as it is
+            // or becomes active (bus-off is sticky; only `tec` can make it
+            // passive).
+            if node.state == ErrorState::Passive && node.tec <= 127 && node.rec <= 127 {
+                node.state = ErrorState::Active;
+            }
             if !node.cfg.accepts(frame.id()) {
                 continue;
             }
@@ -793,9 +803,6 @@ impl Bus {
                     sent_ns: tx.pending.sent_ns,
                 },
             );
-        }
-        for &r in receivers {
-            self.update_state(r, end);
         }
         self.metrics.busy(t, end);
         self.metrics.delivered(

@@ -119,10 +119,11 @@ impl PartialEq for IdTable {
 }
 
 /// All metrics of one run.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Clone, PartialEq)]
 pub struct Metrics {
     bucket_ns: u64,
     busy_ns: Vec<u64>,
+    last: LastBucket,
     ids: IdTable,
     /// Per node, by [`crate::NodeId`] index.
     pub nodes: Vec<NodeStats>,
@@ -132,11 +133,52 @@ pub struct Metrics {
     pub error_frames: u64,
 }
 
+impl core::fmt::Debug for Metrics {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        f.debug_struct("Metrics")
+            .field("bucket_ns", &self.bucket_ns)
+            .field("busy_ns", &self.busy_ns)
+            .field("ids", &self.ids)
+            .field("nodes", &self.nodes)
+            .field("frames", &self.frames)
+            .field("error_frames", &self.error_frames)
+            .finish()
+    }
+}
+
+/// The load bucket that holds the end of the last busy span, so that the
+/// next span inside it needs no division. A cache: any two compare equal
+/// (and [`Metrics`]'s `Debug` leaves it out).
+#[derive(Clone, Copy)]
+struct LastBucket {
+    /// Its start \[ns\]; `u64::MAX` before the first span (no span
+    /// starts there and ends after it, so none hits).
+    from_ns: u64,
+    /// Its index in `busy_ns`.
+    k: usize,
+}
+
+impl Default for LastBucket {
+    fn default() -> Self {
+        Self {
+            from_ns: u64::MAX,
+            k: 0,
+        }
+    }
+}
+
+impl PartialEq for LastBucket {
+    fn eq(&self, _: &Self) -> bool {
+        true
+    }
+}
+
 impl Metrics {
     pub(crate) fn new(bucket_ns: u64) -> Self {
         Self {
             bucket_ns: bucket_ns.max(1),
             busy_ns: Vec::new(),
+            last: LastBucket::default(),
             ids: IdTable::new(),
             nodes: Vec::new(),
             frames: 0,
@@ -199,6 +241,24 @@ impl Metrics {
 
     /// Marks `[start, end)` busy.
     pub(crate) fn busy(&mut self, start: u64, end: u64) {
+        let LastBucket { from_ns, k } = self.last;
+        if start >= from_ns && end > start && end - from_ns <= self.bucket_ns {
+            // Within the bucket of the previous frame's end (most frames):
+            // no division.
+            self.busy_ns[k] += end - start;
+            return;
+        }
+        self.busy_slow(start, end);
+        if end > 0 {
+            let k = ((end - 1) / self.bucket_ns) as usize;
+            self.last = LastBucket {
+                from_ns: k as u64 * self.bucket_ns,
+                k,
+            };
+        }
+    }
+
+    fn busy_slow(&mut self, start: u64, end: u64) {
         let b = self.bucket_ns;
         let last = ((end.saturating_sub(1)) / b) as usize;
         if self.busy_ns.len() <= last {
@@ -263,5 +323,39 @@ impl Metrics {
     /// Every identifier's statistics, by identifier.
     pub fn ids(&self) -> impl Iterator<Item = (u16, &IdStats)> {
         self.ids.iter()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn busy_spans_count_the_same_with_and_without_the_bucket_cache() {
+        for bucket in [1, 7, 1_000, 1_000_000] {
+            let (mut cached, mut plain) = (Metrics::new(bucket), Metrics::new(bucket));
+            let mut x = 0x9E37_79B9_7F4A_7C15u64;
+            let mut t = 0u64;
+            for _ in 0..5_000 {
+                x ^= x << 13;
+                x ^= x >> 7;
+                x ^= x << 17;
+                // Mostly short spans inside a bucket, some across edges,
+                // some that start earlier than the last one ended.
+                let start = match x % 8 {
+                    0 => t.saturating_sub(x % (3 * bucket + 1)),
+                    _ => t + (x >> 8) % (bucket / 2 + 2),
+                };
+                let end = start + 1 + (x >> 20) % (bucket + bucket / 3 + 1);
+                cached.busy(start, end);
+                plain.busy_slow(start, end);
+                t = end;
+            }
+            assert_eq!(
+                cached.busy_per_bucket(),
+                plain.busy_per_bucket(),
+                "{bucket}"
+            );
+        }
     }
 }

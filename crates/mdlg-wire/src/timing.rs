@@ -131,30 +131,33 @@ impl Run {
     }
 }
 
-/// The stuffing tables, indexed by `state << 8 | byte` for the state
-/// before `byte` (bit << 2 | run − 1) sent MSB first: [`STUFF_NEXT`] holds
-/// the state after it, already shifted left by 8 (the next index is then
-/// that entry plus the next byte: one load and one add per byte on the
-/// dependency chain), [`STUFF_COUNT`] the stuff bits inserted while sending
-/// it. Built at compile time from the bit rule.
-const STUFF_NEXT: [u16; 8 * 256] = stuff_tables().0;
-/// See [`STUFF_NEXT`].
-const STUFF_COUNT: [u8; 8 * 256] = stuff_tables().1;
+/// The stuffing table for bytes, indexed by `state << 8 | byte` for the
+/// state before `byte` (bit << 2 | run − 1) sent MSB first. An entry holds
+/// the state after it, already shifted left by 8, and in its low byte the
+/// stuff bits inserted while sending it: the next index is the entry's high
+/// part plus the next byte (one load, a mask and an or per byte on the
+/// dependency chain). Built at compile time from the bit rule.
+const STUFF8: [u16; 8 << 8] = stuff_table::<{ 8 << 8 }>(8);
+/// The same for 5-bit chunks (ESI and the DLC), indexed by
+/// `state << 5 | chunk`; the entry's state is shifted left by 8 as in
+/// [`STUFF8`].
+const STUFF5: [u16; 8 << 5] = stuff_table::<{ 8 << 5 }>(5);
 
-const fn stuff_tables() -> ([u16; 8 * 256], [u8; 8 * 256]) {
-    let mut next = [0u16; 8 * 256];
-    let mut count = [0u8; 8 * 256];
+/// Next state (shifted left by 8) and stuff count of every `width`-bit
+/// chunk from every state: `N` = 8 << `width` entries.
+const fn stuff_table<const N: usize>(width: usize) -> [u16; N] {
+    let mut table = [0u16; N];
     let mut s = 0;
     while s < 8 {
-        let mut byte = 0;
-        while byte < 256 {
+        let mut chunk = 0;
+        while chunk < 1 << width {
             let mut bit = s >> 2 == 1;
             let mut len = (s & 3) + 1;
             let mut stuffed = 0;
-            let mut i = 8;
+            let mut i = width;
             while i > 0 {
                 i -= 1;
-                let b = (byte >> i) & 1 == 1;
+                let b = (chunk >> i) & 1 == 1;
                 if b == bit {
                     len += 1;
                 } else {
@@ -167,57 +170,48 @@ const fn stuff_tables() -> ([u16; 8 * 256], [u8; 8 * 256]) {
                     stuffed += 1;
                 }
             }
-            next[s << 8 | byte] = ((((bit as usize) << 2) | (len - 1)) << 8) as u16;
-            count[s << 8 | byte] = stuffed as u8;
-            byte += 1;
+            table[s << width | chunk] = ((((bit as usize) << 2 | (len - 1)) << 8) | stuffed) as u16;
+            chunk += 1;
         }
         s += 1;
     }
-    (next, count)
+    table
 }
 
-/// Sends `bytes` from stuffing state `state` (bit << 2 | run − 1): the
-/// stuff bits inserted and the state after.
+/// Sends `bytes` from stuffing state `at` (the state shifted left by 8):
+/// the stuff bits inserted and the state after (shifted).
 #[inline]
-fn stuff_bytes(state: usize, bytes: &[u8]) -> (u32, usize) {
-    let mut at = state << 8;
+fn stuff_bytes(mut at: usize, bytes: &[u8]) -> (u32, usize) {
     let mut stuffed = 0u32;
     for &byte in bytes {
-        let i = at | usize::from(byte);
-        stuffed += u32::from(STUFF_COUNT[i]);
-        at = usize::from(STUFF_NEXT[i]);
+        // The mask is a no-op (at ≤ 0x700) that spares the bounds check.
+        let e = STUFF8[(at | usize::from(byte)) & 0x7FF];
+        stuffed += u32::from(e & 0xFF);
+        at = usize::from(e & 0x700);
     }
-    (stuffed, at >> 8)
+    (stuffed, at)
 }
 
 /// Exact length: dynamic stuffing counted over this frame's bit stream
 /// (a stuff bit after five equal bits; the stuff bit starts the next run).
-/// A byte at a time through a table: the 16 arbitration-phase bits after
+/// A chunk at a time through tables: the 16 arbitration-phase bits after
 /// SOF (identifier, RRS, IDE, FDF, res, BRS: every stuff bit there is at
-/// the nominal rate) as two bytes, then ESI and the DLC bit by bit, then the
-/// payload; `tests` check it against the bit rule.
+/// the nominal rate) as two bytes, then ESI and the DLC as one 5-bit chunk,
+/// then the payload; `tests` check it against the bit rule.
 pub fn exact_bits(f: &FdFrame) -> FrameBits {
     // SOF (dominant) starts a run of one after the recessive idle bus.
     let id = f.id();
-    let (stuff_nominal, state) = stuff_bytes(
-        Run { bit: false, len: 1 }.index(),
+    let (stuff_nominal, at) = stuff_bytes(
+        Run { bit: false, len: 1 }.index() << 8,
         &[(id >> 3) as u8, ((id & 7) as u8) << 5 | 0b0_0101],
     );
-    let mut run = Run {
-        bit: state >> 2 == 1,
-        len: (state & 3) as u8 + 1,
-    };
-    // ESI (dominant), then the DLC, in the data phase.
-    let dlc = f.dlc();
-    let mut stuff_data = u32::from(run.push(false));
-    for i in (0..4).rev() {
-        stuff_data += u32::from(run.push((dlc >> i) & 1 == 1));
-    }
-    stuff_data += stuff_bytes(run.index(), f.data()).0;
+    // ESI (dominant), then the DLC, in the data phase: one 5-bit chunk.
+    let e = STUFF5[(at >> 3 | usize::from(f.dlc() & 0xF)) & 0xFF];
+    let (stuff_payload, _) = stuff_bytes(usize::from(e & 0x700), f.data());
     let len = f.data().len();
     FrameBits {
         nominal: 17 + stuff_nominal + TAIL_NOMINAL,
-        data: 5 + 8 * len as u32 + stuff_data + crc_field(len),
+        data: 5 + 8 * len as u32 + u32::from(e & 0xFF) + stuff_payload + crc_field(len),
     }
 }
 
