@@ -744,7 +744,7 @@ impl Bus {
     /// each receiver's delivery (unless it is the one error-passive
     /// receiver that `missed` it, filters it out, loses it, or overruns).
     fn deliver(&mut self, tx: &Transmission, receivers: &[usize], missed: Option<usize>) {
-        let (t, s, frame) = (tx.t, tx.sender, tx.pending.frame);
+        let (t, s, id) = (tx.t, tx.sender, tx.pending.frame.id());
         let end = t + tx.dur;
         let eof = end - self.dur.eof;
         if !tx.babble {
@@ -775,7 +775,7 @@ impl Bus {
             if node.state == ErrorState::Passive && node.tec <= 127 && node.rec <= 127 {
                 node.state = ErrorState::Active;
             }
-            if !node.cfg.accepts(frame.id()) {
+            if !node.cfg.accepts(id) {
                 continue;
             }
             let loss = node.cfg.faults.rx_loss;
@@ -799,7 +799,7 @@ impl Bus {
                 Delivery {
                     at_ns: at,
                     from: NodeId(s),
-                    frame,
+                    frame: tx.pending.frame,
                     sent_ns: tx.pending.sent_ns,
                 },
             );
@@ -807,7 +807,7 @@ impl Bus {
         self.metrics.busy(t, end);
         self.metrics.delivered(
             s,
-            frame.id(),
+            id,
             eof - tx.pending.sent_ns,
             tx.pending.deadline_ns.is_some_and(|d| eof > d),
             tx.babble,
