@@ -73,8 +73,9 @@ pub(crate) struct Args {
     /// How segment spans are chosen (mdlg).
     #[arg(long, value_enum, default_value = "best")]
     spans: SpansArg,
-    /// Per-joint search: candidates judged with the segment that would
-    /// follow each (1 = plain greedy; more costs time).
+    /// Full search: candidate segments (per-joint spans) or rows (shared
+    /// spans) judged with the one that would follow each (1 = plain
+    /// greedy; more costs time).
     #[arg(long, default_value_t = mdlg_core::encoder::DEFAULT_LOOKAHEAD)]
     lookahead: usize,
     /// Search effort (mdlg): `fast` uses shared spans whatever `--spans` says.

@@ -25,10 +25,10 @@ pub struct EncoderParams {
     pub end_pull_growth: f64,
     /// How segment spans are chosen. Default [`Spans::Best`].
     pub spans: Spans,
-    /// Per-joint spans: how many of the cheapest candidate segments (by bits
-    /// per tick) are judged together with the best segment that would
-    /// follow each, 1 ..= 64 (1: plain greedy). Default
-    /// [`DEFAULT_LOOKAHEAD`].
+    /// How many of the cheapest candidate segments (per-joint spans) or
+    /// rows (shared spans), by bits per tick, are judged together with the
+    /// best segment or row that would follow each, 1 ..= 64 (1: plain
+    /// greedy). Default [`DEFAULT_LOOKAHEAD`].
     pub lookahead: usize,
     /// How hard the encoder searches. Default [`Effort::Best`].
     pub effort: Effort,
@@ -91,7 +91,10 @@ pub(super) const LATE: f64 = 0.5;
 /// 1e-4 / 1e-5 rad): 1 → 125,516 / 203,735; 8 → 117,975 / 179,945; 12 →
 /// 117,649 / 179,690; 16 → 118,105 / 180,791 (and every candidate, on seed
 /// 1, worse than 8 at 60× the time): the greedy choice by rate alone lets a
-/// joint end where its next segment gets expensive.
+/// joint end where its next segment gets expensive. The shared-span search
+/// (`mdlg encode --spans shared --lookahead N`, sum of wire bits over `path`
+/// seeds 1–3, `demo` and `ptp` seeds 1–2, 1e-4 and 1e-5): 1 → 128,943;
+/// 2 → 122,074; 4 → 116,748; 8 → 113,656; 16 → 114,316.
 pub const DEFAULT_LOOKAHEAD: usize = 8;
 
 /// How the encoder chooses segment spans (the stream format carries any).

@@ -1,10 +1,14 @@
 //! Shared knots ([`Spans::Shared`](crate::encoder::Spans::Shared)): every
 //! member joint's segment gets the same span. Rows of growing length are
 //! tried (geometric steps and lengths ending on likely switch points); in
-//! each, every member takes its cheapest passing block ([`Fitter`]), and
-//! the row with the fewest bits per tick wins (or, with a row bias, the
-//! longest within that fraction of the fewest: [`Session::row_bias`]),
-//! unless a row on a time law ([`super::law`]) covers the move for fewer.
+//! each, every member takes its cheapest passing block ([`Fitter`]). The
+//! few rows with the fewest bits per tick
+//! ([`EncoderParams::lookahead`](crate::encoder::EncoderParams::lookahead))
+//! are judged together with the cheapest row that would follow each, and
+//! the lowest rate over the two wins (or, with a row bias, the longest row
+//! within that fraction of the fewest bits per tick:
+//! [`Session::row_bias`]), unless a row on a time law ([`super::law`])
+//! covers the move for fewer.
 
 use super::super::fit::{Choice, Fitter, Shape};
 use super::super::params::EncodeError;
@@ -32,10 +36,12 @@ impl Session {
         // The lowest rate seen (the bias is a fraction of it).
         let mut lowest = f64::INFINITY;
         let mut fails = 0;
+        let mut passing: Vec<(f64, u64, RowChoice)> = Vec::new();
         for &len in &cands {
             if let Some(c) = self.try_row(fitter, s, len) {
                 fails = 0;
                 let rate = f64::from(c.bits) / len as f64;
+                passing.push((rate, len, c));
                 lowest = lowest.min(rate);
                 if rate <= lowest * (1.0 + self.row_bias) {
                     best = Some((rate, c));
@@ -44,6 +50,27 @@ impl Session {
                 fails += 1;
                 if fails >= MAX_FAILS {
                     break;
+                }
+            }
+        }
+        // The few cheapest by rate (the longest first among equal rates),
+        // judged with the best row that would follow each: a row's end
+        // states decide what the next row costs, which its own rate does
+        // not see. (The long-row variants keep their own rule.)
+        let la = self.p.lookahead;
+        if la > 1 && passing.len() > 1 && self.row_bias == 0.0 {
+            passing.sort_by(|a, b| a.0.total_cmp(&b.0).then(b.1.cmp(&a.1)));
+            let tick = self.tick();
+            let mut best_rate = f64::INFINITY;
+            for &(rate, len, c) in passing.iter().take(la) {
+                let next = self.follower_rate(fitter, s, (tick + len, tick + max_len), &c.ends);
+                let r = match next {
+                    Some((b2, l2)) => f64::from(c.bits + b2) / (len + l2) as f64,
+                    None => rate,
+                };
+                if r < best_rate {
+                    best_rate = r;
+                    best = Some((rate, c));
                 }
             }
         }
@@ -61,6 +88,43 @@ impl Session {
         }
     }
 
+    /// The cheapest-rate shared row (bits, ticks) from tick `from` with the
+    /// joints in `states`, ending no later than `limit`; unwarped blocks
+    /// (an estimate of what would follow a candidate row).
+    fn follower_rate(
+        &self,
+        fitter: &mut Fitter<'_>,
+        s: Samples<'_>,
+        (from, limit): (u64, u64),
+        states: &[State; MAX_JOINTS],
+    ) -> Option<(u32, u64)> {
+        if from >= limit {
+            return None;
+        }
+        fitter.try_warps = false;
+        let mut best: Option<(f64, u32, u64)> = None;
+        let mut fails = 0;
+        for len in super::super::session::geometric_lengths(limit - from) {
+            match self.try_row_at(fitter, s, (from, states), len) {
+                Some(c) => {
+                    fails = 0;
+                    let rate = f64::from(c.bits) / len as f64;
+                    if best.is_none_or(|b| rate <= b.0) {
+                        best = Some((rate, c.bits, len));
+                    }
+                }
+                None => {
+                    fails += 1;
+                    if fails >= MAX_FAILS {
+                        break;
+                    }
+                }
+            }
+        }
+        fitter.try_warps = true;
+        best.map(|(_, b, l)| (b, l))
+    }
+
     /// The row of span `len` \[ticks\] in which every member joint takes its
     /// cheapest passing block, with its bits and the joints' end states;
     /// `None` if a joint has no passing block or the row exceeds
@@ -71,17 +135,28 @@ impl Session {
         s: Samples<'_>,
         len: u64,
     ) -> Option<RowChoice> {
-        let span = self.row_samples(s.t, self.tick(), len);
+        self.try_row_at(fitter, s, (self.tick(), &self.state), len)
+    }
+
+    /// [`Self::try_row`] from tick `at` with the joints in `states`.
+    fn try_row_at(
+        &self,
+        fitter: &mut Fitter<'_>,
+        s: Samples<'_>,
+        (at, states): (u64, &[State; MAX_JOINTS]),
+        len: u64,
+    ) -> Option<RowChoice> {
+        let span = self.row_samples(s.t, at, len);
         let mut row = Row {
             members: self.sched.members(),
             ..Row::default()
         };
-        let mut ends = self.state;
+        let mut ends = *states;
         let hold = Segment::hold(span.ka, span.kb - span.ka, State::default(), self.cfg.cont);
         let mut segs = [hold; MAX_JOINTS];
         for j in member_iter(row.members, self.cfg.joints) {
             row.ticks[j] = len as u32;
-            let iv = span.from(self.state[j]);
+            let iv = span.from(states[j]);
             let plain = fitter.best_block(&s.q[j], iv);
             let c = self.with_prediction(fitter, (&row, &segs, j), plain, &s.q[j], iv)?;
             row.blocks[j] = c.block;
@@ -169,10 +244,12 @@ mod tests {
     #[test]
     fn the_shared_search_picks_the_lowest_rate_it_tried() {
         let traj = sampled(500, 2, |j, t| move_(t, 0.45, 0.3 * (1 + j) as f64));
+        // Greedy: no row judged with the one after it.
         let p = EncoderParams {
             tol: 1e-4,
             spans: Spans::Shared,
             laws: false,
+            lookahead: 1,
             ..EncoderParams::DEFAULT
         };
         let (mut sess, s) = session(&traj, &p);
@@ -201,6 +278,70 @@ mod tests {
         let brate = f64::from(biased.bit_len(&sess.cfg)) / blen as f64;
         assert!(brate <= lowest * 1.2, "{brate} against {lowest}");
         assert!(blen > u64::from(len), "{blen} ticks, the plain {len}");
+    }
+
+    #[test]
+    fn the_cheapest_rows_are_judged_with_the_row_that_would_follow() {
+        let traj = sampled(900, 3, |j, t| {
+            move_(t - 0.04 * j as f64, 0.8, 0.4 + 0.25 * j as f64)
+        });
+        let p = EncoderParams {
+            tol: 1e-5,
+            spans: Spans::Shared,
+            laws: false,
+            lookahead: 6,
+            ..EncoderParams::DEFAULT
+        };
+        let (sess, s) = session(&traj, &p);
+        let mut f = Fitter::new(sess.cfg, &p, s.t, Default::default());
+        let max_len = sess.max_len();
+        let win_hi = sess.end_sample(s.t, max_len);
+        f.window_hi = win_hi;
+        let lens = Lengths {
+            geo: super::super::super::session::geometric_lengths(max_len),
+            kinks: Vec::new(),
+        };
+        let mut sess = sess;
+        let (row, ends) = sess.shared_row(&mut f, s, &lens, max_len, win_hi).unwrap();
+        let tick = sess.tick();
+        let two_rows =
+            |f: &mut Fitter<'_>, bits: u32, len: u64, ends: &[State; MAX_JOINTS]| match sess
+                .follower_rate(f, s, (tick + len, tick + max_len), ends)
+            {
+                Some((b2, l2)) => f64::from(bits + b2) / (len + l2) as f64,
+                None => f64::from(bits) / len as f64,
+            };
+        let len = u64::from(row.ticks[0]);
+        let picked = two_rows(&mut f, row.bit_len(&sess.cfg), len, &ends);
+        // The cheapest rows by their own rate, as the scan tries them.
+        let mut cands = Vec::new();
+        let mut fails = 0;
+        for &l in &lens.geo {
+            match sess.try_row(&mut f, s, l) {
+                Some(c) => {
+                    fails = 0;
+                    cands.push((f64::from(c.bits) / l as f64, l, c));
+                }
+                None => {
+                    fails += 1;
+                    if fails >= MAX_FAILS {
+                        break;
+                    }
+                }
+            }
+        }
+        cands.sort_by(|a, b| a.0.total_cmp(&b.0).then(b.1.cmp(&a.1)));
+        assert!(cands.len() > p.lookahead, "{} rows pass", cands.len());
+        for (_, l, c) in cands.iter().take(p.lookahead) {
+            let r = two_rows(&mut f, c.bits, *l, &c.ends);
+            assert!(picked <= r, "row of {l} ticks: {r} < the pick's {picked}");
+        }
+        // Here the pick is not the greedy one (the cheapest by its own
+        // rate ends where the next row costs more).
+        assert_ne!(len, cands[0].1, "the greedy row");
+        // And it decodes within tol.
+        let e = decoded_error(&traj, &sess, &[row]);
+        assert!(e <= p.tol, "decoded error {e}");
     }
 
     /// The lengths the row scan tries and their rates \[bits per tick\].
