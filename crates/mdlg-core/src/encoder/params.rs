@@ -93,7 +93,8 @@ pub(super) const LATE: f64 = 0.5;
 /// 1, worse than 8 at 60× the time): the greedy choice by rate alone lets a
 /// joint end where its next segment gets expensive. The shared-span search
 /// (`mdlg encode --spans shared --lookahead N`, sum of wire bits over `path`
-/// seeds 1–3, `demo` and `ptp` seeds 1–2, 1e-4 and 1e-5): 1 → 128,943;
+/// seeds 1–3, `demo` and `ptp` seeds 1–2, 1e-4 and 1e-5, before its
+/// 1 % margin, `search::shared`'s `FOLLOW_MARGIN`): 1 → 128,943;
 /// 2 → 122,074; 4 → 116,748; 8 → 113,656; 16 → 114,316.
 pub const DEFAULT_LOOKAHEAD: usize = 8;
 

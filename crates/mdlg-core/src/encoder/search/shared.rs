@@ -17,6 +17,16 @@ use crate::poly::{Segment, State};
 use crate::stream::{member_iter, predict, Row, MAX_JOINTS};
 use alloc::vec::Vec;
 
+/// A candidate row other than the cheapest by its own bits per tick is
+/// taken only where, with the row estimated to follow it, it costs this
+/// fraction less than the cheapest with its follower: the follower is an
+/// estimate (unwarped blocks, its own successor unseen), and a smaller
+/// difference moves knots for nothing (the paper's circle at 1e-6 rad:
+/// 7,526 wire bits without the margin against 7,527 with it, the tool
+/// error 6.18 µm against 5.82 µm). Over the suite's 56 runs (`mdlg encode
+/// --json`): 253,342 wire bits without it, 252,665 with it.
+const FOLLOW_MARGIN: f64 = 0.01;
+
 impl Session {
     /// The shared-knot row at the current tick and the joints' end states.
     pub(in crate::encoder) fn shared_row(
@@ -68,7 +78,9 @@ impl Session {
                     Some((b2, l2)) => f64::from(c.bits + b2) / (len + l2) as f64,
                     None => rate,
                 };
-                if r < best_rate {
+                // The cheapest by its own rate first; another only where
+                // the estimate says it saves more than FOLLOW_MARGIN.
+                if best_rate == f64::INFINITY || r < best_rate * (1.0 - FOLLOW_MARGIN) {
                     best_rate = r;
                     best = Some((rate, c));
                 }
@@ -334,7 +346,10 @@ mod tests {
         assert!(cands.len() > p.lookahead, "{} rows pass", cands.len());
         for (_, l, c) in cands.iter().take(p.lookahead) {
             let r = two_rows(&mut f, c.bits, *l, &c.ends);
-            assert!(picked <= r, "row of {l} ticks: {r} < the pick's {picked}");
+            assert!(
+                picked * (1.0 - FOLLOW_MARGIN) <= r,
+                "row of {l} ticks: {r} under the pick's {picked} by more than the margin"
+            );
         }
         // Here the pick is not the greedy one (the cheapest by its own
         // rate ends where the next row costs more).
