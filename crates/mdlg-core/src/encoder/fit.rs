@@ -94,8 +94,9 @@ pub(super) struct Fitter<'a> {
     design_rows: usize,
     /// [`Effort::Fast`]: take the first passing number of terms.
     fast: bool,
-    /// Try warped blocks (in streams with warps); off while the per-joint
-    /// look-ahead only estimates the rate of the segment that would follow.
+    /// Try warped blocks (in streams with warps); off while a look-ahead
+    /// (per-joint or shared spans) only estimates the rate of the segment
+    /// or row that would follow.
     pub try_warps: bool,
     /// The joint's prediction from earlier joints (coefficients, warp,
     /// law; start state unused): blocks are residuals on it.

@@ -4,11 +4,12 @@
 //! each, every member takes its cheapest passing block ([`Fitter`]). The
 //! few rows with the fewest bits per tick
 //! ([`EncoderParams::lookahead`](crate::encoder::EncoderParams::lookahead))
-//! are judged together with the cheapest row that would follow each, and
-//! the lowest rate over the two wins (or, with a row bias, the longest row
-//! within that fraction of the fewest bits per tick:
-//! [`Session::row_bias`]), unless a row on a time law ([`super::law`])
-//! covers the move for fewer.
+//! are judged together with the cheapest row that would follow each: the
+//! cheapest by its own rate wins unless another's rate over the two rows
+//! is lower by more than [`FOLLOW_MARGIN`] (with a row bias, the longest
+//! row within that fraction of the fewest bits per tick wins instead:
+//! [`Session::row_bias`]), and a row on a time law ([`super::law`]) that
+//! covers the move for fewer beats either.
 
 use super::super::fit::{Choice, Fitter, Shape};
 use super::super::params::EncodeError;
