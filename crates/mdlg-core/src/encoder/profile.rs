@@ -941,7 +941,7 @@ const UNKNOWN_MARGIN: u32 = 16;
 /// refined by Gauss–Newton (the position is `p₀ + v₀x + a₀x²/2 +
 /// d₀Jx³/6 + Σᵢ ΔJᵢ (x − κᵢ)₊³/6`, linear in nothing but smooth in each
 /// κᵢ) against the block's samples and those after it up to the next
-/// switch (which its end state runs into; [`NEAR`], [`FAR_STRIDE`]), rounded to 1/[`PHASE_UNIT`]
+/// switch (which its end state runs into; [`NEAR`], [`FAR_STRIDE`]), rounded to 1/[`PHASE_UNIT`](crate::poly::PHASE_UNIT)
 /// tick one at a time with the later ones refitted, then moved a unit at a
 /// time while the largest error falls.
 #[allow(clippy::too_many_arguments)]

@@ -28,7 +28,7 @@ struct Passing {
 
 impl Session {
     /// The per-joint row at the current tick and the joints' end states.
-    /// A row must fit [`PLAIN_ROW_BITS`]: each member leaves room for the
+    /// A row must fit [`PLAIN_ROW_BITS`](super::PLAIN_ROW_BITS): each member leaves room for the
     /// ones after it, more room on a retry.
     pub(in crate::encoder) fn per_joint_row(
         &self,

@@ -47,12 +47,27 @@ impl Session {
         // The lowest rate seen (the bias is a fraction of it).
         let mut lowest = f64::INFINITY;
         let mut fails = 0;
-        let mut passing: Vec<(f64, u64, RowChoice)> = Vec::new();
+        // The look-ahead's candidates: the `la` cheapest rows by rate (the
+        // longest first among equal rates), in that order. The long-row
+        // variants keep their own rule.
+        let la = if self.row_bias == 0.0 {
+            self.p.lookahead
+        } else {
+            1
+        };
+        let mut cheapest: Vec<(f64, u64, RowChoice)> = Vec::new();
         for &len in &cands {
             if let Some(c) = self.try_row(fitter, s, len) {
                 fails = 0;
                 let rate = f64::from(c.bits) / len as f64;
-                passing.push((rate, len, c));
+                if la > 1 {
+                    let at = cheapest
+                        .partition_point(|x| x.0.total_cmp(&rate).then(len.cmp(&x.1)).is_lt());
+                    if at < la {
+                        cheapest.insert(at, (rate, len, c));
+                        cheapest.truncate(la);
+                    }
+                }
                 lowest = lowest.min(rate);
                 if rate <= lowest * (1.0 + self.row_bias) {
                     best = Some((rate, c));
@@ -64,16 +79,13 @@ impl Session {
                 }
             }
         }
-        // The few cheapest by rate (the longest first among equal rates),
-        // judged with the best row that would follow each: a row's end
-        // states decide what the next row costs, which its own rate does
-        // not see. (The long-row variants keep their own rule.)
-        let la = self.p.lookahead;
-        if la > 1 && passing.len() > 1 && self.row_bias == 0.0 {
-            passing.sort_by(|a, b| a.0.total_cmp(&b.0).then(b.1.cmp(&a.1)));
+        // The cheapest rows judged with the best row that would follow
+        // each: a row's end states decide what the next row costs, which
+        // its own rate does not see.
+        if cheapest.len() > 1 {
             let tick = self.tick();
             let mut best_rate = f64::INFINITY;
-            for &(rate, len, c) in passing.iter().take(la) {
+            for &(rate, len, c) in &cheapest {
                 let next = self.follower_rate(fitter, s, (tick + len, tick + max_len), &c.ends);
                 let r = match next {
                     Some((b2, l2)) => f64::from(c.bits + b2) / (len + l2) as f64,
@@ -141,7 +153,7 @@ impl Session {
     /// The row of span `len` \[ticks\] in which every member joint takes its
     /// cheapest passing block, with its bits and the joints' end states;
     /// `None` if a joint has no passing block or the row exceeds
-    /// [`PLAIN_ROW_BITS`].
+    /// [`PLAIN_ROW_BITS`](super::PLAIN_ROW_BITS).
     pub(in crate::encoder) fn try_row(
         &self,
         fitter: &mut Fitter<'_>,
