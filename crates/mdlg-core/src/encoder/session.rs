@@ -84,6 +84,37 @@ pub(super) fn geometric_lengths(max_len: u64) -> Vec<u64> {
     out
 }
 
+/// The look-aheads' estimate of what follows a candidate: over
+/// [`geometric_lengths`] up to `max_len`, the span whose `bits(len)` (None:
+/// nothing passes) costs the fewest bits per tick (the longer of equal
+/// rates), as (bits, span); the scan stops after [`MAX_FAILS`] failing
+/// lengths in a row.
+pub(super) fn cheapest_rate(
+    max_len: u64,
+    mut bits: impl FnMut(u64) -> Option<u32>,
+) -> Option<(u32, u64)> {
+    let mut best: Option<(f64, u32, u64)> = None;
+    let mut fails = 0;
+    for len in geometric_lengths(max_len) {
+        match bits(len) {
+            Some(b) => {
+                fails = 0;
+                let rate = f64::from(b) / len as f64;
+                if best.is_none_or(|x| rate <= x.0) {
+                    best = Some((rate, b, len));
+                }
+            }
+            None => {
+                fails += 1;
+                if fails >= MAX_FAILS {
+                    break;
+                }
+            }
+        }
+    }
+    best.map(|(_, b, l)| (b, l))
+}
+
 /// The candidate lengths a row search scans: geometric, and those ending
 /// on the row window's likely switch points ([`kink_ticks`], relative to
 /// the row's start).

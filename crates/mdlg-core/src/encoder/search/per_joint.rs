@@ -6,7 +6,7 @@
 
 use super::super::fit::{Choice, Fitter, Interval};
 use super::super::params::EncodeError;
-use super::super::session::{kink_ticks, Lengths, Samples, Session, MAX_FAILS};
+use super::super::session::{cheapest_rate, kink_ticks, Lengths, Samples, Session, MAX_FAILS};
 use crate::poly::State;
 use crate::stream::{member_iter, span_len, Row, MAX_JOINTS};
 use alloc::vec::Vec;
@@ -191,30 +191,13 @@ impl Session {
         }
         // The follower's rate is an estimate: unwarped blocks only.
         fitter.try_warps = false;
-        let mut best: Option<(f64, u32, u32)> = None;
-        let mut fails = 0;
-        for len in super::super::session::geometric_lengths(limit - from) {
-            let span = self.row_samples(s.t, from, len);
-            let iv: Interval = span.from(st);
-            match fitter.best_block(&s.q[j], iv) {
-                Some(c) => {
-                    fails = 0;
-                    let bits = c.bits + span_len(&self.cfg, len as u32, None);
-                    let rate = f64::from(bits) / len as f64;
-                    if best.is_none_or(|b| rate <= b.0) {
-                        best = Some((rate, bits, len as u32));
-                    }
-                }
-                None => {
-                    fails += 1;
-                    if fails >= MAX_FAILS {
-                        break;
-                    }
-                }
-            }
-        }
+        let best = cheapest_rate(limit - from, |len| {
+            let iv: Interval = self.row_samples(s.t, from, len).from(st);
+            let c = fitter.best_block(&s.q[j], iv)?;
+            Some(c.bits + span_len(&self.cfg, len as u32, None))
+        });
         fitter.try_warps = true;
-        best.map(|(_, b, l)| (b, l))
+        best.map(|(b, l)| (b, l as u32))
     }
 }
 

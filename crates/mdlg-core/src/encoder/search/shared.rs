@@ -13,7 +13,7 @@
 
 use super::super::fit::{Choice, Fitter, Shape};
 use super::super::params::EncodeError;
-use super::super::session::{Lengths, RowChoice, Samples, Session, MAX_FAILS};
+use super::super::session::{cheapest_rate, Lengths, RowChoice, Samples, Session, MAX_FAILS};
 use crate::poly::{Segment, State};
 use crate::stream::{member_iter, predict, Row, MAX_JOINTS};
 use alloc::vec::Vec;
@@ -127,27 +127,12 @@ impl Session {
             return None;
         }
         fitter.try_warps = false;
-        let mut best: Option<(f64, u32, u64)> = None;
-        let mut fails = 0;
-        for len in super::super::session::geometric_lengths(limit - from) {
-            match self.try_row_at(fitter, s, (from, states), len) {
-                Some(c) => {
-                    fails = 0;
-                    let rate = f64::from(c.bits) / len as f64;
-                    if best.is_none_or(|b| rate <= b.0) {
-                        best = Some((rate, c.bits, len));
-                    }
-                }
-                None => {
-                    fails += 1;
-                    if fails >= MAX_FAILS {
-                        break;
-                    }
-                }
-            }
-        }
+        let best = cheapest_rate(limit - from, |len| {
+            self.try_row_at(fitter, s, (from, states), len)
+                .map(|c| c.bits)
+        });
         fitter.try_warps = true;
-        best.map(|(_, b, l)| (b, l))
+        best
     }
 
     /// The row of span `len` \[ticks\] in which every member joint takes its
