@@ -324,25 +324,10 @@ mod tests {
         let len = u64::from(row.ticks[0]);
         let picked = two_rows(&mut f, row.bit_len(&sess.cfg), len, &ends);
         // The cheapest rows by their own rate, as the scan tries them.
-        let mut cands = Vec::new();
-        let mut fails = 0;
-        for &l in &lens.geo {
-            match sess.try_row(&mut f, s, l) {
-                Some(c) => {
-                    fails = 0;
-                    cands.push((f64::from(c.bits) / l as f64, l, c));
-                }
-                None => {
-                    fails += 1;
-                    if fails >= MAX_FAILS {
-                        break;
-                    }
-                }
-            }
-        }
-        cands.sort_by(|a, b| a.0.total_cmp(&b.0).then(b.1.cmp(&a.1)));
+        let mut cands = tried_rows(&sess, &mut f, s, &lens);
+        cands.sort_by(|a, b| a.1.total_cmp(&b.1).then(b.0.cmp(&a.0)));
         assert!(cands.len() > p.lookahead, "{} rows pass", cands.len());
-        for (_, l, c) in cands.iter().take(p.lookahead) {
+        for (l, _, c) in cands.iter().take(p.lookahead) {
             let r = two_rows(&mut f, c.bits, *l, &c.ends);
             assert!(
                 picked * (1.0 - FOLLOW_MARGIN) <= r,
@@ -351,7 +336,7 @@ mod tests {
         }
         // Here the pick is not the greedy one (the cheapest by its own
         // rate ends where the next row costs more).
-        assert_ne!(len, cands[0].1, "the greedy row");
+        assert_ne!(len, cands[0].0, "the greedy row");
         // And it decodes within tol.
         let e = decoded_error(&traj, &sess, &[row]);
         assert!(e <= p.tol, "decoded error {e}");
@@ -364,13 +349,25 @@ mod tests {
         s: Samples<'_>,
         lens: &Lengths,
     ) -> Vec<(u64, f64)> {
+        let rows = tried_rows(sess, f, s, lens);
+        rows.into_iter().map(|(l, r, _)| (l, r)).collect()
+    }
+
+    /// The rows the scan tries that pass: length, rate \[bits per tick\]
+    /// and the row (up to three failures in a row).
+    fn tried_rows(
+        sess: &Session,
+        f: &mut Fitter<'_>,
+        s: Samples<'_>,
+        lens: &Lengths,
+    ) -> Vec<(u64, f64, RowChoice)> {
         let mut out = Vec::new();
         let mut fails = 0;
         for &other in &lens.geo {
             match sess.try_row(f, s, other) {
                 Some(c) => {
                     fails = 0;
-                    out.push((other, f64::from(c.bits) / other as f64));
+                    out.push((other, f64::from(c.bits) / other as f64, c));
                 }
                 None => {
                     fails += 1;
