@@ -264,13 +264,7 @@ mod tests {
         };
         let (mut sess, s) = session(&traj, &p);
         let mut f = Fitter::new(sess.cfg, &p, s.t, Default::default());
-        let max_len = sess.max_len();
-        let win_hi = sess.end_sample(s.t, max_len);
-        f.window_hi = win_hi;
-        let lens = Lengths {
-            geo: super::super::super::session::geometric_lengths(max_len),
-            kinks: Vec::new(),
-        };
+        let (max_len, win_hi, lens) = row_window(&sess, &mut f, s);
         let (row, _) = sess.shared_row(&mut f, s, &lens, max_len, win_hi).unwrap();
         let len = row.ticks[0];
         let rate = f64::from(row.bit_len(&sess.cfg)) / f64::from(len);
@@ -302,16 +296,9 @@ mod tests {
             lookahead: 6,
             ..EncoderParams::DEFAULT
         };
-        let (sess, s) = session(&traj, &p);
+        let (mut sess, s) = session(&traj, &p);
         let mut f = Fitter::new(sess.cfg, &p, s.t, Default::default());
-        let max_len = sess.max_len();
-        let win_hi = sess.end_sample(s.t, max_len);
-        f.window_hi = win_hi;
-        let lens = Lengths {
-            geo: super::super::super::session::geometric_lengths(max_len),
-            kinks: Vec::new(),
-        };
-        let mut sess = sess;
+        let (max_len, win_hi, lens) = row_window(&sess, &mut f, s);
         let (row, ends) = sess.shared_row(&mut f, s, &lens, max_len, win_hi).unwrap();
         let tick = sess.tick();
         let two_rows =
@@ -340,6 +327,19 @@ mod tests {
         // And it decodes within tol.
         let e = decoded_error(&traj, &sess, &[row]);
         assert!(e <= p.tol, "decoded error {e}");
+    }
+
+    /// The current row's longest span, its window's end sample (set on
+    /// `f`) and the geometric candidate lengths (no switch points).
+    fn row_window(sess: &Session, f: &mut Fitter<'_>, s: Samples<'_>) -> (u64, usize, Lengths) {
+        let max_len = sess.max_len();
+        let win_hi = sess.end_sample(s.t, max_len);
+        f.window_hi = win_hi;
+        let lens = Lengths {
+            geo: super::super::super::session::geometric_lengths(max_len),
+            kinks: Vec::new(),
+        };
+        (max_len, win_hi, lens)
     }
 
     /// The lengths the row scan tries and their rates \[bits per tick\].
