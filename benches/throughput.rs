@@ -170,19 +170,28 @@ fn bus(c: &mut Criterion) {
     g.finish();
 }
 
-/// One 1 ms physics step of the IRB 4600 multibody under gravity with
-/// joint torques; steps per second (÷ 1000 = real-time factor at 1 kHz).
+/// One 1 ms physics step of the IRB 4600 under gravity with joint
+/// torques; steps per second (÷ 1000 = real-time factor at 1 kHz):
+/// `step_1ms` the default engine (articulated-body algorithm, Runge–Kutta
+/// 4), `step_1ms_rapier` Rapier's multibody with one substep.
 fn arm_step(c: &mut Criterion) {
-    use arm_sim::{Arm, ArmConfig, Chain};
+    use arm_sim::{Arm, ArmConfig, Chain, Engine};
     let chain = Chain::irb4600_40_255();
     let q0 = arm_sim::circle::START_POSE_DEG.map(f64::to_radians);
-    let mut arm = Arm::new(&chain, &q0, ArmConfig::default());
     let tau = chain.gravity_torques(&q0, 0.0);
     let mut g = c.benchmark_group("throughput/arm");
     g.throughput(Throughput::Elements(1));
-    g.bench_function("step_1ms", |b| {
-        b.iter(|| black_box(arm.step(black_box(&tau))))
-    });
+    for (id, engine) in [
+        ("step_1ms", Engine::Articulated),
+        ("step_1ms_rapier", Engine::Rapier),
+    ] {
+        let cfg = ArmConfig {
+            engine,
+            ..ArmConfig::default()
+        };
+        let mut arm = Arm::new(&chain, &q0, cfg);
+        g.bench_function(id, |b| b.iter(|| black_box(arm.step(black_box(&tau)))));
+    }
     g.finish();
 }
 

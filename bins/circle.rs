@@ -5,7 +5,7 @@
 use std::path::PathBuf;
 
 use anyhow::{bail, Context, Result};
-use arm_sim::{Chain, Circle};
+use arm_sim::{Chain, Circle, Engine};
 use bus_sim::Phy;
 use clap::Parser;
 use indicatif::{ProgressBar, ProgressStyle};
@@ -66,6 +66,11 @@ struct Cli {
     /// random (seeded by --seed).
     #[arg(long, value_delimiter = ',')]
     attack: Vec<String>,
+    /// What steps the arm: `articulated` (the chain's articulated-body
+    /// dynamics, Runge–Kutta 4 per 1 ms step) or `rapier` (Rapier's
+    /// multibody, one solver substep).
+    #[arg(long, default_value = "articulated")]
+    physics: String,
 }
 
 fn phy(s: &str) -> Result<Phy> {
@@ -132,6 +137,11 @@ fn main() -> Result<()> {
         faults,
         secure: cli.secure,
         attacks,
+        physics: match cli.physics.as_str() {
+            "articulated" => Engine::Articulated,
+            "rapier" => Engine::Rapier,
+            p => bail!("--physics {p}: expected articulated or rapier"),
+        },
     };
     let bar = ProgressBar::new(methods.len() as u64);
     bar.set_style(ProgressStyle::with_template(

@@ -2,7 +2,8 @@
 //! turns a joint trajectory into frames, `bus-sim` carries them (with the
 //! joints' status frames sharing the bus), six joints rebuild their
 //! references and drive `joint-sim` motor models, and `arm-sim` moves the
-//! arm; the tool path is read from Rapier's link poses.
+//! arm (its articulated-body dynamics, or Rapier's multibody with
+//! [`Setup::physics`]); the tool path is read from the arm's link poses.
 //!
 //! This module keeps the wiring (bus, drives, physics, metrics); each
 //! method's master and joint side is a file of its own in `methods/`:
@@ -21,7 +22,7 @@ pub mod output;
 
 use std::sync::Arc;
 
-use arm_sim::{Arm, ArmConfig, Chain, Circle};
+use arm_sim::{Arm, ArmConfig, Chain, Circle, Engine};
 use bus_sim::{AttackKind, Attacker, Bus, BusConfig, NodeConfig, NodeId, Phy};
 use joint_sim::motor::{Axis, DriveParams, IRB4600_LOAD_INERTIA};
 use joint_sim::Feedback;
@@ -124,12 +125,15 @@ pub struct Setup {
     pub secure: bool,
     /// Attacker nodes on the bus, one per kind.
     pub attacks: Vec<AttackKind>,
+    /// What steps the arm (default: the articulated-body engine).
+    pub physics: Engine,
 }
 
 impl Setup {
     /// The circle `circle` on `chain` (variant name `variant`) at tolerance
     /// `tol` on a 1 / 5 Mbit/s bus, seeded by `seed`: no recording, no
-    /// faults, no secured mode, no attackers (set those fields after).
+    /// faults, no secured mode, no attackers, the default physics (set those
+    /// fields after).
     pub fn circle(
         variant: &str,
         chain: Chain,
@@ -150,6 +154,7 @@ impl Setup {
             faults: FaultSpec::default(),
             secure: false,
             attacks: Vec::new(),
+            physics: Engine::default(),
         })
     }
 }
@@ -556,7 +561,7 @@ impl Clocks<'_> {
     }
 }
 
-/// The drives and the arm: six axes on the Rapier multibody, with the
+/// The drives and the arm: six axes on the simulated arm, with the
 /// reference each joint last played.
 struct Plant {
     axes: [Axis; 6],
@@ -575,6 +580,7 @@ impl Plant {
             ArmConfig {
                 dt: DT,
                 armature: core::array::from_fn(|j| params[j].reflected_inertia()),
+                engine: setup.physics,
                 ..ArmConfig::default()
             },
         );

@@ -1,19 +1,42 @@
-//! The arm as a Rapier multibody (reduced coordinates) under gravity,
-//! moved only by joint torques.
+//! The arm moved only by joint torques under gravity, stepped at a fixed
+//! period: by default the chain's own forward dynamics
+//! ([`crate::dynamics`], Featherstone's articulated-body algorithm)
+//! integrated by classical Runge–Kutta, or as a Rapier multibody in reduced
+//! coordinates ([`Engine::Rapier`]), the reference it is checked against.
 //!
-//! Each link is a dynamic body with the URDF's mass, centre of mass and
-//! inertia (no colliders: the arm touches nothing, and self-contacts of a
-//! multibody are off); each joint a revolute multibody joint at the URDF
+//! Each Rapier link is a dynamic body with the URDF's mass, centre of mass
+//! and inertia (no colliders: the arm touches nothing, and self-contacts of
+//! a multibody are off); each joint a revolute multibody joint at the URDF
 //! origin. A joint torque τ is applied as +τ·axis on the child link and
 //! −τ·axis on the parent, which the multibody maps to exactly τ on that
 //! joint's coordinate and nothing on the others. Rapier's default joint
 //! damping is removed (friction belongs to the drive model); the drives'
-//! reflected rotor inertia can be set as Rapier's per-joint armature.
+//! reflected rotor inertia is Rapier's per-joint armature, and the same
+//! diagonal term in the articulated-body algorithm.
 
 use nalgebra::{Isometry3, Quaternion, Translation3, UnitQuaternion};
 use rapier3d::prelude::*;
 
+use crate::dynamics::Dynamics;
 use crate::model::Chain;
+
+/// What steps the arm.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Engine {
+    /// The chain's articulated-body dynamics ([`Dynamics`]) under classical
+    /// fourth-order Runge–Kutta over each step, the torques held: four
+    /// evaluations a step. Rapier's multibody converges onto its motion as
+    /// 1/substeps: the arm falling freely for 0.5 s (2.34 rad) from the
+    /// circle's start pose ends 4.96·10⁻³, 1.25·10⁻³, 3.1·10⁻⁴ and
+    /// 7.8·10⁻⁵ rad from it with 1, 4, 16 and 64 substeps, and its energy
+    /// drifts by 2.4·10⁻⁹ of the 3,055 J it exchanges in 1 s
+    /// (`tests/dynamics.rs`). The default.
+    #[default]
+    Articulated,
+    /// Rapier's reduced-coordinate multibody ([`ArmConfig::substeps`]
+    /// solver iterations), a first-order step.
+    Rapier,
+}
 
 /// Simulation settings.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -25,7 +48,9 @@ pub struct ArmConfig {
     /// Extra inertia on each joint coordinate [kg·m²] (reflected rotors).
     /// Default 0.
     pub armature: [f64; 6],
-    /// Solver substeps per step (Rapier's `num_solver_iterations`, whose
+    /// What steps the arm. Default [`Engine::Articulated`].
+    pub engine: Engine,
+    /// [`Engine::Rapier`] only: solver substeps per step (Rapier's `num_solver_iterations`, whose
     /// own default is 4, for stacks of contacts). Default 1: the arm has no
     /// contacts and its reduced-coordinate multibody needs no constraint
     /// iterations. The step is first order in its substep: an arm falling
@@ -43,6 +68,7 @@ impl Default for ArmConfig {
             dt: 1e-3,
             gravity: crate::kinematics::G,
             armature: [0.0; 6],
+            engine: Engine::Articulated,
             substeps: 1,
         }
     }
@@ -58,17 +84,62 @@ pub struct ArmState {
 }
 
 /// The simulated arm.
+#[derive(Debug)]
 pub struct Arm {
+    engine: Stepper,
+    dt: f64,
+    time: f64,
+}
+
+/// An [`Engine`] and its state (both boxed: a few kB each).
+#[derive(Debug)]
+enum Stepper {
+    Articulated(Box<Articulated>),
+    Rapier(Box<RapierArm>),
+}
+
+/// [`Engine::Articulated`]: the chain's dynamics and the joint state.
+#[derive(Debug)]
+struct Articulated {
+    dynamics: Dynamics,
+    chain: Chain,
+    q: [f64; 6],
+    v: [f64; 6],
+}
+
+impl Articulated {
+    /// One classical Runge–Kutta step of `dt` with `tau` held.
+    fn step(&mut self, tau: &[f64; 6], dt: f64) {
+        let f = |q: &[f64; 6], v: &[f64; 6]| self.dynamics.acceleration(q, v, tau);
+        let along = |x: &[f64; 6], d: &[f64; 6], h: f64| -> [f64; 6] {
+            core::array::from_fn(|j| x[j] + h * d[j])
+        };
+        let (q, v) = (self.q, self.v);
+        let a1 = f(&q, &v);
+        let (q2, v2) = (along(&q, &v, dt / 2.0), along(&v, &a1, dt / 2.0));
+        let a2 = f(&q2, &v2);
+        let (q3, v3) = (along(&q, &v2, dt / 2.0), along(&v, &a2, dt / 2.0));
+        let a3 = f(&q3, &v3);
+        let (q4, v4) = (along(&q, &v3, dt), along(&v, &a3, dt));
+        let a4 = f(&q4, &v4);
+        for j in 0..6 {
+            self.q[j] += dt / 6.0 * (v[j] + 2.0 * (v2[j] + v3[j]) + v4[j]);
+            self.v[j] += dt / 6.0 * (a1[j] + 2.0 * (a2[j] + a3[j]) + a4[j]);
+        }
+    }
+}
+
+/// [`Engine::Rapier`]: the multibody and its handles.
+struct RapierArm {
     world: PhysicsWorld,
     links: [RigidBodyHandle; 7],
     joints: [MultibodyJointHandle; 6],
     axes: [Vector; 6],
-    time: f64,
 }
 
-impl core::fmt::Debug for Arm {
+impl core::fmt::Debug for RapierArm {
     fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
-        f.debug_struct("Arm").field("time", &self.time).finish()
+        f.debug_struct("RapierArm").finish_non_exhaustive()
     }
 }
 
@@ -96,6 +167,58 @@ fn from_pose(p: &Pose) -> Isometry3<f64> {
 impl Arm {
     /// Builds the arm of `chain` at rest at joint angles `q0`.
     pub fn new(chain: &Chain, q0: &[f64; 6], cfg: ArmConfig) -> Self {
+        let engine = match cfg.engine {
+            Engine::Articulated => Stepper::Articulated(Box::new(Articulated {
+                dynamics: Dynamics::new(chain, cfg.gravity, cfg.armature),
+                chain: chain.clone(),
+                q: *q0,
+                v: [0.0; 6],
+            })),
+            Engine::Rapier => Stepper::Rapier(Box::new(RapierArm::new(chain, q0, cfg))),
+        };
+        Self {
+            engine,
+            dt: cfg.dt,
+            time: 0.0,
+        }
+    }
+
+    /// Simulated time \[s\].
+    pub fn time(&self) -> f64 {
+        self.time
+    }
+
+    /// Joint positions and velocities.
+    pub fn state(&self) -> ArmState {
+        match &self.engine {
+            Stepper::Articulated(a) => ArmState { q: a.q, v: a.v },
+            Stepper::Rapier(r) => r.state(),
+        }
+    }
+
+    /// World poses of `base_link` … `link_6`.
+    pub fn link_poses(&self) -> [Isometry3<f64>; 7] {
+        match &self.engine {
+            Stepper::Articulated(a) => a.chain.link_poses(&a.q),
+            Stepper::Rapier(r) => r.link_poses(),
+        }
+    }
+
+    /// Applies joint torques `tau` [N·m] for one step and returns the new
+    /// state. A non-finite torque counts as 0.
+    pub fn step(&mut self, tau: &[f64; 6]) -> ArmState {
+        let tau = tau.map(|t| if t.is_finite() { t } else { 0.0 });
+        match &mut self.engine {
+            Stepper::Articulated(a) => a.step(&tau, self.dt),
+            Stepper::Rapier(r) => r.step(&tau),
+        }
+        self.time += self.dt;
+        self.state()
+    }
+}
+
+impl RapierArm {
+    fn new(chain: &Chain, q0: &[f64; 6], cfg: ArmConfig) -> Self {
         let mut world = PhysicsWorld::new();
         world.gravity = Vector::new(0.0, 0.0, -cfg.gravity);
         world.integration_parameters.dt = cfg.dt;
@@ -147,7 +270,6 @@ impl Arm {
             links,
             joints,
             axes,
-            time: 0.0,
         };
         {
             let (mb, _) = arm
@@ -170,13 +292,7 @@ impl Arm {
         arm
     }
 
-    /// Simulated time \[s\].
-    pub fn time(&self) -> f64 {
-        self.time
-    }
-
-    /// Joint positions and velocities.
-    pub fn state(&self) -> ArmState {
+    fn state(&self) -> ArmState {
         let mut s = ArmState {
             q: [0.0; 6],
             v: [0.0; 6],
@@ -193,25 +309,20 @@ impl Arm {
     }
 
     /// World poses of `base_link` … `link_6` as Rapier holds them.
-    pub fn link_poses(&self) -> [Isometry3<f64>; 7] {
+    fn link_poses(&self) -> [Isometry3<f64>; 7] {
         core::array::from_fn(|k| from_pose(self.world.bodies[self.links[k]].position()))
     }
 
-    /// Applies joint torques `tau` [N·m] for one step and returns the new
-    /// state.
-    pub fn step(&mut self, tau: &[f64; 6]) -> ArmState {
+    fn step(&mut self, tau: &[f64; 6]) {
         for k in 0..7 {
             self.world.bodies[self.links[k]].reset_torques(false);
         }
         for j in 0..6 {
-            let t = if tau[j].is_finite() { tau[j] } else { 0.0 };
             let rot = self.world.bodies[self.links[j + 1]].position().rotation;
-            let w = rot * self.axes[j] * t;
+            let w = rot * self.axes[j] * tau[j];
             self.world.bodies[self.links[j + 1]].add_torque(w, false);
             self.world.bodies[self.links[j]].add_torque(-w, false);
         }
         self.world.step();
-        self.time += self.world.integration_parameters.dt;
-        self.state()
     }
 }

@@ -5,6 +5,16 @@ use arm_sim::kinematics::G;
 use arm_sim::{Arm, ArmConfig, Chain, Circle};
 use nalgebra::Vector3;
 
+/// The Rapier engine (these tests check Rapier against the kinematics;
+/// `tests/dynamics.rs` checks the articulated-body engine).
+const RAPIER: ArmConfig = ArmConfig {
+    dt: 1e-3,
+    gravity: G,
+    armature: [0.0; 6],
+    engine: arm_sim::Engine::Rapier,
+    substeps: 1,
+};
+
 fn deg(q: [f64; 6]) -> [f64; 6] {
     q.map(f64::to_radians)
 }
@@ -121,7 +131,7 @@ fn the_papers_data_is_a_circle_of_radius_0_4217() {
 fn rapier_link_poses_agree_with_the_kinematics() {
     let chain = Chain::irb4600_40_255();
     let q0 = deg([10.0, -20.0, 40.0, 30.0, 50.0, -20.0]);
-    let mut arm = Arm::new(&chain, &q0, ArmConfig::default());
+    let mut arm = Arm::new(&chain, &q0, RAPIER);
     let mut worst = 0.0f64;
     for k in 0..1000 {
         // Gravity compensation plus a swaying torque: the arm moves.
@@ -154,7 +164,7 @@ fn gravity_torques_hold_the_rapier_arm() {
     // models agree on the statics.
     let chain = Chain::irb4600_40_255();
     let q0 = deg(arm_sim::circle::START_POSE_DEG);
-    let mut arm = Arm::new(&chain, &q0, ArmConfig::default());
+    let mut arm = Arm::new(&chain, &q0, RAPIER);
     let tau = chain.gravity_torques(&q0, 0.0);
     for _ in 0..1000 {
         arm.step(&tau);
@@ -168,7 +178,7 @@ fn gravity_torques_hold_the_rapier_arm() {
         .fold(0.0, f64::max);
     assert!(drift < 1e-4, "drift {drift} rad in 1 s");
     // And without it, the arm falls.
-    let mut arm = Arm::new(&chain, &q0, ArmConfig::default());
+    let mut arm = Arm::new(&chain, &q0, RAPIER);
     for _ in 0..200 {
         arm.step(&[0.0; 6]);
     }
@@ -216,14 +226,7 @@ fn one_substep_swings_the_arm_as_the_converged_step_does() {
     let chain = Chain::irb4600_40_255();
     let q0 = arm_sim::circle::START_POSE_DEG.map(f64::to_radians);
     let run = |substeps| {
-        let mut arm = Arm::new(
-            &chain,
-            &q0,
-            ArmConfig {
-                substeps,
-                ..ArmConfig::default()
-            },
-        );
+        let mut arm = Arm::new(&chain, &q0, ArmConfig { substeps, ..RAPIER });
         let mut st = arm.state();
         for _ in 0..500 {
             st = arm.step(&[0.0; 6]);
