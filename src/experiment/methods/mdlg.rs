@@ -8,7 +8,7 @@
 
 use bus_sim::NodeConfig;
 use joint_sim::{Config as JointConfig, Interpreter};
-use mdlg_core::encoder::EncoderParams;
+use mdlg_core::encoder::{encode_parallel, EncoderParams};
 use mdlg_core::poly::Continuity;
 use mdlg_master::{Link, Master, MasterConfig, MasterError};
 
@@ -50,13 +50,19 @@ pub(crate) fn plan_session(
         continuity: Continuity::C1,
         ..EncoderParams::default()
     };
-    let enc = match master.play(traj, &params, BASE_START_NS) {
-        Ok(enc) => enc,
+    // The encoder's searches on every core (the same stream, bit for bit,
+    // as one thread: `encode_parallel`); it is the longest of the methods'
+    // runs, which the circle runs side by side.
+    let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let enc = encode_parallel(traj, &params, threads)?;
+    match master.play_encoded(enc, BASE_START_NS) {
+        Ok(()) => {}
         Err(MasterError::FrameTooLong { len, max }) => anyhow::bail!(
             "method mdlg: its {len}-byte frames do not fit this bus ({max} bytes at most)"
         ),
         Err(e) => return Err(e.into()),
-    };
+    }
+    let enc = master.encoded().expect("just loaded");
     let numbers: u64 = enc
         .rows
         .iter()
