@@ -241,16 +241,24 @@ pub fn encode(traj: &Trajectory, p: &EncoderParams) -> Result<Encoded, EncodeErr
 /// profile stream is sent without the polynomial searches ([`encode`], [`encode_parallel`]).
 ///
 /// Measured (`mdlg encode --json`, stream bits, 2026-12-24), on the files
-/// whose data are jerk-limited throughout (`mdlg gen ptp` 5 s seeds 1–3
-/// and 60 s seeds 1–2, the five Ruckig files of `assets/weak`; 1e-4 and
-/// 1e-5): the best polynomial stream takes 0.72–0.95 of the fast search's
-/// bits and the profile stream 0.43–0.73; so a profile stream under 0.6
-/// of the fast search's is under 0.84 of the best polynomial one on all
-/// of them, and the searches that cannot win (nine tenths of the time on
-/// those files) are not run. Elsewhere the fast search can send three
-/// times the best stream's bits (time laws on the paper's circles), which
-/// is why data with acceleration jumps (an unknown phase) never qualify.
-pub const DECISIVE: f64 = 0.6;
+/// whose data are jerk-limited throughout, 88 runs: `mdlg gen ptp` 5 s
+/// seeds 1–9 and the five Ruckig files of `assets/weak` at 1e-3, 3e-4,
+/// 1e-4, 3e-5 and 1e-5 rad, and 60 s seeds 1–2 at the last four. The best
+/// polynomial stream (shared or per-joint spans) takes **0.680**–0.976 of
+/// the fast search's bits (its least on `ptp` seed 7 at 1e-5), so a
+/// profile stream at most 0.69 of the fast search's is at most 1.015 × the
+/// best polynomial one on every file measured, and the polynomial
+/// searches are not run. In fact the profile stream was the shorter in
+/// every run where it took at most 0.854 of the fast search's bits (it
+/// takes 0.43–1.28), so on these runs the rule changes no stream. It was
+/// 0.6 until then: of the 88 runs, 39 skip the polynomial searches now
+/// where 28 did (`ptp` seeds 1–2, the 60 s files and two Ruckig S-curves
+/// at 1e-4, 1.2–1.5 s each before on the 5 s files; five `ptp` files at
+/// 3e-5). Elsewhere the fast search can send
+/// three times the best stream's bits (time laws on the paper's circles),
+/// which is why data with acceleration jumps (an unknown phase) never
+/// qualify.
+pub const DECISIVE: f64 = 0.69;
 
 /// Whether the profile stream `pr` is sent without the polynomial
 /// searches: its data jerk-limited throughout (no unknown phase: data
