@@ -53,11 +53,24 @@ pub(super) fn detect_predictors(traj: &Trajectory, tol: f64) -> Predictors {
                     0.0
                 }
             };
-            let mut resid = (0..traj.len()).map(|k| {
-                traj.joint(j)[k] - cands.iter().map(|&m| w(m) * traj.joint(m)[k]).sum::<f64>()
-            });
-            let r = range(&mut resid);
-            if r <= PRED_MAX_RESIDUAL * tol && best.is_none_or(|b| r < b.0) {
+            // The residual's range, sample by sample, given up as soon as
+            // it is over the limit or no less than the best so far (a
+            // range only grows, so the pick is the one a full scan makes;
+            // most combinations fail within a few samples).
+            let limit = PRED_MAX_RESIDUAL * tol;
+            let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+            let mut passed = true;
+            for k in 0..traj.len() {
+                let x =
+                    traj.joint(j)[k] - cands.iter().map(|&m| w(m) * traj.joint(m)[k]).sum::<f64>();
+                (lo, hi) = (lo.min(x), hi.max(x));
+                if hi - lo > limit || best.is_some_and(|b| hi - lo >= b.0) {
+                    passed = false;
+                    break;
+                }
+            }
+            let r = hi - lo;
+            if passed && r <= limit && best.is_none_or(|b| r < b.0) {
                 best = Some((r, plus, minus));
             }
         }
