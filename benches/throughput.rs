@@ -183,7 +183,7 @@ fn arm_step(c: &mut Criterion) {
     g.throughput(Throughput::Elements(1));
     for (id, engine) in [
         ("step_1ms", Engine::Articulated),
-        ("step_1ms_rapier", Engine::Rapier),
+        ("step_1ms_rapier", Engine::RAPIER),
     ] {
         let cfg = ArmConfig {
             engine,

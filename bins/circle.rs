@@ -139,7 +139,7 @@ fn main() -> Result<()> {
         attacks,
         physics: match cli.physics.as_str() {
             "articulated" => Engine::Articulated,
-            "rapier" => Engine::Rapier,
+            "rapier" => Engine::RAPIER,
             p => bail!("--physics {p}: expected articulated or rapier"),
         },
     };

@@ -33,9 +33,24 @@ pub enum Engine {
     /// (`tests/dynamics.rs`). The default.
     #[default]
     Articulated,
-    /// Rapier's reduced-coordinate multibody ([`ArmConfig::substeps`]
-    /// solver iterations), a first-order step.
-    Rapier,
+    /// Rapier's reduced-coordinate multibody, a first-order step.
+    Rapier {
+        /// Solver substeps per step (Rapier's `num_solver_iterations`,
+        /// whose own default is 4, for stacks of contacts; 0 counts as 1).
+        /// [`Engine::RAPIER`] takes 1: the arm has no contacts and its
+        /// reduced-coordinate multibody needs no constraint iterations. An
+        /// arm falling freely (2.3 rad in 0.5 s) ends 0.2 % of its motion
+        /// from the converged one with one substep, 0.04 % with four
+        /// (`tests/arm.rs`); held by its servos on the circle, the
+        /// tool-path figures move by 0.04 µm at most, for a quarter of the
+        /// cost (`throughput/arm`: 11 µs a step, 41–47 µs with four).
+        substeps: usize,
+    },
+}
+
+impl Engine {
+    /// Rapier's multibody with one solver substep.
+    pub const RAPIER: Self = Self::Rapier { substeps: 1 };
 }
 
 /// Simulation settings.
@@ -50,16 +65,6 @@ pub struct ArmConfig {
     pub armature: [f64; 6],
     /// What steps the arm. Default [`Engine::Articulated`].
     pub engine: Engine,
-    /// [`Engine::Rapier`] only: solver substeps per step (Rapier's `num_solver_iterations`, whose
-    /// own default is 4, for stacks of contacts). Default 1: the arm has no
-    /// contacts and its reduced-coordinate multibody needs no constraint
-    /// iterations. The step is first order in its substep: an arm falling
-    /// freely (2.3 rad in 0.5 s) ends 0.2 % of its motion from the
-    /// converged one with one substep, 0.04 % with four (`tests/arm.rs`);
-    /// held by its servos on the circle, the tool-path figures move by
-    /// 0.04 µm at most, for a quarter of the cost (`throughput/arm`: 11 µs
-    /// a step, 41–47 µs with four).
-    pub substeps: usize,
 }
 
 impl Default for ArmConfig {
@@ -69,7 +74,6 @@ impl Default for ArmConfig {
             gravity: crate::kinematics::G,
             armature: [0.0; 6],
             engine: Engine::Articulated,
-            substeps: 1,
         }
     }
 }
@@ -174,7 +178,9 @@ impl Arm {
                 q: *q0,
                 v: [0.0; 6],
             })),
-            Engine::Rapier => Stepper::Rapier(Box::new(RapierArm::new(chain, q0, cfg))),
+            Engine::Rapier { substeps } => {
+                Stepper::Rapier(Box::new(RapierArm::new(chain, q0, cfg, substeps)))
+            }
         };
         Self {
             engine,
@@ -218,11 +224,11 @@ impl Arm {
 }
 
 impl RapierArm {
-    fn new(chain: &Chain, q0: &[f64; 6], cfg: ArmConfig) -> Self {
+    fn new(chain: &Chain, q0: &[f64; 6], cfg: ArmConfig, substeps: usize) -> Self {
         let mut world = PhysicsWorld::new();
         world.gravity = Vector::new(0.0, 0.0, -cfg.gravity);
         world.integration_parameters.dt = cfg.dt;
-        world.integration_parameters.num_solver_iterations = cfg.substeps.max(1);
+        world.integration_parameters.num_solver_iterations = substeps.max(1);
         let zero = chain.link_poses(&[0.0; 6]);
         let mut links = Vec::with_capacity(7);
         for (k, l) in chain.links.iter().enumerate() {

@@ -11,8 +11,7 @@ const RAPIER: ArmConfig = ArmConfig {
     dt: 1e-3,
     gravity: G,
     armature: [0.0; 6],
-    engine: arm_sim::Engine::Rapier,
-    substeps: 1,
+    engine: arm_sim::Engine::RAPIER,
 };
 
 fn deg(q: [f64; 6]) -> [f64; 6] {
@@ -226,7 +225,8 @@ fn one_substep_swings_the_arm_as_the_converged_step_does() {
     let chain = Chain::irb4600_40_255();
     let q0 = arm_sim::circle::START_POSE_DEG.map(f64::to_radians);
     let run = |substeps| {
-        let mut arm = Arm::new(&chain, &q0, ArmConfig { substeps, ..RAPIER });
+        let engine = arm_sim::Engine::Rapier { substeps };
+        let mut arm = Arm::new(&chain, &q0, ArmConfig { engine, ..RAPIER });
         let mut st = arm.state();
         for _ in 0..500 {
             st = arm.step(&[0.0; 6]);

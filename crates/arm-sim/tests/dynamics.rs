@@ -145,13 +145,12 @@ fn a_free_swing_conserves_energy() {
 fn rapier_converges_onto_the_articulated_body_motion() {
     let chain = Chain::irb4600_40_255();
     let q0 = start();
-    let run = |engine, substeps| {
+    let run = |engine| {
         let mut arm = Arm::new(
             &chain,
             &q0,
             ArmConfig {
                 engine,
-                substeps,
                 ..ArmConfig::default()
             },
         );
@@ -161,11 +160,11 @@ fn rapier_converges_onto_the_articulated_body_motion() {
         }
         st
     };
-    let aba = run(Engine::Articulated, 1);
+    let aba = run(Engine::Articulated);
     let moved = max_diff(&aba.q, &q0);
     let errs: Vec<f64> = [1, 4, 16, 64]
         .iter()
-        .map(|&n| max_diff(&run(Engine::Rapier, n).q, &aba.q))
+        .map(|&substeps| max_diff(&run(Engine::Rapier { substeps }).q, &aba.q))
         .collect();
     println!("fell {moved:.3} rad; Rapier at 1/4/16/64 substeps off by {errs:?}");
     assert!(moved > 0.1, "the arm falls: {moved} rad");
