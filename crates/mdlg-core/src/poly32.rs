@@ -321,7 +321,12 @@ impl Poly32 {
     /// position alone, by the same operations).
     #[inline]
     fn dev<const DERIV: bool>(&self, tau: f32) -> (f32, f32, f32) {
-        let (u, du, ddu) = self.u(tau);
+        self.dev_at::<DERIV>(self.u(tau))
+    }
+
+    /// [`Self::dev`] at a clock value `(u, du/dτ, d²u/dτ²)` already taken.
+    #[inline]
+    fn dev_at<const DERIV: bool>(&self, (u, du, ddu): (f32, f32, f32)) -> (f32, f32, f32) {
         let (r, n) = (usize::from(self.r), usize::from(self.n));
         let mut q = u * (self.vu + 0.5 * self.au * u);
         let (mut dq, mut ddq) = (0.0, 0.0);
@@ -465,6 +470,28 @@ impl Prepared {
     #[inline]
     pub fn pos(&self, tau: f32) -> f64 {
         self.p0 + f64::from(self.dev::<false>(tau).0)
+    }
+
+    /// [`Self::pos`] at each of `taus`, appended to `out`: the same
+    /// arithmetic bit for bit, with the segment's kind and clock decided
+    /// once for the slice rather than per sample (the encoder evaluates
+    /// every candidate block's inherited part this way at every sample).
+    pub fn pos_into(&self, taus: &[f32], out: &mut impl Extend<f64>) {
+        let p0 = self.p0;
+        match &self.shape {
+            Shape::Poly(p) => match p.clock {
+                Clock::Plain => out.extend(
+                    taus.iter()
+                        .map(|&t| p0 + f64::from(p.dev_at::<false>((t, 1.0, 0.0)).0)),
+                ),
+                Clock::Warp(a) => out.extend(taus.iter().map(|&t| {
+                    let u = t + a * t * (1.0 - t);
+                    p0 + f64::from(p.dev_at::<false>((u, 0.0, 0.0)).0)
+                })),
+                Clock::Law(_) => out.extend(taus.iter().map(|&t| self.pos(t))),
+            },
+            Shape::Profile(_) => out.extend(taus.iter().map(|&t| self.pos(t))),
+        }
     }
 
     /// Position, velocity and acceleration at τ (velocity and acceleration
@@ -656,6 +683,34 @@ mod tests {
         assert!(
             worst_ratio > 0.001,
             "the bound is not vacuous: {worst_ratio}"
+        );
+    }
+
+    /// `pos_into` is `pos` at every τ, bit for bit, on every kind of
+    /// segment (plain, warped, on a law; holds and blocks with terms).
+    #[test]
+    fn pos_into_is_pos_bit_for_bit() {
+        let mut g = Rng(0x7A05_1170_0000_0001);
+        let mut kinds = [0usize; 3];
+        for _ in 0..5_000 {
+            let mut seg = random_segment(&mut g);
+            if g.f() < 0.3 {
+                seg.n = 0;
+            }
+            kinds[usize::from(seg.warp != 0.0) + 2 * usize::from(seg.law.is_some())] += 1;
+            let p = Prepared::new(&seg);
+            let taus: alloc::vec::Vec<f32> =
+                (0..40).map(|_| g.f() as f32).chain([0.0, 1.0]).collect();
+            let mut out = alloc::vec::Vec::new();
+            p.pos_into(&taus, &mut out);
+            assert_eq!(out.len(), taus.len());
+            for (&t, &x) in taus.iter().zip(&out) {
+                assert_eq!(x.to_bits(), p.pos(t).to_bits(), "{seg:?} at {t}");
+            }
+        }
+        assert!(
+            kinds.iter().all(|&k| k > 500),
+            "every clock tried: {kinds:?}"
         );
     }
 

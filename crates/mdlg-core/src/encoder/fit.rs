@@ -413,12 +413,11 @@ impl<'a> Fitter<'a> {
 /// and returns whether every one is within `tol`.
 fn residuals(tau32: &[f32], q: &[f64], hold: &Segment, tol: f64, y: &mut Vec<f64>) -> bool {
     y.clear();
-    let p = Prepared::new(hold);
+    Prepared::new(hold).pos_into(tau32, y);
     let mut within = true;
-    for (&tau, &qk) in tau32.iter().zip(q) {
-        let yk = qk - p.pos(tau);
-        y.push(yk);
-        if crate::math::abs(yk) > tol {
+    for (yk, &qk) in y.iter_mut().zip(q) {
+        *yk = qk - *yk;
+        if crate::math::abs(*yk) > tol {
             within = false;
         }
     }
