@@ -48,19 +48,23 @@ impl<'a> Cols<'a> {
         &self.v[i * self.m..(i + 1) * self.m]
     }
 
-    /// A sample at which `ok(s, f[s])` fails, if any, where
+    /// A sample at which the fit misses, if any, where
     /// `f[s] = Σᵢ c[i]·col(i)[s]` over `c`'s terms, summed in the order of
     /// `i` (as a per-sample `Iterator::sum` would: the same value bit for
-    /// bit): the samples are taken a chunk at a
-    /// time from the chunk that holds sample `from` to the end, then from
-    /// the first, so that a caller who checks similar fits one after the
-    /// other finds a miss where the last one was (the answer, whether one
-    /// fails, does not depend on the order). The fitted values are formed
-    /// a chunk at a time, term by term.
+    /// bit): a sample passes where `|f[s] − y[s]| ≤ within`, and elsewhere
+    /// where `ok(s, f[s])` holds. The samples are taken a chunk at a time
+    /// from the chunk that holds sample `from` to the end, then from the
+    /// first, so that a caller who checks similar fits one after the other
+    /// finds a miss where the last one was (the answer, whether one fails,
+    /// does not depend on the order). The fitted values are formed a chunk
+    /// at a time ([`Cols::fitted`]), and a chunk whose samples all lie
+    /// within `within` is passed by one count over it, without a branch
+    /// per sample.
     pub fn first_miss(
         &self,
         c: &[f64],
         from: usize,
+        (y, within): (&[f64], f64),
         mut ok: impl FnMut(usize, f64) -> bool,
     ) -> Option<usize> {
         const CHUNK: usize = 64;
@@ -68,25 +72,23 @@ impl<'a> Cols<'a> {
         let first = if from < m { from / CHUNK * CHUNK } else { 0 };
         let mut buf = [0.0f64; CHUNK];
         let mut at = first;
+        // False for NaN: such a sample is not plainly within.
+        let plain = |fk: f64, yk: f64| crate::math::abs(fk - yk) <= within;
         for _ in 0..m.div_ceil(CHUNK) {
             let len = CHUNK.min(m - at);
             let f = &mut buf[..len];
-            match c.split_first() {
-                None => f.fill(0.0),
-                Some((&c0, rest)) => {
-                    for (o, &b) in f.iter_mut().zip(&self.col(0)[at..]) {
-                        *o = c0 * b;
+            self.fitted(c, at, f);
+            let yc = &y[at..at + len];
+            let outside: usize = f
+                .iter()
+                .zip(yc)
+                .map(|(&fk, &yk)| usize::from(!plain(fk, yk)))
+                .sum();
+            if outside > 0 {
+                for (k, (&fk, &yk)) in f.iter().zip(yc).enumerate() {
+                    if !plain(fk, yk) && !ok(at + k, fk) {
+                        return Some(at + k);
                     }
-                    for (i, &ci) in rest.iter().enumerate() {
-                        for (o, &b) in f.iter_mut().zip(&self.col(i + 1)[at..]) {
-                            *o += ci * b;
-                        }
-                    }
-                }
-            }
-            for (k, &fk) in f.iter().enumerate() {
-                if !ok(at + k, fk) {
-                    return Some(at + k);
                 }
             }
             at += len;
@@ -97,6 +99,54 @@ impl<'a> Cols<'a> {
         None
     }
 }
+
+impl Cols<'_> {
+    /// `f[k] = Σᵢ c[i]·col(i)[at + k]`, summed in the order of `i`, for
+    /// the `f.len()` samples from `at`: [`LANES`] samples at a time with
+    /// their partial sums held in registers through every term (one load
+    /// per term and sample instead of a load, a store and a reload of the
+    /// sum), the rest term by term; the same operations on every sample
+    /// either way, so the same values bit for bit.
+    #[inline]
+    fn fitted(&self, c: &[f64], at: usize, f: &mut [f64]) {
+        let m = self.m;
+        let Some((&c0, rest)) = c.split_first() else {
+            f.fill(0.0);
+            return;
+        };
+        let whole = f.len() / LANES * LANES;
+        let (head, tail) = f.split_at_mut(whole);
+        for (blk, o) in head.chunks_exact_mut(LANES).enumerate() {
+            let s = at + blk * LANES;
+            let mut acc = [0.0f64; LANES];
+            let b0 = &self.v[s..s + LANES];
+            for (a, &b) in acc.iter_mut().zip(b0) {
+                *a = c0 * b;
+            }
+            for (i, &ci) in rest.iter().enumerate() {
+                let base = (i + 1) * m + s;
+                let b = &self.v[base..base + LANES];
+                for (a, &b) in acc.iter_mut().zip(b) {
+                    *a += ci * b;
+                }
+            }
+            o.copy_from_slice(&acc);
+        }
+        let at = at + whole;
+        for (o, &b) in tail.iter_mut().zip(&self.col(0)[at..]) {
+            *o = c0 * b;
+        }
+        for (i, &ci) in rest.iter().enumerate() {
+            for (o, &b) in tail.iter_mut().zip(&self.col(i + 1)[at..]) {
+                *o += ci * b;
+            }
+        }
+    }
+}
+
+/// Samples whose fitted values [`Cols::fitted`] keeps in registers at once
+/// (16 × f64: eight SSE2 registers).
+const LANES: usize = 16;
 
 /// Scratch buffers reused across fits.
 #[derive(Default)]
@@ -414,6 +464,61 @@ mod tests {
     }
 
     #[test]
+    fn samples_within_pass_and_the_others_go_to_the_callers_test() {
+        // 300 samples (four full chunks and a short one), targets near the
+        // fitted values, a few far off or NaN.
+        let t = times_n(300);
+        let mut d = Design::default();
+        let nmax = 2 + MAX_BUBBLES;
+        let terms = Terms {
+            r: 1,
+            nmax,
+            pull_growth: 1.0,
+        };
+        d.reset(&t, (0.1, 0.35), terms, Shape::PLAIN);
+        d.ensure_basis(1, 9, nmax);
+        let cols = d.cols();
+        let c: Vec<f64> = (0..9).map(|i| (i as f64 * 0.71).cos() * 1e-2).collect();
+        let mut f = alloc::vec![0.0; 300];
+        assert!(cols
+            .first_miss(&c, 0, (&f.clone(), f64::NEG_INFINITY), |s, fs| {
+                f[s] = fs;
+                true
+            })
+            .is_none());
+        let within = 1e-6;
+        let (mut misses, mut runs) = (0, 0);
+        for seed in 0..40u64 {
+            let mut y: Vec<f64> = (0..300)
+                .map(|s| {
+                    f[s] + within
+                        * (((s as u64 * 7919 + seed * 104_729) % 1000) as f64 / 500.0 - 1.0)
+                })
+                .collect();
+            for k in 0..(seed % 4) {
+                let s = ((seed * 37 + k * 101) % 300) as usize;
+                y[s] = if k == 2 {
+                    f64::NAN
+                } else {
+                    f[s] + 3.0 * within
+                };
+            }
+            // The caller's test passes some of the samples beyond `within`.
+            let ok = |s: usize, _: f64| (s + seed as usize) % 3 == 0;
+            for from in [0, 63, 64, 200, 299, 1000] {
+                let fast = cols.first_miss(&c, from, (&y, within), ok);
+                let each = cols.first_miss(&c, from, (&y, f64::NEG_INFINITY), |s, fs| {
+                    crate::math::abs(fs - y[s]) <= within || ok(s, fs)
+                });
+                assert_eq!(fast, each, "seed {seed} from {from}");
+                misses += usize::from(fast.is_some());
+                runs += 1;
+            }
+        }
+        assert!(misses > 0 && misses < runs, "{misses} misses in {runs}");
+    }
+
+    #[test]
     fn fitted_values_and_dots_sum_in_the_per_sample_order() {
         // Four chunks of fitted values, the last one short.
         let t = times_n(200);
@@ -427,10 +532,12 @@ mod tests {
         d.reset(&t, (0.1, 0.042), terms, Shape::PLAIN);
         d.ensure_basis(1, nmax, nmax);
         let cols = d.cols();
+        let zeros = alloc::vec![0.0; t.len()];
+        let none = (&zeros[..], f64::NEG_INFINITY);
         let c: Vec<f64> = (0..nmax).map(|i| (i as f64 * 0.37).sin() * 1e-3).collect();
         let mut seen = 0;
         assert!(cols
-            .first_miss(&c, 0, |s, fs| {
+            .first_miss(&c, 0, none, |s, fs| {
                 let each: f64 = (0..nmax).map(|i| c[i] * cols.col(i)[s]).sum();
                 assert_eq!((s, fs.to_bits()), (seen, each.to_bits()));
                 seen += 1;
@@ -440,7 +547,7 @@ mod tests {
         assert_eq!(seen, t.len());
         // It stops at the first sample that fails.
         let mut calls = 0;
-        let miss = cols.first_miss(&c, 0, |s, _| {
+        let miss = cols.first_miss(&c, 0, none, |s, _| {
             calls += 1;
             s < 20
         });
@@ -450,7 +557,7 @@ mod tests {
         // sample once when none fails.
         let mut order = Vec::new();
         assert_eq!(
-            cols.first_miss(&c, 0, |s, _| {
+            cols.first_miss(&c, 0, none, |s, _| {
                 order.push(s);
                 true
             }),
@@ -460,7 +567,7 @@ mod tests {
         assert_eq!(order, want);
         order.clear();
         assert_eq!(
-            cols.first_miss(&c, 150, |s, _| {
+            cols.first_miss(&c, 150, none, |s, _| {
                 order.push(s);
                 true
             }),
@@ -470,11 +577,11 @@ mod tests {
         assert_eq!(order, want);
         // The first miss from the hint's chunk on, wrapping around.
         assert_eq!(
-            cols.first_miss(&c, 70, |s, _| s != 17 && s != 190),
+            cols.first_miss(&c, 70, none, |s, _| s != 17 && s != 190),
             Some(190)
         );
-        assert_eq!(cols.first_miss(&c, 199, |s, _| s != 17), Some(17));
-        assert_eq!(cols.first_miss(&c, 500, |s, _| s != 17), Some(17));
+        assert_eq!(cols.first_miss(&c, 199, none, |s, _| s != 17), Some(17));
+        assert_eq!(cols.first_miss(&c, 500, none, |s, _| s != 17), Some(17));
         // Four partial sums by sample index mod 4, then the rest in order.
         let (x, y) = (cols.col(3), cols.col(5));
         let m4 = x.len() / 4 * 4;

@@ -662,7 +662,7 @@ fn atom_blocks(
 /// Whether the unquantised fit `Σᵢ h[i]·basis_i[s]` is within `tol` of `y`
 /// at every sample. `hint`: where to look first, and where the miss is.
 fn fit_within(basis: Cols<'_>, y: &[f64], h: &[f64], tol: f64, hint: &mut usize) -> bool {
-    match basis.first_miss(h, *hint, |s, f| crate::math::abs(f - y[s]) <= tol) {
+    match basis.first_miss(h, *hint, (y, tol), |_, _| false) {
         Some(s) => {
             *hint = s;
             false
@@ -756,11 +756,10 @@ fn quantise_and_check(
             ROUNDING_SLACK * (1.0 + csum + qmax) + prepared.rounding_bound() + samples.hold_bound;
         // Looked for first where the previous step missed (whether one
         // misses does not depend on the order).
-        let first_miss = basis.first_miss(&c[..n], *miss, |s, f| {
+        let first_miss = basis.first_miss(&c[..n], *miss, (y, tol - slack), |s, f| {
             let (yk, tau, qk) = (y[s], samples.tau32[s], samples.q[s]);
-            let e = crate::math::abs(f - yk);
-            e <= tol - slack
-                || (e <= tol + slack && crate::math::abs(prepared.pos(tau) - qk) <= tol)
+            crate::math::abs(f - yk) <= tol + slack
+                && crate::math::abs(prepared.pos(tau) - qk) <= tol
         });
         if let Some(s) = first_miss {
             *miss = s;
