@@ -132,6 +132,39 @@ fn encode(c: &mut Criterion) {
     g.finish();
 }
 
+/// The default search on one and on two threads
+/// (`encoder::encode_parallel`, the same stream either way) over a 60 s
+/// planner trajectory (`mdlg gen ptp --seed 7 --duration 60`): the issue's
+/// two-core scaling, as a ratio of two ids measured in one run.
+fn encode_threads(c: &mut Criterion) {
+    let traj = mdlg::gen::generate(
+        mdlg::gen::Kind::Ptp,
+        &mdlg::gen::GenParams {
+            duration: 60.0,
+            seed: 7,
+            ..Default::default()
+        },
+    );
+    let mut g = c.benchmark_group("throughput/encode");
+    g.sample_size(10);
+    g.throughput(Throughput::Elements((traj.len() * traj.joints()) as u64));
+    for tol in [1e-4, 1e-5] {
+        for threads in [1, 2] {
+            let id = format!("mdlg-c1/ptp-60s/{tol}/threads");
+            g.bench_with_input(BenchmarkId::new(id, threads), &threads, |b, &threads| {
+                let p = mdlg_core::encoder::EncoderParams {
+                    tol,
+                    ..Default::default()
+                };
+                b.iter(|| {
+                    mdlg_core::encoder::encode_parallel(black_box(&traj), &p, threads).unwrap()
+                })
+            });
+        }
+    }
+    g.finish();
+}
+
 /// The bus emulator: a master and six joints, each joint answering every
 /// 64-byte segment frame with a 12-byte status; emulated frames per second.
 fn bus(c: &mut Criterion) {
@@ -238,6 +271,7 @@ criterion_group!(
     decompose,
     paper_eval,
     encode,
+    encode_threads,
     bus,
     arm_step,
     interp_tick
