@@ -479,6 +479,18 @@ impl Prepared {
     pub fn pos_into(&self, taus: &[f32], out: &mut impl Extend<f64>) {
         let p0 = self.p0;
         match &self.shape {
+            // The inherited part alone (a hold: most candidates' part): its
+            // two terms (`dev_at`'s operations when it has no coefficients).
+            Shape::Poly(p) if p.n == 0 && !matches!(p.clock, Clock::Law(_)) => {
+                let (vu, half_au) = (p.vu, 0.5 * p.au);
+                match p.clock {
+                    Clock::Warp(a) => out.extend(taus.iter().map(|&t| {
+                        let u = t + a * t * (1.0 - t);
+                        p0 + f64::from(u * (vu + half_au * u))
+                    })),
+                    _ => out.extend(taus.iter().map(|&t| p0 + f64::from(t * (vu + half_au * t)))),
+                }
+            }
             Shape::Poly(p) => match p.clock {
                 Clock::Plain => out.extend(
                     taus.iter()
