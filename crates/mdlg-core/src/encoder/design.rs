@@ -25,6 +25,12 @@ pub(super) fn dot4(x: &[f64], y: &[f64]) -> f64 {
         a[2] += p[2] * q[2];
         a[3] += p[3] * q[3];
     }
+    // Seen through, this sum leads the compiler to pair the lanes (0, 3)
+    // and (1, 2) and to load every step of the loop above in halves;
+    // behind `black_box` the loop loads whole pairs (the fast search
+    // takes about 7 % fewer instructions). It steers code generation
+    // only: the sums are the same either way.
+    let a = core::hint::black_box(a);
     let mut r = (a[0] + a[1]) + (a[2] + a[3]);
     for (p, q) in xr.iter().zip(yr) {
         r += p * q;
@@ -123,9 +129,8 @@ impl Cols<'_> {
             for (a, &b) in acc.iter_mut().zip(b0) {
                 *a = c0 * b;
             }
-            for (i, &ci) in rest.iter().enumerate() {
-                let base = (i + 1) * m + s;
-                let b = &self.v[base..base + LANES];
+            for (col, &ci) in self.v[m..].chunks_exact(m).zip(rest) {
+                let b: &[f64; LANES] = col[s..s + LANES].try_into().expect("LANES values");
                 for (a, &b) in acc.iter_mut().zip(b) {
                     *a += ci * b;
                 }
