@@ -299,22 +299,35 @@ impl Design {
         if from == 0 {
             self.basis.clear();
             let (a, law) = (self.warp, self.law);
+            // Each case decided once per column, not per sample (the
+            // loops then specialise and vectorise; the same functions give
+            // the same values).
             self.u.clear();
-            self.u.extend(self.tau.iter().map(|&tau| match &law {
-                Some(l) => l.at(tau).0,
-                None if a == 0.0 => tau,
-                None => crate::poly::warp(a, tau).0,
-            }));
+            match (&law, a == 0.0) {
+                (Some(l), _) => self.u.extend(self.tau.iter().map(|&tau| l.at(tau).0)),
+                (None, true) => self.u.extend_from_slice(&self.tau),
+                (None, false) => self
+                    .u
+                    .extend(self.tau.iter().map(|&tau| crate::poly::warp(a, tau).0)),
+            }
+            use crate::poly::{bubble_weight, endpoint};
             for e in 0..(r + 1).min(cols) {
-                let u = &self.u;
-                self.basis
-                    .extend(u.iter().map(|&u| crate::poly::endpoint(r, e, u).0));
+                let (u, out) = (self.u.iter(), &mut self.basis);
+                match (r, e) {
+                    (0, _) => out.extend(u.map(|&u| endpoint(0, 0, u).0)),
+                    (1, 0) => out.extend(u.map(|&u| endpoint(1, 0, u).0)),
+                    (1, 1) => out.extend(u.map(|&u| endpoint(1, 1, u).0)),
+                    _ => out.extend(u.map(|&u| endpoint(r, e, u).0)),
+                }
             }
             if cols > r + 1 {
                 let u = &self.u;
                 self.bw.clear();
-                self.bw
-                    .extend(u.iter().map(|&u| crate::poly::bubble_weight(r, u).0));
+                match r {
+                    0 => self.bw.extend(u.iter().map(|&u| bubble_weight(0, u).0)),
+                    1 => self.bw.extend(u.iter().map(|&u| bubble_weight(1, u).0)),
+                    _ => self.bw.extend(u.iter().map(|&u| bubble_weight(r, u).0)),
+                }
                 self.x.clear();
                 self.x.extend(u.iter().map(|&u| 2.0 * u - 1.0));
                 self.p0.clear();
