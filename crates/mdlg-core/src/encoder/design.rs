@@ -195,6 +195,12 @@ pub(super) struct Design {
     /// The Gram matrix's lower triangle, `have` rows accumulated.
     pub g: [[f64; MAX_COEFS]; MAX_COEFS],
     have: usize,
+    /// The Cholesky factor of the Gram matrix's leading block, `fac` rows
+    /// of it, and whether each of them passed the factorisation's test
+    /// ([`Design::factor`]).
+    l: [[f64; MAX_COEFS]; MAX_COEFS],
+    fac: usize,
+    fac_ok: bool,
     /// Weight of the end-pull rows and the rows themselves.
     pub w: f64,
     pub pull: [[f64; MAX_COEFS]; 2],
@@ -257,6 +263,8 @@ impl Design {
         }
         self.g = [[0.0; MAX_COEFS]; MAX_COEFS];
         self.have = 0;
+        self.fac = 0;
+        self.fac_ok = true;
         self.w = w;
         self.pull = pull;
     }
@@ -358,6 +366,40 @@ impl Design {
         }
         debug_assert_eq!(self.basis.len(), m * cols);
         self.cols = cols;
+    }
+
+    /// The Cholesky factor of the first `n` rows of the Gram matrix
+    /// (grown to at least `n`, [`Design::grow`]), or `None` where
+    /// [`crate::linalg::cholesky`] would find that block not positive
+    /// definite. Grown a row at a time and shared by every joint fitted
+    /// over the design: the factor of a leading block is the leading block
+    /// of the factor, and each entry is computed by `cholesky`'s operations
+    /// in its order (row `j`'s entries `(g[j][c] − Σₖ l[j][k]·l[c][k]) /
+    /// l[c][c]`, then its diagonal, the same test on it), so the factor is
+    /// `cholesky`'s bit for bit, without a copy of the matrix per solve.
+    pub fn factor(&mut self, n: usize) -> Option<&[[f64; MAX_COEFS]; MAX_COEFS]> {
+        debug_assert!(n <= self.have);
+        while self.fac_ok && self.fac < n {
+            let j = self.fac;
+            for c in 0..j {
+                let mut s = self.g[j][c];
+                for k in 0..c {
+                    s -= self.l[j][k] * self.l[c][k];
+                }
+                self.l[j][c] = s / self.l[c][c];
+            }
+            let mut d = self.g[j][j];
+            for k in 0..j {
+                d -= self.l[j][k] * self.l[j][k];
+            }
+            if d <= self.g[j][j].abs() * 1e-14 || d <= 0.0 {
+                self.fac_ok = false;
+                break;
+            }
+            self.l[j][j] = crate::math::sqrt(d);
+            self.fac += 1;
+        }
+        (self.fac >= n).then_some(&self.l)
     }
 
     /// Accumulates the Gram rows up to `n` terms.
@@ -478,6 +520,46 @@ mod tests {
                     }
                 }
             }
+        }
+    }
+
+    #[test]
+    fn the_shared_factor_is_choleskys_bit_for_bit() {
+        let nmax = 2 + MAX_BUBBLES;
+        let terms = Terms {
+            r: 1,
+            nmax,
+            pull_growth: 1.0,
+        };
+        // 60 samples: every block factors; 12: the high blocks are not
+        // positive definite (more terms than samples), and both agree
+        // where that starts.
+        for m in [60, 12] {
+            let t = times_n(m);
+            let mut d = Design::default();
+            d.reset(&t, (0.1, 1e-3 * m as f64), terms, Shape::PLAIN);
+            d.ensure_basis(1, nmax, nmax);
+            d.grow(nmax, 1);
+            let mut failed = false;
+            for n in 1..=nmax {
+                let mut g = d.g;
+                let want = crate::linalg::cholesky(&mut g, n);
+                let got = d.factor(n).copied();
+                assert_eq!(got.is_some(), want, "m {m}, n {n}");
+                failed |= !want;
+                if let Some(l) = got {
+                    for i in 0..n {
+                        for k in 0..=i {
+                            assert_eq!(
+                                l[i][k].to_bits(),
+                                g[i][k].to_bits(),
+                                "m {m} n {n} ({i}, {k})"
+                            );
+                        }
+                    }
+                }
+            }
+            assert_eq!(failed, m == 12, "m {m}");
         }
     }
 

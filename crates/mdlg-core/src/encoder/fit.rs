@@ -9,7 +9,7 @@
 use super::design::{dot4, Cols, Design, Scratch, DESIGN_ROWS};
 use super::params::{Effort, EncoderParams};
 use crate::bits::signed_eg_len;
-use crate::linalg::cholesky_solve;
+use crate::linalg::{cholesky_back, cholesky_solve};
 use crate::poly::{Law, Segment, State, MAX_BUBBLES, MAX_COEFS};
 use crate::poly32::Prepared;
 use crate::stream::{
@@ -550,24 +550,28 @@ impl BubbleFit<'_> {
 
 /// Solves the design's normal equations for the first `n` terms with the
 /// right-hand side `h_acc` (which holds at least `n` entries; the solve
-/// works on copies). Fewer samples than coefficients (a short row under
-/// C2), or samples that cannot separate the terms: a small ridge picks the
-/// smallest-norm fit. `None` if even that fails.
+/// works on a copy) by the design's shared Cholesky factor
+/// ([`Design::factor`]). Fewer samples than coefficients (a short row
+/// under C2), or samples that cannot separate the terms: a small ridge
+/// picks the smallest-norm fit (on a copy of the matrix). `None` if even
+/// that fails.
 fn solve_leading(
-    design: &Design,
+    design: &mut Design,
     h_acc: &[f64; MAX_COEFS],
     n: usize,
     m: usize,
 ) -> Option<[f64; MAX_COEFS]> {
-    let mut g = design.g;
     let mut h = *h_acc;
     for v in h.iter_mut().skip(n) {
         *v = 0.0;
     }
-    if m >= n && cholesky_solve(&mut g, &mut h, n) {
-        return Some(h);
+    if m >= n {
+        if let Some(l) = design.factor(n) {
+            cholesky_back(l, &mut h, n);
+            return Some(h);
+        }
     }
-    g = design.g;
+    let mut g = design.g;
     h = *h_acc;
     for v in h.iter_mut().skip(n) {
         *v = 0.0;
