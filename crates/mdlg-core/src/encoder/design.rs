@@ -1,10 +1,11 @@
 //! What every joint's fit over one interval shares ([`Design`]): the
 //! samples' normalised times, their basis values (computed lazily, a few
-//! columns at a time) and the Gram matrix with the end-pull rows, so that a
-//! row search over six joints computes each once.
+//! columns at a time), the Gram matrix with the end-pull rows and its
+//! Cholesky factor, so that a row search over six joints computes each
+//! once.
 
 use super::fit::Shape;
-use crate::poly::{basis, Law, MAX_COEFS};
+use crate::poly::{basis, bubble_weight, endpoint, Law, MAX_COEFS};
 use alloc::vec::Vec;
 
 /// Weight of the end-derivative pseudo-observations, relative to one sample
@@ -318,7 +319,6 @@ impl Design {
                     .u
                     .extend(self.tau.iter().map(|&tau| crate::poly::warp(a, tau).0)),
             }
-            use crate::poly::{bubble_weight, endpoint};
             for e in 0..(r + 1).min(cols) {
                 let (u, out) = (self.u.iter(), &mut self.basis);
                 match (r, e) {
@@ -473,6 +473,21 @@ mod tests {
             .collect()
     }
 
+    /// A C1 design of samples `t` on `(0.1, dur)` with its first `cols`
+    /// basis values.
+    fn c1_design(t: &[f64], dur: f64, cols: usize) -> Design {
+        let nmax = 2 + MAX_BUBBLES;
+        let terms = Terms {
+            r: 1,
+            nmax,
+            pull_growth: 1.0,
+        };
+        let mut d = Design::default();
+        d.reset(t, (0.1, dur), terms, Shape::PLAIN);
+        d.ensure_basis(1, cols, nmax);
+        d
+    }
+
     #[test]
     fn columns_are_the_per_sample_basis_values_bit_for_bit() {
         let law = Law {
@@ -526,19 +541,11 @@ mod tests {
     #[test]
     fn the_shared_factor_is_choleskys_bit_for_bit() {
         let nmax = 2 + MAX_BUBBLES;
-        let terms = Terms {
-            r: 1,
-            nmax,
-            pull_growth: 1.0,
-        };
         // 60 samples: every block factors; 12: the high blocks are not
         // positive definite (more terms than samples), and both agree
         // where that starts.
         for m in [60, 12] {
-            let t = times_n(m);
-            let mut d = Design::default();
-            d.reset(&t, (0.1, 1e-3 * m as f64), terms, Shape::PLAIN);
-            d.ensure_basis(1, nmax, nmax);
+            let mut d = c1_design(&times_n(m), 1e-3 * m as f64, nmax);
             d.grow(nmax, 1);
             let mut failed = false;
             for n in 1..=nmax {
@@ -567,16 +574,7 @@ mod tests {
     fn samples_within_pass_and_the_others_go_to_the_callers_test() {
         // 300 samples (four full chunks and a short one), targets near the
         // fitted values, a few far off or NaN.
-        let t = times_n(300);
-        let mut d = Design::default();
-        let nmax = 2 + MAX_BUBBLES;
-        let terms = Terms {
-            r: 1,
-            nmax,
-            pull_growth: 1.0,
-        };
-        d.reset(&t, (0.1, 0.35), terms, Shape::PLAIN);
-        d.ensure_basis(1, 9, nmax);
+        let d = c1_design(&times_n(300), 0.35, 9);
         let cols = d.cols();
         let c: Vec<f64> = (0..9).map(|i| (i as f64 * 0.71).cos() * 1e-2).collect();
         let mut f = alloc::vec![0.0; 300];
@@ -622,15 +620,8 @@ mod tests {
     fn fitted_values_and_dots_sum_in_the_per_sample_order() {
         // Four chunks of fitted values, the last one short.
         let t = times_n(200);
-        let mut d = Design::default();
         let nmax = 2 + MAX_BUBBLES;
-        let terms = Terms {
-            r: 1,
-            nmax,
-            pull_growth: 1.0,
-        };
-        d.reset(&t, (0.1, 0.042), terms, Shape::PLAIN);
-        d.ensure_basis(1, nmax, nmax);
+        let d = c1_design(&t, 0.042, nmax);
         let cols = d.cols();
         let zeros = alloc::vec![0.0; t.len()];
         let none = (&zeros[..], f64::NEG_INFINITY);

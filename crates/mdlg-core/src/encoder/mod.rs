@@ -31,7 +31,8 @@
 //! the candidate scan by a local search from the previous row's span
 //! (shared spans only): three to five row fits per row instead of
 //! sixty-odd, for more bits (figures in the README). Every joint fitted
-//! over the same interval shares its basis values and Gram matrix. Where
+//! over the same interval shares its basis values, Gram matrix and the
+//! matrix's Cholesky factor. Where
 //! every joint is a jerk-limited S-curve (piecewise cubic with one jerk
 //! magnitude), `profile` codes it as jerk profiles too, and [`encode`]
 //! keeps that stream where it is shorter; where it takes at most
