@@ -322,16 +322,16 @@ pub fn encode_parallel(
     }
     let p = &smooth_params(traj, p);
     let variants = variants(traj, p)?;
-    // The jerk-profile search first, its joints on the threads (and the
-    // fast search beside them, which [`decisive`] compares it with): where
-    // it decides the stream, nothing else runs, and its bits bound the
-    // searches from their first row.
+    // The jerk-profile search first, its joints on the threads (and, where
+    // its data are jerk-limited throughout, the fast search as one job
+    // more, which [`decisive`] compares it with): where it decides the
+    // stream, nothing else runs, and its bits bound the searches from
+    // their first row.
     let bound = Bound::new();
-    let (profile, fast) = std::thread::scope(|sc| {
-        let fast = sc.spawn(|| fast_bits(traj, p));
-        let pr = profile::encode_on(traj, p, threads);
-        (pr, fast.join().expect("the fast search panicked"))
-    });
+    let (profile, fast) = match profile::encode_on(traj, p, threads, Some(|| fast_bits(traj, p))) {
+        Some((pr, fast)) => (Some(pr), fast.flatten()),
+        None => (None, None),
+    };
     if let Some(pr) = &profile {
         if decides(pr, fast) {
             return Ok(profile.expect("checked").enc);

@@ -90,6 +90,11 @@ struct Detected {
 }
 
 impl Detected {
+    /// No phase is unknown: the data are jerk-limited throughout.
+    fn exact(&self) -> bool {
+        !self.phases.iter().any(|p| p.1.is_nan())
+    }
+
     /// The jerk magnitude of the phases overlapping ticks `a .. b`, if
     /// they share one (within [`SAME_J`]); `Some(None)` if all are no-jerk.
     fn magnitude(&self, a: f64, b: f64) -> Option<Option<f64>> {
@@ -138,12 +143,22 @@ pub(super) struct Profiled {
 /// start in motion). The stream is C2 whatever continuity was asked for
 /// (C2 is the strongest).
 pub(super) fn encode(traj: &Trajectory, p: &EncoderParams) -> Option<Profiled> {
-    encode_on(traj, p, 1)
+    encode_on(traj, p, 1, None::<fn()>).map(|(pr, _)| pr)
 }
 
 /// [`encode`] with the joints coded on up to `threads` threads (std; the
-/// joints are coded independently, so the stream is the same).
-pub(super) fn encode_on(traj: &Trajectory, p: &EncoderParams, threads: usize) -> Option<Profiled> {
+/// joints are coded independently, so the stream is the same), and
+/// `beside`, where given, run as one more job after the joints' (the
+/// last handed out, so that it fills the time a thread would wait for the
+/// others) where every joint's data are jerk-limited throughout, the one
+/// case its result is for ([`Profiled::exact`]; `None` beside the stream
+/// otherwise).
+pub(super) fn encode_on<S: Send>(
+    traj: &Trajectory,
+    p: &EncoderParams,
+    threads: usize,
+    beside: Option<impl Fn() -> S + Sync>,
+) -> Option<(Profiled, Option<S>)> {
     // The default search only: `Spans::Shared` / `PerJoint` ask for one
     // span search, and a profile stream is neither.
     if !p.jerk_profiles || p.spans != Spans::Best || p.atoms.is_some() || traj.len() < 16 {
@@ -179,7 +194,7 @@ pub(super) fn encode_on(traj: &Trajectory, p: &EncoderParams, threads: usize) ->
     let joint = |j: usize| -> Option<CodedJoint> {
         let q = traj.joint(j);
         let det = &dets[j];
-        let exact = !det.phases.iter().any(|p| p.1.is_nan());
+        let exact = det.exact();
         let p0 = crate::math::round(q[0] / unit) as i64;
         let start = State {
             p: p0 as f64 * unit,
@@ -193,17 +208,33 @@ pub(super) fn encode_on(traj: &Trajectory, p: &EncoderParams, threads: usize) ->
         })
     };
     // The costliest joints first (a joint's fits grow with its phases), so
-    // that the threads finish together.
-    let mut order: Vec<usize> = (0..joints).collect();
-    order.sort_by_key(|&j| core::cmp::Reverse(dets[j].phases.len()));
-    let coded = each_joint(&order, threads, joint)?;
+    // that the threads finish together; the job beside them last.
+    let mut order: Vec<Job> = (0..joints).map(Job::Joint).collect();
+    order.sort_by_key(|&j| match j {
+        Job::Joint(j) => core::cmp::Reverse(dets[j].phases.len()),
+        Job::Beside => core::cmp::Reverse(0),
+    });
+    let beside = beside.filter(|_| dets.iter().all(Detected::exact));
+    if beside.is_some() {
+        order.push(Job::Beside);
+    }
+    let done = each_job(&order, threads, |job| match job {
+        Job::Joint(j) => joint(j).map(Done::Joint),
+        Job::Beside => beside.as_ref().map(|f| Done::Beside(f())),
+    })?;
     let mut p0 = [0i64; MAX_JOINTS];
     let mut blocks: Vec<Vec<(u32, Block)>> = Vec::with_capacity(joints);
     let mut exact = true;
-    for (j, c) in coded.into_iter().enumerate() {
-        p0[j] = c.p0;
-        blocks.push(c.blocks);
-        exact &= c.exact;
+    let mut aside = None;
+    for d in done {
+        match d {
+            Done::Joint(c) => {
+                p0[blocks.len()] = c.p0;
+                blocks.push(c.blocks);
+                exact &= c.exact;
+            }
+            Done::Beside(x) => aside = Some(x),
+        }
     }
     let start = StartRecord::at_rest(cfg, p0);
     let rows = assemble(&cfg, &blocks)?;
@@ -236,7 +267,7 @@ pub(super) fn encode_on(traj: &Trajectory, p: &EncoderParams, threads: usize) ->
             }
         }
     }
-    Some(Profiled { enc: e, exact })
+    Some((Profiled { enc: e, exact }, aside))
 }
 
 /// One joint of a profile stream ([`encode_on`]).
@@ -249,22 +280,36 @@ struct CodedJoint {
     exact: bool,
 }
 
-/// `f` of every joint (`order`: the joints, in the order to hand them
-/// out), in joint order, `None` if any is; on up to `threads` threads with
-/// std (the first `None` stops the others at their next joint).
-fn each_joint<T: Send>(
-    order: &[usize],
+/// A job of [`encode_on`]'s: a joint to code, or the job beside them.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
+enum Job {
+    Joint(usize),
+    Beside,
+}
+
+/// A finished [`Job`].
+enum Done<S> {
+    Joint(CodedJoint),
+    Beside(S),
+}
+
+/// `f` of every job (`order`: the jobs, in the order to hand them out), in
+/// the order of [`Job`] (the joints in theirs), `None` if any is; on up to
+/// `threads` threads with std (the first `None` stops the others at their
+/// next job).
+fn each_job<T: Send>(
+    order: &[Job],
     threads: usize,
-    f: impl Fn(usize) -> Option<T> + Sync,
+    f: impl Fn(Job) -> Option<T> + Sync,
 ) -> Option<Vec<T>> {
-    let joints = order.len();
+    let jobs = order.len();
     #[cfg(feature = "std")]
-    if threads > 1 && joints > 1 {
+    if threads > 1 && jobs > 1 {
         use core::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
         let next = AtomicUsize::new(0);
         let failed = AtomicBool::new(false);
-        let mut done: Vec<(usize, T)> = std::thread::scope(|sc| {
-            let workers: Vec<_> = (0..threads.min(joints))
+        let mut done: Vec<(Job, T)> = std::thread::scope(|sc| {
+            let workers: Vec<_> = (0..threads.min(jobs))
                 .map(|_| {
                     sc.spawn(|| {
                         let mut mine = Vec::new();
@@ -283,7 +328,7 @@ fn each_joint<T: Send>(
                 .collect();
             workers
                 .into_iter()
-                .flat_map(|w| w.join().expect("a profile joint panicked"))
+                .flat_map(|w| w.join().expect("a profile job panicked"))
                 .collect()
         });
         if failed.load(Ordering::Relaxed) {
@@ -293,7 +338,9 @@ fn each_joint<T: Send>(
         return Some(done.into_iter().map(|(_, x)| x).collect());
     }
     let _ = threads;
-    (0..joints).map(f).collect()
+    let mut sorted = order.to_vec();
+    sorted.sort_unstable();
+    sorted.into_iter().map(f).collect()
 }
 
 /// The cubic through samples `x` at `u0, u0 + 1, u0 + 2, u0 + 3`, as
@@ -1261,6 +1308,24 @@ fn assemble(cfg: &StreamConfig, blocks: &[Vec<(u32, Block)>]) -> Option<Vec<Row>
 mod tests {
     use super::*;
     use crate::encoder::play;
+
+    /// The jobs come back in the order of [`Job`] (the joints in theirs,
+    /// the job beside them last) however they were handed out and on however
+    /// many threads, and one failed joint fails them all.
+    #[test]
+    fn jobs_come_back_in_job_order_and_one_failure_fails_all() {
+        let order = [Job::Joint(2), Job::Beside, Job::Joint(0), Job::Joint(1)];
+        for threads in [1, 2, 3, 8] {
+            let done = each_job(&order, threads, |j| Some(j)).unwrap();
+            assert_eq!(
+                done,
+                [Job::Joint(0), Job::Joint(1), Job::Joint(2), Job::Beside],
+                "{threads} threads"
+            );
+            let failed = each_job(&order, threads, |j| (j != Job::Joint(1)).then_some(j));
+            assert!(failed.is_none(), "{threads} threads");
+        }
+    }
 
     /// A motion of pieces (jerk \[rad/s³\], snap \[rad/s⁴\], duration
     /// \[s\]) from rest at `q0`, brought back to rest (acceleration to 0 at
