@@ -1316,7 +1316,7 @@ mod tests {
     fn jobs_come_back_in_job_order_and_one_failure_fails_all() {
         let order = [Job::Joint(2), Job::Beside, Job::Joint(0), Job::Joint(1)];
         for threads in [1, 2, 3, 8] {
-            let done = each_job(&order, threads, |j| Some(j)).unwrap();
+            let done = each_job(&order, threads, Some).unwrap();
             assert_eq!(
                 done,
                 [Job::Joint(0), Job::Joint(1), Job::Joint(2), Job::Beside],
