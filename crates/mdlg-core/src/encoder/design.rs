@@ -193,7 +193,8 @@ pub(super) struct Design {
     warp: f64,
     /// Or the row's time law.
     law: Option<Law>,
-    /// The Gram matrix's lower triangle, `have` rows accumulated.
+    /// The Gram matrix's lower triangle, `have` rows accumulated (the rows
+    /// after them hold an earlier design's values; above the diagonal, 0).
     pub g: [[f64; MAX_COEFS]; MAX_COEFS],
     have: usize,
     /// The Cholesky factor of the Gram matrix's leading block, `fac` rows
@@ -262,7 +263,8 @@ impl Design {
                 *v = w * if d == 0 { d1 } else { d2 };
             }
         }
-        self.g = [[0.0; MAX_COEFS]; MAX_COEFS];
+        // The Gram's rows are zeroed as they are grown ([`Design::grow`]),
+        // not here: a design often needs a few of its 23.
         self.have = 0;
         self.fac = 0;
         self.fac_ok = true;
@@ -407,6 +409,7 @@ impl Design {
         while self.have < n {
             let i = self.have;
             let gi = &mut self.g[i];
+            gi[..=i].fill(0.0);
             let b = Cols {
                 v: &self.basis,
                 m: self.tau.len(),
