@@ -209,11 +209,9 @@ pub(super) fn encode_on<S: Send>(
     };
     // The costliest joints first (a joint's fits grow with its phases), so
     // that the threads finish together; the job beside them last.
-    let mut order: Vec<Job> = (0..joints).map(Job::Joint).collect();
-    order.sort_by_key(|&j| match j {
-        Job::Joint(j) => core::cmp::Reverse(dets[j].phases.len()),
-        Job::Beside => core::cmp::Reverse(0),
-    });
+    let mut joints_first: Vec<usize> = (0..joints).collect();
+    joints_first.sort_by_key(|&j| core::cmp::Reverse(dets[j].phases.len()));
+    let mut order: Vec<Job> = joints_first.into_iter().map(Job::Joint).collect();
     let beside = beside.filter(|_| dets.iter().all(Detected::exact));
     if beside.is_some() {
         order.push(Job::Beside);
