@@ -20,26 +20,43 @@ pub(crate) fn cholesky_solve(
 }
 
 /// Cholesky factor `L` of the leading `n × n` block of `g` in place (the
-/// lower triangle; only it is read). False if not positive definite.
+/// lower triangle; only it is read). False if not positive definite (`g`
+/// is then partly overwritten). A row at a time ([`factor_row`]).
 pub(crate) fn cholesky(g: &mut [[f64; MAX_COEFS]; MAX_COEFS], n: usize) -> bool {
     for j in 0..n {
-        let mut d = g[j][j];
-        for k in 0..j {
-            d -= g[j][k] * g[j][k];
-        }
-        if d <= g[j][j].abs() * 1e-14 || d <= 0.0 {
+        let (done, rest) = g.split_at_mut(j);
+        if !factor_row(&mut rest[0], done, j) {
             return false;
         }
-        let d = crate::math::sqrt(d);
-        g[j][j] = d;
-        for i in j + 1..n {
-            let mut s = g[i][j];
-            for k in 0..j {
-                s -= g[i][k] * g[j][k];
-            }
-            g[i][j] = s / d;
-        }
     }
+    true
+}
+
+/// Row `j` of a Cholesky factor: `row` holds row `j` of the matrix on entry
+/// (the first `j + 1` entries are read) and the factor's row on exit, from
+/// the factor's rows before it (`done`, at least `j` of them). Entry
+/// `(j, c)` is `(g[j][c] − Σₖ₍<c₎ l[j][k]·l[c][k]) / l[c][c]`, the diagonal
+/// `√(g[j][j] − Σₖ l[j][k]²)`, each sum in order of `k`; false where the
+/// diagonal's radicand is not positive or under 10⁻¹⁴ of `g[j][j]` (not
+/// positive definite, to working precision). [`cholesky`] and the
+/// encoder's incrementally grown factor share it, so their factors are
+/// the same bit for bit.
+pub(crate) fn factor_row(row: &mut [f64; MAX_COEFS], done: &[[f64; MAX_COEFS]], j: usize) -> bool {
+    for c in 0..j {
+        let mut s = row[c];
+        for k in 0..c {
+            s -= row[k] * done[c][k];
+        }
+        row[c] = s / done[c][c];
+    }
+    let mut d = row[j];
+    for k in 0..j {
+        d -= row[k] * row[k];
+    }
+    if d <= row[j].abs() * 1e-14 || d <= 0.0 {
+        return false;
+    }
+    row[j] = crate::math::sqrt(d);
     true
 }
 

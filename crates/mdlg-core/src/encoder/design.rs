@@ -375,30 +375,19 @@ impl Design {
     /// [`crate::linalg::cholesky`] would find that block not positive
     /// definite. Grown a row at a time and shared by every joint fitted
     /// over the design: the factor of a leading block is the leading block
-    /// of the factor, and each entry is computed by `cholesky`'s operations
-    /// in its order (row `j`'s entries `(g[j][c] − Σₖ l[j][k]·l[c][k]) /
-    /// l[c][c]`, then its diagonal, the same test on it), so the factor is
-    /// `cholesky`'s bit for bit, without a copy of the matrix per solve.
+    /// of the factor, and each row is computed by the routine `cholesky`
+    /// runs ([`crate::linalg::factor_row`]), so the factor is `cholesky`'s
+    /// bit for bit, without a copy of the matrix per solve.
     pub fn factor(&mut self, n: usize) -> Option<&[[f64; MAX_COEFS]; MAX_COEFS]> {
         debug_assert!(n <= self.have);
         while self.fac_ok && self.fac < n {
             let j = self.fac;
-            for c in 0..j {
-                let mut s = self.g[j][c];
-                for k in 0..c {
-                    s -= self.l[j][k] * self.l[c][k];
-                }
-                self.l[j][c] = s / self.l[c][c];
-            }
-            let mut d = self.g[j][j];
-            for k in 0..j {
-                d -= self.l[j][k] * self.l[j][k];
-            }
-            if d <= self.g[j][j].abs() * 1e-14 || d <= 0.0 {
+            let (done, rest) = self.l.split_at_mut(j);
+            rest[0][..=j].copy_from_slice(&self.g[j][..=j]);
+            if !crate::linalg::factor_row(&mut rest[0], done, j) {
                 self.fac_ok = false;
                 break;
             }
-            self.l[j][j] = crate::math::sqrt(d);
             self.fac += 1;
         }
         (self.fac >= n).then_some(&self.l)
