@@ -82,6 +82,12 @@ pub struct Record {
 #[derive(Debug, Clone, Copy)]
 struct Pending {
     frame: FdFrame,
+    /// The frame's bits on the wire and its time on the bus \[ns\]
+    /// ([`Durations::frame`]), counted when it is queued: the count walks
+    /// the payload a byte at a time, each step waiting on the last, and
+    /// there nothing waits on it yet (in the arbitration everything
+    /// after does); a retransmission reuses it.
+    wire: (u32, u64),
     sent_ns: u64,
     ready_ns: u64,
     deadline_ns: Option<u64>,
@@ -124,17 +130,20 @@ impl RxQueue {
     }
 }
 
-/// A min-priority queue of `T` by a unique key `K` whose items stay put in
-/// a slab: the heap moves only (key, slot) pairs, not the frames (a frame
-/// is about 70 bytes, and sifting them dominated the emulator's cost).
+/// A min-priority queue of `T` by a unique 96-bit key whose items stay put
+/// in a slab: the heap moves only the key and the slot, packed in one
+/// `u128` (a frame is about 70 bytes, and sifting them dominated the
+/// emulator's cost; a `((u16, u64), u32)` tuple there was read back
+/// across its padding, wider than it was written, which defeats the
+/// store-to-load forwarding of every sift).
 #[derive(Debug)]
-struct SlabHeap<K: Ord, T> {
-    heap: BinaryHeap<Reverse<(K, u32)>>,
+struct SlabHeap<T> {
+    heap: BinaryHeap<Reverse<u128>>,
     slab: Vec<T>,
     free: Vec<u32>,
 }
 
-impl<K: Ord + Copy, T: Copy> SlabHeap<K, T> {
+impl<T: Copy> SlabHeap<T> {
     fn new() -> Self {
         Self {
             heap: BinaryHeap::new(),
@@ -151,7 +160,9 @@ impl<K: Ord + Copy, T: Copy> SlabHeap<K, T> {
         self.heap.is_empty()
     }
 
-    fn push(&mut self, key: K, item: T) {
+    /// `key` below 2⁹⁶.
+    fn push(&mut self, key: u128, item: T) {
+        debug_assert!(key >> 96 == 0);
         let slot = match self.free.pop() {
             Some(s) => {
                 self.slab[s as usize] = item;
@@ -162,20 +173,31 @@ impl<K: Ord + Copy, T: Copy> SlabHeap<K, T> {
                 (self.slab.len() - 1) as u32
             }
         };
-        self.heap.push(Reverse((key, slot)));
+        self.heap.push(Reverse(key << 32 | u128::from(slot)));
     }
 
-    fn peek(&self) -> Option<(K, &T)> {
+    fn peek(&self) -> Option<(u128, &T)> {
         self.heap
             .peek()
-            .map(|Reverse((k, s))| (*k, &self.slab[*s as usize]))
+            .map(|&Reverse(e)| (e >> 32, &self.slab[e as u32 as usize]))
     }
 
-    fn pop(&mut self) -> Option<(K, T)> {
-        let Reverse((k, s)) = self.heap.pop()?;
+    fn pop(&mut self) -> Option<(u128, T)> {
+        let Reverse(e) = self.heap.pop()?;
+        let s = e as u32;
         self.free.push(s);
-        Some((k, self.slab[s as usize]))
+        Some((e >> 32, self.slab[s as usize]))
     }
+}
+
+/// A ready queue's key: lowest identifier first, then first sent.
+fn ready_key(id: u16, seq: u64) -> u128 {
+    u128::from(id) << 64 | u128::from(seq)
+}
+
+/// The identifier of a [`ready_key`].
+fn key_id(key: u128) -> u16 {
+    (key >> 64) as u16
 }
 
 #[derive(Debug)]
@@ -185,7 +207,7 @@ pub(crate) struct Node {
     staging: VecDeque<Pending>,
     /// Frames ready for arbitration, by priority: lowest identifier, then
     /// first sent.
-    ready: SlabHeap<(u16, u64), Pending>,
+    ready: SlabHeap<Pending>,
     rx: RxQueue,
     pub(crate) tec: u16,
     pub(crate) rec: u16,
@@ -438,9 +460,14 @@ impl Bus {
             self.metrics.refused(from.0, frame.id());
             return Err(SendError::QueueFull(frame));
         }
+        let wire = self
+            .dur
+            .frame(self.cfg.phy, &frame)
+            .expect("payload checked above");
         self.seq += 1;
         node.staging.push_back(Pending {
             frame,
+            wire,
             sent_ns: now_ns,
             ready_ns: now_ns + node.cfg.tx_delay_ns,
             deadline_ns,
@@ -484,13 +511,27 @@ impl Bus {
         [start, rx, sched].into_iter().flatten().min()
     }
 
-    fn next_start(&self) -> Option<(u64, ())> {
-        let t = self.free_ns.max(self.now_ns);
-        self.nodes
-            .iter()
-            .filter_map(|n| n.earliest_start(t))
-            .min()
-            .map(|t| (t, ()))
+    /// The first instant at which a node can start a frame, and which can.
+    fn next_start(&self) -> Option<(u64, Starters)> {
+        let base = self.free_ns.max(self.now_ns);
+        let (mut first, mut mask, mut any) = (u64::MAX, 0u64, false);
+        for (i, n) in self.nodes.iter().enumerate() {
+            if let Some(e) = n.earliest_start(base) {
+                // Node i's bit (only read where there are at most 64).
+                let bit = 1u64.wrapping_shl(i as u32);
+                if !any || e < first {
+                    (first, mask, any) = (e, bit, true);
+                } else if e == first {
+                    mask |= bit;
+                }
+            }
+        }
+        let who = if self.nodes.len() <= 64 {
+            Starters::Only(mask)
+        } else {
+            Starters::Ask
+        };
+        any.then_some((first, who))
     }
 
     fn scan_scheduled(&self) -> Option<(u64, usize)> {
@@ -508,14 +549,15 @@ impl Bus {
     /// `now_ns`.
     pub fn poll(&mut self, now_ns: u64) {
         loop {
-            let start = self.next_start().map(|(t, _)| t);
-            match (start, self.next_sched) {
+            let next = self.next_start();
+            let start = next.map(|(t, _)| t);
+            match (next, self.next_sched) {
                 (_, Some((ts, i))) if ts <= now_ns && start.is_none_or(|s| ts <= s) => {
                     self.nodes[i].next_bus_off += 1;
                     self.next_sched = self.scan_scheduled();
                     self.enter_bus_off(i, ts);
                 }
-                (Some(t), _) if t <= now_ns => self.transmit_at(t),
+                (Some((t, who)), _) if t <= now_ns => self.transmit_at(t, who),
                 _ => break,
             }
         }
@@ -551,17 +593,14 @@ impl Bus {
     /// delivered. The random draws happen in a fixed order (error, its
     /// detector, its place in the frame; then per receiver loss and spike),
     /// so a seed gives one run.
-    fn transmit_at(&mut self, t: u64) {
-        let Some((s, is_babble)) = self.stage_and_arbitrate(t) else {
+    fn transmit_at(&mut self, t: u64, who: Starters) {
+        let Some((s, is_babble)) = self.stage_and_arbitrate(t, who) else {
             // Nothing could start after all (a window opened and closed).
             self.free_ns = t + 1;
             return;
         };
         let pending = self.offered(s, is_babble, t);
-        let (bits, dur) = self
-            .dur
-            .frame(self.cfg.phy, &pending.frame)
-            .expect("payload checked at send");
+        let (bits, dur) = pending.wire;
         // Receivers: connected nodes other than the sender; with them, the
         // chance that no participant's transceiver sees a bit wrong
         // (receivers in order, then the sender) and the sum of their rates.
@@ -611,7 +650,15 @@ impl Bus {
     /// idiot's); the lowest identifier wins bit by bit. Two nodes sending
     /// one identifier is a configuration error on a real bus; here the
     /// lower node index wins. The winner and whether it babbles.
-    fn stage_and_arbitrate(&mut self, t: u64) -> Option<(usize, bool)> {
+    ///
+    /// `who`: the nodes whose earliest start [`Bus::next_start`] found to be
+    /// `t` (the first of all). A node's earliest start from an instant
+    /// `b ≤ t` is `t` exactly when its earliest start from `t` is (the
+    /// instant is monotone in `b`, and a start is one from itself), so
+    /// only these are asked for frames; the others' staged frames join
+    /// their ready queues at an arbitration they take part in (the queue's
+    /// order is by identifier and sequence, not by when they joined).
+    fn stage_and_arbitrate(&mut self, t: u64, who: Starters) -> Option<(usize, bool)> {
         let mut winner: Option<(u16, usize, bool)> = None;
         for (i, n) in self.nodes.iter_mut().enumerate() {
             if n.state == ErrorState::BusOff && n.off_until.is_some_and(|u| u <= t) {
@@ -620,14 +667,16 @@ impl Bus {
                 n.rec = 0;
                 n.off_until = None;
             }
+            match who {
+                Starters::Only(mask) if mask >> i & 1 == 0 => continue,
+                Starters::Ask if n.earliest_start(t) != Some(t) => continue,
+                _ => {}
+            }
             while n.staging.front().is_some_and(|p| p.ready_ns <= t) {
                 let p = n.staging.pop_front().expect("front checked");
-                n.ready.push((p.frame.id(), p.seq), p);
+                n.ready.push(ready_key(p.frame.id(), p.seq), p);
             }
-            if n.earliest_start(t) != Some(t) {
-                continue;
-            }
-            let queued = n.ready.peek().map(|((id, _), _)| id);
+            let queued = n.ready.peek().map(|(k, _)| key_id(k));
             let babble = n
                 .babble_at(t)
                 .filter(|&(from, _, _)| from <= t)
@@ -652,8 +701,13 @@ impl Bus {
             let (_, id, len) = self.nodes[s].babble_at(t).expect("babble checked");
             let len =
                 mdlg_wire::frame::round_up_len(len.min(self.cfg.phy.max_payload())).unwrap_or(8);
+            let frame = FdFrame::new(id, &[0xA5; 64][..len]).expect("valid babble frame");
             Pending {
-                frame: FdFrame::new(id, &[0xA5; 64][..len]).expect("valid babble frame"),
+                wire: self
+                    .dur
+                    .frame(self.cfg.phy, &frame)
+                    .expect("babble fits the layer"),
+                frame,
                 sent_ns: t,
                 ready_ns: t,
                 deadline_ns: None,
@@ -833,6 +887,15 @@ impl Bus {
     pub fn phy(&self) -> Phy {
         self.cfg.phy
     }
+}
+
+/// The nodes able to start at an arbitration's instant ([`Bus::next_start`]).
+#[derive(Debug, Clone, Copy)]
+enum Starters {
+    /// Bit `i` for node `i` (a bus of at most 64 nodes).
+    Only(u64),
+    /// Each node asked again (more than 64 nodes).
+    Ask,
 }
 
 /// One frame on the bus: its start, sender, duration and the frame as

@@ -119,6 +119,53 @@ fn lowest_identifier_wins_and_delays_the_rest_by_its_frame() {
     assert_eq!(r[1].start_ns, r[0].end_ns);
 }
 
+/// Arbitration on a bus of more nodes than a 64-bit mask holds (each node
+/// asked again) and on a small one: the same frames in the same order at
+/// the same instants, the lowest identifier first, back to back, and every
+/// other node gets each one.
+#[test]
+fn a_bus_of_seventy_nodes_arbitrates_as_a_small_one() {
+    let run = |nodes: usize| {
+        let mut bus = recorded(Phy::FD_1_5);
+        let n: Vec<NodeId> = (0..nodes)
+            .map(|i| {
+                let mut c = quiet(&format!("n{i}"));
+                c.rx_depth = 256;
+                bus.add_node(c)
+            })
+            .collect();
+        // 140 frames, identifiers in a scrambled order; on the small bus
+        // each node sends several (its queue sorts them).
+        for k in 0..140u16 {
+            let id = (k * 37) % 140 + 1;
+            let from = n[usize::from(k) % nodes];
+            bus.send(from, FdFrame::new(id, &[k as u8; 8]).unwrap(), 0, None)
+                .unwrap();
+        }
+        bus.poll(100_000_000);
+        let got: Vec<(u16, u64, u64)> = bus
+            .records()
+            .iter()
+            .map(|r| (r.frame.id(), r.start_ns, r.end_ns))
+            .collect();
+        let mut delivered = 0;
+        for &m in &n {
+            while bus.recv(m, 100_000_000).is_some() {
+                delivered += 1;
+            }
+        }
+        (got, delivered)
+    };
+    let (big, big_rx) = run(70);
+    let (small, small_rx) = run(7);
+    assert_eq!(big.len(), 140);
+    assert_eq!(big, small);
+    assert!(big.iter().map(|r| r.0).eq(1..=140));
+    assert!(big.windows(2).all(|w| w[1].1 == w[0].2));
+    assert_eq!(big_rx, 140 * 69);
+    assert_eq!(small_rx, 140 * 6);
+}
+
 #[test]
 fn periodic_schedule_gives_the_hand_computed_load() {
     // Six joints each send one 8-byte status frame per 1 ms, staggered by
