@@ -94,39 +94,44 @@ struct Pending {
     seq: u64,
 }
 
-#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
-struct RxKey(u64, u64);
-
-/// A node's deliveries in order of their instants (then of their frames):
-/// a deque kept sorted by insertion from the back, where almost every
-/// delivery goes (they come in bus order; only a delay spike lands one
-/// earlier), so a push and a pop are O(1) as a rule.
+/// A node's deliveries in order of their instants (then of their frames:
+/// each carries its sequence number beside it): a deque kept sorted by
+/// insertion from the back, where almost every delivery goes (they come in
+/// bus order; only a delay spike lands one earlier), so a push and a pop
+/// are O(1) as a rule.
 #[derive(Debug, Default)]
-struct RxQueue(VecDeque<(RxKey, Delivery)>);
+struct RxQueue(VecDeque<(u64, Delivery)>);
+
+/// A queued delivery's order: its instant, then its sequence number.
+fn rx_key(&(seq, ref d): &(u64, Delivery)) -> (u64, u64) {
+    (d.at_ns, seq)
+}
 
 impl RxQueue {
     fn len(&self) -> usize {
         self.0.len()
     }
 
-    fn push(&mut self, key: RxKey, d: Delivery) {
-        if self.0.back().is_none_or(|(k, _)| *k < key) {
-            self.0.push_back((key, d));
+    fn push(&mut self, seq: u64, d: Delivery) {
+        let key = (d.at_ns, seq);
+        if self.0.back().is_none_or(|e| rx_key(e) < key) {
+            self.0.push_back((seq, d));
             return;
         }
         let mut i = self.0.len();
-        while i > 0 && self.0[i - 1].0 > key {
+        while i > 0 && rx_key(&self.0[i - 1]) > key {
             i -= 1;
         }
-        self.0.insert(i, (key, d));
+        self.0.insert(i, (seq, d));
     }
 
-    fn peek(&self) -> Option<(RxKey, &Delivery)> {
-        self.0.front().map(|(k, d)| (*k, d))
+    /// The first delivery's instant.
+    fn first_at(&self) -> Option<u64> {
+        self.0.front().map(|(_, d)| d.at_ns)
     }
 
-    fn pop(&mut self) -> Option<(RxKey, Delivery)> {
-        self.0.pop_front()
+    fn pop(&mut self) -> Option<Delivery> {
+        self.0.pop_front().map(|(_, d)| d)
     }
 }
 
@@ -480,8 +485,8 @@ impl Bus {
     /// Takes the next frame delivered to `node` at or before `now_ns`.
     pub fn recv(&mut self, node: NodeId, now_ns: u64) -> Option<Delivery> {
         let n = self.nodes.get_mut(node.0)?;
-        match n.rx.peek() {
-            Some((RxKey(at, _), _)) if at <= now_ns => n.rx.pop().map(|(_, d)| d),
+        match n.rx.first_at() {
+            Some(at) if at <= now_ns => n.rx.pop(),
             _ => None,
         }
     }
@@ -502,11 +507,7 @@ impl Bus {
     /// becomes deliverable, if any: an event loop sleeps until then.
     pub fn next_event_ns(&self) -> Option<u64> {
         let start = self.next_start().map(|(t, _)| t);
-        let rx = self
-            .nodes
-            .iter()
-            .filter_map(|n| n.rx.peek().map(|(RxKey(at, _), _)| at))
-            .min();
+        let rx = self.nodes.iter().filter_map(|n| n.rx.first_at()).min();
         let sched = self.next_sched.map(|(t, _)| t);
         [start, rx, sched].into_iter().flatten().min()
     }
@@ -849,7 +850,7 @@ impl Bus {
             }
             self.seq += 1;
             node.rx.push(
-                RxKey(at, self.seq),
+                self.seq,
                 Delivery {
                     at_ns: at,
                     from: NodeId(s),
