@@ -208,7 +208,9 @@ fn key_id(key: u128) -> u16 {
 #[derive(Debug)]
 pub(crate) struct Node {
     pub(crate) cfg: NodeConfig,
-    /// Frames sent but not yet through the controller delay (FIFO in time).
+    /// Frames sent and not yet in `ready` (FIFO in time): they move there
+    /// at an arbitration the node takes part in, once through the
+    /// controller delay ([`Bus::stage_and_arbitrate`]).
     staging: VecDeque<Pending>,
     /// Frames ready for arbitration, by priority: lowest identifier, then
     /// first sent.
