@@ -185,8 +185,10 @@ proptest! {
     /// acceleration for C2): evaluated 1 ns either side of each boundary, to
     /// the joint's single precision (`mdlg_core::poly32`: τ, the deviation
     /// from a segment's start position and the derivatives are f32, so a
-    /// value 1 ns before the end carries a few f32 ulp and τ steps by 2⁻²⁴
-    /// of the segment; at the boundary itself the position is exact).
+    /// value 1 ns before the end carries a few f32 ulp of the position and
+    /// of the deviation, which on these random chains reaches tens of
+    /// radians within a segment, and τ steps by 2⁻²⁴ of the segment; at the
+    /// boundary itself the position is exact).
     #[test]
     fn hand_offs_are_continuous_on_random_chains((start, rows) in arb_stream()) {
         let joints = start.config.joints;
@@ -201,6 +203,10 @@ proptest! {
         for j in 0..joints {
             let mut ip = loaded(&start, &rows, j, Limits::default());
             let bs = &boundaries[usize::from(j)];
+            // The position the segment before the boundary starts from: its
+            // deviation from it, |p − p_start|, is what its f32 evaluation
+            // rounds (it can be far larger than |p|).
+            let mut p_start = ip.tick(START_NS, None).reference.p;
             for (k, &b) in bs[..bs.len().saturating_sub(1)].iter().enumerate() {
                 let before = ip.tick(START_NS + b - 1, None).reference;
                 let after = ip.tick(START_NS + b + 1, None).reference;
@@ -210,8 +216,10 @@ proptest! {
                 let dur_s = (b - if k == 0 { 0 } else { bs[k - 1] }) as f64 * 1e-9;
                 let dt = 2e-9 + dur_s / 8_388_608.0;
                 let ulp = 1.0 / 16_777_216.0 * 8.0;
-                prop_assert!((after.p - before.p).abs() <= (before.v.abs() + 1.0) * dt + ulp * (1.0 + before.p.abs()),
+                let deviation = (before.p - p_start).abs();
+                prop_assert!((after.p - before.p).abs() <= (before.v.abs() + 1.0) * dt + ulp * (1.0 + before.p.abs() + deviation),
                     "joint {} position jumps at {}: {:?} -> {:?}", j, b, before, after);
+                p_start = after.p;
                 prop_assert!((after.v - before.v).abs() <= (before.a.abs() + after.a.abs() + 1.0) * dt + ulp * (1.0 + before.v.abs()),
                     "joint {} velocity jumps at {}: {:?} -> {:?}", j, b, before, after);
                 if start.config.cont == Continuity::C2 {
