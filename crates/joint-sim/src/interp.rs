@@ -232,6 +232,41 @@ struct Current {
     prep: Prepared,
     /// `t0 + dur` \[s\].
     end: f64,
+    ahead: Ahead,
+}
+
+/// Ticks a host evaluates side by side ([`Ahead`]): four f32 lanes fill
+/// an SSE or NEON register. A drive MCU's scalar FPU would only do four
+/// ticks' work in one, so there it is one, and every tick evaluates its
+/// own τ (the same worst case as before).
+const AHEAD: usize = if cfg!(any(target_arch = "x86_64", target_arch = "aarch64")) {
+    4
+} else {
+    1
+};
+
+/// The states at the τ of this tick and the next `AHEAD − 1` at the same
+/// period, evaluated together ([`Prepared::states`]: each lane bit for bit
+/// the single evaluation). A later tick whose τ is one of them, bit for
+/// bit, takes its state from here; any other τ (a clock correction, a
+/// jittered tick, a braked stream time) is evaluated afresh. What a tick
+/// returns is therefore a function of its τ alone, as without it.
+#[derive(Debug, Clone, Copy)]
+struct Ahead {
+    /// `τ.to_bits()` per lane; a NaN pattern (never looked up) when empty.
+    tau: [u32; AHEAD],
+    state: [State; AHEAD],
+}
+
+impl Ahead {
+    const EMPTY: Self = Self {
+        tau: [u32::MAX; AHEAD],
+        state: [State {
+            p: 0.0,
+            v: 0.0,
+            a: 0.0,
+        }; AHEAD],
+    };
 }
 
 impl Current {
@@ -240,21 +275,58 @@ impl Current {
             seg,
             prep: Prepared::new(&seg),
             end: seg.t0 + seg.dur,
+            ahead: Ahead::EMPTY,
         }
+    }
+
+    /// τ at stream time `t` \[s\], clamped to the segment.
+    #[inline]
+    fn tau(&self, t: f64) -> f32 {
+        mdlg_core::poly32::tau_clamped(t - self.seg.t0, self.prep.dur32())
     }
 
     /// The reference at stream time `t` \[s\], clamped to the segment.
     #[inline]
     fn state_at(&self, t: f64) -> State {
         // A NaN τ stays NaN and trips the finite check of `tick`.
-        let tau = mdlg_core::poly32::tau_clamped(t - self.seg.t0, self.prep.dur32());
-        self.prep.state(tau)
+        self.prep.state(self.tau(t))
+    }
+
+    /// [`Self::state_at`], from the look-ahead when it holds `t`'s τ;
+    /// otherwise evaluated with the τ of the stream times `later(k)`,
+    /// k = 1 … `AHEAD − 1` (the coming ticks'), kept for them.
+    #[inline]
+    fn state_ahead(&mut self, t: f64, later: impl Fn(usize) -> f64) -> State {
+        let tau = self.tau(t);
+        if AHEAD == 1 || tau.is_nan() {
+            return self.prep.state(tau);
+        }
+        let key = tau.to_bits();
+        if let Some(k) = self.ahead.tau.iter().position(|&b| b == key) {
+            return self.ahead.state[k];
+        }
+        let mut taus = [tau; AHEAD];
+        for (k, t) in taus.iter_mut().enumerate().skip(1) {
+            *t = self.tau(later(k));
+        }
+        self.ahead = Ahead {
+            tau: taus.map(f32::to_bits),
+            state: self.prep.states(&taus),
+        };
+        self.ahead.state[0]
     }
 
     /// The end state, which the next segment inherits.
     fn end_state(&self) -> State {
         self.prep.state(1.0)
     }
+}
+
+/// Stream time \[s\] at local time `now_ns`, for a stream whose time 0 is
+/// master instant `start_ns`.
+#[inline]
+fn stream_seconds(clock: &SyncClock, start_ns: f64, now_ns: u64) -> f64 {
+    (clock.master_ns(now_ns) - start_ns) * 1e-9
 }
 
 /// Accepted segment frames whose rows are not decoded yet (beyond these,
@@ -895,7 +967,7 @@ impl<const N: usize> Interpreter<N> {
     /// Stream time \[s\] at local time `now_ns`, once started.
     pub fn stream_time(&self, now_ns: u64) -> Option<f64> {
         self.start_at_us?;
-        Some((self.clock.master_ns(now_ns) - self.start_ns) * 1e-9)
+        Some(stream_seconds(&self.clock, self.start_ns, now_ns))
     }
 
     /// One servo tick at local time `now_ns` \[ns\] with the drive's
@@ -924,7 +996,7 @@ impl<const N: usize> Interpreter<N> {
         }
         self.checked_since_tick = false;
         match self.mode {
-            Mode::Playing => self.play(now_ns),
+            Mode::Playing => self.play(now_ns, last_tick_ns),
             Mode::Stopping if self.time_stop.is_some() => self.brake(now_ns),
             Mode::Stopping => {
                 if let Some(s) = self.stop.as_mut() {
@@ -1048,10 +1120,12 @@ impl<const N: usize> Interpreter<N> {
         }
     }
 
-    fn play(&mut self, now_ns: u64) {
+    fn play(&mut self, now_ns: u64, last_tick_ns: Option<u64>) {
         let Some(t) = self.stream_time(now_ns) else {
             return;
         };
+        // The coming ticks, if they keep this one's period.
+        let period = last_tick_ns.map_or(0, |l| now_ns.saturating_sub(l));
         if t < 0.0 {
             return; // before the start: hold the start state
         }
@@ -1061,7 +1135,7 @@ impl<const N: usize> Interpreter<N> {
             }
             // By reference: a copy of the current segment would cost more
             // than evaluating it.
-            let Some(cur) = &self.current else {
+            let Some(cur) = &mut self.current else {
                 // Nothing to play.
                 if self.ended {
                     self.mode = Mode::Finished;
@@ -1074,7 +1148,15 @@ impl<const N: usize> Interpreter<N> {
                 return;
             };
             if t < cur.end {
-                self.reference = cur.state_at(t);
+                self.reference = if period == 0 {
+                    cur.state_at(t)
+                } else {
+                    let (clock, start_ns) = (&self.clock, self.start_ns);
+                    cur.state_ahead(t, |k| {
+                        let later = now_ns.saturating_add(k as u64 * period);
+                        stream_seconds(clock, start_ns, later)
+                    })
+                };
                 if !self.ended {
                     // Brake in time: the stream must cover the stream time
                     // a path stop travels (`underrun_at`, kept by frame reads).
@@ -1147,4 +1229,69 @@ impl<const N: usize> Interpreter<N> {
 /// predicate).
 fn within(x: f64, limit: f64) -> bool {
     x <= limit
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use mdlg_core::poly::Continuity;
+
+    /// A tick's state through the look-ahead is the single evaluation's at
+    /// its τ, bit for bit, whether the coming ticks came as predicted (the
+    /// look-ahead's lanes), late, early, or at a repeated instant.
+    #[test]
+    fn the_look_ahead_returns_the_single_evaluation_bit_for_bit() {
+        let mut x = 0x9E37_79B9_7F4A_7C15u64;
+        let mut f = move || {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            (x >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let bits = |s: State| [s.p.to_bits(), s.v.to_bits(), s.a.to_bits()];
+        let (mut hits, mut misses) = (0, 0);
+        for case in 0..200 {
+            let dur = 0.05 + 2.0 * f();
+            let start = State {
+                p: f() - 0.5,
+                v: f() - 0.5,
+                a: f() - 0.5,
+            };
+            let cont = [Continuity::C0, Continuity::C1, Continuity::C2][case % 3];
+            let mut seg = Segment::hold(10.0 * f(), dur, start, cont);
+            seg.n = 3 + (f() * 15.0) as usize;
+            for c in &mut seg.c[..seg.n] {
+                *c = 0.2 * (f() - 0.5);
+            }
+            if case % 4 == 1 {
+                seg.warp = 0.4 * (f() - 0.5);
+            }
+            let mut cur = Current::new(seg);
+            let h = 1e-3 * (0.5 + f());
+            let mut t = seg.t0 + 0.01 * f();
+            while t < cur.end {
+                let got = cur.state_ahead(t, |k| t + k as f64 * h);
+                assert_eq!(bits(got), bits(cur.state_at(t)), "case {case} at {t}");
+                if AHEAD > 1 {
+                    let key = cur.tau(t).to_bits();
+                    if cur.ahead.tau[0] == key {
+                        misses += 1;
+                    } else {
+                        hits += 1;
+                    }
+                }
+                // Mostly the predicted period; sometimes a jittered tick,
+                // a repeated one, or one a period skipped.
+                t += match (f() * 10.0) as u32 {
+                    0 => h * (1.0 + 0.01 * (f() - 0.5)),
+                    1 => 0.0,
+                    2 => 2.0 * h,
+                    _ => h,
+                };
+            }
+        }
+        if AHEAD > 1 {
+            assert!(hits > misses && misses > 0, "{hits} hits, {misses} misses");
+        }
+    }
 }

@@ -326,16 +326,31 @@ impl Poly32 {
 
     /// [`Self::dev`] at a clock value `(u, du/dτ, d²u/dτ²)` already taken.
     #[inline]
-    fn dev_at<const DERIV: bool>(&self, (u, du, ddu): (f32, f32, f32)) -> (f32, f32, f32) {
+    fn dev_at<const DERIV: bool>(&self, u: (f32, f32, f32)) -> (f32, f32, f32) {
+        self.dev_lanes::<DERIV, 1>(&[u])[0]
+    }
+
+    /// [`Self::dev_at`] at `L` clock values at once: lane `l` runs exactly
+    /// the f32 operations of a single evaluation at `us[l]`, in the same
+    /// order ([`Lanes`]: each operation lane by lane), so every lane's
+    /// result is bit for bit the single one's; the compiler keeps the lanes
+    /// in vector registers, where a single evaluation waits on its
+    /// recurrence's latency. `L = 1` is the single evaluation.
+    #[inline]
+    fn dev_lanes<const DERIV: bool, const L: usize>(
+        &self,
+        us: &[(f32, f32, f32); L],
+    ) -> [(f32, f32, f32); L] {
         let (r, n) = (usize::from(self.r), usize::from(self.n));
-        let mut q = u * (self.vu + 0.5 * self.au * u);
-        let (mut dq, mut ddq) = (0.0, 0.0);
+        let u = Lanes::<L>(core::array::from_fn(|l| us[l].0));
+        let mut q = u * (Lanes::splat(self.vu) + 0.5 * self.au * u);
+        let (mut dq, mut ddq) = (Lanes::splat(0.0), Lanes::splat(0.0));
         if DERIV {
-            dq = self.vu + self.au * u;
-            ddq = self.au;
+            dq = Lanes::splat(self.vu) + self.au * u;
+            ddq = Lanes::splat(self.au);
         }
         for (e, &c) in self.c[..n.min(r + 1)].iter().enumerate() {
-            let (b, db, ddb) = endpoint::<DERIV>(r, e, u);
+            let [b, db, ddb] = Lanes::per_lane(u, |u| endpoint::<DERIV>(r, e, u));
             q += c * b;
             if DERIV {
                 dq += c * db;
@@ -343,45 +358,54 @@ impl Poly32 {
             }
         }
         if n > r + 1 {
-            let (w, dw, ddw) = bubble_weight::<DERIV>(r, u);
-            let x = 2.0 * u - 1.0;
+            let [w, dw, ddw] = Lanes::per_lane(u, |u| bubble_weight::<DERIV>(r, u));
+            let x = 2.0 * u - Lanes::splat(1.0);
             // Legendre values and x-derivatives, two back and one back.
-            let (mut p0, mut d0, mut s0) = (1.0f32, 0.0f32, 0.0f32);
-            let (mut p1, mut d1, mut s1) = (x, 1.0f32, 0.0f32);
-            // One bubble's terms (the same operations for every m).
-            let mut add = |c: f32, pm: f32, dm: f32, sm: f32| {
-                q += c * (w * pm);
-                if DERIV {
-                    let (ld, ls) = (2.0 * dm, 4.0 * sm);
-                    dq += c * (dw * pm + w * ld);
-                    ddq += c * (ddw * pm + 2.0 * dw * ld + w * ls);
-                }
-            };
+            let (mut p0, mut d0, mut s0) =
+                (Lanes::splat(1.0), Lanes::splat(0.0), Lanes::splat(0.0));
+            let (mut p1, mut d1, mut s1) = (x, Lanes::splat(1.0), Lanes::splat(0.0));
+            // One bubble's terms (the same operations for every m; a macro,
+            // not a closure, so the sums stay in registers).
+            macro_rules! add {
+                ($c:expr, $pm:expr, $dm:expr, $sm:expr) => {
+                    let (c, pm) = ($c, $pm);
+                    q += c * (w * pm);
+                    if DERIV {
+                        let (ld, ls) = (2.0 * $dm, 4.0 * $sm);
+                        dq += c * (dw * pm + w * ld);
+                        ddq += c * (ddw * pm + 2.0 * dw * ld + w * ls);
+                    }
+                };
+            }
             let bubbles = &self.c[r + 1..n];
             // P₀ and P₁, then the recurrence from P₂ on (no per-term
             // branch on m).
-            add(bubbles[0], p0, d0, s0);
+            add!(bubbles[0], p0, d0, s0);
             if let Some(&c) = bubbles.get(1) {
-                add(c, p1, d1, s1);
+                add!(c, p1, d1, s1);
             }
             for (k, &c) in bubbles.iter().enumerate().skip(2).map(|(m, c)| (m - 1, c)) {
                 let (a, b) = LEGENDRE_AB[k];
                 let p2 = a * x * p1 - b * p0;
-                let (mut d2, mut s2) = (0.0, 0.0);
+                let (mut d2, mut s2) = (Lanes::splat(0.0), Lanes::splat(0.0));
                 if DERIV {
                     let odd = (2 * k + 1) as f32;
                     d2 = d0 + odd * p1;
                     s2 = s0 + odd * d1;
                 }
                 (p0, d0, s0, p1, d1, s1) = (p1, d1, s1, p2, d2, s2);
-                add(c, p1, d1, s1);
+                add!(c, p1, d1, s1);
             }
         }
-        if DERIV {
-            (q, dq * du, ddq * du * du + dq * ddu)
-        } else {
-            (q, 0.0, 0.0)
+        let mut out = [(0.0, 0.0, 0.0); L];
+        for (l, (o, &(_, du, ddu))) in out.iter_mut().zip(us).enumerate() {
+            *o = if DERIV {
+                (q.0[l], dq.0[l] * du, ddq.0[l] * du * du + dq.0[l] * ddu)
+            } else {
+                (q.0[l], 0.0, 0.0)
+            };
         }
+        out
     }
 
     /// The f32 part of [`Prepared::rounding_bound`] for a polynomial.
@@ -510,7 +534,38 @@ impl Prepared {
     /// carry f32 precision).
     #[inline]
     pub fn state(&self, tau: f32) -> State {
-        let (q, dq, ddq) = self.dev::<true>(tau);
+        self.state_of(self.dev::<true>(tau))
+    }
+
+    /// [`Self::state`] at each of `taus`, bit for bit, evaluated side by
+    /// side: a polynomial's lanes run its evaluation's operations together
+    /// (vector registers on a host; on a scalar FPU this is `L` single
+    /// evaluations' work at once, so a drive evaluates one τ per tick).
+    /// A joint interpreter evaluates the coming ticks this way and keeps
+    /// the states for when those τ come.
+    #[inline]
+    pub fn states<const L: usize>(&self, taus: &[f32; L]) -> [State; L] {
+        match &self.shape {
+            // Loops, not `array::from_fn`: its closure calls stay calls.
+            Shape::Poly(p) => {
+                let mut us = [(0.0, 0.0, 0.0); L];
+                for (u, &t) in us.iter_mut().zip(taus) {
+                    *u = p.u(t);
+                }
+                let devs = p.dev_lanes::<true, L>(&us);
+                let mut out = [State::default(); L];
+                for (o, &d) in out.iter_mut().zip(&devs) {
+                    *o = self.state_of(d);
+                }
+                out
+            }
+            Shape::Profile(_) => core::array::from_fn(|l| self.state(taus[l])),
+        }
+    }
+
+    /// The state from `(D, dD/dτ, d²D/dτ²)`.
+    #[inline]
+    fn state_of(&self, (q, dq, ddq): (f32, f32, f32)) -> State {
         let k = self.inv_dur;
         State {
             p: self.p0 + f64::from(q),
@@ -544,6 +599,61 @@ impl Prepared {
             Shape::Profile(ph) => ph.rounding_bound(),
         };
         f32_part + 4.0 * f64::EPSILON * crate::math::abs(self.p0)
+    }
+}
+
+/// `L` f32 values under one operation at a time: `a ⊙ b` is `a[l] ⊙ b[l]`
+/// in every lane `l`, a scalar operand the same in each, so an expression
+/// in `Lanes` is in every lane exactly that expression in f32 (no
+/// reassociation, no fused multiply-add), and the compiler may keep the
+/// lanes in one vector register.
+#[derive(Debug, Clone, Copy)]
+struct Lanes<const L: usize>([f32; L]);
+
+impl<const L: usize> Lanes<L> {
+    #[inline(always)]
+    fn splat(x: f32) -> Self {
+        Self([x; L])
+    }
+
+    /// A scalar function of three results, lane by lane.
+    #[inline(always)]
+    fn per_lane(self, f: impl Fn(f32) -> (f32, f32, f32)) -> [Self; 3] {
+        let (mut a, mut b, mut c) = ([0.0; L], [0.0; L], [0.0; L]);
+        for l in 0..L {
+            (a[l], b[l], c[l]) = f(self.0[l]);
+        }
+        [Self(a), Self(b), Self(c)]
+    }
+}
+
+macro_rules! lanes_op {
+    ($tr:ident, $f:ident, $op:tt) => {
+        impl<const L: usize> core::ops::$tr for Lanes<L> {
+            type Output = Self;
+            #[inline(always)]
+            fn $f(self, o: Self) -> Self {
+                Self(core::array::from_fn(|l| self.0[l] $op o.0[l]))
+            }
+        }
+    };
+}
+lanes_op!(Add, add, +);
+lanes_op!(Sub, sub, -);
+lanes_op!(Mul, mul, *);
+
+impl<const L: usize> core::ops::Mul<Lanes<L>> for f32 {
+    type Output = Lanes<L>;
+    #[inline(always)]
+    fn mul(self, o: Lanes<L>) -> Lanes<L> {
+        Lanes(core::array::from_fn(|l| self * o.0[l]))
+    }
+}
+
+impl<const L: usize> core::ops::AddAssign for Lanes<L> {
+    #[inline(always)]
+    fn add_assign(&mut self, o: Self) {
+        *self = *self + o;
     }
 }
 
@@ -724,6 +834,33 @@ mod tests {
             kinds.iter().all(|&k| k > 500),
             "every clock tried: {kinds:?}"
         );
+    }
+
+    #[test]
+    fn states_side_by_side_are_state_bit_for_bit() {
+        let mut g = Rng(0x5EED_1A4E_0000_0017);
+        // Bit for bit; a NaN is any NaN (its payload is the compiler's).
+        let bits = |s: State| [s.p, s.v, s.a].map(|x| if x.is_nan() { 1 } else { x.to_bits() });
+        for _ in 0..5_000 {
+            let seg = random_segment(&mut g);
+            let p = Prepared::new(&seg);
+            let mut taus: [f32; 8] = core::array::from_fn(|_| g.f() as f32);
+            // The ends, a τ an ulp from them, and a NaN in some lanes.
+            taus[(g.f() * 8.0) as usize] =
+                [0.0, 1.0, f32::EPSILON, 1.0 - f32::EPSILON / 2.0][(g.f() * 4.0) as usize];
+            if g.f() < 0.1 {
+                taus[(g.f() * 8.0) as usize] = f32::NAN;
+            }
+            let eight = p.states(&taus);
+            let four = p.states(&[taus[0], taus[1], taus[2], taus[3]]);
+            for (l, &t) in taus.iter().enumerate() {
+                let one = bits(p.state(t));
+                assert_eq!(bits(eight[l]), one, "{seg:?} at {t}");
+                if l < 4 {
+                    assert_eq!(bits(four[l]), one, "{seg:?} at {t}");
+                }
+            }
+        }
     }
 
     #[test]
