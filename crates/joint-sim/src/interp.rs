@@ -1153,7 +1153,7 @@ impl<const N: usize> Interpreter<N> {
                 } else {
                     let (clock, start_ns) = (&self.clock, self.start_ns);
                     cur.state_ahead(t, |k| {
-                        let later = now_ns.saturating_add(k as u64 * period);
+                        let later = now_ns.saturating_add(period.saturating_mul(k as u64));
                         stream_seconds(clock, start_ns, later)
                     })
                 };

@@ -561,3 +561,52 @@ fn frames_in_a_burst_or_one_per_tick_play_the_host_decoders_segments() {
         }
     }
 }
+
+/// Ticks that do not keep one period (jittered, repeated, skipped, then a
+/// jump to the end of `u64` time): every reference is the one a joint
+/// that never ticked before computes at that instant, bit for bit, so the
+/// host's look-ahead over the coming ticks never hands out a state for
+/// another τ.
+#[test]
+fn irregular_ticks_play_each_instants_own_reference() {
+    let mut loaded: Interpreter<16> = Interpreter::new(Config {
+        joint: 2,
+        ..Config::default()
+    });
+    for (t, f) in frames() {
+        if f.id() != mdlg_wire::msg::ID_TIME_SYNC {
+            loaded.on_frame(&f, t).unwrap();
+        }
+    }
+    let mut x = 0x2545_F491_4F6C_DD1Du64;
+    let mut next = move || {
+        x ^= x << 13;
+        x ^= x >> 7;
+        x ^= x << 17;
+        x
+    };
+    let mut ip = loaded.clone();
+    let mut now = start_at() * 1000 - 3_000_000;
+    let mut playing = 0;
+    let bits = |t: &joint_sim::Tick| {
+        let r = t.reference;
+        [r.p.to_bits(), r.v.to_bits(), r.a.to_bits()]
+    };
+    for n in 0..14_000 {
+        let got = ip.tick(now, None);
+        let fresh = loaded.clone().tick(now, None);
+        assert_eq!(got.mode, fresh.mode, "tick {n} at {now} ns");
+        assert_eq!(bits(&got), bits(&fresh), "tick {n} at {now} ns");
+        playing += usize::from(got.mode == Mode::Playing);
+        now += match next() % 10 {
+            0 => 1_000_000 + next() % 2_000 - 1_000,
+            1 => 0,
+            2 => 2_000_000,
+            _ => 1_000_000,
+        };
+    }
+    assert!(playing > 10_000, "{playing} ticks played");
+    let last = ip.tick(u64::MAX, None);
+    assert_eq!(bits(&last), bits(&loaded.clone().tick(u64::MAX, None)));
+    assert_eq!(last.mode, Mode::Finished);
+}
