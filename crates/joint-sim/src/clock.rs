@@ -398,13 +398,7 @@ mod tests {
     /// corrupt times) choose the same edge and offset on the same samples.
     #[test]
     fn the_narrow_and_wide_fits_agree() {
-        let mut x = 0x2545_f491_4f6c_dd1du64;
-        let mut next = move || {
-            x ^= x << 13;
-            x ^= x >> 7;
-            x ^= x << 17;
-            x
-        };
+        let mut next = crate::xorshift(0x2545_f491_4f6c_dd1d);
         for _ in 0..200 {
             let mut c = SyncClock::new();
             let (mut local, mut master) = (next() % 1_000_000_000_000, next() % (1 << 50));

@@ -1241,13 +1241,8 @@ mod tests {
     /// look-ahead's lanes), late, early, or at a repeated instant.
     #[test]
     fn the_look_ahead_returns_the_single_evaluation_bit_for_bit() {
-        let mut x = 0x9E37_79B9_7F4A_7C15u64;
-        let mut f = move || {
-            x ^= x << 13;
-            x ^= x >> 7;
-            x ^= x << 17;
-            (x >> 11) as f64 / (1u64 << 53) as f64
-        };
+        let mut next = crate::xorshift(0x9E37_79B9_7F4A_7C15);
+        let mut f = move || (next() >> 11) as f64 / (1u64 << 53) as f64;
         let bits = |s: State| [s.p.to_bits(), s.v.to_bits(), s.a.to_bits()];
         let (mut hits, mut misses) = (0, 0);
         for case in 0..200 {
